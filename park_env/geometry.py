@@ -1,0 +1,82 @@
+"""Collision and clearance queries of poses or whole trajectories against a scenario.
+
+Vectorised with shapely 2: one call checks every pose of a trajectory. Under the
+``"footprint"`` model the car body (a rectangle, see :mod:`park_env.vehicle`) must not
+touch any obstacle and must lie inside the bounds; under ``"point"`` only the rear-axle
+centre is checked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from park_env.kinematics import footprint_corners
+from park_env.scenario import Scenario
+
+
+class CollisionChecker:
+    """Answers collision and clearance queries for one scenario (geometry built once)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        polygons = [shapely.Polygon(p) for p in scenario.obstacles]
+        self.obstacles = shapely.union_all(polygons) if polygons else shapely.Polygon()
+        shapely.prepare(self.obstacles)
+        if scenario.bounds is not None:
+            self.region = shapely.box(*scenario.bounds)
+            self.boundary = self.region.exterior
+            shapely.prepare(self.region)
+        else:
+            self.region = None
+            self.boundary = None
+
+    def shapes(self, poses: np.ndarray) -> np.ndarray:
+        """The geometry checked for each pose (N, 3): footprint polygons or points."""
+        poses = np.atleast_2d(np.asarray(poses, dtype=float))
+        if self.scenario.collision_model == "point":
+            return shapely.points(poses[:, :2])
+        return shapely.polygons(footprint_corners(self.scenario.vehicle, poses))
+
+    def collides(self, poses: np.ndarray) -> np.ndarray:
+        """Boolean per pose: touches an obstacle or leaves the bounds."""
+        shapes = self.shapes(poses)
+        hit = shapely.intersects(self.obstacles, shapes)
+        if self.region is not None:
+            hit |= ~shapely.covers(self.region, shapes)
+        return hit
+
+    def clearance(self, poses: np.ndarray) -> np.ndarray:
+        """Distance (m) per pose from the checked geometry to the nearest obstacle or bound.
+
+        Zero when the pose is in collision; ``inf`` when the scenario has nothing to hit.
+        """
+        shapes = self.shapes(poses)
+        distance = np.full(len(shapes), np.inf)
+        if not self.obstacles.is_empty:
+            distance = shapely.distance(self.obstacles, shapes)
+        if self.boundary is not None:
+            distance = np.minimum(distance, shapely.distance(self.boundary, shapes))
+        distance[self.collides(poses)] = 0.0
+        return distance
+
+    def trajectory_collides(self, poses: np.ndarray) -> bool:
+        """True when any pose of a dense trajectory (N, 3) is in collision."""
+        return bool(np.any(self.collides(poses)))
+
+
+def convex_parts(polygon: np.ndarray | list) -> list[np.ndarray]:
+    """Split a simple polygon into convex pieces, each as CCW vertices (n, 2).
+
+    Convex polygons come back whole; others are triangulated (constrained Delaunay),
+    which is exact: the union of the pieces is the polygon.
+    """
+    shape = shapely.Polygon(polygon)
+    shape = shapely.geometry.polygon.orient(shape, sign=1.0)
+    if shape.convex_hull.area - shape.area <= 1e-9 * max(shape.area, 1.0):
+        return [np.asarray(shape.exterior.coords)[:-1]]
+    pieces = shapely.constrained_delaunay_triangles(shape)
+    return [
+        np.asarray(shapely.geometry.polygon.orient(t, sign=1.0).exterior.coords)[:-1]
+        for t in shapely.get_parts(pieces)
+    ]
