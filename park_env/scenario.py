@@ -104,11 +104,14 @@ class Scenario:
         if self.bounds is not None:
             bounds = _finite_vector(self.bounds, 4, "bounds")
             if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
-                raise ScenarioError("bounds", f"need xmin < xmax and ymin < ymax, got {list(bounds)}")
+                raise ScenarioError(
+                    "bounds", f"need xmin < xmax and ymin < ymax, got {list(bounds)}"
+                )
             set_(self, "bounds", bounds)
         if self.collision_model not in COLLISION_MODELS:
             raise ScenarioError(
-                "collision_model", f"must be one of {COLLISION_MODELS}, got {self.collision_model!r}"
+                "collision_model",
+                f"must be one of {COLLISION_MODELS}, got {self.collision_model!r}",
             )
         if not isinstance(self.vehicle, Vehicle):
             raise ScenarioError("vehicle", f"expected a Vehicle, got {type(self.vehicle).__name__}")
@@ -124,9 +127,13 @@ class Scenario:
             if self.bounds is not None:
                 xmin, ymin, xmax, ymax = self.bounds
                 if not (xmin <= pose[0] <= xmax and ymin <= pose[1] <= ymax):
-                    raise ScenarioError(label, f"pose {list(pose)} lies outside the bounds {list(self.bounds)}")
+                    raise ScenarioError(
+                        label, f"pose {list(pose)} lies outside the bounds {list(self.bounds)}"
+                    )
             if checker.collides(np.array([pose]))[0]:
-                raise ScenarioError(label, f"pose {list(pose)} is in collision ({self.collision_model} model)")
+                raise ScenarioError(
+                    label, f"pose {list(pose)} is in collision ({self.collision_model} model)"
+                )
         return self
 
     def with_(self, **changes: Any) -> Scenario:
@@ -162,12 +169,17 @@ class Scenario:
             vehicle = Vehicle.from_dict(data["vehicle"])
         except (TypeError, ValueError) as error:
             raise ScenarioError("vehicle", str(error)) from None
-        known = {"name", "vehicle", "start", "goal", "obstacles", "bounds", "collision_model", "origin"}
+        obstacles = data.get("obstacles") or ()
+        if not isinstance(obstacles, Sequence) or isinstance(obstacles, str):
+            raise ScenarioError("obstacles", f"expected a list of polygons, got {obstacles!r}")
+        known = {
+            "name", "vehicle", "start", "goal", "obstacles", "bounds", "collision_model", "origin"
+        }
         return cls(
             start=data["start"],
             goal=data["goal"],
             vehicle=vehicle,
-            obstacles=tuple(data.get("obstacles") or ()),
+            obstacles=tuple(obstacles),
             bounds=data.get("bounds"),
             collision_model=data.get("collision_model", "footprint"),
             name=str(data.get("name", "scenario")),

@@ -45,6 +45,13 @@ class Vehicle:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"vehicle.{name} must be a finite number >= 0, got {value!r}")
+        rate = self.max_steer_rate
+        if rate is not None and not (
+            isinstance(rate, int | float) and math.isfinite(rate) and rate > 0
+        ):
+            raise ValueError(
+                f"vehicle.max_steer_rate must be None or a finite positive number, got {rate!r}"
+            )
         if self.max_steer >= math.pi / 2:
             raise ValueError(f"vehicle.max_steer must be below pi/2 rad, got {self.max_steer!r}")
 
@@ -70,7 +77,8 @@ class Vehicle:
 
     def body_corners(self) -> np.ndarray:
         """The four body corners in the vehicle frame (rear axle at origin), CCW, shape (4, 2)."""
-        back, front, half = -self.rear_overhang, self.wheelbase + self.front_overhang, self.width / 2
+        back, front = -self.rear_overhang, self.wheelbase + self.front_overhang
+        half = self.width / 2
         return np.array([[back, -half], [front, -half], [front, half], [back, half]])
 
     def to_dict(self) -> dict[str, float | None]:
@@ -79,7 +87,9 @@ class Vehicle:
     @classmethod
     def from_dict(cls, data: dict) -> Vehicle:
         """Build from a mapping such as a scenario file's ``vehicle`` object."""
-        required = ("wheelbase", "front_overhang", "rear_overhang", "width", "max_steer", "max_speed")
+        required = (
+            "wheelbase", "front_overhang", "rear_overhang", "width", "max_steer", "max_speed"
+        )
         missing = [key for key in required if key not in data]
         if missing:
             raise ValueError(f"vehicle: missing key(s) {', '.join(missing)}")

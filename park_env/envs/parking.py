@@ -1,0 +1,722 @@
+"""Goal-conditioned parking environment over a :class:`~park_env.scenario.Scenario`.
+
+The observation, reward and success test follow highway-env's ``parking-v0`` (see
+``ParkingEnv``'s docstring), so agents trained with SB3's HER run here unchanged; the
+car, the obstacles and the collision test come from the project's own scenario,
+kinematics and geometry modules, and the pose convention is the project's: the
+rear-axle centre.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+import shapely
+from gymnasium import spaces
+
+from park_env.geometry import CollisionChecker
+from park_env.scenario import Scenario, ScenarioError
+from park_env.vehicle import Vehicle
+
+logger = logging.getLogger(__name__)
+
+SuccessTermination = Literal["is_success", "is_parked", "none"]
+_TERMINATIONS = ("is_success", "is_parked", "none")
+_TRACE_LENGTH = 10_000  # most recent rear-axle positions kept for drawing
+_FEATURE_LIMIT = 1.0e6  # observation-space limit of the scaled x, y, vx, vy
+
+
+@dataclass(frozen=True)
+class ParkingEnvConfig:
+    """Settings of a :class:`ParkingEnv` (all times in s, distances in m, angles in rad).
+
+    Attributes:
+        policy_dt: time between two actions (s); 0.2 s is highway-env's 5 Hz.
+        simulation_substeps: integration substeps per action (3 gives 15 Hz); collisions
+            are checked at the end of every substep.
+        max_episode_steps: time limit in actions (truncation); ``None`` for none.
+        observation_scales: divisors of ``[x, y, vx, vy, cos_h, sin_h]``.
+        reward_weights: weights of the absolute scaled goal error in the reward.
+        success_goal_reward: ``is_success`` when the goal reward exceeds ``-this``.
+        collision_reward: added to the step reward on a crash.
+        success_termination: which flag ends the episode: ``"is_success"`` (highway-env),
+            ``"is_parked"`` (the strict test) or ``"none"`` (only crashes and the limit).
+        range_sensor_beams: number of range beams (0 = no ``"ranges"`` observation).
+        range_sensor_max_range: beam range (m); ``None`` = 4 x the vehicle length.
+        parked_position_tolerance: ``is_parked`` rear-axle distance to the goal (m).
+        parked_heading_tolerance: ``is_parked`` heading error (rad).
+        parked_speed_tolerance: ``is_parked`` largest speed (m/s).
+        steer_rate_limited: move the steering angle towards the command at no more than
+            ``vehicle.max_steer_rate`` (when the vehicle has one) instead of at once.
+    """
+
+    policy_dt: float = 0.2
+    simulation_substeps: int = 3
+    max_episode_steps: int | None = 300
+    observation_scales: tuple[float, ...] = (100.0, 100.0, 5.0, 5.0, 1.0, 1.0)
+    reward_weights: tuple[float, ...] = (1.0, 0.3, 0.0, 0.0, 0.02, 0.02)
+    success_goal_reward: float = 0.12
+    collision_reward: float = -5.0
+    success_termination: SuccessTermination = "is_success"
+    range_sensor_beams: int = 0
+    range_sensor_max_range: float | None = None
+    parked_position_tolerance: float = 0.1
+    parked_heading_tolerance: float = math.radians(3.0)
+    parked_speed_tolerance: float = 0.05
+    steer_rate_limited: bool = False
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        for name in ("observation_scales", "reward_weights"):
+            set_(self, name, _float_tuple(getattr(self, name), name))
+        if any(s <= 0 for s in self.observation_scales):
+            raise ValueError(f"observation_scales must be positive, got {self.observation_scales}")
+        if any(w < 0 for w in self.reward_weights):
+            raise ValueError(f"reward_weights must be >= 0, got {self.reward_weights}")
+        _positive(self.policy_dt, "policy_dt")
+        if not (isinstance(self.simulation_substeps, int) and self.simulation_substeps >= 1):
+            raise ValueError(
+                f"simulation_substeps must be an int >= 1, got {self.simulation_substeps!r}"
+            )
+        if self.max_episode_steps is not None and not (
+            isinstance(self.max_episode_steps, int) and self.max_episode_steps >= 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be None or an int >= 1, got {self.max_episode_steps!r}"
+            )
+        if not (isinstance(self.range_sensor_beams, int) and self.range_sensor_beams >= 0):
+            raise ValueError(
+                f"range_sensor_beams must be an int >= 0, got {self.range_sensor_beams!r}"
+            )
+        if self.range_sensor_max_range is not None:
+            _positive(self.range_sensor_max_range, "range_sensor_max_range")
+        if self.success_termination not in _TERMINATIONS:
+            raise ValueError(
+                f"success_termination must be one of {_TERMINATIONS}, "
+                f"got {self.success_termination!r}"
+            )
+        for name in ("success_goal_reward", "parked_position_tolerance",
+                     "parked_heading_tolerance", "parked_speed_tolerance"):
+            _positive(getattr(self, name), name)
+        if not math.isfinite(self.collision_reward):
+            raise ValueError(f"collision_reward must be finite, got {self.collision_reward!r}")
+
+
+def _float_tuple(values: Sequence[float], name: str) -> tuple[float, ...]:
+    out = tuple(float(v) for v in values)
+    if len(out) != 6 or not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{name} must be 6 finite numbers, got {values!r}")
+    return out
+
+
+def _positive(value: float, name: str) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+
+
+def _distance_and_speed(v0: float, accel: float, vmax: float, dt: float) -> tuple[float, float]:
+    """Signed distance (m) and final speed (m/s) after ``dt`` s of constant ``accel``.
+
+    The speed ramps linearly from ``v0`` and saturates at ``+-vmax``; the distance is the
+    exact integral of that speed profile.
+    """
+    v1 = v0 + accel * dt
+    if -vmax <= v1 <= vmax:
+        return 0.5 * (v0 + v1) * dt, v1
+    limit = vmax if v1 > 0 else -vmax
+    t_sat = (limit - v0) / accel  # accel != 0 here, and 0 <= t_sat < dt
+    return v0 * t_sat + 0.5 * accel * t_sat * t_sat + limit * (dt - t_sat), limit
+
+
+class ParkingEnv(gym.Env):
+    """Park a kinematic car at a goal pose among the obstacles of a scenario.
+
+    ## Description
+
+    A goal-conditioned version of highway-env's ``parking-v0`` over any
+    :class:`~park_env.scenario.Scenario`: the paper's reverse and parallel parking
+    scenes, realistic bays and parallel slots, a replica of highway-env's lot, or a
+    scenario file. The car is the scenario's vehicle, driven by the rear-axle
+    single-track model with bounded steering; every substep is integrated exactly
+    (a constant-curvature arc, :func:`park_env.kinematics.arc_step`). Collisions are
+    those of :class:`park_env.geometry.CollisionChecker`: the whole body
+    (``"footprint"``) or the rear-axle centre (``"point"``) must avoid the obstacles
+    and stay inside the bounds.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``: ``[acceleration, steering]``, scaled to
+    ``a * vehicle.max_acceleration`` (m/s^2) and ``s * vehicle.max_steer`` (rad; positive
+    turns left). Finite values outside [-1, 1] are clipped; NaN or inf raises
+    ``ValueError``. The speed is clipped to ``+-vehicle.max_speed`` (m/s). The steering
+    angle is applied at once (as in highway-env) unless ``steer_rate_limited``.
+
+    ## Observation Space
+
+    ``Dict`` with ``observation``, ``achieved_goal`` and ``desired_goal``, each
+    a ``Box`` of shape (6,), float32, holding highway-env's features
+    ``[x, y, vx, vy, cos_h, sin_h]`` of the rear-axle centre divided by
+    ``observation_scales`` (default ``(100, 100, 5, 5, 1, 1)``: metres, m/s, unitless).
+    ``observation`` equals ``achieved_goal``; ``desired_goal`` is the goal pose at rest.
+    The space's limits are +-1e6 on the scaled x, y, vx, vy (finite only to satisfy
+    Gymnasium's checker; highway-env uses +-inf) and +-1 / scale on cos_h and sin_h.
+    With ``range_sensor_beams = n > 0`` a key ``ranges``, ``Box(0, 1, (n,), float32)``,
+    holds the free distance from the car body to the nearest obstacle or bound along
+    ``n`` evenly spaced beams (beam 0 straight ahead, counter-clockwise), divided by
+    the beam range and clipped to [0, 1]. Beams start at the body's centre and the
+    body's outline is subtracted (for the point model: the rear-axle centre, nothing
+    subtracted). Obstacles are in no other key, as in highway-env.
+
+    ## Rewards
+
+    ``compute_reward(achieved_goal, desired_goal, info) =
+    -(|achieved_goal - desired_goal| . reward_weights) ** 0.5`` (highway-env's formula,
+    batched over leading axes for HER), plus ``collision_reward`` (-5) on the step that
+    crashes.
+
+    ## Starting State
+
+    The scenario's start pose at rest with the wheels straight. With ``scene`` and
+    ``randomize=True`` every reset draws a new scenario from
+    ``SCENES[scene].make(self.np_random)``; otherwise the scene's default instance
+    (or the given ``scenario``) is used each time. ``reset(options={"scenario": s})``
+    runs one episode on ``s``. The same seed gives the same episode.
+
+    ## Episode End
+
+    Terminated on a collision (the car stops at the first colliding substep) or, with
+    the default ``success_termination="is_success"``, when highway-env's loose success
+    test passes (goal reward above ``-success_goal_reward``; 1.44 m of x error alone,
+    any speed). Truncated after ``max_episode_steps`` actions (default 300, 60 s: twice
+    what the project's expert needs on the largest scene, well under highway-env's
+    500). The registered ids apply the limit with Gymnasium's ``TimeLimit`` instead, so
+    ``gymnasium.make(id, max_episode_steps=n)`` changes it.
+
+    ``info`` holds ``is_success`` (highway-env's test), ``is_parked`` (strict: within
+    0.1 m and 3 deg of the goal, speed below 0.05 m/s), ``crashed``, ``clearance``
+    (m, as :meth:`CollisionChecker.clearance`; 0 in collision, inf with nothing to hit),
+    ``position_error_m``, ``heading_error_rad`` (absolute, wrapped), ``speed`` (m/s)
+    and ``steer`` (rad).
+
+    ## Arguments
+
+    ``scene`` (a name of :data:`park_env.scenes.SCENES`) or ``scenario`` (a
+    :class:`Scenario` or a JSON / TPCAP CSV path), ``randomize``, ``render_mode``
+    (``"human"`` or ``"rgb_array"``), ``render_size`` (width, height in pixels) and
+    every field of :class:`ParkingEnvConfig` as a keyword.
+
+    For tools such as the planner-based expert the unwrapped env exposes
+    ``scenario``, ``pose`` (``[x, y, heading]``), ``speed``, ``steer``, ``checker``,
+    ``vehicle``, ``config`` and ``set_path_overlay(xy)`` (drawn on top of renders).
+
+    ## Version History
+
+    * v0: initial version (highway-env 1.12 ``parking-v0`` observation and reward).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        *,
+        scene: str | None = None,
+        scenario: Scenario | str | Path | None = None,
+        randomize: bool = True,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (640, 480),
+        **config: Any,
+    ) -> None:
+        super().__init__()
+        self.config = ParkingEnvConfig(**config)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        if (scene is None) == (scenario is None):
+            raise ValueError("ParkingEnv needs exactly one of scene= (a SCENES name) or scenario=")
+        self.render_mode = render_mode
+        self.render_size = (int(render_size[0]), int(render_size[1]))
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.config.policy_dt))}
+        self.scene = scene
+        self.randomize = bool(randomize) and scene is not None
+        if scene is not None:
+            from park_env.scenes import SCENES
+
+            if scene not in SCENES:
+                raise ValueError(f"unknown scene {scene!r}; known scenes: {', '.join(SCENES)}")
+            self._make_scene = SCENES[scene].make
+            self._fixed_scenario: Scenario | None = None
+            self._default_instance = default = self._make_scene(None)
+        else:
+            if not isinstance(scenario, Scenario):
+                from park_env.scenario_io import load_scenario
+
+                scenario = load_scenario(scenario)
+            self._fixed_scenario = scenario
+            default = scenario
+
+        self._dt = self.config.policy_dt / self.config.simulation_substeps
+        self._inv_scales = tuple(1.0 / s for s in self.config.observation_scales)
+        self._weights = np.array(self.config.reward_weights)
+        self._weights.flags.writeable = False
+
+        # Finite but loose limits on x, y, vx, vy (Gymnasium's checker flags infinite ones);
+        # cos and sin are bounded by 1 / scale.
+        trig = [1.0 / s for s in self.config.observation_scales[4:]]
+        limit = np.array([_FEATURE_LIMIT] * 4 + trig, dtype=np.float32)
+        feature = spaces.Box(-limit, limit, shape=(6,), dtype=np.float32)
+        keys: dict[str, spaces.Space] = {
+            "observation": feature,
+            "achieved_goal": feature,
+            "desired_goal": feature,
+        }
+        n_beams = self.config.range_sensor_beams
+        if n_beams > 0:
+            keys["ranges"] = spaces.Box(0.0, 1.0, shape=(n_beams,), dtype=np.float32)
+        self.observation_space = spaces.Dict(keys)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+        self._renderer = None
+        self._window = None
+        self._path_overlay: np.ndarray | None = None
+        self._trace: deque[tuple[float, float]] = deque(maxlen=_TRACE_LENGTH)
+        self._checkers: dict[int, tuple[Scenario, CollisionChecker]] = {}
+        self._set_scenario(default)
+
+    # ------------------------------------------------------------------ public state
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario of the current episode."""
+        return self._scenario
+
+    @property
+    def checker(self) -> CollisionChecker:
+        """The collision checker of the current scenario."""
+        return self._checker
+
+    @property
+    def vehicle(self) -> Vehicle:
+        """The current scenario's vehicle."""
+        return self._scenario.vehicle
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Rear-axle pose ``[x, y, heading]`` (m, m, rad; heading in [-pi, pi))."""
+        return np.array([self._x, self._y, self._h])
+
+    @property
+    def speed(self) -> float:
+        """Signed speed of the rear-axle centre (m/s; negative when reversing)."""
+        return self._v
+
+    @property
+    def steer(self) -> float:
+        """Front-wheel steering angle (rad)."""
+        return self._steer
+
+    @property
+    def elapsed_steps(self) -> int:
+        """Actions taken in this episode."""
+        return self._steps
+
+    @property
+    def trace(self) -> np.ndarray:
+        """Rear-axle positions (N, 2) visited this episode, one per action (m)."""
+        return np.array(self._trace, dtype=float).reshape(-1, 2)
+
+    def set_path_overlay(self, xy: np.ndarray | None) -> None:
+        """Draw a path (N, >=2 array of x, y in m; extra columns ignored) on top of renders."""
+        if xy is None:
+            self._path_overlay = None
+            return
+        xy = np.asarray(xy, dtype=float)
+        if xy.ndim != 2 or xy.shape[1] < 2:
+            raise ValueError(f"path overlay must have shape (N, 2) or (N, 3), got {xy.shape}")
+        if not np.all(np.isfinite(xy[:, :2])):
+            raise ValueError("path overlay contains NaN or inf")
+        self._path_overlay = xy[:, :2].copy()
+
+    # ------------------------------------------------------------------ scenario setup
+    def _set_scenario(self, scenario: Scenario) -> None:
+        """Install a scenario: checker, precomputed geometry, and the car at its start."""
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"expected a Scenario, got {type(scenario).__name__}")
+        cached = self._checkers.get(id(scenario))
+        if cached is not None and cached[0] is scenario:
+            checker = cached[1]
+        else:
+            checker = CollisionChecker(scenario)
+            self._checkers = {id(scenario): (scenario, checker)}  # keep only the last one
+        self._scenario = scenario
+        self._checker = checker
+        vehicle = scenario.vehicle
+        self._point_model = scenario.collision_model == "point"
+        self._has_obstacles = not checker.obstacles.is_empty
+        self._body = vehicle.body_corners()
+        self._body_list = [tuple(c) for c in self._body.tolist()]
+        self._bounds = scenario.bounds
+
+        gx, gy, gh = scenario.goal
+        s = self._inv_scales
+        self._goal = (float(gx), float(gy), float(gh))
+        self._goal_obs = np.array(
+            [gx * s[0], gy * s[1], 0.0, 0.0, math.cos(gh) * s[4], math.sin(gh) * s[5]],
+            dtype=np.float32,
+        )
+        for label, pose in (("goal", scenario.goal), ("start", scenario.start)):
+            if self._collisions(np.array([pose], dtype=float))[0]:
+                raise ScenarioError(
+                    label, f"pose {list(pose)} of scenario {scenario.name!r} is in collision "
+                    f"({scenario.collision_model} model)"
+                )
+        if self.config.range_sensor_beams > 0:
+            self._setup_ranges()
+        if self._renderer is not None and self._renderer.scenario is not scenario:
+            self._renderer = None
+        self._x, self._y = float(scenario.start[0]), float(scenario.start[1])
+        self._h = _wrap(float(scenario.start[2]))
+        self._v = 0.0
+        self._steer = 0.0
+        self._steps = 0
+        self._crashed = False
+        self._trace.clear()
+        self._trace.append((self._x, self._y))
+
+    def _setup_ranges(self) -> None:
+        """Precompute the obstacle edges and the beam geometry of the range sensor."""
+        vehicle = self._scenario.vehicle
+        edges = []
+        for poly in self._scenario.obstacles:
+            ring = np.asarray(poly, dtype=float)
+            edges.append(np.hstack([ring, np.roll(ring, -1, axis=0)]))
+        if self._bounds is not None:
+            x0, y0, x1, y1 = self._bounds
+            ring = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+            edges.append(np.hstack([ring, np.roll(ring, -1, axis=0)]))
+        seg = np.vstack(edges) if edges else np.zeros((0, 4))
+        self._seg_a = seg[:, :2]
+        self._seg_d = seg[:, 2:] - seg[:, :2]
+        n = self.config.range_sensor_beams
+        angles = 2 * np.pi * np.arange(n) / n
+        self._beam_cos, self._beam_sin = np.cos(angles), np.sin(angles)
+        if self._point_model:
+            self._beam_origin = 0.0
+            self._beam_offset = np.zeros(n)
+        else:
+            half_len, half_w = vehicle.length / 2, vehicle.width / 2
+            self._beam_origin = vehicle.centre_offset
+            with np.errstate(divide="ignore"):
+                self._beam_offset = np.minimum(
+                    half_len / np.abs(self._beam_cos), half_w / np.abs(self._beam_sin)
+                )
+        max_range = self.config.range_sensor_max_range
+        self._max_range = float(max_range) if max_range is not None else 4.0 * vehicle.length
+
+    # ------------------------------------------------------------------ geometry
+    def _corners(self, poses: np.ndarray) -> np.ndarray:
+        """Body corners (N, 4, 2) of poses (N, 3)."""
+        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        bx, by = self._body[:, 0], self._body[:, 1]
+        return np.stack(
+            [poses[:, 0:1] + c * bx - s * by, poses[:, 1:2] + s * bx + c * by], axis=-1
+        )
+
+    def _collisions(self, poses: np.ndarray) -> np.ndarray:
+        """Per pose (N, 3): in collision (same answer as ``CollisionChecker.collides``)."""
+        checker = self._checker
+        if self._point_model:
+            xy = poses[:, :2]
+            hit = (
+                shapely.intersects_xy(checker.obstacles, xy[:, 0], xy[:, 1])
+                if self._has_obstacles else np.zeros(len(poses), dtype=bool)
+            )
+        else:
+            corners = self._corners(poses)
+            self._last_corners = corners[-1].tolist()
+            self._last_shapes = shapely.polygons(corners)
+            hit = (
+                shapely.intersects(checker.obstacles, self._last_shapes)
+                if self._has_obstacles else np.zeros(len(poses), dtype=bool)
+            )
+            xy = corners
+        if self._bounds is not None:
+            x0, y0, x1, y1 = self._bounds
+            x, y = xy[..., 0], xy[..., 1]
+            inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            hit = hit | ~(inside.all(axis=-1) if inside.ndim > 1 else inside)
+        return np.asarray(hit, dtype=bool)
+
+    def _first_collision(self, poses: list[tuple[float, float, float]]) -> int | None:
+        """Index of the first pose in collision (as ``CollisionChecker.collides``), or None.
+
+        Also leaves the last pose's body corners and polygon for :meth:`_clearance`.
+        """
+        bounds = self._bounds
+        if self._point_model:
+            first = None
+            if bounds is not None:
+                x0, y0, x1, y1 = bounds
+                for k, (x, y, _) in enumerate(poses):
+                    if not (x0 <= x <= x1 and y0 <= y <= y1):
+                        first = k
+                        break
+            if self._has_obstacles:
+                xs = [p[0] for p in poses]
+                ys = [p[1] for p in poses]
+                hits = shapely.intersects_xy(self._checker.obstacles, xs, ys)
+                if hits.any():
+                    k = int(np.argmax(hits))
+                    first = k if first is None else min(first, k)
+            return first
+        corner_lists = [self._body_corners_at(x, y, h) for x, y, h in poses]
+        self._last_corners = corner_lists[-1]
+        first = None
+        if bounds is not None:
+            x0, y0, x1, y1 = bounds
+            for k, corners in enumerate(corner_lists):
+                if not all(x0 <= cx <= x1 and y0 <= cy <= y1 for cx, cy in corners):
+                    first = k
+                    break
+        self._last_shapes = shapely.polygons(np.array(corner_lists))
+        if self._has_obstacles:
+            hits = shapely.intersects(self._checker.obstacles, self._last_shapes)
+            if hits.any():
+                k = int(np.argmax(hits))
+                first = k if first is None else min(first, k)
+        return first
+
+    def _body_corners_at(self, x: float, y: float, h: float) -> list[tuple[float, float]]:
+        """Body corners in the world at pose (x, y, h), CCW from rear right (m)."""
+        c, s = math.cos(h), math.sin(h)
+        return [(x + c * bx - s * by, y + s * bx + c * by) for bx, by in self._body_list]
+
+    def _clearance(self) -> float:
+        """Clearance (m) of the current pose; call right after ``_collisions`` on it."""
+        if self._crashed:
+            return 0.0
+        distance = math.inf
+        if self._point_model:
+            if self._has_obstacles:
+                point = shapely.Point(self._x, self._y)
+                distance = float(shapely.distance(self._checker.obstacles, point))
+            xs, ys = (self._x,), (self._y,)
+        else:
+            if self._has_obstacles:
+                distance = float(shapely.distance(self._checker.obstacles, self._last_shapes[-1]))
+            xs = [cx for cx, _ in self._last_corners]
+            ys = [cy for _, cy in self._last_corners]
+        if self._bounds is not None:
+            x0, y0, x1, y1 = self._bounds
+            inner = min(min(xs) - x0, x1 - max(xs), min(ys) - y0, y1 - max(ys))
+            distance = min(distance, float(inner))
+        return max(distance, 0.0)
+
+    def _ranges(self) -> np.ndarray:
+        """The range-sensor reading (beams,), scaled to [0, 1]."""
+        ch, sh = math.cos(self._h), math.sin(self._h)
+        ox = self._x + self._beam_origin * ch
+        oy = self._y + self._beam_origin * sh
+        ux = ch * self._beam_cos - sh * self._beam_sin  # beam directions in the world (B,)
+        uy = sh * self._beam_cos + ch * self._beam_sin
+        if len(self._seg_a) == 0:
+            return np.ones(len(ux), dtype=np.float32)
+        ax = self._seg_a[:, 0] - ox  # (M,)
+        ay = self._seg_a[:, 1] - oy
+        dx, dy = self._seg_d[:, 0], self._seg_d[:, 1]
+        denom = ux[:, None] * dy[None, :] - uy[:, None] * dx[None, :]  # (B, M)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ax[None, :] * dy[None, :] - ay[None, :] * dx[None, :]) / denom
+            u = (ax[None, :] * uy[:, None] - ay[None, :] * ux[:, None]) / denom
+        valid = (np.abs(denom) > 1e-12) & (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
+        hit = np.where(valid, t, np.inf).min(axis=1)
+        free = (hit - self._beam_offset) / self._max_range
+        return np.clip(free, 0.0, 1.0).astype(np.float32)
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start an episode; ``options={"scenario": Scenario}`` overrides the scenario once."""
+        super().reset(seed=seed)
+        scenario = (options or {}).get("scenario")
+        if scenario is None:
+            if self._fixed_scenario is not None:
+                scenario = self._fixed_scenario
+            elif self.randomize:
+                scenario = self._make_scene(self.np_random)
+            else:
+                scenario = self._default_instance
+        self._set_scenario(scenario)
+        poses = np.array([[self._x, self._y, self._h]])
+        self._crashed = bool(self._collisions(poses)[0])
+        obs = self._observation()
+        info = self._info(obs)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
+        """Apply ``[acceleration, steering]`` in [-1, 1] for ``policy_dt`` seconds."""
+        act = np.asarray(action, dtype=np.float64)
+        if act.shape != (2,):
+            raise ValueError(
+                f"action must have shape (2,) [acceleration, steering], got {act.shape}"
+            )
+        a_cmd, s_cmd = float(act[0]), float(act[1])
+        if not (math.isfinite(a_cmd) and math.isfinite(s_cmd)):
+            raise ValueError(f"action must be finite, got {act.tolist()} (NaN or inf)")
+        vehicle = self._scenario.vehicle
+        accel = min(1.0, max(-1.0, a_cmd)) * vehicle.max_acceleration
+        steer_cmd = min(1.0, max(-1.0, s_cmd)) * vehicle.max_steer
+        vmax, dt, wheelbase = vehicle.max_speed, self._dt, vehicle.wheelbase
+        rate_limited = self.config.steer_rate_limited and vehicle.max_steer_rate is not None
+        max_change = vehicle.max_steer_rate * dt if rate_limited else 0.0
+
+        # Integrate every substep exactly (scalar math: numpy costs more on 3 numbers).
+        x, y, h, v, steer = self._x, self._y, self._h, self._v, self._steer
+        poses: list[tuple[float, float, float]] = []
+        speeds: list[float] = []
+        for _ in range(self.config.simulation_substeps):
+            if rate_limited:
+                new_steer = steer + min(max_change, max(-max_change, steer_cmd - steer))
+                kappa = math.tan(0.5 * (steer + new_steer)) / wheelbase
+                steer = new_steer
+            else:
+                steer = steer_cmd
+                kappa = math.tan(steer) / wheelbase
+            ds, v = _distance_and_speed(v, accel, vmax, dt)
+            x, y, h = _arc(x, y, h, ds, kappa)
+            poses.append((x, y, h))
+            speeds.append(v)
+
+        last = self._first_collision(poses)
+        if last is None:
+            last = len(poses) - 1
+        else:
+            self._crashed = True  # the car stops at the first colliding substep
+        self._x, self._y, h = poses[last]
+        self._h = _wrap(h)
+        self._v = 0.0 if self._crashed else speeds[last]
+        self._steer = steer
+        self._steps += 1
+        self._trace.append((self._x, self._y))
+
+        obs = self._observation()
+        info = self._info(obs)
+        reward = self._goal_reward
+        if self._crashed:
+            reward += self.config.collision_reward
+        term = self.config.success_termination
+        terminated = self._crashed or (term != "none" and bool(info[term]))
+        limit = self.config.max_episode_steps
+        truncated = limit is not None and self._steps >= limit and not terminated
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any, p: float = 0.5
+    ) -> np.ndarray | float:
+        """highway-env's goal reward ``-(|achieved - desired| . weights) ** p``.
+
+        Works on single goals (6,) (returns a float) and on batches (N, 6) (returns (N,)),
+        as HER needs; ``info`` is ignored.
+        """
+        error = np.abs(np.asarray(achieved_goal) - np.asarray(desired_goal))
+        return -np.power(np.dot(error, self._weights), p)
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        s = self._inv_scales
+        ch, sh = math.cos(self._h), math.sin(self._h)
+        achieved = np.array(
+            [self._x * s[0], self._y * s[1], self._v * ch * s[2], self._v * sh * s[3],
+             ch * s[4], sh * s[5]],
+            dtype=np.float32,
+        )
+        obs = {
+            "observation": achieved,
+            "achieved_goal": achieved.copy(),
+            "desired_goal": self._goal_obs.copy(),
+        }
+        if self.config.range_sensor_beams > 0:
+            obs["ranges"] = self._ranges()
+        return obs
+
+    def _info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
+        gx, gy, gh = self._goal
+        position_error = math.hypot(self._x - gx, self._y - gy)
+        heading_error = abs(_wrap(self._h - gh))
+        goal_reward = self._goal_reward = float(
+            self.compute_reward(obs["achieved_goal"], obs["desired_goal"], None)
+        )
+        cfg = self.config
+        return {
+            "is_success": goal_reward > -cfg.success_goal_reward,
+            "is_parked": (
+                position_error <= cfg.parked_position_tolerance
+                and heading_error <= cfg.parked_heading_tolerance
+                and abs(self._v) <= cfg.parked_speed_tolerance
+            ),
+            "crashed": self._crashed,
+            "clearance": self._clearance(),
+            "position_error_m": position_error,
+            "heading_error_rad": heading_error,
+            "speed": self._v,
+            "steer": self._steer,
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draw in a window."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to the env")
+            return None
+        from park_env.envs.rendering import HumanWindow, ScenarioRenderer
+
+        if self._renderer is None:
+            self._renderer = ScenarioRenderer(self._scenario, size=self.render_size)
+        surface = self._renderer.draw(
+            poses=self.pose[None, :], path=self._path_overlay, trace=self.trace
+        )
+        if self.render_mode == "rgb_array":
+            return self._renderer.to_array(surface)
+        if self._window is None:
+            self._window = HumanWindow(self.render_size, title=f"park_env: {self._scenario.name}")
+        self._window.show(surface, fps=self.metadata["render_fps"])
+        return None
+
+    def close(self) -> None:
+        """Close the window (if any); safe to call more than once."""
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        self._renderer = None
+
+
+def _arc(x: float, y: float, h: float, ds: float, kappa: float) -> tuple[float, float, float]:
+    """Exact pose after an arc of signed length ``ds`` (m) and curvature ``kappa`` (1/m).
+
+    The closed form of :func:`park_env.kinematics.arc_step` on one pose, in scalar math
+    (the tests check that both agree).
+    """
+    dth = ds * kappa
+    half = 0.5 * dth
+    chord = ds * (math.sin(half) / half) if half != 0.0 else ds
+    mid = h + half
+    return x + chord * math.cos(mid), y + chord * math.sin(mid), h + dth
+
+
+def _wrap(angle: float) -> float:
+    """Wrap an angle to [-pi, pi) (rad)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi

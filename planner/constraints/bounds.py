@@ -1,0 +1,44 @@
+"""Workspace bounds: every body point inside the box ``xmin <= x <= xmax`` etc."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.constraints.rows import Rows, corner_rows
+
+_INWARD = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+
+
+class WorkspaceBounds:
+    """The box as four inward half-planes, one row per (side, body point) and node."""
+
+    def __init__(self, box: tuple[float, float, float, float] | None, body: np.ndarray,
+                 margin: float) -> None:
+        self.box = box
+        self.body = body
+        self.margin = margin
+        self.rows_per_node = 0 if box is None else 4 * len(body)
+        if box is not None:
+            xmin, ymin, xmax, ymax = box
+            self.offsets = np.array([xmin, ymin, -xmax, -ymax]) + margin
+
+    def _points(self, X: np.ndarray) -> np.ndarray:
+        c, s = np.cos(X[:, 2])[:, None], np.sin(X[:, 2])[:, None]
+        b = self.body
+        return np.stack([X[:, 0:1] + c * b[:, 0] - s * b[:, 1],
+                         X[:, 1:2] + s * b[:, 0] + c * b[:, 1]], axis=-1)  # (N, C, 2)
+
+    def rows(self, X: np.ndarray) -> Rows:
+        N = X.shape[0]
+        if self.box is None:
+            return Rows(G=np.zeros((N, 0, 3)), e=np.zeros((N, 0)))
+        normals = np.broadcast_to(_INWARD, (N, 4, 2))
+        offsets = np.broadcast_to(self.offsets, (N, 4))
+        return corner_rows(X, self.body, normals, offsets)
+
+    def violation(self, X: np.ndarray) -> np.ndarray:
+        """Largest distance (m) by which a body point leaves the shrunk box, per node."""
+        if self.box is None:
+            return np.zeros(X.shape[0])
+        depth = self.offsets - self._points(X) @ _INWARD.T  # (N, C, 4) > 0 is outside
+        return np.maximum(depth.max(axis=(1, 2)), 0.0)

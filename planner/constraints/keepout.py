@@ -1,0 +1,130 @@
+"""Keep-out zones of polygonal obstacles as compound state-triggered constraints.
+
+A convex piece with outward edge functions ``e_j(p) = n_j . p - d_j`` contains ``p`` iff
+every ``e_j(p) < 0``. Keeping ``p`` out is the conjunction, over edges j, of the compound
+STCs (AND trigger, Szmuk et al. 2019)
+
+    [ max_{i != j} e_i(p) < 0 ]  =>  e_j(p) >= 0,      h_j = -min(max_{i != j} e_i, 0) * (-e_j)
+
+(if ``p`` is inside every other edge's half-plane it must be outside edge j). The paper's
+reverse-parking trigger ``[x < -b or x > b] => y >= 2`` is exactly this for its two
+blocks (see :mod:`planner.constraints.triggers`).
+
+Linearised at a reference, a trigger that is inactive there has a zero gradient, so a
+node could jump into an obstacle in one step. The convexification used here looks
+ahead: at each node it imposes the constraint of the edge whose trigger would fire
+first, i.e. the best separating line of the reference, as a linear row. For the whole
+car (``"footprint"``) the same holds for every body corner against a line that
+separates the car rectangle from the piece (separating-axis theorem: edge normals of
+both polygons and vertex-to-corner directions are the candidates), which keeps the
+entire convex body clear, not only its corners. Non-convex obstacles are split into
+convex pieces first. The true violation (penetration depth, m) feeds the merit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from park_env.geometry import convex_parts
+from park_env.scenario import Scenario
+from planner.constraints.rows import Rows, corner_rows
+
+_FAR = 1e3  # offset of a padding row that can never bind (m)
+
+
+def body_points(scenario: Scenario) -> np.ndarray:
+    """Body-frame points kept clear: the four corners, or the rear-axle centre alone."""
+    if scenario.collision_model == "point":
+        return np.zeros((1, 2))
+    return scenario.vehicle.body_corners()
+
+
+def _pad(pieces: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices (P, m, 2), outward edge normals (P, m, 2) and supports (P, m), padded."""
+    m = max(len(p) for p in pieces)
+    V = np.empty((len(pieces), m, 2))
+    normals = np.empty_like(V)
+    for i, piece in enumerate(pieces):
+        edge = np.roll(piece, -1, axis=0) - piece
+        n = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for CCW vertices
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        k = len(piece)
+        V[i, :k], normals[i, :k] = piece, n
+        V[i, k:], normals[i, k:] = piece[-1], n[-1]  # repeats: harmless duplicates
+    supports = np.einsum("pmx,pmx->pm", normals, V)
+    return V, normals, supports
+
+
+class KeepOutZones:
+    """Row provider for all obstacles of a scenario (see the module docstring)."""
+
+    def __init__(self, scenario: Scenario, margin: float, slots: int) -> None:
+        self.body = body_points(scenario)
+        self.margin = margin
+        pieces = [piece for poly in scenario.obstacles for piece in convex_parts(poly)]
+        self.pieces = len(pieces)
+        self.slots = min(slots, self.pieces)
+        self.rows_per_node = self.slots * len(self.body)
+        if pieces:
+            self.V, self.normals, self.supports = _pad(pieces)
+
+    def _world_points(self, X: np.ndarray) -> np.ndarray:
+        c, s = np.cos(X[:, 2])[:, None], np.sin(X[:, 2])[:, None]
+        b = self.body
+        return np.stack([X[:, 0:1] + c * b[:, 0] - s * b[:, 1],
+                         X[:, 1:2] + s * b[:, 0] + c * b[:, 1]], axis=-1)
+
+    def separation(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Best separating line per node and piece.
+
+        Returns the separation (N, P) in m (negative: penetration depth), the unit
+        normal (N, P, 2) pointing from the piece to the car, and the line offset (N, P)
+        such that the piece lies in ``n . q <= offset``.
+        """
+        pts = self._world_points(X)  # (N, C, 2)
+        V, normals = self.V, self.normals
+        N, C = pts.shape[:2]
+        P, m = V.shape[:2]
+        # (a) the pieces' own edge normals
+        cand = [np.broadcast_to(normals[None], (N, P, m, 2))]
+        # (b) the car's edge normals, pointing from the piece to the car
+        if C > 1:
+            th = X[:, 2]
+            c, s = np.cos(th), np.sin(th)
+            car = np.stack([np.stack([c, s], 1), np.stack([-s, c], 1),
+                            np.stack([-c, -s], 1), np.stack([s, -c], 1)], axis=1)  # (N, 4, 2)
+            cand.append(np.broadcast_to(-car[:, None], (N, P, 4, 2)))
+        # (c) vertex-to-point directions (closest features that are two vertices)
+        d = pts[:, None, None, :, :] - V[None, :, :, None, :]  # (N, P, m, C, 2)
+        d = d.reshape(N, P, m * C, 2)
+        d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+        cand.append(d)
+        axes = np.concatenate(cand, axis=2)  # (N, P, A, 2)
+        car_low = np.einsum("npax,ncx->npac", axes, pts).min(axis=-1)
+        piece_high = np.einsum("npax,pmx->npam", axes, V).max(axis=-1)
+        sep = car_low - piece_high  # (N, P, A)
+        best = np.argmax(sep, axis=2)
+        take = best[..., None]
+        sep_best = np.take_along_axis(sep, take, axis=2)[..., 0]
+        offset = np.take_along_axis(piece_high, take, axis=2)[..., 0]
+        normal = np.take_along_axis(axes, take[..., None], axis=2)[:, :, 0, :]
+        return sep_best, normal, offset
+
+    def rows(self, X: np.ndarray) -> Rows:
+        N = X.shape[0]
+        if self.rows_per_node == 0:
+            return Rows(G=np.zeros((N, 0, 3)), e=np.zeros((N, 0)))
+        sep, normal, offset = self.separation(X)
+        nearest = np.argsort(sep, axis=1)[:, : self.slots]  # most critical pieces first
+        n = np.take_along_axis(normal, nearest[..., None], axis=1)
+        d = np.take_along_axis(offset, nearest, axis=1) + self.margin
+        far = np.take_along_axis(sep, nearest, axis=1) > _FAR / 10
+        d = np.where(far, -_FAR, d)  # pieces far away: a row that cannot bind
+        return corner_rows(X, self.body, n, d)
+
+    def violation(self, X: np.ndarray) -> np.ndarray:
+        """Largest shortfall (m) of the separation below the margin, per node."""
+        if self.pieces == 0:
+            return np.zeros(X.shape[0])
+        sep, _, _ = self.separation(X)
+        return np.maximum(self.margin - sep.min(axis=1), 0.0)

@@ -1,0 +1,67 @@
+"""The row format shared by all path constraints."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Rows:
+    """Linear rows per node: ``G[n, r] . X[n] >= e[n, r]`` with G (N, R, 3), e (N, R)."""
+
+    G: np.ndarray
+    e: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return self.e.shape[1]
+
+
+class RowProvider(Protocol):
+    """A family of path constraints (see the package docstring)."""
+
+    rows_per_node: int
+
+    def rows(self, X: np.ndarray) -> Rows: ...
+
+    def violation(self, X: np.ndarray) -> np.ndarray: ...
+
+
+def stack_rows(parts: list[Rows], nodes: int) -> Rows:
+    """Concatenate the rows of several providers along the row axis."""
+    if not parts:
+        return Rows(G=np.zeros((nodes, 0, 3)), e=np.zeros((nodes, 0)))
+    return Rows(G=np.concatenate([p.G for p in parts], axis=1),
+                e=np.concatenate([p.e for p in parts], axis=1))
+
+
+def corner_rows(
+    X: np.ndarray, body: np.ndarray, normals: np.ndarray, offsets: np.ndarray
+) -> Rows:
+    """Rows keeping every body point beyond a line: ``n . p_c(X) >= d`` for each point c.
+
+    The world position of body point ``b`` is ``p + R(heading) b``; its dependence on the
+    heading is linearised at the reference ``X`` (N, 3). ``normals`` (N, L, 2) and
+    ``offsets`` (N, L) give L lines per node; the result has L * len(body) rows a node.
+    """
+    th = X[:, 2]
+    c, s = np.cos(th), np.sin(th)
+    # R b and dR/dth b for each node and body point: (N, C, 2)
+    Rb = np.stack([c[:, None] * body[:, 0] - s[:, None] * body[:, 1],
+                   s[:, None] * body[:, 0] + c[:, None] * body[:, 1]], axis=-1)
+    dRb = np.stack([-s[:, None] * body[:, 0] - c[:, None] * body[:, 1],
+                    c[:, None] * body[:, 0] - s[:, None] * body[:, 1]], axis=-1)
+    n = normals[:, :, None, :]  # (N, L, 1, 2)
+    g_th = np.sum(n * dRb[:, None], axis=-1)  # (N, L, C)
+    const = np.sum(n * Rb[:, None], axis=-1) - g_th * th[:, None, None]
+    N, L = offsets.shape
+    C = body.shape[0]
+    G = np.empty((N, L, C, 3))
+    G[..., 0] = normals[:, :, None, 0]
+    G[..., 1] = normals[:, :, None, 1]
+    G[..., 2] = g_th
+    e = offsets[:, :, None] - const
+    return Rows(G=G.reshape(N, L * C, 3), e=e.reshape(N, L * C))

@@ -1,0 +1,60 @@
+"""State-triggered constraints (STC) and the paper's reverse-parking trigger.
+
+An STC ``g(z) < 0 => c(z) <= 0`` is the continuous constraint (Reynolds et al. 2019)
+
+    h(z) = -min(g(z), 0) * c(z) <= 0.
+
+Compound triggers combine conditions: OR as ``min(g1, g2)``, AND as ``max(g1, g2)``
+(Szmuk et al. 2019). The paper uses one compound OR trigger for reverse parking:
+
+    [x < -b  or  x > b]  =>  y >= y_gap,      with 0 <= y <= y_max as plain bounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.constraints.rows import Rows
+
+
+def stc(trigger: np.ndarray, constraint: np.ndarray) -> np.ndarray:
+    """h = -min(g, 0) * c: positive exactly when the trigger fires and c is violated."""
+    return -np.minimum(trigger, 0.0) * constraint
+
+
+class PaperReverseTrigger:
+    """The paper's compound trigger, linearised exactly as the paper's SCvx does.
+
+    ``g = min(x + b, b - x)`` (fires outside the gap ``|x| <= b``) and ``c = y_gap - y``.
+    The row is the first-order expansion ``h(z_ref) + grad h . (z - z_ref) <= 0``; where
+    the trigger is inactive at the reference its gradient in y is zero and only the
+    merit function (which sees the true h) and the trust region keep nodes out.
+    ``margin`` narrows the gap and raises the block tops (m).
+    """
+
+    rows_per_node = 1
+
+    def __init__(self, half_gap: float = 1.0, gap_depth: float = 2.0, margin: float = 0.0) -> None:
+        self.b = half_gap - margin
+        self.y_gap = gap_depth + margin
+
+    def h(self, X: np.ndarray) -> np.ndarray:
+        g = np.minimum(X[:, 0] + self.b, self.b - X[:, 0])
+        return stc(g, self.y_gap - X[:, 1])
+
+    def rows(self, X: np.ndarray) -> Rows:
+        x, y = X[:, 0], X[:, 1]
+        g = np.minimum(x + self.b, self.b - x)
+        dg_dx = np.where(x + self.b < self.b - x, 1.0, -1.0)
+        eta = -np.minimum(g, 0.0)
+        deta_dx = np.where(g < 0, -dg_dx, 0.0)
+        c = self.y_gap - y
+        grad = np.stack([deta_dx * c, -eta, np.zeros_like(x)], axis=1)  # dh/d[x, y, th]
+        h = eta * c
+        G = -grad[:, None, :]
+        e = (h - np.einsum("ni,ni->n", grad, X))[:, None]
+        return Rows(G=G, e=e)
+
+    def violation(self, X: np.ndarray) -> np.ndarray:
+        """max(h, 0): in m^2 (the product of two lengths), zero when satisfied."""
+        return np.maximum(self.h(X), 0.0)

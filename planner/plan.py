@@ -1,0 +1,168 @@
+"""The plan record a planning call returns, and the dense re-simulation behind it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from park_env.kinematics import arc_step, steer_from_curvature
+from park_env.scenario import Scenario
+from planner.discretisation import Layout
+from planner.scvx import IterationRecord
+
+STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "solver_error",
+            "bad_input", "collision")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Dense samples of the plan re-simulated with the nonlinear model from the controls.
+
+    Attributes (equal-length arrays): t (s), x, y (m, rear-axle centre), heading (rad),
+    v (m/s), steer (rad), curvature (1/m), section (index of the section).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    v: np.ndarray
+    steer: np.ndarray
+    curvature: np.ndarray
+    section: np.ndarray
+
+    @property
+    def poses(self) -> np.ndarray:
+        return np.stack([self.x, self.y, self.heading], axis=1)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {k: getattr(self, k).tolist() for k in
+                ("t", "x", "y", "heading", "v", "steer", "curvature", "section")}
+
+
+@dataclass(frozen=True)
+class Timings:
+    """Wall times (s): subproblem build, discretisation, convex solves, whole call."""
+
+    build_s: float = 0.0
+    discretise_s: float = 0.0
+    solve_s: float = 0.0
+    total_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a planning call returns (see README for the JSON form).
+
+    ``status`` is one of STATUSES; ``reason`` says why in words. Node arrays are empty
+    for a plan refused before optimisation (status ``"bad_input"``).
+    """
+
+    status: str
+    reason: str
+    scenario_name: str
+    X: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    U: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    directions: tuple[int, ...] = ()
+    init: str = ""
+    trajectory: Trajectory | None = None
+    iterations: tuple[IterationRecord, ...] = ()
+    attempts: int = 0
+    timings: Timings = field(default_factory=Timings)
+    path_length_m: float = math.nan
+    cusps: int = 0
+    min_clearance_m: float = math.nan
+    collision_free: bool = False
+    goal_error_m: float = math.nan
+    goal_heading_error_rad: float = math.nan
+
+    @property
+    def converged(self) -> bool:
+        return self.status == "converged"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The PLAN.json object written by ``python -m planner plan``."""
+        def num(v: float) -> float | None:
+            return None if not math.isfinite(v) else float(v)
+
+        return {
+            "status": self.status,
+            "reason": self.reason,
+            "scenario": self.scenario_name,
+            "iterations": len(self.iterations),
+            "attempts": self.attempts,
+            "init": self.init,
+            "solve_time_s": self.timings.total_s,
+            "timings": vars(self.timings),
+            "path_length_m": num(self.path_length_m),
+            "cusps": self.cusps,
+            "min_clearance_m": num(self.min_clearance_m),
+            "collision_free": self.collision_free,
+            "goal_error_m": num(self.goal_error_m),
+            "goal_heading_error_rad": num(self.goal_heading_error_rad),
+            "directions": list(self.directions),
+            "nodes": {"x": self.X.tolist(), "u": self.U.tolist(), "sigma": self.sigma.tolist()},
+            "iteration_log": [vars(r) for r in self.iterations],
+            "trajectory": self.trajectory.to_dict() if self.trajectory is not None else None,
+        }
+
+
+def resimulate(
+    layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray, scenario: Scenario,
+    step_m: float,
+) -> Trajectory:
+    """Integrate the first-order-hold controls from the start with exact arc steps.
+
+    Each interval is cut into substeps of at most ``step_m`` of travel; within a substep
+    speed and curvature are held at their midpoint values (error O(h^3) per substep).
+    """
+    K = layout.nodes_per_section
+    dtau = 1.0 / (K - 1)
+    pose = np.asarray(start, dtype=float)
+    rows = [(0.0, *pose, U[0, 0], U[0, 1], 0)]
+    t = 0.0
+    for j, k0 in enumerate(layout.interval_start):
+        sec = layout.interval_section[j]
+        dt = sigma[sec] * dtau
+        u0, u1 = U[k0], U[k0 + 1]
+        travel = 0.5 * (abs(u0[0]) + abs(u1[0])) * dt
+        n = max(1, math.ceil(travel / step_m))
+        for i in range(n):
+            mid = (i + 0.5) / n
+            v = (1 - mid) * u0[0] + mid * u1[0]
+            kappa = (1 - mid) * u0[1] + mid * u1[1]
+            pose = arc_step(pose, v, kappa, dt / n)
+            t += dt / n
+            end = (i + 1) / n
+            rows.append((t, *pose, (1 - end) * u0[0] + end * u1[0],
+                         (1 - end) * u0[1] + end * u1[1], sec))
+    arr = np.array(rows)
+    return Trajectory(
+        t=arr[:, 0], x=arr[:, 1], y=arr[:, 2], heading=arr[:, 3], v=arr[:, 4],
+        steer=np.asarray(steer_from_curvature(arr[:, 5], scenario.vehicle)),
+        curvature=arr[:, 5], section=arr[:, 6].astype(int),
+    )
+
+
+def count_cusps(trajectory: Trajectory, min_travel_m: float = 1e-3) -> int:
+    """Gear changes: sign flips of the direction between stretches of real motion."""
+    ds = np.hypot(np.diff(trajectory.x), np.diff(trajectory.y))
+    v = 0.5 * (trajectory.v[1:] + trajectory.v[:-1])
+    signs = []
+    run_sign, run_len = 0, 0.0
+    for d, vel in zip(ds, v, strict=True):
+        s = int(np.sign(vel))
+        if s == 0:
+            continue
+        if s != run_sign:
+            if run_sign != 0 and run_len >= min_travel_m:
+                signs.append(run_sign)
+            run_sign, run_len = s, 0.0
+        run_len += d
+    if run_sign != 0 and run_len >= min_travel_m:
+        signs.append(run_sign)
+    return sum(a != b for a, b in zip(signs, signs[1:], strict=False))

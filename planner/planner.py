@@ -1,0 +1,230 @@
+"""The planning call: Scenario + PlannerSettings -> Plan.
+
+``Planner`` keeps the built convex subproblems (one per problem structure) so repeated
+calls only re-solve; ``plan()`` is the one-shot convenience. A call never raises from
+solver internals and never runs past its iteration and time budgets.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+import shapely
+
+from park_env.geometry import CollisionChecker
+from park_env.kinematics import wrap_angle
+from park_env.scenario import Scenario, ScenarioError
+from planner.constraints import KeepOutZones, PaperReverseTrigger, WorkspaceBounds, body_points
+from planner.constraints.rows import RowProvider
+from planner.discretisation import Layout
+from planner.plan import Plan, Timings, count_cusps, resimulate
+from planner.scaling import Scaling
+from planner.scvx import ScvxResult, run_scvx
+from planner.settings import PlannerSettings
+from planner.subproblem import ConvexSubproblem, Structure
+from planner.warm_start import (
+    Guess,
+    direction_candidates,
+    linear_guess,
+    reeds_shepp_guess,
+)
+
+log = logging.getLogger(__name__)
+
+
+def _unreachable_reason(scenario: Scenario) -> str | None:
+    """A reason if start and goal lie in different free regions (even for a point)."""
+    if not scenario.obstacles:
+        return None
+    obstacles = shapely.union_all([shapely.Polygon(p) for p in scenario.obstacles])
+    if scenario.bounds is not None:
+        region = shapely.box(*scenario.bounds)
+    else:
+        region = shapely.box(*obstacles.buffer(10.0).bounds)
+    free = region.difference(obstacles)
+    start, goal = shapely.Point(scenario.start[:2]), shapely.Point(scenario.goal[:2])
+    for part in shapely.get_parts(free):
+        if part.covers(start):
+            return None if part.covers(goal) else "goal unreachable: it is enclosed, cut off from the start"
+    return None
+
+
+class Planner:
+    """Plans parking manoeuvres by SCvx; reuses built subproblems across calls."""
+
+    def __init__(self, settings: PlannerSettings | None = None) -> None:
+        self.settings = settings or PlannerSettings()
+        self._subproblems: dict[Structure, ConvexSubproblem] = {}
+
+    def subproblem(self, structure: Structure) -> tuple[ConvexSubproblem, float]:
+        """The cached subproblem of this structure, and the seconds spent building it."""
+        if structure in self._subproblems:
+            return self._subproblems[structure], 0.0
+        t0 = time.perf_counter()
+        sub = ConvexSubproblem(structure)
+        self._subproblems[structure] = sub
+        return sub, time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ public
+    def plan(self, scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:
+        settings = settings or self.settings
+        t_start = time.perf_counter()
+        try:
+            scenario.validate()
+        except ScenarioError as error:
+            return Plan("bad_input", str(error), scenario.name,
+                        timings=Timings(total_s=time.perf_counter() - t_start))
+        reason = _unreachable_reason(scenario)
+        if reason is not None:
+            return Plan("infeasible", reason, scenario.name,
+                        timings=Timings(total_s=time.perf_counter() - t_start))
+        deadline = t_start + settings.time_budget_s
+        return self._plan_attempts(scenario, settings, t_start, deadline)
+
+    # ------------------------------------------------------------------ internals
+    def _guesses(self, scenario: Scenario, settings: PlannerSettings, layout: Layout):
+        """Yield (init name, Guess) in the order to try them."""
+        start, goal = np.array(scenario.start), np.array(scenario.goal)
+        vehicle = scenario.vehicle
+        if settings.directions is not None:
+            patterns = [settings.directions]
+        else:
+            patterns = direction_candidates(start, goal, settings.sections)[:4]
+        if settings.init == "rs":
+            guess = reeds_shepp_guess(layout, start, goal, vehicle.min_turning_radius,
+                                      vehicle.max_speed)
+            if guess is not None:
+                if settings.directions is not None and guess.directions != settings.directions:
+                    guess = None
+            if guess is not None:
+                yield "rs", guess
+                patterns = [p for p in patterns if p != guess.directions]
+        for pattern in patterns:
+            yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
+
+    def _providers(self, scenario: Scenario, settings: PlannerSettings, margin: float) -> list[RowProvider]:
+        body = body_points(scenario)
+        providers: list[RowProvider] = [WorkspaceBounds(scenario.bounds, body, margin)]
+        if settings.obstacle_form == "paper_trigger":
+            providers.append(PaperReverseTrigger(margin=margin))
+        else:
+            providers.append(KeepOutZones(scenario, margin, settings.obstacle_slots))
+        return providers
+
+    def _solve(self, scenario: Scenario, settings: PlannerSettings, guess: Guess,
+               margin: float, deadline: float) -> tuple[ScvxResult, Layout, float]:
+        layout = Layout(settings.sections, settings.nodes_per_section)
+        providers = self._providers(scenario, settings, margin)
+        rows = sum(p.rows_per_node for p in providers)
+        structure = Structure(settings.sections, settings.nodes_per_section, rows,
+                              settings.steer_continuous, settings.solver)
+        sub, build_s = self.subproblem(structure)
+        vehicle = scenario.vehicle
+        box = scenario.bounds or _box_around(scenario, guess)
+        nominal = max(float(np.mean(guess.sigma)), 0.5)
+        scaling = Scaling.for_workspace(box, vehicle.max_speed, vehicle.max_curvature, nominal)
+        d = np.repeat(np.array(guess.directions, dtype=float), layout.nodes_per_section)
+        v_lo = np.where(d > 0, 0.0, -vehicle.max_speed)
+        v_hi = np.where(d > 0, vehicle.max_speed, 0.0)
+        sub.set_problem(scaling, np.array(scenario.start), guess.goal, v_lo, v_hi,
+                        (1e-3, settings.max_duration_s), settings.weights)
+        U = np.clip(guess.U, np.stack([v_lo, -np.full_like(v_lo, vehicle.max_curvature)], 1),
+                    np.stack([v_hi, np.full_like(v_hi, vehicle.max_curvature)], 1))
+        result = run_scvx(sub, providers, guess.X, U, guess.sigma, settings, deadline)
+        return result, layout, build_s
+
+    def _plan_attempts(self, scenario: Scenario, settings: PlannerSettings, t_start: float,
+                       deadline: float) -> Plan:
+        checker = CollisionChecker(scenario)
+        layout = Layout(settings.sections, settings.nodes_per_section)
+        best: Plan | None = None
+        attempts = 0
+        totals = {"build": 0.0, "disc": 0.0, "solve": 0.0}
+        for init, guess in self._guesses(scenario, settings, layout):
+            if time.perf_counter() > deadline:
+                break
+            margin, current = settings.margin, settings
+            for repair in range(settings.repair_attempts + 1):
+                attempts += 1
+                result, lay, build_s = self._solve(scenario, current, guess, margin, deadline)
+                totals["build"] += build_s
+                totals["disc"] += result.discretise_time_s
+                totals["solve"] += result.solve_time_s
+                plan = self._finish(scenario, current, result, lay, guess, init, checker,
+                                    attempts, totals, t_start)
+                if plan.status != "collision" or time.perf_counter() > deadline:
+                    break
+                # Repair: the path is clear at nodes but not between them.
+                margin = 2 * margin + 0.05
+                current = current.with_(nodes_per_section=int(current.nodes_per_section * 1.5))
+                guess = _resample(result, lay, Layout(current.sections, current.nodes_per_section),
+                                  guess)
+            if plan.converged:
+                return plan
+            if best is None or _rank(plan) > _rank(best):
+                best = plan
+        if best is None:
+            return Plan("time_limit", "time budget spent before the first attempt", scenario.name,
+                        timings=Timings(total_s=time.perf_counter() - t_start))
+        return best
+
+    def _finish(self, scenario, settings, result: ScvxResult, layout: Layout, guess: Guess,
+                init: str, checker: CollisionChecker, attempts: int, totals, t_start) -> Plan:
+        traj = resimulate(layout, np.array(scenario.start), result.U, result.sigma, scenario,
+                          settings.dense_step_m)
+        poses = traj.poses
+        collides = checker.collides(poses)
+        clearance = float(np.min(checker.clearance(poses)))
+        end = poses[-1]
+        goal_error = float(np.hypot(end[0] - scenario.goal[0], end[1] - scenario.goal[1]))
+        heading_error = float(abs(wrap_angle(end[2] - scenario.goal[2])))
+        status, reason = result.status, result.reason
+        if status == "converged" and collides.any():
+            status = "collision"
+            first = int(np.argmax(collides))
+            reason = (f"nodes are clear but the dense re-simulation collides at t = "
+                      f"{traj.t[first]:.2f} s ({int(collides.sum())} samples)")
+        lengths = np.hypot(np.diff(traj.x), np.diff(traj.y))
+        return Plan(
+            status=status, reason=reason, scenario_name=scenario.name,
+            X=result.X, U=result.U, sigma=result.sigma, directions=guess.directions, init=init,
+            trajectory=traj, iterations=result.iterations, attempts=attempts,
+            timings=Timings(totals["build"], totals["disc"], totals["solve"],
+                            time.perf_counter() - t_start),
+            path_length_m=float(lengths.sum()), cusps=count_cusps(traj),
+            min_clearance_m=clearance, collision_free=not bool(collides.any()),
+            goal_error_m=goal_error, goal_heading_error_rad=heading_error,
+        )
+
+
+def _rank(plan: Plan) -> tuple[int, float]:
+    order = {"converged": 3, "collision": 2}
+    last = plan.iterations[-1] if plan.iterations else None
+    return order.get(plan.status, 0), -(last.defect + last.violation) if last else -math.inf
+
+
+def _box_around(scenario: Scenario, guess: Guess) -> tuple[float, float, float, float]:
+    pts = np.vstack([guess.X[:, :2], np.array(scenario.start)[None, :2]])
+    lo, hi = pts.min(0) - 5.0, pts.max(0) + 5.0
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+def _resample(result: ScvxResult, old: Layout, new: Layout, guess: Guess) -> Guess:
+    """The converged nodes re-interpolated onto a finer layout (same sections)."""
+    K0, K1 = old.nodes_per_section, new.nodes_per_section
+    t0, t1 = np.linspace(0, 1, K0), np.linspace(0, 1, K1)
+    X, U = [], []
+    for s in range(old.sections):
+        rows = slice(s * K0, (s + 1) * K0)
+        X.append(np.stack([np.interp(t1, t0, result.X[rows, i]) for i in range(3)], 1))
+        U.append(np.stack([np.interp(t1, t0, result.U[rows, i]) for i in range(2)], 1))
+    return Guess(np.concatenate(X), np.concatenate(U), result.sigma.copy(), guess.directions,
+                 guess.goal)
+
+
+def plan(scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:
+    """Plan one manoeuvre (builds the subproblem; reuse a ``Planner`` for many calls)."""
+    return Planner(settings).plan(scenario)

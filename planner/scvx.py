@@ -1,0 +1,137 @@
+"""The SCvx trust-region loop (Mao et al.): convexify, solve, judge the step, repeat.
+
+The merit is the nonlinear penalised cost: the smooth cost terms, plus the l1 norm of
+the true dynamics defects and of the true path-constraint violations, weighted as the
+virtual control and the virtual buffer are in the subproblem. At the reference the
+subproblem's model equals the merit, so the predicted decrease is never negative for a
+reference that meets the convex constraints — and convergence needs a reference that is
+feasible (defects and violations within tolerance), so an infeasible first guess can
+never be declared converged.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.constraints.rows import RowProvider, stack_rows
+from planner.discretisation import Discretisation, discretise
+from planner.settings import PlannerSettings
+from planner.subproblem import ConvexSubproblem, SubproblemError, cost_terms
+from planner.trust_region import update_radius
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One SCvx iteration, as shown in the progress table."""
+
+    iteration: int
+    merit: float
+    predicted: float
+    actual: float
+    ratio: float
+    defect: float
+    violation: float
+    trust_radius: float
+    step: float
+    accepted: bool
+    solve_time_s: float
+
+
+@dataclass(frozen=True)
+class ScvxResult:
+    X: np.ndarray
+    U: np.ndarray
+    sigma: np.ndarray
+    status: str
+    reason: str
+    iterations: tuple[IterationRecord, ...]
+    discretise_time_s: float
+    solve_time_s: float
+
+
+def _measures(disc: Discretisation, X: np.ndarray, providers: list[RowProvider], Dx: np.ndarray):
+    defect = np.abs(disc.defects / Dx)
+    if providers:
+        violation = np.max(np.stack([p.violation(X) for p in providers]), axis=0)
+    else:
+        violation = np.zeros(len(X))
+    return defect, violation
+
+
+def run_scvx(
+    sub: ConvexSubproblem, providers: list[RowProvider], X: np.ndarray, U: np.ndarray,
+    sigma: np.ndarray, settings: PlannerSettings, deadline: float,
+) -> ScvxResult:
+    """Iterate from the guess ``(X, U, sigma)`` until converged or out of budget."""
+    layout, sc, w = sub.layout, sub.scaling, settings.weights
+    t_disc = t_solve = 0.0
+
+    def evaluate(X, U, sigma):
+        nonlocal t_disc
+        t0 = time.perf_counter()
+        disc = discretise(layout, X, U, sigma)
+        t_disc += time.perf_counter() - t0
+        defect, violation = _measures(disc, X, providers, sc.Dx)
+        merit = (cost_terms(layout, X, U, sigma, sc, w) + w.virtual_control * defect.sum()
+                 + w.buffer * violation.sum())
+        return disc, merit, defect, violation
+
+    disc, merit, defect, violation = evaluate(X, U, sigma)
+    radius = settings.trust_region.initial
+    records: list[IterationRecord] = []
+    status, reason = "iteration_limit", f"not converged in {settings.max_iterations} iterations"
+    for it in range(1, settings.max_iterations + 1):
+        if time.perf_counter() > deadline:
+            status, reason = "time_limit", f"time budget {settings.time_budget_s} s spent"
+            break
+        rows = stack_rows([p.rows(X) for p in providers], layout.nodes)
+        sub.set_reference(X, U, sigma, disc, rows, radius)
+        try:
+            sol = sub.solve()
+        except SubproblemError as error:
+            status, reason = "solver_error", str(error)
+            break
+        t_solve += sol.solve_time_s
+        new_disc, new_merit, new_defect, new_violation = evaluate(sol.X, sol.U, sol.sigma)
+        predicted = merit - sol.cost
+        actual = merit - new_merit
+        scale = max(1.0, abs(merit))
+        ratio = actual / predicted if predicted > 1e-9 * scale else 1.0
+        step = float(np.max(
+            np.abs(sc.scale_x(sol.X) - sc.scale_x(X)).sum(1) + np.abs(sc.scale_u(sol.U) - sc.scale_u(U)).sum(1)
+        ))
+        decision = update_radius(ratio, radius, settings.trust_region)
+        records.append(IterationRecord(
+            it, float(new_merit), float(predicted), float(actual), float(ratio),
+            float(new_defect.max()), float(new_violation.max()), float(radius), step,
+            decision.accepted, sol.solve_time_s,
+        ))
+        log.debug("it %2d merit %.4g pred %.3g ratio %.3f defect %.2e viol %.2e radius %.3g %s",
+                  it, new_merit, predicted, ratio, new_defect.max(), new_violation.max(), radius,
+                  "accept" if decision.accepted else "reject")
+        if decision.accepted:
+            X, U, sigma = sol.X, sol.U, sol.sigma
+            disc, merit, defect, violation = new_disc, new_merit, new_defect, new_violation
+        feasible = (defect.max() <= settings.defect_tolerance
+                    and violation.max() <= settings.violation_tolerance)
+        small = step <= settings.step_tolerance or predicted <= 1e-6 * scale
+        if decision.accepted and feasible and small:
+            status, reason = "converged", f"converged in {it} iterations"
+            break
+        if small and not feasible and decision.accepted:
+            status = "infeasible"
+            reason = (f"stalled with dynamics defect {defect.max():.2e} and constraint violation "
+                      f"{violation.max():.2e} m: the goal may be unreachable")
+            break
+        radius = decision.radius
+        if not decision.accepted and radius <= settings.trust_region.minimum and records[-2:-1] \
+                and not records[-2].accepted and records[-2].trust_radius <= settings.trust_region.minimum:
+            status, reason = "infeasible", "trust region collapsed: no step improves the merit"
+            break
+    return ScvxResult(X, U, sigma, status, reason, tuple(records), t_disc, t_solve)

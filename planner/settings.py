@@ -1,0 +1,119 @@
+"""The planner's settings record: one frozen dataclass, every knob with its unit."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+Init = Literal["linear", "rs"]
+Solver = Literal["clarabel", "ecos"]
+ObstacleForm = Literal["keepout", "paper_trigger"]
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the paper's cost terms (eq. 'parking_cost'), on scaled variables.
+
+    Attributes:
+        duration: on the sum of section durations sigma (per scaled second).
+        virtual_control: l1 penalty on the virtual control nu (dynamics defects).
+        jerk: on the 2-norm of control differences along each section.
+        length: on the path length, the sum of node-to-node distances (per metre).
+        buffer: l1 penalty on the virtual buffer that relaxes obstacle and bound rows.
+    """
+
+    duration: float = 0.05
+    virtual_control: float = 1e3
+    jerk: float = 0.2
+    length: float = 1.0
+    buffer: float = 1e3
+
+
+@dataclass(frozen=True)
+class TrustRegion:
+    """Mao et al.'s accept/reject schedule on the ratio of actual to predicted decrease.
+
+    Attributes:
+        initial: starting trust radius (l1 norm of the scaled step at one node).
+        minimum / maximum: the radius never leaves this range.
+        reject_below: ratio below which the step is rejected (rho_0).
+        shrink_below: ratio below which an accepted step shrinks the radius (rho_1).
+        grow_above: ratio above which the radius grows (rho_2).
+        shrink: divisor applied when shrinking; grow: factor applied when growing.
+    """
+
+    initial: float = 1.0
+    minimum: float = 1e-3
+    maximum: float = 4.0
+    reject_below: float = 0.0
+    shrink_below: float = 0.25
+    grow_above: float = 0.7
+    shrink: float = 2.0
+    grow: float = 2.0
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Everything that shapes a planning call.
+
+    Attributes:
+        sections: number of curve sections stitched at joins (cusps happen at joins).
+        nodes_per_section: discretisation nodes in each section (K).
+        init: ``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"``
+            (Reeds-Shepp warm start that also fixes each section's driving direction).
+        directions: driving direction per section (+1 forward, -1 reverse); ``None``
+            chooses it (from the Reeds-Shepp gear pattern, or by trying a few patterns).
+        solver: ``"clarabel"`` (default) or ``"ecos"`` (the paper's solver).
+        obstacle_form: ``"keepout"`` (compound-trigger keep-out zones of any polygon) or
+            ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only).
+        weights: cost weights; trust_region: the radius schedule.
+        max_iterations: SCvx iterations per attempt; time_budget_s: wall time for the
+            whole call (s), after which the best iterate is returned unconverged.
+        defect_tolerance: converged when the largest scaled dynamics defect is below it.
+        violation_tolerance: largest allowed obstacle / bound violation at nodes (m).
+        step_tolerance: converged when the largest scaled node step is below it.
+        margin: clearance kept from obstacles at nodes (m), on top of exact geometry.
+        obstacle_slots: convex obstacle pieces considered per node (nearest first).
+        steer_continuous: also require equal steering at joins (the paper's demo option).
+        max_duration_s: upper bound on each section's duration (s).
+        dense_step_m: spacing of the dense re-simulated trajectory (m of travel).
+        repair_attempts: re-solves with more margin / nodes when the dense check fails.
+    """
+
+    sections: int = 3
+    nodes_per_section: int = 20
+    init: Init = "rs"
+    directions: tuple[int, ...] | None = None
+    solver: Solver = "clarabel"
+    obstacle_form: ObstacleForm = "keepout"
+    weights: CostWeights = field(default_factory=CostWeights)
+    trust_region: TrustRegion = field(default_factory=TrustRegion)
+    max_iterations: int = 40
+    time_budget_s: float = 10.0
+    defect_tolerance: float = 1e-4
+    violation_tolerance: float = 1e-3
+    step_tolerance: float = 1e-3
+    margin: float = 0.05
+    obstacle_slots: int = 4
+    steer_continuous: bool = False
+    max_duration_s: float = 60.0
+    dense_step_m: float = 0.05
+    repair_attempts: int = 2
+
+    def __post_init__(self) -> None:
+        if self.sections < 1:
+            raise ValueError(f"sections must be >= 1, got {self.sections}")
+        if self.nodes_per_section < 3:
+            raise ValueError(f"nodes_per_section must be >= 3, got {self.nodes_per_section}")
+        if self.init not in ("linear", "rs"):
+            raise ValueError(f"init must be 'linear' or 'rs', got {self.init!r}")
+        if self.solver not in ("clarabel", "ecos"):
+            raise ValueError(f"solver must be 'clarabel' or 'ecos', got {self.solver!r}")
+        if self.obstacle_form not in ("keepout", "paper_trigger"):
+            raise ValueError(f"obstacle_form must be 'keepout' or 'paper_trigger', got {self.obstacle_form!r}")
+        if self.directions is not None:
+            if len(self.directions) != self.sections or any(d not in (1, -1) for d in self.directions):
+                raise ValueError(f"directions must be {self.sections} values of +1/-1, got {self.directions}")
+
+    def with_(self, **changes: Any) -> PlannerSettings:
+        return replace(self, **changes)

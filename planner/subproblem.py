@@ -1,0 +1,217 @@
+"""The convex subproblem, built once per problem structure and re-solved (cvxpy DPP).
+
+Everything that changes between SCvx iterations or between scenarios of the same
+structure — the FOH matrices, the reference, the trust radius, the start and goal, the
+driving directions and the constraint rows — is a ``cp.Parameter``; the structure
+(nodes, sections, rows per node, solver, steering continuity) is fixed at build time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from planner.constraints.rows import Rows
+from planner.discretisation import Discretisation, Layout
+from planner.scaling import Scaling
+from planner.settings import CostWeights
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What fixes the shape of the convex program (the cache key)."""
+
+    sections: int
+    nodes_per_section: int
+    rows_per_node: int
+    steer_continuous: bool
+    solver: str
+
+
+@dataclass(frozen=True)
+class SubproblemSolution:
+    """Optimal point of one subproblem, unscaled, with its model cost and solve time."""
+
+    X: np.ndarray
+    U: np.ndarray
+    sigma: np.ndarray
+    cost: float
+    virtual_control: float
+    buffer: float
+    solve_time_s: float
+
+
+class SubproblemError(RuntimeError):
+    """The convex solver failed or returned no usable point."""
+
+
+def cost_terms(
+    layout: Layout, X: np.ndarray, U: np.ndarray, sigma: np.ndarray, scaling: Scaling,
+    weights: CostWeights,
+) -> float:
+    """The paper's smooth cost terms (duration, jerk, length) evaluated numerically."""
+    K = layout.nodes_per_section
+    Uh = scaling.scale_u(U).reshape(layout.sections, K, 2)
+    jerk = np.linalg.norm(np.diff(Uh, axis=1), axis=1).sum()
+    P = X[:, :2].reshape(layout.sections, K, 2)
+    length = np.linalg.norm(np.diff(P, axis=1), axis=2).sum()
+    return float(weights.duration * np.sum(sigma / scaling.Ds) + weights.jerk * jerk
+                 + weights.length * length)
+
+
+class ConvexSubproblem:
+    """One SOCP: linearised dynamics with virtual control, boundary conditions, convex
+    control bounds, linear path rows with a virtual buffer, and a hard l1 trust region.
+    """
+
+    def __init__(self, structure: Structure) -> None:
+        self.structure = structure
+        S, K, R = structure.sections, structure.nodes_per_section, structure.rows_per_node
+        self.layout = layout = Layout(S, K)
+        N, M = layout.nodes, layout.intervals
+        k0 = layout.interval_start
+        k1 = k0 + 1
+        sec_of_interval = layout.interval_section
+        sec_of_node = layout.node_section
+
+        # ---- variables (scaled)
+        self.Xh = Xh = cp.Variable((N, 3), name="x_hat")
+        self.Uh = Uh = cp.Variable((N, 2), name="u_hat")
+        self.sh = sh = cp.Variable(S, name="sigma_hat")
+        self.nu = nu = cp.Variable((M, 3), name="virtual_control")
+        self.buf = buf = cp.Variable(N, nonneg=True, name="virtual_buffer")
+
+        # ---- parameters: every coefficient multiplies a hat variable directly (DPP)
+        P = cp.Parameter
+        self.A = [[P(M, name=f"A{i}{j}") for j in range(3)] for i in range(3)]
+        self.Bm = [[P(M, name=f"Bm{i}{j}") for j in range(2)] for i in range(3)]
+        self.Bp = [[P(M, name=f"Bp{i}{j}") for j in range(2)] for i in range(3)]
+        self.Sg = [P(M, name=f"S{i}") for i in range(3)]
+        self.z = P((M, 3), name="z")
+        self.start, self.goal = P(3, name="start_hat"), P(3, name="goal_hat")
+        self.v_lo, self.v_hi = P(N, name="v_lo_hat"), P(N, name="v_hi_hat")
+        self.sigma_lo, self.sigma_hi = P(S, name="sigma_lo_hat"), P(S, name="sigma_hi_hat")
+        self.G = [P(N * R, name=f"G{i}") for i in range(3)]
+        self.e = P(N * R, name="e")
+        self.Xh_ref, self.Uh_ref = P((N, 3), name="x_hat_ref"), P((N, 2), name="u_hat_ref")
+        self.sh_ref = P(S, name="sigma_hat_ref")
+        self.radius = P(nonneg=True, name="trust_radius")
+        self.w = {name: P(nonneg=True, name=f"w_{name}") for name in
+                  ("duration", "virtual_control", "jerk", "length", "buffer")}
+
+        cons = []
+        # linearised FOH dynamics with virtual control, in scaled variables
+        sig_i = sh[sec_of_interval]
+        for i in range(3):
+            rhs = cp.multiply(self.Sg[i], sig_i) + self.z[:, i]
+            for j in range(3):
+                rhs = rhs + cp.multiply(self.A[i][j], Xh[k0, j])
+            for j in range(2):
+                rhs = rhs + cp.multiply(self.Bm[i][j], Uh[k0, j])
+                rhs = rhs + cp.multiply(self.Bp[i][j], Uh[k1, j])
+            cons.append(Xh[k1, i] - rhs == nu[:, i])
+        # boundary conditions and joins
+        ends = [s * K + K - 1 for s in range(S)]
+        starts = [s * K for s in range(S)]
+        cons += [Xh[0] == self.start, Xh[N - 1] == self.goal, Uh[0, 0] == 0, Uh[N - 1, 0] == 0]
+        if S > 1:
+            cons += [Xh[ends[:-1]] == Xh[starts[1:]], Uh[ends[:-1], 0] == Uh[starts[1:], 0]]
+            if structure.steer_continuous:
+                cons.append(Uh[ends[:-1], 1] == Uh[starts[1:], 1])
+        # convex control bounds: the direction of each section is a sign bound on v
+        cons += [Uh[:, 0] >= self.v_lo, Uh[:, 0] <= self.v_hi, cp.abs(Uh[:, 1]) <= 1.0,
+                 sh >= self.sigma_lo, sh <= self.sigma_hi]
+        # path rows (obstacles, bounds, triggers) with a virtual buffer per node
+        if R:
+            rep = np.repeat(np.arange(N), R)
+            lhs = sum(cp.multiply(self.G[i], Xh[rep, i]) for i in range(3))
+            cons.append(lhs + buf[rep] >= self.e)
+        # hard trust region, l1 per node over state, control and its section's duration
+        step = (cp.sum(cp.abs(Xh - self.Xh_ref), axis=1) + cp.sum(cp.abs(Uh - self.Uh_ref), axis=1)
+                + cp.abs(sh - self.sh_ref)[sec_of_node])
+        cons.append(step <= self.radius)
+
+        # ---- cost (the paper's norms); x and y share one scale, so lengths stay lengths
+        jerk = 0
+        length = 0
+        for s in range(S):
+            rows = slice(s * K, s * K + K)
+            dU = Uh[rows][1:] - Uh[rows][:-1]
+            jerk = jerk + cp.norm(dU[:, 0], 2) + cp.norm(dU[:, 1], 2)
+            dP = Xh[rows][1:, :2] - Xh[rows][:-1, :2]
+            length = length + cp.sum(cp.norm(dP, 2, axis=1))
+        self.vc_cost = cp.sum(cp.abs(nu))
+        self.buf_cost = cp.sum(buf)
+        objective = (self.w["duration"] * cp.sum(sh) + self.w["virtual_control"] * self.vc_cost
+                     + self.w["jerk"] * jerk + self.w["length"] * length
+                     + self.w["buffer"] * self.buf_cost)
+        self.problem = cp.Problem(cp.Minimize(objective), cons)
+        if not self.problem.is_dpp():
+            raise AssertionError("subproblem must be DPP to be re-solved without rebuilding")
+
+    # ------------------------------------------------------------------ updates
+    def set_problem(
+        self, scaling: Scaling, start: np.ndarray, goal: np.ndarray, v_lo: np.ndarray,
+        v_hi: np.ndarray, sigma_bounds: tuple[float, float], weights: CostWeights,
+    ) -> None:
+        """Set what is fixed during one planning attempt (unscaled inputs)."""
+        self.scaling = sc = scaling
+        self.start.value, self.goal.value = sc.scale_x(np.asarray(start)), sc.scale_x(np.asarray(goal))
+        self.v_lo.value, self.v_hi.value = v_lo / sc.Du[0], v_hi / sc.Du[0]
+        S = self.structure.sections
+        self.sigma_lo.value = np.full(S, sigma_bounds[0] / sc.Ds)
+        self.sigma_hi.value = np.full(S, sigma_bounds[1] / sc.Ds)
+        for name, p in self.w.items():
+            p.value = getattr(weights, name)
+        self.w["length"].value = weights.length * sc.Dx[0]  # metres per scaled unit
+
+    def set_reference(
+        self, X: np.ndarray, U: np.ndarray, sigma: np.ndarray, disc: Discretisation,
+        rows: Rows, radius: float,
+    ) -> None:
+        """Set the linearisation point, its FOH model, path rows and the trust radius.
+
+        With ``x = Dx x_hat + Cx``, ``u = Du u_hat`` and ``sigma = Ds sigma_hat`` row i of
+        the model divided by ``Dx_i`` becomes ``x_hat' = A_hat x_hat + ... + z_hat``.
+        """
+        sc = self.scaling
+        Dx, Cx, Du = sc.Dx, sc.Cx, sc.Du
+        for i in range(3):
+            for j in range(3):
+                self.A[i][j].value = disc.A[:, i, j] * Dx[j] / Dx[i]
+            for j in range(2):
+                self.Bm[i][j].value = disc.Bm[:, i, j] * Du[j] / Dx[i]
+                self.Bp[i][j].value = disc.Bp[:, i, j] * Du[j] / Dx[i]
+            self.Sg[i].value = disc.S[:, i] * sc.Ds / Dx[i]
+        self.z.value = (disc.z + disc.A @ Cx - Cx) / Dx
+        if self.structure.rows_per_node:
+            for i in range(3):
+                self.G[i].value = (rows.G[:, :, i] * Dx[i]).reshape(-1)
+            self.e.value = (rows.e - rows.G @ Cx).reshape(-1)
+        self.Xh_ref.value = sc.scale_x(X)
+        self.Uh_ref.value = sc.scale_u(U)
+        self.sh_ref.value = sigma / sc.Ds
+        self.radius.value = radius
+
+    def solve(self) -> SubproblemSolution:
+        """Solve; raise SubproblemError when the solver fails or gives no point."""
+        solver = {"clarabel": cp.CLARABEL, "ecos": cp.ECOS}[self.structure.solver]
+        try:
+            self.problem.solve(solver=solver, warm_start=True)
+        except cp.error.SolverError as error:
+            raise SubproblemError(f"{self.structure.solver} failed: {error}") from None
+        if self.problem.status not in ("optimal", "optimal_inaccurate") or self.Xh.value is None:
+            raise SubproblemError(f"{self.structure.solver} returned status {self.problem.status}")
+        sc = self.scaling
+        stats = self.problem.solver_stats
+        return SubproblemSolution(
+            X=self.Xh.value * sc.Dx + sc.Cx,
+            U=self.Uh.value * sc.Du + sc.Cu,
+            sigma=self.sh.value * sc.Ds,
+            cost=float(self.problem.value),
+            virtual_control=float(self.vc_cost.value),
+            buffer=float(self.buf_cost.value),
+            solve_time_s=float(stats.solve_time or 0.0),
+        )
