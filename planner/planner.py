@@ -85,7 +85,8 @@ class Planner:
         return self._plan_attempts(scenario, settings, t_start, deadline)
 
     # ------------------------------------------------------------------ internals
-    def _guesses(self, scenario: Scenario, settings: PlannerSettings, layout: Layout):
+    def _guesses(self, scenario: Scenario, settings: PlannerSettings, layout: Layout,
+                 checker: CollisionChecker):
         """Yield (init name, Guess) in the order to try them."""
         start, goal = np.array(scenario.start), np.array(scenario.goal)
         vehicle = scenario.vehicle
@@ -95,10 +96,10 @@ class Planner:
             patterns = direction_candidates(start, goal, settings.sections)[:4]
         if settings.init == "rs":
             guess = reeds_shepp_guess(layout, start, goal, vehicle.min_turning_radius,
-                                      vehicle.max_speed)
-            if guess is not None:
-                if settings.directions is not None and guess.directions != settings.directions:
-                    guess = None
+                                      vehicle.max_speed, checker.collides)
+            if (guess is not None and settings.directions is not None
+                    and guess.directions != settings.directions):
+                guess = None
             if guess is not None:
                 yield "rs", guess
                 patterns = [p for p in patterns if p != guess.directions]
@@ -106,13 +107,11 @@ class Planner:
             yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
 
     def _providers(self, scenario: Scenario, settings: PlannerSettings, margin: float) -> list[RowProvider]:
-        body = body_points(scenario)
-        providers: list[RowProvider] = [WorkspaceBounds(scenario.bounds, body, margin)]
         if settings.obstacle_form == "paper_trigger":
-            providers.append(PaperReverseTrigger(margin=margin))
-        else:
-            providers.append(KeepOutZones(scenario, margin, settings.obstacle_slots))
-        return providers
+            body = body_points(scenario)
+            return [WorkspaceBounds(scenario.bounds, body, margin),
+                    PaperReverseTrigger(margin=margin)]
+        return [KeepOutZones(scenario, margin, settings.obstacle_slots)]
 
     def _solve(self, scenario: Scenario, settings: PlannerSettings, guess: Guess,
                margin: float, deadline: float) -> tuple[ScvxResult, Layout, float]:
@@ -143,7 +142,7 @@ class Planner:
         best: Plan | None = None
         attempts = 0
         totals = {"build": 0.0, "disc": 0.0, "solve": 0.0}
-        for init, guess in self._guesses(scenario, settings, layout):
+        for init, guess in self._guesses(scenario, settings, layout, checker):
             if time.perf_counter() > deadline:
                 break
             margin, current = settings.margin, settings
@@ -155,6 +154,8 @@ class Planner:
                 totals["solve"] += result.solve_time_s
                 plan = self._finish(scenario, current, result, lay, guess, init, checker,
                                     attempts, totals, t_start)
+                log.info("attempt %d (%s, directions %s): %s — %s", attempts, init,
+                         guess.directions, plan.status, plan.reason)
                 if plan.status != "collision" or time.perf_counter() > deadline:
                     break
                 # Repair: the path is clear at nodes but not between them.

@@ -56,6 +56,7 @@ class ScvxResult:
 
 
 def _measures(disc: Discretisation, X: np.ndarray, providers: list[RowProvider], Dx: np.ndarray):
+    """Scaled dynamics defects (M, 3) and the path-constraint violation per node (N,)."""
     defect = np.abs(disc.defects / Dx)
     if providers:
         violation = np.max(np.stack([p.violation(X) for p in providers]), axis=0)
@@ -118,16 +119,16 @@ def run_scvx(
         if decision.accepted:
             X, U, sigma = sol.X, sol.U, sol.sigma
             disc, merit, defect, violation = new_disc, new_merit, new_defect, new_violation
-        feasible = (defect.max() <= settings.defect_tolerance
+        feasible = (np.max(defect * sc.Dx) <= settings.defect_tolerance
                     and violation.max() <= settings.violation_tolerance)
-        small = step <= settings.step_tolerance or predicted <= 1e-6 * scale
+        small = step <= settings.step_tolerance or predicted <= settings.cost_tolerance * scale
         if decision.accepted and feasible and small:
             status, reason = "converged", f"converged in {it} iterations"
             break
-        if small and not feasible and decision.accepted:
+        if not feasible and decision.accepted and predicted <= 1e-7 * scale:
             status = "infeasible"
-            reason = (f"stalled with dynamics defect {defect.max():.2e} and constraint violation "
-                      f"{violation.max():.2e} m: the goal may be unreachable")
+            reason = (f"stalled with dynamics defect {np.max(defect * sc.Dx):.2e} and constraint "
+                      f"violation {violation.max():.2e} m: the goal may be unreachable")
             break
         radius = decision.radius
         if not decision.accepted and radius <= settings.trust_region.minimum and records[-2:-1] \

@@ -22,9 +22,9 @@ class CostWeights:
         buffer: l1 penalty on the virtual buffer that relaxes obstacle and bound rows.
     """
 
-    duration: float = 0.05
+    duration: float = 0.01
     virtual_control: float = 1e3
-    jerk: float = 0.2
+    jerk: float = 0.01
     length: float = 1.0
     buffer: float = 1e3
 
@@ -42,12 +42,12 @@ class TrustRegion:
         shrink: divisor applied when shrinking; grow: factor applied when growing.
     """
 
-    initial: float = 1.0
+    initial: float = 0.1
     minimum: float = 1e-3
     maximum: float = 4.0
     reject_below: float = 0.0
     shrink_below: float = 0.25
-    grow_above: float = 0.7
+    grow_above: float = 0.9
     shrink: float = 2.0
     grow: float = 2.0
 
@@ -69,11 +69,13 @@ class PlannerSettings:
         weights: cost weights; trust_region: the radius schedule.
         max_iterations: SCvx iterations per attempt; time_budget_s: wall time for the
             whole call (s), after which the best iterate is returned unconverged.
-        defect_tolerance: converged when the largest scaled dynamics defect is below it.
+        defect_tolerance: converged only when every dynamics defect is below it (m, rad).
         violation_tolerance: largest allowed obstacle / bound violation at nodes (m).
         step_tolerance: converged when the largest scaled node step is below it.
+        cost_tolerance: ... or when the predicted merit decrease is below this fraction.
         margin: clearance kept from obstacles at nodes (m), on top of exact geometry.
-        obstacle_slots: convex obstacle pieces considered per node (nearest first).
+        obstacle_slots: convex obstacle pieces (walls included) considered per node,
+            nearest first.
         steer_continuous: also require equal steering at joins (the paper's demo option).
         max_duration_s: upper bound on each section's duration (s).
         dense_step_m: spacing of the dense re-simulated trajectory (m of travel).
@@ -81,7 +83,7 @@ class PlannerSettings:
     """
 
     sections: int = 3
-    nodes_per_section: int = 20
+    nodes_per_section: int = 12
     init: Init = "rs"
     directions: tuple[int, ...] | None = None
     solver: Solver = "clarabel"
@@ -90,11 +92,12 @@ class PlannerSettings:
     trust_region: TrustRegion = field(default_factory=TrustRegion)
     max_iterations: int = 40
     time_budget_s: float = 10.0
-    defect_tolerance: float = 1e-4
+    defect_tolerance: float = 2e-4
     violation_tolerance: float = 1e-3
-    step_tolerance: float = 1e-3
+    step_tolerance: float = 1e-2
+    cost_tolerance: float = 5e-2
     margin: float = 0.05
-    obstacle_slots: int = 4
+    obstacle_slots: int = 3
     steer_continuous: bool = False
     max_duration_s: float = 60.0
     dense_step_m: float = 0.05

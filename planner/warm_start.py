@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,30 +92,72 @@ def _dense_rs(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, P, direction
 
 
+def reeds_shepp_candidates(start: np.ndarray, goal: np.ndarray, turn_radius: float,
+                           step: float = 0.05) -> list:
+    """Every Reeds-Shepp word joining start and goal, shortest first (rsplan)."""
+    from rsplan.planner import _solve_path  # rsplan's public path() returns only one word
+
+    paths = _solve_path(tuple(map(float, start)), tuple(map(float, goal)), turn_radius, step)
+    return sorted(paths, key=lambda p: p.total_length)
+
+
+def _gear_groups(path) -> list[list[float]]:
+    """Consecutive segments of one gear merged: [[direction, length (m)], ...]."""
+    groups: list[list[float]] = []
+    for seg in path.segments:
+        length = abs(float(seg.length))  # rsplan signs the length of reverse segments
+        if length <= 1e-9:
+            continue
+        if groups and groups[-1][0] == seg.direction:
+            groups[-1][1] += length
+        else:
+            groups.append([float(seg.direction), length])
+    return groups or [[1.0, 0.0]]
+
+
 def reeds_shepp_guess(
-    layout: Layout, start: np.ndarray, goal: np.ndarray, turn_radius: float, max_speed: float
+    layout: Layout, start: np.ndarray, goal: np.ndarray, turn_radius: float, max_speed: float,
+    collides: Callable[[np.ndarray], np.ndarray] | None = None, max_words: int = 24,
 ) -> Guess | None:
-    """Warm start on the shortest Reeds-Shepp path; ``None`` if it needs more sections.
+    """Warm start on a Reeds-Shepp path; ``None`` if no word fits the sections.
+
+    Without ``collides`` the shortest word is used. With it (a function of poses (n, 3)
+    returning a boolean per pose), the shortest word that is collision-free is used, or
+    failing that the one with the fewest colliding samples: the obstacle-blind optimum
+    often drives through a parked car, and a clear detour converges much faster.
+    """
+    best, best_hits = None, math.inf
+    for path in reeds_shepp_candidates(start, goal, turn_radius)[:max_words]:
+        if len(_gear_groups(path)) > layout.sections:
+            continue
+        if collides is None:
+            best = path
+            break
+        poses = np.array([[w.x, w.y, w.yaw] for w in path.waypoints()])
+        hits = int(np.count_nonzero(collides(poses)))
+        if hits < best_hits:
+            best, best_hits = path, hits
+        if hits == 0:
+            break
+    if best is None:
+        return None
+    return _guess_from_path(layout, best, start, goal, turn_radius, max_speed)
+
+
+def _guess_from_path(
+    layout: Layout, path, start: np.ndarray, goal: np.ndarray, turn_radius: float,
+    max_speed: float,
+) -> Guess:
+    """Nodes on a Reeds-Shepp path.
 
     Consecutive segments of one gear form a group; each group gets at least one
     section (long groups get the spare ones), which fixes each section's direction.
-    Nodes are spread evenly in arc length, curvature follows the path, and the speed
-    is trapezoidal in each section (zero at the joins), cruising at 0.8 * max_speed.
+    Nodes are spread so that a trapezoidal speed profile (zero at the joins, cruising
+    at 0.8 * max_speed) carries the car from node to node; curvature follows the path.
     """
-    path = reeds_shepp_path(start, goal, turn_radius)
-    groups: list[list[float]] = []  # [direction, length]
-    for seg in path.segments:
-        if seg.length <= 1e-9:
-            continue
-        if groups and groups[-1][0] == seg.direction:
-            groups[-1][1] += seg.length
-        else:
-            groups.append([float(seg.direction), float(seg.length)])
-    if not groups:
-        groups = [[1.0, 0.0]]
+    groups = _gear_groups(path)
+
     S, K = layout.sections, layout.nodes_per_section
-    if len(groups) > S:
-        return None
     count = [1] * len(groups)
     for _ in range(S - len(groups)):
         count[int(np.argmax([g[1] / c for g, c in zip(groups, count, strict=True)]))] += 1

@@ -146,7 +146,8 @@ class ParkingEnv(gym.Env):
     scenes, realistic bays and parallel slots, a replica of highway-env's lot, or a
     scenario file. The car is the scenario's vehicle, driven by the rear-axle
     single-track model with bounded steering; every substep is integrated exactly
-    (a constant-curvature arc, :func:`park_env.kinematics.arc_step`). Collisions are
+    (a constant-curvature arc: the closed form of :func:`park_env.kinematics.arc_step`,
+    in scalar math for speed, with the exact distance of the speed ramp). Collisions are
     those of :class:`park_env.geometry.CollisionChecker`: the whole body
     (``"footprint"``) or the rear-axle centre (``"point"``) must avoid the obstacles
     and stay inside the bounds.
@@ -195,10 +196,11 @@ class ParkingEnv(gym.Env):
     Terminated on a collision (the car stops at the first colliding substep) or, with
     the default ``success_termination="is_success"``, when highway-env's loose success
     test passes (goal reward above ``-success_goal_reward``; 1.44 m of x error alone,
-    any speed). Truncated after ``max_episode_steps`` actions (default 300, 60 s: twice
-    what the project's expert needs on the largest scene, well under highway-env's
-    500). The registered ids apply the limit with Gymnasium's ``TimeLimit`` instead, so
-    ``gymnasium.make(id, max_episode_steps=n)`` changes it.
+    any speed). Truncated after ``max_episode_steps`` actions (default 300, i.e. 60 s at
+    5 Hz; highway-env allows 500 steps, 100 s; the scripted bay manoeuvre of
+    ``python -m park_env.demo`` takes 86 steps). The registered ids
+    apply the limit with Gymnasium's ``TimeLimit`` instead (the env's own limit is off
+    there), so ``gymnasium.make(id, max_episode_steps=n)`` changes it.
 
     ``info`` holds ``is_success`` (highway-env's test), ``is_parked`` (strict: within
     0.1 m and 3 deg of the goal, speed below 0.05 m/s), ``crashed``, ``clearance``

@@ -55,13 +55,34 @@ def _pad(pieces: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return V, normals, supports
 
 
-class KeepOutZones:
-    """Row provider for all obstacles of a scenario (see the module docstring)."""
+def wall_pieces(bounds: tuple[float, float, float, float] | None, thickness: float = 100.0):
+    """The outside of the workspace box as four thick convex walls (CCW vertices)."""
+    if bounds is None:
+        return []
+    x0, y0, x1, y1 = bounds
+    t = thickness
 
-    def __init__(self, scenario: Scenario, margin: float, slots: int) -> None:
+    def box(a, b, c, d):
+        return np.array([[a, b], [c, b], [c, d], [a, d]], dtype=float)
+
+    return [box(x0 - t, y0 - t, x0, y1 + t), box(x1, y0 - t, x1 + t, y1 + t),
+            box(x0 - t, y0 - t, x1 + t, y0), box(x0 - t, y1, x1 + t, y1 + t)]
+
+
+class KeepOutZones:
+    """Row provider for all obstacles of a scenario (see the module docstring).
+
+    The workspace bounds join as four thick walls, so one budget of ``slots`` rows per
+    body point and node covers whatever is nearest, obstacle or wall.
+    """
+
+    def __init__(self, scenario: Scenario, margin: float, slots: int,
+                 include_bounds: bool = True) -> None:
         self.body = body_points(scenario)
         self.margin = margin
         pieces = [piece for poly in scenario.obstacles for piece in convex_parts(poly)]
+        if include_bounds:
+            pieces += wall_pieces(scenario.bounds)
         self.pieces = len(pieces)
         self.slots = min(slots, self.pieces)
         self.rows_per_node = self.slots * len(self.body)
