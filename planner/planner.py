@@ -96,7 +96,8 @@ class Planner:
             patterns = direction_candidates(start, goal, settings.sections)[:4]
         if settings.init == "rs":
             guess = reeds_shepp_guess(layout, start, goal, vehicle.min_turning_radius,
-                                      vehicle.max_speed, checker.collides)
+                                      vehicle.max_speed, checker.collides,
+                                      max_sections=settings.max_sections)
             if (guess is not None and settings.directions is not None
                     and guess.directions != settings.directions):
                 guess = None
@@ -115,6 +116,7 @@ class Planner:
 
     def _solve(self, scenario: Scenario, settings: PlannerSettings, guess: Guess,
                margin: float, deadline: float) -> tuple[ScvxResult, Layout, float]:
+        settings = settings.with_(sections=len(guess.directions))
         layout = Layout(settings.sections, settings.nodes_per_section)
         providers = self._providers(scenario, settings, margin)
         rows = sum(p.rows_per_node for p in providers)
@@ -161,7 +163,7 @@ class Planner:
                 # Repair: the path is clear at nodes but not between them.
                 margin = 2 * margin + 0.05
                 current = current.with_(nodes_per_section=int(current.nodes_per_section * 1.5))
-                guess = _resample(result, lay, Layout(current.sections, current.nodes_per_section),
+                guess = _resample(result, lay, Layout(lay.sections, current.nodes_per_section),
                                   guess)
             if plan.converged:
                 return plan

@@ -41,6 +41,7 @@ class IterationRecord:
     step: float
     accepted: bool
     solve_time_s: float
+    solver_iterations: int
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,7 @@ def run_scvx(
         records.append(IterationRecord(
             it, float(new_merit), float(predicted), float(actual), float(ratio),
             float(new_defect.max()), float(new_violation.max()), float(radius), step,
-            decision.accepted, sol.solve_time_s,
+            decision.accepted, sol.solve_time_s, sol.solver_iterations,
         ))
         log.debug("it %2d merit %.4g pred %.3g ratio %.3f defect %.2e viol %.2e radius %.3g %s",
                   it, new_merit, predicted, ratio, new_defect.max(), new_violation.max(), radius,
@@ -125,7 +126,7 @@ def run_scvx(
         if decision.accepted and feasible and small:
             status, reason = "converged", f"converged in {it} iterations"
             break
-        if not feasible and decision.accepted and predicted <= 1e-7 * scale:
+        if not feasible and decision.accepted and predicted <= 1e-4 * scale:
             status = "infeasible"
             reason = (f"stalled with dynamics defect {np.max(defect * sc.Dx):.2e} and constraint "
                       f"violation {violation.max():.2e} m: the goal may be unreachable")

@@ -58,6 +58,8 @@ class PlannerSettings:
 
     Attributes:
         sections: number of curve sections stitched at joins (cusps happen at joins).
+        max_sections: a warm start whose gear pattern needs more sections gets them, up
+            to this many.
         nodes_per_section: discretisation nodes in each section (K).
         init: ``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"``
             (Reeds-Shepp warm start that also fixes each section's driving direction).
@@ -83,6 +85,7 @@ class PlannerSettings:
     """
 
     sections: int = 3
+    max_sections: int = 5
     nodes_per_section: int = 12
     init: Init = "rs"
     directions: tuple[int, ...] | None = None

@@ -41,6 +41,7 @@ class SubproblemSolution:
     virtual_control: float
     buffer: float
     solve_time_s: float
+    solver_iterations: int
 
 
 #: Interior-point tolerances: 1e-6 is ample for a subproblem whose answer only guides
@@ -222,4 +223,5 @@ class ConvexSubproblem:
             virtual_control=float(self.vc_cost.value),
             buffer=float(self.buf_cost.value),
             solve_time_s=float(stats.solve_time or 0.0),
+            solver_iterations=int(stats.num_iters or 0),
         )

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import rsplan
 
-from park_env.kinematics import wrap_angle
+from park_env.kinematics import arc_step, wrap_angle
 from planner.discretisation import Layout
 
 
@@ -81,17 +81,6 @@ def reeds_shepp_length(start: np.ndarray, goal: np.ndarray, turn_radius: float) 
     return float(reeds_shepp_path(start, goal, turn_radius).total_length)
 
 
-def _dense_rs(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Signed arc length s (m), poses (n, 3) with unwrapped heading, and direction."""
-    pts = path.waypoints()
-    P = np.array([[w.x, w.y, w.yaw] for w in pts])
-    direction = np.array([w.driving_direction for w in pts], dtype=float)
-    P[:, 2] = np.unwrap(P[:, 2])
-    ds = np.linalg.norm(np.diff(P[:, :2], axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(ds)])
-    return s, P, direction
-
-
 def reeds_shepp_candidates(start: np.ndarray, goal: np.ndarray, turn_radius: float,
                            step: float = 0.05) -> list:
     """Every Reeds-Shepp word joining start and goal, shortest first (rsplan)."""
@@ -101,88 +90,167 @@ def reeds_shepp_candidates(start: np.ndarray, goal: np.ndarray, turn_radius: flo
     return sorted(paths, key=lambda p: p.total_length)
 
 
-def _gear_groups(path) -> list[list[float]]:
-    """Consecutive segments of one gear merged: [[direction, length (m)], ...]."""
-    groups: list[list[float]] = []
-    for seg in path.segments:
-        length = abs(float(seg.length))  # rsplan signs the length of reverse segments
-        if length <= 1e-9:
-            continue
-        if groups and groups[-1][0] == seg.direction:
-            groups[-1][1] += length
+@dataclass(frozen=True)
+class Route:
+    """A path to warm-start on: dense poses, their arc length, and gear groups.
+
+    Attributes:
+        s: arc length (m) at each sample, increasing from 0.
+        poses: (n, 3) samples with continuous (unwrapped) heading.
+        groups: ((direction, length m), ...) of consecutive motion in one gear.
+    """
+
+    s: np.ndarray
+    poses: np.ndarray
+    groups: tuple[tuple[int, float], ...]
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    @classmethod
+    def from_rs(cls, path, step: float = 0.1) -> Route:
+        """Sample an rsplan path analytically, every ``step`` m or less (vectorised).
+
+        In rsplan a segment of type left/right/straight has curvature +1/R, -1/R or 0
+        whatever its gear, and moves ``direction * |length|`` along the path.
+        """
+        pose = np.asarray(path.start_pose, dtype=float)
+        chunks, s_parts, groups = [pose[None]], [np.zeros(1)], []
+        travelled = 0.0
+        for seg in path.segments:
+            length = abs(float(seg.length))
+            if length <= 1e-9:
+                continue
+            kappa = {"left": 1.0, "right": -1.0, "straight": 0.0}[seg.type] / seg.turn_radius
+            d = int(seg.direction)
+            ds = np.linspace(0.0, length, max(2, math.ceil(length / step) + 1))[1:]
+            chunks.append(arc_step(np.broadcast_to(pose, (len(ds), 3)), d * ds, kappa, 1.0))
+            s_parts.append(travelled + ds)
+            pose = chunks[-1][-1]
+            travelled += length
+            if groups and groups[-1][0] == d:
+                groups[-1][1] += length
+            else:
+                groups.append([d, length])
+        return cls(np.concatenate(s_parts), np.vstack(chunks),
+                   tuple((d, length) for d, length in groups) or ((1, 0.0),))
+
+    def then(self, other: Route) -> Route:
+        """This route followed by ``other`` (which starts where this one ends)."""
+        P2 = other.poses[1:].copy()
+        P2[:, 2] += self.poses[-1, 2] - other.poses[0, 2]  # continue the unwrapped heading
+        groups = list(self.groups)
+        first = other.groups[0]
+        if groups[-1][0] == first[0]:
+            groups[-1] = (first[0], groups[-1][1] + first[1])
+            groups += other.groups[1:]
         else:
-            groups.append([float(seg.direction), length])
-    return groups or [[1.0, 0.0]]
+            groups += other.groups
+        return Route(np.concatenate([self.s, self.length + other.s[1:]]),
+                     np.vstack([self.poses, P2]), tuple(groups))
+
+
+def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: int):
+    """(route, colliding samples) of the shortest collision-free word, else the least
+    colliding one; ``(None, inf)`` when no word has at most ``max_groups`` gear groups."""
+    best, best_hits = None, math.inf
+    for path in reeds_shepp_candidates(start, goal, turn_radius)[:max_words]:
+        route = Route.from_rs(path)
+        if len(route.groups) > max_groups:
+            continue
+        hits = 0 if collides is None else int(np.count_nonzero(collides(route.poses)))
+        if hits < best_hits:
+            best, best_hits = route, hits
+        if hits == 0:
+            break
+    return best, best_hits
+
+
+def _via_poses(start: np.ndarray, goal: np.ndarray, reach: float) -> list[np.ndarray]:
+    """Intermediate poses for two-word detours: along the start and goal headings."""
+    vias = []
+    for pose in (goal, start):
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        for d in (reach, -reach, 2 * reach, -2 * reach):
+            vias.append(np.array([pose[0] + d * c, pose[1] + d * s, pose[2]]))
+    return vias
 
 
 def reeds_shepp_guess(
     layout: Layout, start: np.ndarray, goal: np.ndarray, turn_radius: float, max_speed: float,
     collides: Callable[[np.ndarray], np.ndarray] | None = None, max_words: int = 24,
+    max_sections: int | None = None,
 ) -> Guess | None:
-    """Warm start on a Reeds-Shepp path; ``None`` if no word fits the sections.
+    """Warm start on a Reeds-Shepp route; ``None`` if no route fits ``max_sections``.
 
     Without ``collides`` the shortest word is used. With it (a function of poses (n, 3)
-    returning a boolean per pose), the shortest word that is collision-free is used, or
-    failing that the one with the fewest colliding samples: the obstacle-blind optimum
-    often drives through a parked car, and a clear detour converges much faster.
+    returning a boolean per pose), the shortest collision-free word is used; if every
+    word collides, two words through an intermediate pose on the start's or the goal's
+    heading line are tried (a driver pulls forward or backs up before turning in), and
+    failing that the least colliding word. The obstacle-blind optimum often drives
+    through a parked car; a clear detour converges much faster. A route with more gear
+    groups than ``layout.sections`` gets more sections, up to ``max_sections``.
     """
-    best, best_hits = None, math.inf
-    for path in reeds_shepp_candidates(start, goal, turn_radius)[:max_words]:
-        if len(_gear_groups(path)) > layout.sections:
-            continue
-        if collides is None:
-            best = path
-            break
-        poses = np.array([[w.x, w.y, w.yaw] for w in path.waypoints()])
-        hits = int(np.count_nonzero(collides(poses)))
-        if hits < best_hits:
-            best, best_hits = path, hits
-        if hits == 0:
-            break
-    if best is None:
+    max_sections = max(max_sections or layout.sections, layout.sections)
+    route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
+    if collides is not None and hits > 0:
+        for via in _via_poses(start, goal, 1.5 * turn_radius):
+            if collides(via[None])[0]:
+                continue
+            first, h1 = _best_word(start, via, turn_radius, collides, max_sections, 8)
+            if first is None or h1 > 0:
+                continue
+            second, h2 = _best_word(via, goal, turn_radius, collides, max_sections, 8)
+            if second is None or h2 > 0:
+                continue
+            joined = first.then(second)
+            if len(joined.groups) <= max_sections and (hits > 0 or joined.length < route.length):
+                route, hits = joined, 0
+    if route is None:
         return None
-    return _guess_from_path(layout, best, start, goal, turn_radius, max_speed)
+    sections = max(layout.sections, len(route.groups))
+    return _guess_from_route(Layout(sections, layout.nodes_per_section), route, start, goal,
+                             turn_radius, max_speed)
 
 
-def _guess_from_path(
-    layout: Layout, path, start: np.ndarray, goal: np.ndarray, turn_radius: float,
+def _guess_from_route(
+    layout: Layout, route: Route, start: np.ndarray, goal: np.ndarray, turn_radius: float,
     max_speed: float,
 ) -> Guess:
-    """Nodes on a Reeds-Shepp path.
+    """Nodes on a route.
 
-    Consecutive segments of one gear form a group; each group gets at least one
-    section (long groups get the spare ones), which fixes each section's direction.
-    Nodes are spread so that a trapezoidal speed profile (zero at the joins, cruising
-    at 0.8 * max_speed) carries the car from node to node; curvature follows the path.
+    Each gear group gets at least one section (long groups get the spare ones), which
+    fixes each section's direction. Nodes are spread so that a trapezoidal speed
+    profile (zero at the joins, cruising at 0.8 * max_speed) carries the car from node
+    to node; curvature follows the route.
     """
-    groups = _gear_groups(path)
-
+    groups = route.groups
     S, K = layout.sections, layout.nodes_per_section
     count = [1] * len(groups)
     for _ in range(S - len(groups)):
         count[int(np.argmax([g[1] / c for g, c in zip(groups, count, strict=True)]))] += 1
-    s_dense, P, _ = _dense_rs(path)
-    total = s_dense[-1]
-    scale = path.total_length / total if total > 0 else 1.0  # waypoint chords vs arcs
+    s_dense, P = route.s, route.poses
     X, U, sigma, directions = [], [], [], []
     s0 = 0.0
     for (d, length), n in zip(groups, count, strict=True):
         for part in range(n):
             a = s0 + length * part / n
-            b = s0 + length * (part + 1) / n
+            seg_len = length / n
             # trapezoidal speed: zero at both ends, constant cruise between; nodes sit
             # where the first-order-hold speed profile carries the car
-            seg_len = b - a
             cruise = 0.8 * max_speed
             dur = max(seg_len * (K - 1) / (cruise * (K - 2)), 0.05)
             v = np.full(K, cruise)
             v[0] = v[-1] = 0.0
             travelled = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]))])
-            frac = travelled / travelled[-1]
-            s_nodes = (a + frac * seg_len) / scale
+            s_nodes = a + travelled / travelled[-1] * seg_len
             x = np.stack([np.interp(s_nodes, s_dense, P[:, i]) for i in range(3)], axis=1)
-            v = d * v * (seg_len / dur) / (cruise * (K - 2) / (K - 1)) if seg_len > 1e-9 else 0 * v
-            kappa = (np.gradient(x[:, 2], s_nodes * scale) * d if seg_len > 1e-6 else np.zeros(K))
+            if seg_len > 1e-6:
+                v = d * v * (seg_len / dur) / (cruise * (K - 2) / (K - 1))
+                kappa = np.gradient(x[:, 2], s_nodes) * d
+            else:
+                v, kappa = np.zeros(K), np.zeros(K)
             X.append(x)
             U.append(np.stack([v, np.clip(kappa, -1 / turn_radius, 1 / turn_radius)], axis=1))
             sigma.append(dur)
