@@ -48,7 +48,9 @@ def _unreachable_reason(scenario: Scenario) -> str | None:
     start, goal = shapely.Point(scenario.start[:2]), shapely.Point(scenario.goal[:2])
     for part in shapely.get_parts(free):
         if part.covers(start):
-            return None if part.covers(goal) else "goal unreachable: it is enclosed, cut off from the start"
+            if part.covers(goal):
+                return None
+            return "goal unreachable: it is enclosed, cut off from the start"
     return None
 
 
@@ -97,7 +99,8 @@ class Planner:
         if settings.init == "rs":
             guess = reeds_shepp_guess(layout, start, goal, vehicle.min_turning_radius,
                                       vehicle.max_speed, checker.collides,
-                                      max_sections=settings.max_sections)
+                                      max_sections=settings.max_sections,
+                                      car_length=vehicle.length)
             if (guess is not None and settings.directions is not None
                     and guess.directions != settings.directions):
                 guess = None
@@ -107,7 +110,8 @@ class Planner:
         for pattern in patterns:
             yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
 
-    def _providers(self, scenario: Scenario, settings: PlannerSettings, margin: float) -> list[RowProvider]:
+    def _providers(self, scenario: Scenario, settings: PlannerSettings,
+                   margin: float) -> list[RowProvider]:
         if settings.obstacle_form == "paper_trigger":
             body = body_points(scenario)
             return [WorkspaceBounds(scenario.bounds, body, margin),
@@ -148,7 +152,7 @@ class Planner:
             if time.perf_counter() > deadline:
                 break
             margin, current = settings.margin, settings
-            for repair in range(settings.repair_attempts + 1):
+            for _ in range(settings.repair_attempts + 1):
                 attempts += 1
                 result, lay, build_s = self._solve(scenario, current, guess, margin, deadline)
                 totals["build"] += build_s

@@ -105,9 +105,8 @@ def run_scvx(
         actual = merit - new_merit
         scale = max(1.0, abs(merit))
         ratio = actual / predicted if predicted > 1e-9 * scale else 1.0
-        step = float(np.max(
-            np.abs(sc.scale_x(sol.X) - sc.scale_x(X)).sum(1) + np.abs(sc.scale_u(sol.U) - sc.scale_u(U)).sum(1)
-        ))
+        step = float(np.max(np.abs(sc.scale_x(sol.X) - sc.scale_x(X)).sum(1)
+                            + np.abs(sc.scale_u(sol.U) - sc.scale_u(U)).sum(1)))
         decision = update_radius(ratio, radius, settings.trust_region)
         records.append(IterationRecord(
             it, float(new_merit), float(predicted), float(actual), float(ratio),
@@ -132,8 +131,9 @@ def run_scvx(
                       f"violation {violation.max():.2e} m: the goal may be unreachable")
             break
         radius = decision.radius
-        if not decision.accepted and radius <= settings.trust_region.minimum and records[-2:-1] \
-                and not records[-2].accepted and records[-2].trust_radius <= settings.trust_region.minimum:
+        floor = settings.trust_region.minimum
+        if (len(records) >= 2 and not records[-1].accepted and not records[-2].accepted
+                and records[-2].trust_radius <= floor and radius <= floor):
             status, reason = "infeasible", "trust region collapsed: no step improves the merit"
             break
     return ScvxResult(X, U, sigma, status, reason, tuple(records), t_disc, t_solve)

@@ -99,7 +99,7 @@ class PlannerSettings:
     violation_tolerance: float = 1e-3
     step_tolerance: float = 1e-2
     cost_tolerance: float = 5e-2
-    margin: float = 0.05
+    margin: float = 0.02
     obstacle_slots: int = 3
     steer_continuous: bool = False
     max_duration_s: float = 60.0
@@ -116,10 +116,13 @@ class PlannerSettings:
         if self.solver not in ("clarabel", "ecos"):
             raise ValueError(f"solver must be 'clarabel' or 'ecos', got {self.solver!r}")
         if self.obstacle_form not in ("keepout", "paper_trigger"):
-            raise ValueError(f"obstacle_form must be 'keepout' or 'paper_trigger', got {self.obstacle_form!r}")
-        if self.directions is not None:
-            if len(self.directions) != self.sections or any(d not in (1, -1) for d in self.directions):
-                raise ValueError(f"directions must be {self.sections} values of +1/-1, got {self.directions}")
+            raise ValueError("obstacle_form must be 'keepout' or 'paper_trigger', "
+                             f"got {self.obstacle_form!r}")
+        if self.directions is not None and (
+                len(self.directions) != self.sections
+                or any(d not in (1, -1) for d in self.directions)):
+            raise ValueError(f"directions must be {self.sections} values of +1/-1, "
+                             f"got {self.directions}")
 
     def with_(self, **changes: Any) -> PlannerSettings:
         return replace(self, **changes)

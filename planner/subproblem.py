@@ -167,7 +167,8 @@ class ConvexSubproblem:
     ) -> None:
         """Set what is fixed during one planning attempt (unscaled inputs)."""
         self.scaling = sc = scaling
-        self.start.value, self.goal.value = sc.scale_x(np.asarray(start)), sc.scale_x(np.asarray(goal))
+        self.start.value = sc.scale_x(np.asarray(start))
+        self.goal.value = sc.scale_x(np.asarray(goal))
         self.v_lo.value, self.v_hi.value = v_lo / sc.Du[0], v_hi / sc.Du[0]
         S = self.structure.sections
         self.sigma_lo.value = np.full(S, sigma_bounds[0] / sc.Ds)

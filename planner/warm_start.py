@@ -49,7 +49,9 @@ def linear_guess(
     return Guess(X, np.zeros((layout.nodes, 2)), sigma, tuple(directions), goal)
 
 
-def direction_candidates(start: np.ndarray, goal: np.ndarray, sections: int) -> list[tuple[int, ...]]:
+def direction_candidates(
+    start: np.ndarray, goal: np.ndarray, sections: int
+) -> list[tuple[int, ...]]:
     """Direction patterns to try without a warm start, most plausible first.
 
     The first section drives towards the goal as seen from the start; the last arrives
@@ -167,20 +169,31 @@ def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: i
     return best, best_hits
 
 
-def _via_poses(start: np.ndarray, goal: np.ndarray, reach: float) -> list[np.ndarray]:
-    """Intermediate poses for two-word detours: along the start and goal headings."""
+def _via_poses(start: np.ndarray, goal: np.ndarray, car_length: float) -> list[np.ndarray]:
+    """Intermediate poses for two-word detours, nearest the goal first.
+
+    Poses on the goal's heading line (ahead of and behind it) and beside it towards
+    the start (a driver lines up next to the slot), then on the start's heading line
+    (a driver pulls forward or backs up first).
+    """
     vias = []
-    for pose in (goal, start):
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        for d in (reach, -reach, 2 * reach, -2 * reach):
-            vias.append(np.array([pose[0] + d * c, pose[1] + d * s, pose[2]]))
+    c, s = math.cos(goal[2]), math.sin(goal[2])
+    side = 1.0 if (-s * (start[0] - goal[0]) + c * (start[1] - goal[1])) >= 0 else -1.0
+    for along in (0.25, -0.25, 0.5, -0.5, 1.0, 1.5):
+        for lateral in (0.0, 0.5, 1.0):
+            a, b = along * car_length, side * lateral * car_length
+            vias.append(np.array([goal[0] + a * c - b * s, goal[1] + a * s + b * c, goal[2]]))
+    c, s = math.cos(start[2]), math.sin(start[2])
+    for along in (0.5, -0.5, 1.0, -1.0, 2.0, -2.0):
+        a = along * car_length
+        vias.append(np.array([start[0] + a * c, start[1] + a * s, start[2]]))
     return vias
 
 
 def reeds_shepp_guess(
     layout: Layout, start: np.ndarray, goal: np.ndarray, turn_radius: float, max_speed: float,
     collides: Callable[[np.ndarray], np.ndarray] | None = None, max_words: int = 24,
-    max_sections: int | None = None,
+    max_sections: int | None = None, car_length: float | None = None,
 ) -> Guess | None:
     """Warm start on a Reeds-Shepp route; ``None`` if no route fits ``max_sections``.
 
@@ -195,14 +208,14 @@ def reeds_shepp_guess(
     max_sections = max(max_sections or layout.sections, layout.sections)
     route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
     if collides is not None and hits > 0:
-        for via in _via_poses(start, goal, 1.5 * turn_radius):
+        for via in _via_poses(start, goal, car_length or 2 * turn_radius):
             if collides(via[None])[0]:
                 continue
-            first, h1 = _best_word(start, via, turn_radius, collides, max_sections, 8)
-            if first is None or h1 > 0:
-                continue
-            second, h2 = _best_word(via, goal, turn_radius, collides, max_sections, 8)
+            second, h2 = _best_word(via, goal, turn_radius, collides, max_sections, 6)
             if second is None or h2 > 0:
+                continue
+            first, h1 = _best_word(start, via, turn_radius, collides, max_sections, 6)
+            if first is None or h1 > 0:
                 continue
             joined = first.then(second)
             if len(joined.groups) <= max_sections and (hits > 0 or joined.length < route.length):

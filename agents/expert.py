@@ -1,0 +1,396 @@
+"""The planner as an expert policy: plan on each new episode, track, replan when needed.
+
+    >>> import gymnasium as gym, park_env
+    >>> from agents.expert import ExpertPolicy
+    >>> env = gym.make("ParkEnv/Bay-v0")
+    >>> policy = ExpertPolicy(env)
+    >>> obs, info = env.reset(seed=0)
+    >>> action, _ = policy.predict(obs)
+
+On the first call of each episode (a reset is detected from the env's step counter and
+episode objects, from SB3's ``episode_start``, or signalled by :meth:`ExpertPolicy.reset`)
+the policy reads the true start, goal, walls and parked cars through an adapter
+(:mod:`agents.adapters`), plans with :class:`planner.Planner` (footprint model, as the
+scenario says) and tracks the plan with :class:`~agents.tracking.TrackingController`.
+
+* A plan that does not converge is retried with the fallbacks of
+  :attr:`ExpertSettings.fallbacks` (linear warm start, more sections, a larger time
+  budget) before the policy gives up.
+* When the tracking error exceeds ``replan_error_m`` / ``replan_heading_rad``, the car
+  brakes to a stop and a new plan starts from where it stands.
+* When the car has stopped at the end of the plan but fails the strict parking test
+  (0.1 m, 3 deg), one corrective plan from there is tried (``goal_corrections``).
+* After giving up the car brakes and stays stopped.
+
+Nothing here raises into the rollout loop: planner errors become statuses, reported in
+:attr:`ExpertPolicy.last_info` together with planning times and tracking errors.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.adapters import EnvAdapter, EnvReadError, make_adapter
+from agents.tracking import TrackerSettings, TrackingController, VehicleState
+from park_env.scenario import Scenario
+from planner import Plan, Planner, PlannerSettings
+
+log = logging.getLogger(__name__)
+
+#: Default fallback chain: changes applied to the planner settings, tried in order.
+#: The key ``"curvature_margin"`` is the expert's own (see ExpertSettings); the others are
+#: fields of :class:`planner.PlannerSettings`.
+DEFAULT_FALLBACKS: tuple[Mapping[str, Any], ...] = (
+    {},
+    {"init": "linear"},
+    {"sections": 4},
+    {"sections": 5},
+    {"curvature_margin": 0.0},
+    {"curvature_margin": 0.0, "nodes_per_section": 18, "time_budget_s": 20.0},
+)
+
+
+@dataclass(frozen=True)
+class ExpertSettings:
+    """Knobs of :class:`ExpertPolicy`.
+
+    Attributes:
+        curvature_margin: fraction of the car's largest curvature withheld from the
+            planner (it plans with ``(1 - margin) * max_curvature``), so the tracker
+            keeps steering authority to correct errors on full-lock arcs. A fallback
+            entry may override it (``{"curvature_margin": 0.0}``).
+        replan_error_m: replan when the lateral tracking error exceeds this (m).
+        replan_heading_rad: ... or when the heading error exceeds this (rad).
+        max_replans: tracking-error replans allowed per episode.
+        goal_corrections: corrective plans allowed per episode when the car stops at
+            the plan's end outside the strict parking tolerance.
+        fallbacks: planner-settings changes tried in order until a plan converges;
+            the first entry is normally ``{}`` (the settings as given).
+        stop_speed: speed below which the car counts as stopped before replanning (m/s).
+        accept_unconverged: use a non-converged plan that is collision-free and ends
+            within ``unconverged_goal_error_m`` of the goal when every fallback failed.
+        unconverged_goal_error_m: see ``accept_unconverged`` (m).
+    """
+
+    curvature_margin: float = 0.08
+    replan_error_m: float = 0.5
+    replan_heading_rad: float = math.radians(20.0)
+    max_replans: int = 3
+    goal_corrections: int = 1
+    fallbacks: tuple[Mapping[str, Any], ...] = DEFAULT_FALLBACKS
+    stop_speed: float = 0.02
+    accept_unconverged: bool = False
+    unconverged_goal_error_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("replan_error_m", "replan_heading_rad", "stop_speed",
+                     "unconverged_goal_error_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+        if not (0.0 <= self.curvature_margin < 1.0):
+            raise ValueError(f"curvature_margin must be in [0, 1), got {self.curvature_margin!r}")
+        if self.max_replans < 0 or self.goal_corrections < 0:
+            raise ValueError("max_replans and goal_corrections must be >= 0")
+        if not self.fallbacks:
+            raise ValueError("fallbacks must hold at least one entry ({} = settings as given)")
+        object.__setattr__(self, "fallbacks", tuple(dict(f) for f in self.fallbacks))
+
+
+@dataclass
+class _Episode:
+    """Per-episode state of the policy."""
+
+    token: object = None
+    steps: float = -1.0
+    phase: str = "new"  # new | tracking | braking | done | gave_up
+    tracker: TrackingController | None = None
+    plan: Plan | None = None
+    replans: int = 0
+    corrections: int = 0
+    planner_calls: int = 0
+    planning_time_s: float = 0.0
+    pending: str = ""  # why the car is braking: "replan" | "correct"
+    gave_up_reason: str | None = None
+    plans: list[dict[str, Any]] = field(default_factory=list)
+
+
+class ExpertPolicy:
+    """Planner + tracking controller as a policy for park_env and highway-env parking envs.
+
+    Args:
+        env: the env the policy acts in (it reads the env's internals each episode).
+        planner_settings: base settings of the planner (default ``PlannerSettings()``).
+        replan_error_m: shortcut for ``settings.replan_error_m`` (m).
+        tracker_settings: settings of the tracking controller.
+        settings: the policy's own settings (:class:`ExpertSettings`).
+        adapter: a ready adapter (default: :func:`agents.adapters.make_adapter`).
+
+    Raises:
+        EnvReadError: the env's internals cannot be read (raised here, at construction,
+            for envs of an unknown kind; highway-env envs are checked at each episode).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        planner_settings: PlannerSettings | None = None,
+        replan_error_m: float | None = None,
+        tracker_settings: TrackerSettings | None = None,
+        settings: ExpertSettings | None = None,
+        adapter: EnvAdapter | None = None,
+    ) -> None:
+        self.env = env
+        self.settings = settings or ExpertSettings()
+        if replan_error_m is not None:
+            self.settings = replace(self.settings, replan_error_m=float(replan_error_m))
+        self.planner_settings = planner_settings or PlannerSettings()
+        self.tracker_settings = tracker_settings or TrackerSettings()
+        self.planner = Planner(self.planner_settings)  # one per policy: caches subproblems
+        self._adapter = adapter
+        if adapter is None:
+            self._adapter = make_adapter(env) if _ready(env) else None
+        self._episode = _Episode()
+        self.last_info: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ policy API
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """SB3's signature: ``(action, state)``; ``observation`` is only used for its
+        batch shape (the policy reads the true state from the env)."""
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset()
+        action = self._act()
+        if _batched(observation):
+            action = action[None, :]
+        return action, state
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        """The action for ``observation`` (see :meth:`predict`)."""
+        return self.predict(observation)[0]
+
+    def reset(self) -> None:
+        """Forget the current episode: the next call reads the env and plans afresh."""
+        self._episode = _Episode()
+
+    @property
+    def adapter(self) -> EnvAdapter:
+        if self._adapter is None:
+            self._adapter = make_adapter(self.env)
+        return self._adapter
+
+    @property
+    def plan(self) -> Plan | None:
+        """The plan being tracked (``None`` before the first one or after giving up)."""
+        return self._episode.plan
+
+    @property
+    def done(self) -> bool:
+        """The policy has finished the episode (parked or given up) and holds still."""
+        return self._episode.phase in ("done", "gave_up")
+
+    # ------------------------------------------------------------------ internals
+    def _act(self) -> np.ndarray:
+        adapter = self.adapter
+        token, steps = adapter.episode_token()
+        ep = self._episode
+        if ep.phase == "new" or token is not ep.token or steps < ep.steps:
+            if ep.phase != "new":
+                ep = self._episode = _Episode()
+            ep.token = token
+            self._start(adapter)
+        ep.steps = steps
+        state = adapter.state()
+        accel, steer = self._control(adapter, state)
+        self._update_info(state)
+        return adapter.action(accel, steer)
+
+    def _start(self, adapter: EnvAdapter) -> None:
+        """Read the scenario and plan the episode's first manoeuvre."""
+        if self._plan_from_here(adapter, "episode start"):
+            self._episode.phase = "tracking"
+
+    def _control(self, adapter: EnvAdapter, state: VehicleState) -> tuple[float, float]:
+        """(acceleration m/s^2, steer rad) for this step, advancing the phase machine."""
+        ep = self._episode
+        cfg = self.settings
+        if ep.phase == "tracking":
+            assert ep.tracker is not None
+            cmd = ep.tracker.command(state)
+            err = ep.tracker.error
+            off_track = (abs(err.lateral_m) > cfg.replan_error_m
+                         or abs(err.heading_rad) > cfg.replan_heading_rad)
+            if off_track and not ep.tracker.finished and ep.replans < cfg.max_replans:
+                log.info("tracking error %.2f m / %.1f deg: braking to replan",
+                         err.lateral_m, math.degrees(err.heading_rad))
+                ep.replans += 1
+                ep.phase, ep.pending = "braking", "replan"
+                return self._brake(adapter, state)
+            if ep.tracker.finished:
+                if adapter.is_parked() or ep.corrections >= cfg.goal_corrections:
+                    ep.phase = "done"
+                else:
+                    ep.corrections += 1
+                    ep.phase, ep.pending = "braking", "correct"
+                    return self._brake(adapter, state)
+            return cmd.acceleration, cmd.steer
+        if ep.phase == "braking":
+            if abs(state.speed) > cfg.stop_speed:
+                return self._brake(adapter, state)
+            if self._plan_from_here(adapter, ep.pending):
+                ep.phase = "tracking"
+                return self._control(adapter, state)
+            if ep.pending == "correct":  # a failed correction keeps the car where it is
+                ep.phase = "done"
+            return self._brake(adapter, state)
+        return self._brake(adapter, state)  # done, gave_up
+
+    def _brake(self, adapter: EnvAdapter, state: VehicleState) -> tuple[float, float]:
+        a_max = adapter.vehicle.max_acceleration
+        accel = min(a_max, max(-a_max, -state.speed / adapter.dt))
+        steer = 0.0
+        tracker = self._episode.tracker
+        if tracker is not None:
+            steer = tracker._last_steer  # keep the wheels where they are
+        return accel, steer
+
+    def _plan_from_here(self, adapter: EnvAdapter, why: str) -> bool:
+        """Plan from the car's pose; on success install a tracker and return True."""
+        ep = self._episode
+        try:
+            scenario = adapter.scenario()
+        except EnvReadError:
+            raise  # the env is not one the expert can read: a usage error, said clearly
+        except Exception as error:  # e.g. a start pose in collision: report, do not crash
+            log.exception("cannot build the scenario (%s)", why)
+            self._give_up(f"cannot read the scenario: {error}")
+            return False
+        plan = self._plan_with_fallbacks(scenario, why)
+        if plan is None:
+            if why != "correct":
+                self._give_up(ep.plans[-1]["reason"] if ep.plans else "no plan")
+            return False
+        try:
+            ep.tracker = TrackingController.from_plan(plan, adapter.vehicle, adapter.dt,
+                                                      self.tracker_settings)
+        except ValueError as error:
+            self._give_up(f"plan cannot be tracked: {error}")
+            return False
+        ep.plan = plan
+        adapter.show_path(plan.trajectory.poses if plan.trajectory is not None else None)
+        return True
+
+    def _plan_with_fallbacks(self, scenario: Scenario, why: str) -> Plan | None:
+        ep = self._episode
+        cfg = self.settings
+        best: Plan | None = None
+        for index, changes in enumerate(cfg.fallbacks):
+            planner_changes = {k: v for k, v in changes.items() if k != "curvature_margin"}
+            margin = float(changes.get("curvature_margin", cfg.curvature_margin))
+            try:
+                settings = self.planner_settings.with_(**planner_changes)
+            except (TypeError, ValueError) as error:
+                log.warning("fallback %d %s is not valid planner settings: %s",
+                            index, changes, error)
+                continue
+            t0 = time.perf_counter()
+            try:
+                plan = self.planner.plan(_with_curvature_margin(scenario, margin), settings)
+            except Exception as error:  # the planner must never crash the rollout
+                log.exception("planner raised on fallback %d", index)
+                plan = Plan("solver_error", f"planner raised {type(error).__name__}: {error}",
+                            scenario.name)
+            elapsed = time.perf_counter() - t0
+            ep.planner_calls += 1
+            ep.planning_time_s += elapsed
+            record = {
+                "why": why, "fallback": index, "changes": dict(changes),
+                "status": plan.status, "reason": plan.reason, "time_s": elapsed,
+                "path_length_m": plan.path_length_m, "cusps": plan.cusps,
+            }
+            ep.plans.append(record)
+            log.info("plan (%s, fallback %d %s): %s — %s in %.2f s", why, index, changes,
+                     plan.status, plan.reason, elapsed)
+            if plan.converged and plan.trajectory is not None:
+                return plan
+            if plan.status == "bad_input":
+                break  # the scenario itself is refused: no settings will help
+            if (plan.trajectory is not None and plan.collision_free
+                    and math.isfinite(plan.goal_error_m)
+                    and (best is None or plan.goal_error_m < best.goal_error_m)):
+                best = plan
+        if (cfg.accept_unconverged and best is not None
+                and best.goal_error_m <= cfg.unconverged_goal_error_m):
+            log.info("using an unconverged, collision-free plan (%s)", best.status)
+            return best
+        return None
+
+    def _give_up(self, reason: str) -> None:
+        ep = self._episode
+        log.warning("expert gives up: %s", reason)
+        ep.phase = "gave_up"
+        ep.plan = None
+        ep.gave_up_reason = reason
+
+    def _update_info(self, state: VehicleState) -> None:
+        ep = self._episode
+        last = ep.plans[-1] if ep.plans else {}
+        err = ep.tracker.error if ep.tracker is not None else None
+        self.last_info = {
+            "phase": ep.phase,
+            "plan_status": last.get("status"),
+            "plan_reason": last.get("reason"),
+            "planning_time_s": last.get("time_s", 0.0),
+            "planning_time_total_s": ep.planning_time_s,
+            "planner_calls": ep.planner_calls,
+            "replans": ep.replans,
+            "corrections": ep.corrections,
+            "fallback": last.get("fallback"),
+            "plan_path_length_m": ep.plan.path_length_m if ep.plan is not None else math.nan,
+            "plan_cusps": ep.plan.cusps if ep.plan is not None else 0,
+            "tracking_lateral_error_m": err.lateral_m if err is not None else math.nan,
+            "tracking_heading_error_rad": err.heading_rad if err is not None else math.nan,
+            "segment": err.segment if err is not None else 0,
+            "speed": state.speed,
+            "gave_up": ep.phase == "gave_up",
+            "gave_up_reason": ep.gave_up_reason,
+            "plans": list(ep.plans),
+        }
+
+
+def _with_curvature_margin(scenario: Scenario, margin: float) -> Scenario:
+    """The scenario with a vehicle whose largest curvature is ``(1 - margin)`` times as big."""
+    if margin <= 0.0:
+        return scenario
+    vehicle = scenario.vehicle
+    steer = math.atan((1.0 - margin) * math.tan(vehicle.max_steer))
+    return scenario.with_(vehicle=replace(vehicle, max_steer=steer))
+
+
+def _ready(env: gym.Env) -> bool:
+    """Whether the env can be read now (highway-env has no road before its first reset)."""
+    u = getattr(env, "unwrapped", env)
+    return not (hasattr(u, "road") and getattr(u, "road", None) is None)
+
+
+def _batched(observation: Any) -> bool:
+    """True for a vectorised observation (SB3 VecEnv: a leading batch axis)."""
+    if isinstance(observation, Mapping):
+        first = observation.get("observation")
+        if first is None and observation:
+            first = next(iter(observation.values()))
+        return first is not None and np.ndim(first) == 2
+    return observation is not None and np.ndim(observation) == 2

@@ -1,0 +1,611 @@
+"""Tracking controller: turns a planned trajectory into acceleration and steering commands.
+
+The reference (a planner :class:`~planner.plan.Trajectory`, or any sampled path of the
+rear-axle centre) is split at its cusps into segments of one driving direction. Each
+segment is tracked by path (nearest point), not by time:
+
+* **Speed.** A profile that accelerates from rest, cruises at the plan's segment speed
+  (clipped to ``speed_fraction * max_speed``) and brakes to zero at the segment's end,
+  with at most ``accel_fraction * max_acceleration``. The braking law is solved for the
+  discrete policy step (the speed is held by a constant acceleration over ``dt``), so the
+  car stops on the end point instead of short of it or past it. At a cusp the car stops,
+  then the next segment starts in the other gear.
+* **Steering.** A feedforward curvature (the reference's heading change over the distance
+  the car will travel during the next step, divided by that distance) plus a feedback on
+  the lateral and heading errors of the rear-axle centre. In arc length the error
+  dynamics are a double integrator in both gears (``e' = d * theta_e``,
+  ``(d * theta_e)' = kappa - kappa_ref`` with ``d = +-1`` the gear), so one law serves
+  forward and reverse. Three laws are available (:data:`LATERAL_LAWS`):
+
+  - ``"lqr"`` (default): discrete-time LQR on that double integrator, re-solved for the
+    step length ``|v| dt`` (m) of the current step, weights matching a closed loop of
+    natural frequency ``bandwidth / R_min`` (1/m) and damping ``damping``;
+  - ``"rear_feedback"``: the nonlinear rear-wheel-feedback law (Samson), continuous
+    gains ``k_e = w^2``, ``k_theta = 2 zeta w``;
+  - ``"pure_pursuit"``: the arc through a look-ahead point on the path (behind the car
+    when reversing), look-ahead ``lookahead_min_m + lookahead_gain * |v|``.
+
+  The measurements behind the default are in :mod:`agents.evaluate` and the tests.
+
+The controller works in physical units (m/s^2 and rad); an adapter of
+:mod:`agents.adapters` maps them to an env's normalised actions.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from park_env.kinematics import arc_step, wrap_angle
+from park_env.vehicle import Vehicle
+
+log = logging.getLogger(__name__)
+
+LateralLaw = Literal["lqr", "rear_feedback", "pure_pursuit"]
+LATERAL_LAWS: tuple[str, ...] = ("lqr", "rear_feedback", "pure_pursuit")
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """The state a tracker needs: rear-axle pose and signed speed.
+
+    Attributes:
+        x, y: rear-axle centre (m).
+        heading: heading of the car body (rad).
+        speed: signed speed (m/s, negative when reversing).
+    """
+
+    x: float
+    y: float
+    heading: float
+    speed: float
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    """Knobs of :class:`TrackingController` (lengths in m, speeds in m/s, angles in rad).
+
+    Attributes:
+        lateral_law: one of :data:`LATERAL_LAWS`.
+        bandwidth: closed-loop natural frequency of the lateral error times the
+            vehicle's minimum turning radius (dimensionless); the error decays over
+            about ``R_min / bandwidth`` metres of travel.
+        damping: damping ratio of the lateral loop (>= 0.71 for the LQR weights).
+        lookahead_min_m: pure pursuit's smallest look-ahead distance (m), as a multiple
+            of the minimum turning radius when ``lookahead_relative`` is True.
+        lookahead_gain: pure pursuit's look-ahead per unit speed (s).
+        lookahead_relative: scale ``lookahead_min_m`` by the minimum turning radius.
+        speed_fraction: cruise speed cap as a fraction of ``vehicle.max_speed``.
+        min_speed_fraction: the cruise speed never drops below this fraction of the cap,
+            whatever the plan's speed on the segment.
+        use_plan_speed: cruise at the plan's largest ``|v|`` on each segment (clipped to
+            the cap and floor); otherwise always at the cap.
+        accel_fraction: acceleration used by the speed profile, as a fraction of
+            ``vehicle.max_acceleration`` (commands may use the full value to correct).
+        cusp_tolerance_m: at a cusp the next segment starts once the car is stopped
+            within this distance of (or past) the segment's end.
+        goal_tolerance_m: at the goal the car creeps forward or back until it is within
+            this distance along the path, then holds.
+        stop_speed: speeds below this count as stopped (m/s).
+        search_back_m / search_ahead_m: window of the nearest-point search along the
+            segment around the last match (m); the window also grows with speed.
+    """
+
+    lateral_law: LateralLaw = "lqr"
+    bandwidth: float = 1.0
+    damping: float = 1.0
+    lookahead_min_m: float = 0.5
+    lookahead_gain: float = 0.3
+    lookahead_relative: bool = True
+    speed_fraction: float = 0.8
+    min_speed_fraction: float = 0.4
+    use_plan_speed: bool = True
+    accel_fraction: float = 0.5
+    cusp_tolerance_m: float = 0.05
+    goal_tolerance_m: float = 0.01
+    stop_speed: float = 0.01
+    search_back_m: float = 0.5
+    search_ahead_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.lateral_law not in LATERAL_LAWS:
+            raise ValueError(
+                f"lateral_law must be one of {LATERAL_LAWS}, got {self.lateral_law!r}"
+            )
+        for name in ("bandwidth", "speed_fraction", "accel_fraction", "lookahead_min_m",
+                     "cusp_tolerance_m", "goal_tolerance_m", "stop_speed",
+                     "search_back_m", "search_ahead_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+        for name in ("damping", "lookahead_gain", "min_speed_fraction"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if self.lateral_law == "lqr" and self.damping < 1 / math.sqrt(2):
+            raise ValueError(f"the LQR weights need damping >= 0.71, got {self.damping!r}")
+        if self.speed_fraction > 1 or self.accel_fraction > 1 or self.min_speed_fraction > 1:
+            raise ValueError("speed_fraction, accel_fraction, min_speed_fraction must be <= 1")
+
+
+# ---------------------------------------------------------------------------- reference
+@dataclass(frozen=True)
+class Segment:
+    """One stretch of the reference driven in one gear.
+
+    Attributes (equal-length arrays, at least two samples):
+        s: arc length from the segment's start (m), strictly increasing.
+        x, y: rear-axle centre (m).
+        heading: car heading (rad), unwrapped (continuous).
+        curvature: path curvature (1/m), ``heading' = direction * curvature`` per metre.
+        speed: the plan's ``|v|`` (m/s), a guide for the cruise speed.
+        direction: +1 forward, -1 reverse.
+    """
+
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    curvature: np.ndarray
+    speed: np.ndarray
+    direction: int
+
+    @property
+    def length(self) -> float:
+        """Arc length of the segment (m)."""
+        return float(self.s[-1])
+
+    @property
+    def end_pose(self) -> np.ndarray:
+        """``[x, y, heading]`` at the segment's end (m, m, rad)."""
+        return np.array([self.x[-1], self.y[-1], self.heading[-1]])
+
+    def heading_at(self, s: float | np.ndarray) -> float | np.ndarray:
+        """Reference heading (rad) at arc length ``s``; constant beyond the ends."""
+        return np.interp(s, self.s, self.heading)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A reference path split at its cusps: a sequence of :class:`Segment` (see module doc)."""
+
+    segments: tuple[Segment, ...]
+
+    @property
+    def goal(self) -> np.ndarray:
+        """``[x, y, heading]`` at the end of the last segment (m, m, rad)."""
+        return self.segments[-1].end_pose
+
+    @property
+    def cusps(self) -> int:
+        """Number of gear changes."""
+        return len(self.segments) - 1
+
+    @property
+    def length(self) -> float:
+        """Total arc length (m)."""
+        return float(sum(seg.length for seg in self.segments))
+
+    def poses(self) -> np.ndarray:
+        """All samples ``[x, y, heading]`` (N, 3), for drawing."""
+        return np.vstack([
+            np.stack([seg.x, seg.y, seg.heading], axis=1) for seg in self.segments
+        ])
+
+    @classmethod
+    def from_samples(
+        cls,
+        x: Sequence[float] | np.ndarray,
+        y: Sequence[float] | np.ndarray,
+        heading: Sequence[float] | np.ndarray,
+        v: Sequence[float] | np.ndarray,
+        curvature: Sequence[float] | np.ndarray | None = None,
+        min_travel_m: float = 1e-3,
+    ) -> Reference:
+        """Split dense samples of the rear-axle centre at the sign changes of ``v``.
+
+        Args:
+            x, y, heading: samples (m, m, rad), at most a few cm apart.
+            v: signed speed at each sample (m/s); only its sign (the gear) and magnitude
+                (the cruise-speed guide) are used. Where ``v`` is 0 at an interval the
+                gear comes from the displacement along the heading.
+            curvature: path curvature at each sample (1/m); derived from the headings
+                when ``None``.
+            min_travel_m: stretches shorter than this merge into their neighbours.
+
+        Raises:
+            ValueError: fewer than two samples, non-finite values, or no motion.
+        """
+        X = np.asarray(x, dtype=float)
+        Y = np.asarray(y, dtype=float)
+        H = np.unwrap(np.asarray(heading, dtype=float))
+        V = np.asarray(v, dtype=float)
+        n = len(X)
+        if n < 2 or not (len(Y) == len(H) == len(V) == n):
+            raise ValueError(f"reference needs >= 2 samples of equal length, got {n}")
+        arrays = [X, Y, H, V]
+        if curvature is not None:
+            K = np.asarray(curvature, dtype=float)
+            if len(K) != n:
+                raise ValueError("curvature must have one value per sample")
+            arrays.append(K)
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise ValueError("reference samples contain NaN or inf")
+
+        dx, dy = np.diff(X), np.diff(Y)
+        ds = np.hypot(dx, dy)
+        along = dx * np.cos(H[:-1]) + dy * np.sin(H[:-1])
+        v_mid = 0.5 * (V[1:] + V[:-1])
+        gear = np.where(np.abs(v_mid) > 1e-9, np.sign(v_mid), np.sign(along)).astype(int)
+        moving = ds > 1e-12
+        if not moving.any():
+            raise ValueError("reference does not move: every sample is at the same place")
+        # Intervals without a gear (no motion) take the previous gear (or the next one).
+        gear = np.where(moving & (gear != 0), gear, 0)
+        last = 0
+        for i in range(len(gear)):
+            if gear[i] == 0:
+                gear[i] = last
+            else:
+                last = gear[i]
+        first = next(g for g in gear if g != 0)
+        gear[gear == 0] = first
+
+        # Runs of one gear; runs shorter than min_travel_m merge into the previous run.
+        runs: list[list[int]] = []  # [gear, first interval, last interval (inclusive)]
+        for i, g in enumerate(gear):
+            if runs and runs[-1][0] == g:
+                runs[-1][2] = i
+            else:
+                runs.append([int(g), i, i])
+        merged: list[list[int]] = []
+        for run in runs:
+            travel = float(ds[run[1]:run[2] + 1].sum())
+            if merged and (travel < min_travel_m or merged[-1][0] == run[0]):
+                merged[-1][2] = run[2]
+            else:
+                merged.append(run)
+        if len(merged) > 1:
+            head_travel = float(ds[merged[0][1]:merged[0][2] + 1].sum())
+            if head_travel < min_travel_m:  # a tiny first run joins the second
+                merged[1][1] = merged[0][1]
+                merged.pop(0)
+
+        segments = []
+        for g, i0, i1 in merged:
+            idx = np.arange(i0, i1 + 2)  # samples i0 .. i1 + 1
+            keep = np.concatenate([[True], ds[i0:i1 + 1] > 1e-9])
+            idx = idx[keep]
+            if len(idx) < 2:
+                continue
+            s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(X[idx]), np.diff(Y[idx])))])
+            if curvature is not None:
+                kappa = K[idx]
+            else:
+                kappa = g * np.gradient(H[idx], s) if len(idx) > 2 else np.full(
+                    len(idx), g * (H[idx][1] - H[idx][0]) / max(s[-1], 1e-12)
+                )
+            segments.append(Segment(
+                s=s, x=X[idx], y=Y[idx], heading=H[idx], curvature=kappa,
+                speed=np.abs(V[idx]), direction=g,
+            ))
+        if not segments:
+            raise ValueError("reference does not move far enough to track")
+        return cls(tuple(segments))
+
+    @classmethod
+    def from_trajectory(cls, trajectory) -> Reference:
+        """Build from a planner :class:`~planner.plan.Trajectory` (dense, rear-axle)."""
+        return cls.from_samples(trajectory.x, trajectory.y, trajectory.heading, trajectory.v,
+                                trajectory.curvature)
+
+    @classmethod
+    def from_arcs(
+        cls,
+        start: Sequence[float],
+        arcs: Sequence[tuple[float, float]],
+        speed: float = 1.0,
+        step_m: float = 0.02,
+    ) -> Reference:
+        """A hand-built reference of constant-curvature pieces.
+
+        Args:
+            start: ``(x, y, heading)`` of the rear-axle centre (m, m, rad).
+            arcs: ``(signed length m, curvature 1/m)`` per piece; a negative length
+                is driven in reverse.
+            speed: cruise-speed guide (m/s).
+            step_m: sample spacing (m).
+        """
+        pose = np.asarray(start, dtype=float)
+        xs, ys, hs, vs, ks = [pose[0]], [pose[1]], [pose[2]], [0.0], [0.0]
+        for length, kappa in arcs:
+            if abs(length) < 1e-12:
+                continue
+            d = math.copysign(1.0, length)
+            n = max(2, math.ceil(abs(length) / step_m))
+            ds = np.linspace(0.0, abs(length), n + 1)[1:]
+            poses = arc_step(np.broadcast_to(pose, (n, 3)), d * ds, kappa, 1.0)
+            xs.extend(poses[:, 0])
+            ys.extend(poses[:, 1])
+            hs.extend(poses[:, 2])
+            if len(vs) == 1:  # the start sample takes the first piece's gear and curvature
+                vs[0], ks[0] = d * speed, kappa
+            vs.extend([d * speed] * n)
+            ks.extend([kappa] * n)
+            pose = poses[-1]
+        return cls.from_samples(xs, ys, hs, vs, ks)
+
+
+# ---------------------------------------------------------------------------- controller
+@dataclass(frozen=True)
+class TrackingError:
+    """Errors of the car against the reference at the last command.
+
+    Attributes:
+        lateral_m: signed offset of the rear-axle centre from the path, left positive (m).
+        heading_rad: car heading minus path heading, wrapped (rad).
+        remaining_m: distance left along the current segment (m; negative past its end).
+        segment: index of the current segment.
+        progress_m: arc length of the nearest point on the current segment (m).
+    """
+
+    lateral_m: float = 0.0
+    heading_rad: float = 0.0
+    remaining_m: float = math.inf
+    segment: int = 0
+    progress_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class TrackingCommand:
+    """One command in physical units.
+
+    Attributes:
+        acceleration: signed longitudinal acceleration (m/s^2).
+        steer: front-wheel angle (rad), positive left.
+        curvature: the curvature that steer gives (1/m).
+        target_speed: the speed aimed at for the end of the step (m/s, signed).
+        finished: the car is stopped at the end of the last segment.
+    """
+
+    acceleration: float
+    steer: float
+    curvature: float
+    target_speed: float
+    finished: bool = False
+
+
+@functools.lru_cache(maxsize=4096)
+def _lqr_gain(h: float, q_e: float, q_theta: float, r: float) -> tuple[float, float]:
+    """Discrete LQR gain of the arc-length double integrator with step ``h`` (m)."""
+    from scipy.linalg import solve_discrete_are
+
+    A = np.array([[1.0, h], [0.0, 1.0]])
+    B = np.array([[0.5 * h * h], [h]])
+    Q = np.diag([q_e, q_theta]) * h
+    R = np.array([[r * h]])
+    P = solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return float(K[0, 0]), float(K[0, 1])
+
+
+@dataclass
+class _SegmentCursor:
+    index: int = 0
+    progress: float = 0.0
+
+
+class TrackingController:
+    """Follows a :class:`Reference` with a car of ``vehicle`` at a policy step ``dt`` (s).
+
+    Call :meth:`command` once per policy step with the current state; it returns a
+    :class:`TrackingCommand` and updates :attr:`error`, :attr:`segment_index` and
+    :attr:`finished`. The controller assumes the command is held for ``dt`` seconds and
+    that steering takes effect at once (as in park_env and highway-env).
+    """
+
+    def __init__(
+        self,
+        reference: Reference,
+        vehicle: Vehicle,
+        dt: float,
+        settings: TrackerSettings | None = None,
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite positive number of seconds, got {dt!r}")
+        self.reference = reference
+        self.vehicle = vehicle
+        self.dt = float(dt)
+        self.settings = settings or TrackerSettings()
+        s = self.settings
+        r_min = vehicle.min_turning_radius
+        self._omega = s.bandwidth / r_min  # natural frequency per metre of travel (1/m)
+        self._lookahead = s.lookahead_min_m * (r_min if s.lookahead_relative else 1.0)
+        self._cap = s.speed_fraction * vehicle.max_speed
+        self._accel = s.accel_fraction * vehicle.max_acceleration
+        self._cruise = tuple(self._cruise_speed(seg) for seg in reference.segments)
+        self._cursor = _SegmentCursor()
+        self.error = TrackingError()
+        self.finished = False
+        self._last_steer = 0.0
+
+    # ------------------------------------------------------------------ public
+    @classmethod
+    def from_plan(cls, plan, vehicle: Vehicle, dt: float,
+                  settings: TrackerSettings | None = None) -> TrackingController:
+        """A controller for a :class:`~planner.plan.Plan` (its dense trajectory)."""
+        if plan.trajectory is None:
+            raise ValueError(f"plan has no trajectory (status {plan.status!r}: {plan.reason})")
+        return cls(Reference.from_trajectory(plan.trajectory), vehicle, dt, settings)
+
+    @property
+    def segment_index(self) -> int:
+        """Index of the segment being tracked."""
+        return self._cursor.index
+
+    def reset(self) -> None:
+        """Start again from the first segment."""
+        self._cursor = _SegmentCursor()
+        self.error = TrackingError()
+        self.finished = False
+
+    def command(self, state: VehicleState) -> TrackingCommand:
+        """The acceleration (m/s^2) and steering (rad) for the next ``dt`` seconds."""
+        segments = self.reference.segments
+        stop = self.settings.stop_speed
+        while True:
+            seg = segments[self._cursor.index]
+            last = self._cursor.index == len(segments) - 1
+            error = self._errors(seg, state)
+            stopped = abs(state.speed) <= stop
+            if not last and stopped and error.remaining_m <= self.settings.cusp_tolerance_m:
+                self._cursor = _SegmentCursor(index=self._cursor.index + 1)
+                continue
+            break
+        self.error = error
+        done = last and stopped and abs(error.remaining_m) <= self.settings.goal_tolerance_m
+        if done:
+            self.finished = True
+        if self.finished:
+            return self._hold(state)
+        target = self._target_speed(seg, error, state, last)
+        accel = (target - state.speed) / self.dt
+        a_max = self.vehicle.max_acceleration
+        accel = min(a_max, max(-a_max, accel))
+        v_end = state.speed + accel * self.dt
+        travel = abs(0.5 * (state.speed + v_end)) * self.dt  # distance of this step (m)
+        kappa = self._curvature(seg, error, state, travel)
+        k_max = self.vehicle.max_curvature
+        kappa = min(k_max, max(-k_max, kappa))
+        steer = math.atan(kappa * self.vehicle.wheelbase)
+        self._last_steer = steer
+        return TrackingCommand(accel, steer, kappa, target)
+
+    # ------------------------------------------------------------------ speed
+    def _cruise_speed(self, seg: Segment) -> float:
+        s = self.settings
+        cap = self._cap
+        if not s.use_plan_speed:
+            return cap
+        guide = float(np.max(seg.speed)) if len(seg.speed) else cap
+        return min(cap, max(guide, s.min_speed_fraction * cap))
+
+    def _brake_speed(self, remaining: float, v0: float) -> float:
+        """Largest speed (m/s) at the end of this step from which the car can still stop
+        in ``remaining`` metres braking at the profile's deceleration, given that the step
+        itself travels ``(v0 + v1) / 2 * dt``."""
+        a, dt = self._accel, self.dt
+        rest = remaining - 0.5 * v0 * dt
+        if rest <= 0.0:
+            return max(0.0, 2.0 * remaining / dt - v0)
+        return 0.5 * (-a * dt + math.sqrt(a * a * dt * dt + 8.0 * a * rest))
+
+    def _target_speed(self, seg: Segment, error: TrackingError, state: VehicleState,
+                      last: bool) -> float:
+        """Signed speed to reach at the end of the step (m/s)."""
+        remaining = error.remaining_m
+        d = seg.direction
+        v_along = d * state.speed  # speed in the segment's gear (m/s)
+        sign = 1.0
+        if remaining < 0.0 and last:
+            sign, remaining, v_along = -1.0, -remaining, -v_along  # creep back to the goal
+        remaining = max(remaining, 0.0)
+        v1 = min(self._cruise[self._cursor.index], self._brake_speed(remaining, max(v_along, 0.0)))
+        return d * sign * v1
+
+    def _hold(self, state: VehicleState) -> TrackingCommand:
+        a_max = self.vehicle.max_acceleration
+        accel = min(a_max, max(-a_max, -state.speed / self.dt))
+        steer = self._last_steer
+        kappa = math.tan(steer) / self.vehicle.wheelbase
+        return TrackingCommand(accel, steer, kappa, 0.0, finished=True)
+
+    # ------------------------------------------------------------------ geometry
+    def _errors(self, seg: Segment, state: VehicleState) -> TrackingError:
+        """Nearest point on ``seg`` around the last match, and the errors there."""
+        cursor = self._cursor
+        s_cfg = self.settings
+        reach = s_cfg.search_ahead_m + 3.0 * abs(state.speed) * self.dt
+        lo = np.searchsorted(seg.s, cursor.progress - s_cfg.search_back_m, side="right") - 1
+        hi = np.searchsorted(seg.s, cursor.progress + reach, side="left") + 1
+        lo, hi = max(int(lo), 0), min(int(hi), len(seg.s))
+        if hi - lo < 2:
+            lo, hi = max(0, min(lo, len(seg.s) - 2)), min(len(seg.s), max(hi, lo + 2))
+        px, py = seg.x[lo:hi], seg.y[lo:hi]
+        ax, ay = px[:-1], py[:-1]
+        bx, by = px[1:] - ax, py[1:] - ay
+        length2 = bx * bx + by * by
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = ((state.x - ax) * bx + (state.y - ay) * by) / length2
+        t = np.clip(np.nan_to_num(t), 0.0, 1.0)
+        cx, cy = ax + t * bx, ay + t * by
+        dist2 = (state.x - cx) ** 2 + (state.y - cy) ** 2
+        j = int(np.argmin(dist2))
+        s_star = float(seg.s[lo + j] + t[j] * (seg.s[lo + j + 1] - seg.s[lo + j]))
+        h_ref = float(seg.heading_at(s_star))
+        rx, ry = float(cx[j]), float(cy[j])
+        ch, sh = math.cos(h_ref), math.sin(h_ref)
+        ox, oy = state.x - rx, state.y - ry
+        lateral = -sh * ox + ch * oy
+        along = ch * ox + sh * oy  # non-zero only beyond the segment's ends
+        remaining = seg.length - s_star - seg.direction * along
+        cursor.progress = s_star
+        return TrackingError(
+            lateral_m=float(lateral),
+            heading_rad=float(wrap_angle(state.heading - h_ref)),
+            remaining_m=float(remaining),
+            segment=cursor.index,
+            progress_m=s_star,
+        )
+
+    def _feedforward(self, seg: Segment, s_star: float, travel: float) -> float:
+        """Mean curvature (1/m) of the reference over the next ``travel`` metres."""
+        h = max(travel, 1e-3)
+        dtheta = float(seg.heading_at(s_star + h) - seg.heading_at(s_star))  # 0 past the end
+        return seg.direction * dtheta / h
+
+    def _curvature(self, seg: Segment, error: TrackingError, state: VehicleState,
+                   travel: float) -> float:
+        law = self.settings.lateral_law
+        d = seg.direction
+        e, th = error.lateral_m, error.heading_rad
+        if law == "pure_pursuit":
+            return self._pure_pursuit(seg, error, state)
+        kappa_ff = self._feedforward(seg, error.progress_m, travel)
+        w, zeta = self._omega, self.settings.damping
+        if law == "lqr":
+            q_e = w ** 4
+            q_th = (4.0 * zeta * zeta - 2.0) * w * w
+            h = round(max(travel, 1e-3 * self.vehicle.min_turning_radius), 4)
+            k1, k2 = _lqr_gain(h, q_e, q_th, 1.0)
+            return kappa_ff - k1 * e - k2 * d * th
+        # rear_feedback (Samson): kappa = k_r cos(th)/(1 - k_r e) - k_th d th - k_e e sinc(th)
+        k_e, k_th = w * w, 2.0 * zeta * w
+        denom = max(1.0 - kappa_ff * e, 0.2)
+        sinc = math.sin(th) / th if abs(th) > 1e-6 else 1.0
+        return kappa_ff * math.cos(th) / denom - k_th * d * th - k_e * e * sinc
+
+    def _pure_pursuit(self, seg: Segment, error: TrackingError, state: VehicleState) -> float:
+        look = self._lookahead + self.settings.lookahead_gain * abs(state.speed)
+        s_target = error.progress_m + look
+        if s_target <= seg.length:
+            tx = float(np.interp(s_target, seg.s, seg.x))
+            ty = float(np.interp(s_target, seg.s, seg.y))
+        else:  # extend the path straight beyond its end, in the direction of motion
+            extra = s_target - seg.length
+            h_end = float(seg.heading[-1])
+            tx = float(seg.x[-1]) + seg.direction * extra * math.cos(h_end)
+            ty = float(seg.y[-1]) + seg.direction * extra * math.sin(h_end)
+        dx, dy = tx - state.x, ty - state.y
+        ch, sh = math.cos(state.heading), math.sin(state.heading)
+        xt, yt = ch * dx + sh * dy, -sh * dx + ch * dy  # target in the car frame
+        dist2 = xt * xt + yt * yt
+        if dist2 < 1e-9:
+            return 0.0
+        return 2.0 * yt / dist2

@@ -1,0 +1,140 @@
+"""Command line: ``python -m planner plan | figures | bench``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from park_env.scenario import Scenario, ScenarioError
+from planner.plan import Plan
+from planner.planner import Planner
+from planner.settings import PlannerSettings
+
+
+def load_any(spec: str) -> Scenario:
+    """A scenario from a JSON file, a TPCAP CSV file, or a built-in scene name."""
+    from park_env.scenario_io import load_scenario
+    from park_env.scenes import SCENES, make_scene
+
+    path = Path(spec)
+    if path.suffix.lower() in (".json", ".csv"):
+        return load_scenario(path, validate=False)  # the planner reports bad input itself
+    if spec in SCENES:
+        return make_scene(spec)
+    raise ScenarioError("scenario", f"{spec!r} is neither a .json/.csv file nor a scene "
+                        f"({', '.join(SCENES)})")
+
+
+def _expand(specs: list[str]) -> list[str]:
+    out: list[str] = []
+    for spec in specs:
+        path = Path(spec)
+        if path.is_dir():
+            out += sorted(str(p) for p in path.iterdir() if p.suffix.lower() in (".json", ".csv"))
+        else:
+            out.append(spec)
+    return out
+
+
+def _name(spec: str) -> str:
+    path = Path(spec)
+    return path.stem if path.suffix else spec
+
+
+def _write_plan(plan: Plan, scenario: Scenario | None, out: Path, plot: Path | None) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    data = plan.to_dict()
+    if scenario is not None and scenario.origin != (0.0, 0.0):
+        data["origin"] = list(scenario.origin)  # add to x, y for the file's own frame
+    out.write_text(json.dumps(data))
+    if plot is not None and scenario is not None:
+        from planner.plotting import plan_figure
+
+        plot.parent.mkdir(parents=True, exist_ok=True)
+        fig = plan_figure(scenario, plan)
+        fig.savefig(plot, dpi=120)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    settings = PlannerSettings(init=args.init, solver=args.solver, sections=args.sections,
+                               nodes_per_section=args.nodes, time_budget_s=args.time_budget)
+    planner = Planner(settings)
+    specs = _expand(args.scenario)
+    if not specs:
+        print("no scenario files found", file=sys.stderr)
+        return 2
+    many = len(specs) > 1 or Path(args.scenario[0]).is_dir()
+    out = Path(args.out)
+
+    def run(spec: str) -> tuple[Plan, Scenario | None]:
+        try:
+            scenario = load_any(spec)
+        except (ScenarioError, OSError) as error:
+            return Plan("bad_input", str(error), _name(spec)), None
+        return planner.plan(scenario), scenario
+
+    if not many:
+        plan, scenario = run(specs[0])
+        _write_plan(plan, scenario, out, Path(args.plot) if args.plot else None)
+        print(f"{plan.scenario_name}: {plan.status} ({plan.reason}); {len(plan.iterations)} "
+              f"iterations, {plan.timings.total_s * 1e3:.0f} ms, {plan.path_length_m:.2f} m, "
+              f"{plan.cusps} cusps -> {out}")
+        return 0 if plan.converged else 1
+
+    from tqdm import tqdm
+
+    out.mkdir(parents=True, exist_ok=True)
+    summary = []
+    for spec in tqdm(specs, desc="planning", unit="scene"):
+        plan, scenario = run(spec)
+        name = _name(spec)
+        plot = out / f"{name}.png" if args.plot else None
+        _write_plan(plan, scenario, out / f"{name}.json", plot)
+        summary.append({"name": name, "status": plan.status, "reason": plan.reason,
+                        "iterations": len(plan.iterations), "solve_time_s": plan.timings.total_s,
+                        "path_length_m": plan.to_dict()["path_length_m"], "cusps": plan.cusps})
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    ok = sum(s["status"] == "converged" for s in summary)
+    print(f"{ok}/{len(summary)} converged -> {out}")
+    return 0 if ok == len(summary) else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m planner", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="log every SCvx iteration")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="plan one or more scenarios")
+    p.add_argument("scenario", nargs="+", help="scenario JSON, TPCAP CSV, scene name, or folder")
+    p.add_argument("--out", required=True, help="PLAN.json (one scenario) or a folder (several)")
+    p.add_argument("--init", choices=("linear", "rs"), default="rs")
+    p.add_argument("--solver", choices=("clarabel", "ecos"), default="clarabel")
+    p.add_argument("--sections", type=int, default=3)
+    p.add_argument("--nodes", type=int, default=PlannerSettings().nodes_per_section,
+                   help="nodes per section")
+    p.add_argument("--time-budget", type=float, default=10.0, help="seconds per scenario")
+    p.add_argument("--plot", help="PNG picture of the plan (with several scenarios: any "
+                   "value writes NAME.png beside each NAME.json)")
+    p.set_defaults(func=cmd_plan)
+
+    f = sub.add_parser("figures", help="the paper's figures from real runs")
+    f.add_argument("outdir")
+    f.set_defaults(func=lambda a: __import__("planner.figures", fromlist=["main"]).main(a))
+
+    b = sub.add_parser("bench", help="timing and quality table over seeded scenes")
+    b.add_argument("--seeds", type=int, default=200, help="seeded scenes per suite")
+    b.add_argument("--out", default="out/bench")
+    b.add_argument("--quick", action="store_true", help="10 seeds per suite (CI smoke)")
+    b.add_argument("--workers", type=int, default=0, help="processes (0 = all cores)")
+    b.add_argument("--suites", nargs="*", help="only these suites")
+    b.set_defaults(func=lambda a: __import__("planner.bench", fromlist=["main"]).main(a))
+
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(name)s: %(message)s")
+    for noisy in ("cvxpy", "matplotlib", "PIL"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+    return int(args.func(args))
