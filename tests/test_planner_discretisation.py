@@ -1,0 +1,236 @@
+"""First-order-hold discretisation and the car model's Jacobians.
+
+The reference for every check is an independent fine integration (scipy's DOP853) of
+the same first-order-hold controls: ``u(tau) = (1 - lam) u_k + lam u_{k+1}`` on each
+interval, ``x' = sigma * f(x, u)`` in normalised time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from planner.discretisation import Layout, discretise
+from planner.model import dynamics, jacobians
+
+SECTIONS, K = 3, 12
+
+
+def random_reference(rng: np.random.Generator, sections: int = SECTIONS, nodes: int = K,
+                     max_speed: float = 1.0, max_curvature: float = 1.0):
+    """Random states, FOH controls and section durations of a plausible manoeuvre.
+
+    Speeds and curvatures within the limits, durations so that one interval covers at
+    most ~0.6 m and ~0.6 rad, as in the planner's use.
+    """
+    layout = Layout(sections, nodes)
+    N = layout.nodes
+    X = np.column_stack([rng.uniform(-5, 5, N), rng.uniform(-5, 5, N),
+                         rng.uniform(-np.pi, np.pi, N)])
+    U = np.column_stack([rng.uniform(-max_speed, max_speed, N),
+                         rng.uniform(-max_curvature, max_curvature, N)])
+    sigma = rng.uniform(1.0, 6.0, sections)
+    return layout, X, U, sigma
+
+
+def fine_end(x0: np.ndarray, u0: np.ndarray, u1: np.ndarray, sigma: float, dtau: float,
+             rtol: float = 1e-12) -> np.ndarray:
+    """End state of one interval under FOH controls, by a tight adaptive integration."""
+
+    def rhs(tau, x):
+        lam = tau / dtau
+        u = (1.0 - lam) * u0 + lam * u1
+        return sigma * dynamics(x[None], u[None])[0]
+
+    sol = solve_ivp(rhs, (0.0, dtau), np.asarray(x0, dtype=float), method="DOP853",
+                    rtol=rtol, atol=rtol)
+    assert sol.success
+    return sol.y[:, -1]
+
+
+def fine_propagation(layout: Layout, X, U, sigma) -> np.ndarray:
+    dtau = 1.0 / (layout.nodes_per_section - 1)
+    return np.array([
+        fine_end(X[k], U[k], U[k + 1], sigma[s], dtau)
+        for k, s in zip(layout.interval_start, layout.interval_section, strict=True)
+    ])
+
+
+# ---------------------------------------------------------------------------- Layout
+def test_layout_counts_and_indices() -> None:
+    layout = Layout(3, 4)
+    assert layout.nodes == 12
+    assert layout.intervals == 9
+    np.testing.assert_array_equal(layout.interval_start, [0, 1, 2, 4, 5, 6, 8, 9, 10])
+    np.testing.assert_array_equal(layout.interval_section, [0, 0, 0, 1, 1, 1, 2, 2, 2])
+    np.testing.assert_array_equal(layout.node_section, [0] * 4 + [1] * 4 + [2] * 4)
+
+
+@pytest.mark.parametrize(("sections", "nodes"), [(1, 3), (2, 5), (3, 12), (5, 7)])
+def test_layout_intervals_never_cross_a_join(sections: int, nodes: int) -> None:
+    layout = Layout(sections, nodes)
+    k0 = layout.interval_start
+    assert len(k0) == layout.intervals == sections * (nodes - 1)
+    assert len(layout.interval_section) == layout.intervals
+    assert len(layout.node_section) == layout.nodes
+    # start and end node of every interval lie in the interval's own section
+    np.testing.assert_array_equal(layout.node_section[k0], layout.interval_section)
+    np.testing.assert_array_equal(layout.node_section[k0 + 1], layout.interval_section)
+    # each node is the start of exactly one interval except the last of each section
+    last = {s * nodes + nodes - 1 for s in range(sections)}
+    assert set(k0.tolist()) == set(range(layout.nodes)) - last
+
+
+# ---------------------------------------------------------------------------- model
+@pytest.mark.parametrize("seed", range(3))
+def test_model_jacobians_match_finite_differences(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 7
+    x = np.column_stack([rng.uniform(-3, 3, (n, 2)), rng.uniform(-4, 4, n)])
+    u = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1, 1, n)])
+    sigma = rng.uniform(0.5, 5.0, n)
+    A, B, S = jacobians(x, u, sigma)
+    assert A.shape == (n, 3, 3) and B.shape == (n, 3, 2) and S.shape == (n, 3)
+
+    def F(x, u, sigma):
+        return sigma[:, None] * dynamics(x, u)
+
+    h = 1e-6
+    for j in range(3):
+        dx = np.zeros(3)
+        dx[j] = h
+        fd = (F(x + dx, u, sigma) - F(x - dx, u, sigma)) / (2 * h)
+        np.testing.assert_allclose(A[:, :, j], fd, atol=1e-7)
+    for j in range(2):
+        du = np.zeros(2)
+        du[j] = h
+        fd = (F(x, u + du, sigma) - F(x, u - du, sigma)) / (2 * h)
+        np.testing.assert_allclose(B[:, :, j], fd, atol=1e-7)
+    fd = (F(x, u, sigma + h) - F(x, u, sigma - h)) / (2 * h)
+    np.testing.assert_allclose(S, fd, atol=1e-7)
+
+
+def test_model_heading_rate_is_speed_times_curvature() -> None:
+    # a car cannot turn on the spot: zero speed gives zero heading rate at any curvature
+    x = np.array([[0.0, 0.0, 0.3], [1.0, 2.0, -1.0]])
+    u = np.array([[0.0, 1.0], [-2.0, 0.5]])
+    f = dynamics(x, u)
+    np.testing.assert_allclose(f[0], 0.0)
+    np.testing.assert_allclose(f[1], [-2 * np.cos(-1.0), -2 * np.sin(-1.0), -1.0])
+
+
+# ---------------------------------------------------------------------------- FOH
+@pytest.mark.parametrize("seed", range(3))
+def test_foh_propagation_matches_fine_integration(seed: int) -> None:
+    layout, X, U, sigma = random_reference(np.random.default_rng(seed))
+    disc = discretise(layout, X, U, sigma)
+    fine = fine_propagation(layout, X, U, sigma)
+    assert disc.propagated.shape == (layout.intervals, 3)
+    np.testing.assert_allclose(disc.propagated, fine, atol=1e-6)
+    np.testing.assert_allclose(disc.defects, fine - X[layout.interval_start + 1], atol=1e-6)
+
+
+def test_foh_is_first_order_hold_not_zero_order_hold() -> None:
+    # a control ramp inside one interval: a zero-order hold on u_k would end elsewhere
+    layout = Layout(1, 2)
+    X = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    U = np.array([[0.0, 0.0], [1.0, 1.0]])  # speed and curvature ramp from 0 to 1
+    disc = discretise(layout, X, U, np.array([2.0]))
+    fine = fine_end(X[0], U[0], U[1], 2.0, 1.0)
+    assert np.linalg.norm(fine) > 0.5  # the car moved and turned
+    np.testing.assert_allclose(disc.propagated[0], fine, atol=1e-4)
+
+
+def test_foh_more_substeps_converge_at_fourth_order() -> None:
+    layout, X, U, sigma = random_reference(np.random.default_rng(7), nodes=5)
+    sigma = sigma * 2  # long intervals so the RK4 error is well above the reference's
+    fine = fine_propagation(layout, X, U, sigma)
+    err4 = np.abs(discretise(layout, X, U, sigma, substeps=4).propagated - fine).max()
+    err8 = np.abs(discretise(layout, X, U, sigma, substeps=8).propagated - fine).max()
+    assert err4 > 1e-9
+    assert err8 < err4 / 8  # RK4: halving the step divides the error by about 16
+
+
+def test_foh_dynamically_feasible_path_has_zero_defects() -> None:
+    """Nodes built by integrating the FOH controls themselves give zero defects."""
+    rng = np.random.default_rng(3)
+    layout, _, U, sigma = random_reference(rng)
+    K_ = layout.nodes_per_section
+    X = np.empty((layout.nodes, 3))
+    dtau = 1.0 / (K_ - 1)
+    for s in range(layout.sections):
+        X[s * K_] = [rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-3, 3)]
+        for k in range(s * K_, s * K_ + K_ - 1):
+            X[k + 1] = fine_end(X[k], U[k], U[k + 1], sigma[s], dtau)
+    disc = discretise(layout, X, U, sigma)
+    assert np.abs(disc.defects).max() < 1e-6
+    # ... and a node moved off the path shows up as a defect of that size
+    X[5, 1] += 0.1
+    disc = discretise(layout, X, U, sigma)
+    assert disc.defects[4, 1] == pytest.approx(-0.1, abs=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_foh_matrices_match_finite_differences_of_fine_integration(seed: int) -> None:
+    rng = np.random.default_rng(10 + seed)
+    layout, X, U, sigma = random_reference(rng, sections=2, nodes=4)
+    disc = discretise(layout, X, U, sigma)
+    dtau = 1.0 / (layout.nodes_per_section - 1)
+    h = 1e-5
+    for m, (k, s) in enumerate(zip(layout.interval_start, layout.interval_section,
+                                   strict=True)):
+        x0, u0, u1, sg = X[k], U[k], U[k + 1], sigma[s]
+
+        def end(x0=x0, u0=u0, u1=u1, sg=sg):
+            return fine_end(x0, u0, u1, sg, dtau, rtol=1e-13)
+
+        A = np.column_stack([(end(x0=x0 + h * e) - end(x0=x0 - h * e)) / (2 * h)
+                             for e in np.eye(3)])
+        Bm = np.column_stack([(end(u0=u0 + h * e) - end(u0=u0 - h * e)) / (2 * h)
+                              for e in np.eye(2)])
+        Bp = np.column_stack([(end(u1=u1 + h * e) - end(u1=u1 - h * e)) / (2 * h)
+                              for e in np.eye(2)])
+        S = (end(sg=sg + h) - end(sg=sg - h)) / (2 * h)
+        np.testing.assert_allclose(disc.A[m], A, atol=2e-5, err_msg=f"A interval {m}")
+        np.testing.assert_allclose(disc.Bm[m], Bm, atol=2e-5, err_msg=f"Bm interval {m}")
+        np.testing.assert_allclose(disc.Bp[m], Bp, atol=2e-5, err_msg=f"Bp interval {m}")
+        np.testing.assert_allclose(disc.S[m], S, atol=2e-5, err_msg=f"S interval {m}")
+
+
+def test_foh_matrices_are_not_trivial() -> None:
+    # Bm and Bp split the control's effect between the two ends of the interval: both
+    # are nonzero and, for a short interval with equal controls, about equal.
+    layout = Layout(1, 41)
+    X = np.zeros((41, 3))
+    U = np.tile([1.0, 0.5], (41, 1))
+    disc = discretise(layout, X, U, np.array([4.0]))
+    assert np.abs(disc.Bm[0]).max() > 1e-3
+    np.testing.assert_allclose(disc.Bm[0], disc.Bp[0], rtol=0.05, atol=1e-6)
+    np.testing.assert_allclose(disc.S[0], disc.propagated[0] / 4.0, atol=1e-3)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_z_makes_the_linear_model_exact_at_the_reference(seed: int) -> None:
+    layout, X, U, sigma = random_reference(np.random.default_rng(20 + seed))
+    disc = discretise(layout, X, U, sigma)
+    k0 = layout.interval_start
+    sig = sigma[layout.interval_section]
+
+    def linear(X, U, sig):
+        return (np.einsum("mij,mj->mi", disc.A, X[k0]) + np.einsum("mij,mj->mi", disc.Bm, U[k0])
+                + np.einsum("mij,mj->mi", disc.Bp, U[k0 + 1]) + disc.S * sig[:, None] + disc.z)
+
+    np.testing.assert_allclose(linear(X, U, sig), disc.propagated, atol=1e-10)
+    # away from the reference the model is first-order accurate: the error of the
+    # linear prediction shrinks quadratically with the size of the perturbation
+    rng = np.random.default_rng(99)
+    dX, dU = rng.normal(size=X.shape), rng.normal(size=U.shape)
+    dsigma = rng.normal(size=sigma.shape)
+    errors = []
+    for eps in (1e-2, 5e-3):
+        Xp, Up, sigma_p = X + eps * dX, U + eps * dU, sigma + eps * dsigma
+        true = discretise(layout, Xp, Up, sigma_p).propagated
+        errors.append(np.abs(linear(Xp, Up, sigma_p[layout.interval_section]) - true).max())
+    assert errors[0] > 0
+    assert 3.0 < errors[0] / errors[1] < 5.0
