@@ -199,12 +199,29 @@ class HighwayEnvAdapter(EnvAdapter):
     (the integrated state that the acceleration acts on), which overstates the rear
     axle's travel by at most 11 % at full lock; the tracker measures progress from the
     pose, so this only shifts its one-step distance estimate.
+
+    highway-env integrates with explicit Euler substeps (position along ``h + beta``,
+    then heading), which makes the rear axle turn a little less than the continuous
+    model: per substep of signed travel ``a = v dt_sim`` the curvature is
+    ``(2 tan(beta) / L) / (1 + a sin(beta) tan(beta) / L)``, 1.5 % short forward (and
+    1.5 % too tight in reverse) at 5 m/s and full lock. Over a full-lock arc this bends the car 0.06 m off a plan that no
+    feedback can correct (the steering is saturated). With
+    ``compensate_discretisation`` (default) :meth:`action` inverts that formula, so the
+    commanded curvature is the one the Euler-stepped car drives.
+
+    Args:
+        env: a highway-env parking env (``parking-v0`` and relatives), after ``reset``.
+        vehicle: the car in the rear-axle convention (default: HIGHWAY_CAR, adjusted to
+            the env's LENGTH, WIDTH and action ranges if they differ).
+        compensate_discretisation: see above.
     """
 
     EGO = ("position", "heading", "speed", "LENGTH", "WIDTH", "goal", "crashed")
 
-    def __init__(self, env: gym.Env, vehicle: Vehicle | None = None) -> None:
+    def __init__(self, env: gym.Env, vehicle: Vehicle | None = None,
+                 compensate_discretisation: bool = True) -> None:
         super().__init__(env)
+        self.compensate_discretisation = compensate_discretisation
         name = _env_name(env)
         u = self.unwrapped
         _require(u, ("road", "vehicle", "config", "action_type"),
@@ -275,10 +292,26 @@ class HighwayEnvAdapter(EnvAdapter):
         u = self.unwrapped
         return u.road, float(getattr(u, "time", getattr(u, "steps", 0)))
 
+    def _euler_steer(self, steer: float, acceleration: float) -> float:
+        """Front-wheel angle (rad) whose Euler-stepped rear-axle curvature equals the
+        continuous model's curvature ``tan(steer) / L`` over the coming step."""
+        u = self.unwrapped
+        length = float(u.vehicle.LENGTH)
+        dt_sim = 1.0 / float(u.config.get("simulation_frequency", 15))
+        a = (float(u.vehicle.speed) + acceleration * dt_sim) * dt_sim  # signed m per substep
+        half_target = 0.5 * math.tan(steer)  # tan(beta) of the continuous model
+        tan_beta = half_target
+        for _ in range(4):  # fixed point of tan(b) = t0 (1 + a sin(b) tan(b) / L)
+            sin_beta = tan_beta / math.sqrt(1.0 + tan_beta * tan_beta)
+            tan_beta = half_target * max(1.0 + a * sin_beta * tan_beta / length, 0.5)
+        return math.atan(2.0 * tan_beta)
+
     def action(self, acceleration: float, steer: float) -> np.ndarray:
         at = self.unwrapped.action_type
         a_lo, a_hi = (float(v) for v in at.acceleration_range)
         s_lo, s_hi = (float(v) for v in at.steering_range)
+        if self.compensate_discretisation:
+            steer = self._euler_steer(steer, acceleration)
         a = 2.0 * (acceleration - a_lo) / (a_hi - a_lo) - 1.0
         s = 2.0 * (steer - s_lo) / (s_hi - s_lo) - 1.0
         return np.clip(np.array([a, s]), -1.0, 1.0).astype(np.float32)

@@ -13,10 +13,12 @@ with the next node is the dynamics defect used by the merit function.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from park_env.kinematics import arc_step
 from planner.model import dynamics, jacobians
 
 
@@ -120,3 +122,33 @@ def discretise(
         A=Phi, Bm=Pm, Bp=Pp, S=Ps, z=x_end - linear_part,
         propagated=x_end, defects=x_end - X[k1],
     )
+
+
+def rollout(
+    layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray, step_m: float
+) -> np.ndarray:
+    """Integrate the first-order-hold controls from ``start`` with exact arc steps.
+
+    Each interval is cut into substeps of at most ``step_m`` of travel; within a substep
+    speed and curvature are held at their midpoint values (error O(h^3) per substep).
+    Returns rows ``[t, x, y, heading, v, kappa, section]`` (s, m, m, rad, m/s, 1/m),
+    the first row at the start.
+    """
+    dtau = 1.0 / (layout.nodes_per_section - 1)
+    pose = np.asarray(start, dtype=float)
+    rows = [(0.0, *pose, U[0, 0], U[0, 1], 0)]
+    t = 0.0
+    for j, k0 in enumerate(layout.interval_start):
+        sec = layout.interval_section[j]
+        dt = sigma[sec] * dtau
+        u0, u1 = U[k0], U[k0 + 1]
+        n = max(1, math.ceil(0.5 * (abs(u0[0]) + abs(u1[0])) * dt / step_m))
+        for i in range(n):
+            mid, end = (i + 0.5) / n, (i + 1) / n
+            v = (1 - mid) * u0[0] + mid * u1[0]
+            kappa = (1 - mid) * u0[1] + mid * u1[1]
+            pose = arc_step(pose, v, kappa, dt / n)
+            t += dt / n
+            rows.append((t, *pose, (1 - end) * u0[0] + end * u1[0],
+                         (1 - end) * u0[1] + end * u1[1], sec))
+    return np.array(rows)

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from park_env.kinematics import arc_step, steer_from_curvature
+from park_env.kinematics import steer_from_curvature
 from park_env.scenario import Scenario
-from planner.discretisation import Layout
+from planner.discretisation import Layout, rollout
 from planner.scvx import IterationRecord
 
 STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "solver_error",
@@ -115,32 +115,8 @@ def resimulate(
     layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray, scenario: Scenario,
     step_m: float,
 ) -> Trajectory:
-    """Integrate the first-order-hold controls from the start with exact arc steps.
-
-    Each interval is cut into substeps of at most ``step_m`` of travel; within a substep
-    speed and curvature are held at their midpoint values (error O(h^3) per substep).
-    """
-    K = layout.nodes_per_section
-    dtau = 1.0 / (K - 1)
-    pose = np.asarray(start, dtype=float)
-    rows = [(0.0, *pose, U[0, 0], U[0, 1], 0)]
-    t = 0.0
-    for j, k0 in enumerate(layout.interval_start):
-        sec = layout.interval_section[j]
-        dt = sigma[sec] * dtau
-        u0, u1 = U[k0], U[k0 + 1]
-        travel = 0.5 * (abs(u0[0]) + abs(u1[0])) * dt
-        n = max(1, math.ceil(travel / step_m))
-        for i in range(n):
-            mid = (i + 0.5) / n
-            v = (1 - mid) * u0[0] + mid * u1[0]
-            kappa = (1 - mid) * u0[1] + mid * u1[1]
-            pose = arc_step(pose, v, kappa, dt / n)
-            t += dt / n
-            end = (i + 1) / n
-            rows.append((t, *pose, (1 - end) * u0[0] + end * u1[0],
-                         (1 - end) * u0[1] + end * u1[1], sec))
-    arr = np.array(rows)
+    """The dense trajectory of the controls, re-simulated with the nonlinear model."""
+    arr = rollout(layout, start, U, sigma, step_m)
     return Trajectory(
         t=arr[:, 0], x=arr[:, 1], y=arr[:, 2], heading=arr[:, 3], v=arr[:, 4],
         steer=np.asarray(steer_from_curvature(arr[:, 5], scenario.vehicle)),

@@ -119,7 +119,7 @@ class Planner:
         return [KeepOutZones(scenario, margin, settings.obstacle_slots)]
 
     def _solve(self, scenario: Scenario, settings: PlannerSettings, guess: Guess,
-               margin: float, deadline: float) -> tuple[ScvxResult, Layout, float]:
+               margin: float, deadline: float, cold: bool) -> tuple[ScvxResult, Layout, float]:
         settings = settings.with_(sections=len(guess.directions))
         layout = Layout(settings.sections, settings.nodes_per_section)
         providers = self._providers(scenario, settings, margin)
@@ -138,7 +138,8 @@ class Planner:
                         (1e-3, settings.max_duration_s), settings.weights)
         U = np.clip(guess.U, np.stack([v_lo, -np.full_like(v_lo, vehicle.max_curvature)], 1),
                     np.stack([v_hi, np.full_like(v_hi, vehicle.max_curvature)], 1))
-        result = run_scvx(sub, providers, guess.X, U, guess.sigma, settings, deadline)
+        result = run_scvx(sub, providers, guess.X, U, guess.sigma, settings, deadline,
+                          cold_start=cold)
         return result, layout, build_s
 
     def _plan_attempts(self, scenario: Scenario, settings: PlannerSettings, t_start: float,
@@ -154,7 +155,8 @@ class Planner:
             margin, current = settings.margin, settings
             for _ in range(settings.repair_attempts + 1):
                 attempts += 1
-                result, lay, build_s = self._solve(scenario, current, guess, margin, deadline)
+                cold = init == "linear" and current is settings
+                result, lay, build_s = self._solve(scenario, current, guess, margin, deadline, cold)
                 totals["build"] += build_s
                 totals["disc"] += result.discretise_time_s
                 totals["solve"] += result.solve_time_s

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.constraints.rows import RowProvider, stack_rows
-from planner.discretisation import Discretisation, discretise
+from planner.discretisation import Discretisation, discretise, rollout
 from planner.settings import PlannerSettings
 from planner.subproblem import ConvexSubproblem, SubproblemError, cost_terms
 from planner.trust_region import update_radius
@@ -68,9 +68,16 @@ def _measures(disc: Discretisation, X: np.ndarray, providers: list[RowProvider],
 
 def run_scvx(
     sub: ConvexSubproblem, providers: list[RowProvider], X: np.ndarray, U: np.ndarray,
-    sigma: np.ndarray, settings: PlannerSettings, deadline: float,
+    sigma: np.ndarray, settings: PlannerSettings, deadline: float, cold_start: bool = False,
 ) -> ScvxResult:
-    """Iterate from the guess ``(X, U, sigma)`` until converged or out of budget."""
+    """Iterate from the guess ``(X, U, sigma)`` until converged or out of budget.
+
+    Converged means: the step was accepted; the path constraints hold at the nodes; the
+    path is dynamically feasible — every defect within ``defect_tolerance``, or the
+    controls re-simulated from the start end within ``end_tolerance_m`` of the goal;
+    and little is left to gain (small step, or small predicted decrease of the merit or
+    of its smooth cost part).
+    """
     layout, sc, w = sub.layout, sub.scaling, settings.weights
     t_disc = t_solve = 0.0
 
@@ -80,12 +87,20 @@ def run_scvx(
         disc = discretise(layout, X, U, sigma)
         t_disc += time.perf_counter() - t0
         defect, violation = _measures(disc, X, providers, sc.Dx)
-        merit = (cost_terms(layout, X, U, sigma, sc, w) + w.virtual_control * defect.sum()
-                 + w.buffer * violation.sum())
-        return disc, merit, defect, violation
+        smooth = cost_terms(layout, X, U, sigma, sc, w)
+        merit = smooth + w.virtual_control * defect.sum() + w.buffer * violation.sum()
+        return disc, merit, smooth, defect, violation
 
-    disc, merit, defect, violation = evaluate(X, U, sigma)
-    radius = settings.trust_region.initial
+    def dynamically_feasible(X, U, sigma, defect) -> bool:
+        if np.max(defect * sc.Dx[None, :]) <= settings.defect_tolerance:
+            return True
+        end = rollout(layout, X[0], U, sigma, settings.dense_step_m)[-1, 1:4]
+        return bool(np.hypot(*(end[:2] - X[-1, :2])) <= settings.end_tolerance_m
+                    and abs(end[2] - X[-1, 2]) <= settings.end_tolerance_m)
+
+    disc, merit, smooth, defect, violation = evaluate(X, U, sigma)
+    tr = settings.trust_region
+    radius = tr.initial_cold if cold_start else tr.initial
     records: list[IterationRecord] = []
     status, reason = "iteration_limit", f"not converged in {settings.max_iterations} iterations"
     for it in range(1, settings.max_iterations + 1):
@@ -100,7 +115,8 @@ def run_scvx(
             status, reason = "solver_error", str(error)
             break
         t_solve += sol.solve_time_s
-        new_disc, new_merit, new_defect, new_violation = evaluate(sol.X, sol.U, sol.sigma)
+        new_disc, new_merit, new_smooth, new_defect, new_violation = evaluate(sol.X, sol.U,
+                                                                              sol.sigma)
         predicted = merit - sol.cost
         actual = merit - new_merit
         scale = max(1.0, abs(merit))
@@ -116,20 +132,24 @@ def run_scvx(
         log.debug("it %2d merit %.4g pred %.3g ratio %.3f defect %.2e viol %.2e radius %.3g %s",
                   it, new_merit, predicted, ratio, new_defect.max(), new_violation.max(), radius,
                   "accept" if decision.accepted else "reject")
+        smooth_gain = smooth - sol.smooth_cost  # predicted decrease of the smooth cost
         if decision.accepted:
             X, U, sigma = sol.X, sol.U, sol.sigma
-            disc, merit, defect, violation = new_disc, new_merit, new_defect, new_violation
-        feasible = (np.max(defect * sc.Dx) <= settings.defect_tolerance
-                    and violation.max() <= settings.violation_tolerance)
-        small = step <= settings.step_tolerance or predicted <= settings.cost_tolerance * scale
-        if decision.accepted and feasible and small:
-            status, reason = "converged", f"converged in {it} iterations"
-            break
-        if not feasible and decision.accepted and predicted <= 1e-4 * scale:
-            status = "infeasible"
-            reason = (f"stalled with dynamics defect {np.max(defect * sc.Dx):.2e} and constraint "
-                      f"violation {violation.max():.2e} m: the goal may be unreachable")
-            break
+            disc, merit, smooth, defect, violation = (new_disc, new_merit, new_smooth,
+                                                       new_defect, new_violation)
+            small = (step <= settings.step_tolerance
+                     or predicted <= settings.cost_tolerance * scale
+                     or abs(smooth_gain) <= settings.cost_tolerance * max(abs(smooth), 1e-9))
+            clear = violation.max() <= settings.violation_tolerance
+            if small and clear and dynamically_feasible(X, U, sigma, defect):
+                status, reason = "converged", f"converged in {it} iterations"
+                break
+            if predicted <= 1e-4 * scale:
+                status = "infeasible"
+                reason = (f"stalled with dynamics defect {np.max(defect * sc.Dx):.2e} and "
+                          f"constraint violation {violation.max():.2e} m: the goal may be "
+                          "unreachable")
+                break
         radius = decision.radius
         floor = settings.trust_region.minimum
         if (len(records) >= 2 and not records[-1].accepted and not records[-2].accepted

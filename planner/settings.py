@@ -34,7 +34,8 @@ class TrustRegion:
     """Mao et al.'s accept/reject schedule on the ratio of actual to predicted decrease.
 
     Attributes:
-        initial: starting trust radius (l1 norm of the scaled step at one node).
+        initial: starting trust radius (l1 norm of the scaled step at one node) from a
+            warm start; initial_cold: from the straight-line guess, which is far off.
         minimum / maximum: the radius never leaves this range.
         reject_below: ratio below which the step is rejected (rho_0).
         shrink_below: ratio below which an accepted step shrinks the radius (rho_1).
@@ -43,6 +44,7 @@ class TrustRegion:
     """
 
     initial: float = 0.1
+    initial_cold: float = 1.0
     minimum: float = 1e-3
     maximum: float = 4.0
     reject_below: float = 0.0
@@ -72,6 +74,8 @@ class PlannerSettings:
         max_iterations: SCvx iterations per attempt; time_budget_s: wall time for the
             whole call (s), after which the best iterate is returned unconverged.
         defect_tolerance: converged only when every dynamics defect is below it (m, rad).
+        end_tolerance_m: ... or when the re-simulated controls end this close to the goal
+            (m, and rad for the heading).
         violation_tolerance: largest allowed obstacle / bound violation at nodes (m).
         step_tolerance: converged when the largest scaled node step is below it.
         cost_tolerance: ... or when the predicted merit decrease is below this fraction.
@@ -96,6 +100,7 @@ class PlannerSettings:
     max_iterations: int = 40
     time_budget_s: float = 10.0
     defect_tolerance: float = 2e-4
+    end_tolerance_m: float = 3e-3
     violation_tolerance: float = 1e-3
     step_tolerance: float = 1e-2
     cost_tolerance: float = 5e-2

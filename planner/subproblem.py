@@ -43,6 +43,14 @@ class SubproblemSolution:
     solve_time_s: float
     solver_iterations: int
 
+    @property
+    def smooth_cost(self) -> float:
+        """The model cost without the virtual control and buffer penalties."""
+        return self.cost - self.virtual_control_penalty - self.buffer_penalty
+
+    virtual_control_penalty: float = 0.0
+    buffer_penalty: float = 0.0
+
 
 #: Interior-point tolerances: 1e-6 is ample for a subproblem whose answer only guides
 #: the next linearisation, and saves about a fifth of the iterations of the defaults.
@@ -225,4 +233,6 @@ class ConvexSubproblem:
             buffer=float(self.buf_cost.value),
             solve_time_s=float(stats.solve_time or 0.0),
             solver_iterations=int(stats.num_iters or 0),
+            virtual_control_penalty=float(self.w["virtual_control"].value * self.vc_cost.value),
+            buffer_penalty=float(self.w["buffer"].value * self.buf_cost.value),
         )

@@ -121,14 +121,22 @@ def test_model_heading_rate_is_speed_times_curvature() -> None:
 
 
 # ---------------------------------------------------------------------------- FOH
+#: RK4 error bound for the default 4 substeps on intervals of up to ~0.6 m / 0.6 rad
+#: (measured 4e-6 to 1.4e-5), and for 16 substeps (256 times smaller).
+DEFAULT_ATOL, FINE_ATOL = 5e-5, 3e-7
+
+
 @pytest.mark.parametrize("seed", range(3))
-def test_foh_propagation_matches_fine_integration(seed: int) -> None:
+@pytest.mark.parametrize(("substeps", "atol"), [(4, DEFAULT_ATOL), (16, FINE_ATOL)])
+def test_foh_propagation_matches_fine_integration(seed: int, substeps: int,
+                                                  atol: float) -> None:
     layout, X, U, sigma = random_reference(np.random.default_rng(seed))
-    disc = discretise(layout, X, U, sigma)
+    disc = discretise(layout, X, U, sigma, substeps=substeps)
     fine = fine_propagation(layout, X, U, sigma)
     assert disc.propagated.shape == (layout.intervals, 3)
-    np.testing.assert_allclose(disc.propagated, fine, atol=1e-6)
-    np.testing.assert_allclose(disc.defects, fine - X[layout.interval_start + 1], atol=1e-6)
+    np.testing.assert_allclose(disc.propagated, fine, rtol=0, atol=atol)
+    np.testing.assert_allclose(disc.defects, fine - X[layout.interval_start + 1],
+                               rtol=0, atol=atol)
 
 
 def test_foh_is_first_order_hold_not_zero_order_hold() -> None:
@@ -136,10 +144,10 @@ def test_foh_is_first_order_hold_not_zero_order_hold() -> None:
     layout = Layout(1, 2)
     X = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     U = np.array([[0.0, 0.0], [1.0, 1.0]])  # speed and curvature ramp from 0 to 1
-    disc = discretise(layout, X, U, np.array([2.0]))
+    disc = discretise(layout, X, U, np.array([2.0]), substeps=16)
     fine = fine_end(X[0], U[0], U[1], 2.0, 1.0)
     assert np.linalg.norm(fine) > 0.5  # the car moved and turned
-    np.testing.assert_allclose(disc.propagated[0], fine, atol=1e-4)
+    np.testing.assert_allclose(disc.propagated[0], fine, rtol=0, atol=1e-5)
 
 
 def test_foh_more_substeps_converge_at_fourth_order() -> None:
@@ -164,18 +172,25 @@ def test_foh_dynamically_feasible_path_has_zero_defects() -> None:
         for k in range(s * K_, s * K_ + K_ - 1):
             X[k + 1] = fine_end(X[k], U[k], U[k + 1], sigma[s], dtau)
     disc = discretise(layout, X, U, sigma)
-    assert np.abs(disc.defects).max() < 1e-6
+    assert np.abs(disc.defects).max() < DEFAULT_ATOL
     # ... and a node moved off the path shows up as a defect of that size
     X[5, 1] += 0.1
     disc = discretise(layout, X, U, sigma)
-    assert disc.defects[4, 1] == pytest.approx(-0.1, abs=1e-6)
+    assert disc.defects[4, 1] == pytest.approx(-0.1, abs=DEFAULT_ATOL)
+    # interval 5 starts from the moved node and carries the shift along: y_end moves by
+    # A[1, 1] * 0.1 = 0.1, the heading not at all; every other interval is untouched
+    assert disc.defects[5, 1] == pytest.approx(0.1, abs=DEFAULT_ATOL)
+    assert np.abs(np.delete(disc.defects, [4, 5], axis=0)).max() < DEFAULT_ATOL
 
 
 @pytest.mark.parametrize("seed", range(2))
-def test_foh_matrices_match_finite_differences_of_fine_integration(seed: int) -> None:
+@pytest.mark.parametrize(("substeps", "atol"), [(4, 2 * DEFAULT_ATOL), (16, 1e-6)])
+def test_foh_matrices_match_finite_differences_of_fine_integration(
+    seed: int, substeps: int, atol: float
+) -> None:
     rng = np.random.default_rng(10 + seed)
-    layout, X, U, sigma = random_reference(rng, sections=2, nodes=4)
-    disc = discretise(layout, X, U, sigma)
+    layout, X, U, sigma = random_reference(rng, sections=2, nodes=8)
+    disc = discretise(layout, X, U, sigma, substeps=substeps)
     dtau = 1.0 / (layout.nodes_per_section - 1)
     h = 1e-5
     for m, (k, s) in enumerate(zip(layout.interval_start, layout.interval_section,
@@ -192,22 +207,29 @@ def test_foh_matrices_match_finite_differences_of_fine_integration(seed: int) ->
         Bp = np.column_stack([(end(u1=u1 + h * e) - end(u1=u1 - h * e)) / (2 * h)
                               for e in np.eye(2)])
         S = (end(sg=sg + h) - end(sg=sg - h)) / (2 * h)
-        np.testing.assert_allclose(disc.A[m], A, atol=2e-5, err_msg=f"A interval {m}")
-        np.testing.assert_allclose(disc.Bm[m], Bm, atol=2e-5, err_msg=f"Bm interval {m}")
-        np.testing.assert_allclose(disc.Bp[m], Bp, atol=2e-5, err_msg=f"Bp interval {m}")
-        np.testing.assert_allclose(disc.S[m], S, atol=2e-5, err_msg=f"S interval {m}")
+        for name, got, want in (("A", disc.A[m], A), ("Bm", disc.Bm[m], Bm),
+                                ("Bp", disc.Bp[m], Bp), ("S", disc.S[m], S)):
+            np.testing.assert_allclose(got, want, rtol=0, atol=atol,
+                                       err_msg=f"{name} of interval {m}")
 
 
-def test_foh_matrices_are_not_trivial() -> None:
-    # Bm and Bp split the control's effect between the two ends of the interval: both
-    # are nonzero and, for a short interval with equal controls, about equal.
-    layout = Layout(1, 41)
-    X = np.zeros((41, 3))
-    U = np.tile([1.0, 0.5], (41, 1))
-    disc = discretise(layout, X, U, np.array([4.0]))
-    assert np.abs(disc.Bm[0]).max() > 1e-3
-    np.testing.assert_allclose(disc.Bm[0], disc.Bp[0], rtol=0.05, atol=1e-6)
-    np.testing.assert_allclose(disc.S[0], disc.propagated[0] / 4.0, atol=1e-3)
+def test_foh_control_sensitivity_is_split_between_both_ends() -> None:
+    # The heading rate depends on the controls only, so with constant controls the
+    # heading's sensitivity to u_k and to u_{k+1} is exactly half of the total each;
+    # the position feels u_k more than u_{k+1} (it acts earlier).
+    layout = Layout(1, 5)
+    X = np.zeros((5, 3))
+    U = np.tile([1.0, 0.5], (5, 1))
+    sigma = 2.0
+    disc = discretise(layout, X, U, np.array([sigma]))
+    dt = sigma / 4
+    np.testing.assert_allclose(disc.Bm[:, 2], disc.Bp[:, 2], atol=1e-12)
+    np.testing.assert_allclose(disc.Bm[:, 2] + disc.Bp[:, 2],
+                               np.tile([dt * 0.5, dt * 1.0], (4, 1)), atol=1e-12)
+    assert np.all(np.abs(disc.Bm[:, 1, 1]) > np.abs(disc.Bp[:, 1, 1]))
+    # constant controls make the system autonomous: x_end = flow(sigma * dtau), so
+    # dx_end/dsigma = dtau * f(x_end, u)
+    np.testing.assert_allclose(disc.S, 0.25 * dynamics(disc.propagated, U[:4]), atol=1e-5)
 
 
 @pytest.mark.parametrize("seed", range(3))
