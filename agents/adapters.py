@@ -132,6 +132,12 @@ class EnvAdapter(ABC):
     def goal(self) -> Pose:
         """Goal pose of the rear-axle centre (m, m, rad)."""
 
+    @property
+    def lead_time_s(self) -> float:
+        """Feedforward lead (s) that compensates the env's integration delay (see
+        :class:`~agents.tracking.TrackingController`); 0 for exact integration."""
+        return 0.0
+
     def is_parked(self) -> bool:
         """The strict parking test (0.1 m, 3 deg, stopped) on the current state."""
         return strict_parking(self.state(), self.goal())
@@ -159,8 +165,10 @@ class ParkEnvAdapter(EnvAdapter):
         return self.unwrapped.vehicle
 
     def state(self) -> VehicleState:
-        x, y, h = (float(v) for v in self.unwrapped.pose)
-        return VehicleState(x, y, h, float(self.unwrapped.speed))
+        u = self.unwrapped
+        x, y, h = (float(v) for v in u.pose)
+        return VehicleState(x, y, h, float(u.speed),
+                            math.tan(float(u.steer)) / u.vehicle.wheelbase)
 
     def scenario(self) -> Scenario:
         env = self.unwrapped
@@ -195,19 +203,22 @@ class ParkEnvAdapter(EnvAdapter):
 class HighwayEnvAdapter(EnvAdapter):
     """Adapter for highway-env's parking envs (centre-referenced slip-angle bicycle).
 
-    The rear-axle speed is ``speed * cos(beta)``; the adapter reports ``speed`` itself
-    (the integrated state that the acceleration acts on), which overstates the rear
-    axle's travel by at most 11 % at full lock; the tracker measures progress from the
-    pose, so this only shifts its one-step distance estimate.
+    State: the rear axle is ``centre - LENGTH / 2 * (cos h, sin h)``; it moves along the
+    heading at ``speed * cos(beta)`` with curvature ``tan(delta) / LENGTH``
+    (``tan(beta) = tan(delta) / 2``), so the rear-axle model holds exactly in continuous
+    time.
 
-    highway-env integrates with explicit Euler substeps (position along ``h + beta``,
-    then heading), which makes the rear axle turn a little less than the continuous
-    model: per substep of signed travel ``a = v dt_sim`` the curvature is
-    ``(2 tan(beta) / L) / (1 + a sin(beta) tan(beta) / L)``, 1.5 % short forward (and
-    1.5 % too tight in reverse) at 5 m/s and full lock. Over a full-lock arc this bends the car 0.06 m off a plan that no
-    feedback can correct (the steering is saturated). With
-    ``compensate_discretisation`` (default) :meth:`action` inverts that formula, so the
-    commanded curvature is the one the Euler-stepped car drives.
+    highway-env integrates it with explicit Euler substeps (``simulation_frequency``,
+    15 Hz): each substep moves the centre along the heading of the substep's *start*,
+    then turns. The heading per metre is exact, but the rear axle runs half a substep
+    behind the turn: on a full-lock arc at 4 m/s the Euler car drifts 16 mm sideways per
+    policy step against the continuous model, and its circle sits 0.13 m off the planned
+    one. With ``compensate_discretisation`` (default) :attr:`lead_time_s` is half a
+    substep, and the tracker models that delay (see
+    :class:`~agents.tracking.TrackingController`).
+
+    Speed: the reported speed is the rear axle's ``speed * cos(beta)``; commanded
+    accelerations are divided by ``cos(beta)`` of the new steering on the way back.
 
     Args:
         env: a highway-env parking env (``parking-v0`` and relatives), after ``reset``.
@@ -277,11 +288,28 @@ class HighwayEnvAdapter(EnvAdapter):
     def vehicle(self) -> Vehicle:
         return self._vehicle
 
+    @property
+    def lead_time_s(self) -> float:
+        if not self.compensate_discretisation:
+            return 0.0
+        return 0.5 / float(self.unwrapped.config.get("simulation_frequency", 15))
+
+    @property
+    def _dt_sim(self) -> float:
+        return 1.0 / float(self.unwrapped.config.get("simulation_frequency", 15))
+
+    def _beta(self) -> float:
+        """Slip angle (rad) of the steering applied now (0 before the first action)."""
+        action = getattr(self.unwrapped.vehicle, "action", None) or {}
+        return math.atan(0.5 * math.tan(float(action.get("steering", 0.0))))
+
     def state(self) -> VehicleState:
         ego = self.unwrapped.vehicle
         x, y, h = self._to_rear(float(ego.position[0]), float(ego.position[1]),
-                                float(wrap_angle(float(ego.heading))))
-        return VehicleState(x, y, h, float(ego.speed))
+                                float(ego.heading))
+        beta = self._beta()
+        return VehicleState(x, y, float(wrap_angle(h)), float(ego.speed) * math.cos(beta),
+                            2.0 * math.tan(beta) / float(ego.LENGTH))
 
     def goal(self) -> Pose:
         goal = self.unwrapped.vehicle.goal
@@ -292,28 +320,17 @@ class HighwayEnvAdapter(EnvAdapter):
         u = self.unwrapped
         return u.road, float(getattr(u, "time", getattr(u, "steps", 0)))
 
-    def _euler_steer(self, steer: float, acceleration: float) -> float:
-        """Front-wheel angle (rad) whose Euler-stepped rear-axle curvature equals the
-        continuous model's curvature ``tan(steer) / L`` over the coming step."""
-        u = self.unwrapped
-        length = float(u.vehicle.LENGTH)
-        dt_sim = 1.0 / float(u.config.get("simulation_frequency", 15))
-        a = (float(u.vehicle.speed) + acceleration * dt_sim) * dt_sim  # signed m per substep
-        half_target = 0.5 * math.tan(steer)  # tan(beta) of the continuous model
-        tan_beta = half_target
-        for _ in range(4):  # fixed point of tan(b) = t0 (1 + a sin(b) tan(b) / L)
-            sin_beta = tan_beta / math.sqrt(1.0 + tan_beta * tan_beta)
-            tan_beta = half_target * max(1.0 + a * sin_beta * tan_beta / length, 0.5)
-        return math.atan(2.0 * tan_beta)
-
     def action(self, acceleration: float, steer: float) -> np.ndarray:
         at = self.unwrapped.action_type
         a_lo, a_hi = (float(v) for v in at.acceleration_range)
         s_lo, s_hi = (float(v) for v in at.steering_range)
-        if self.compensate_discretisation:
-            steer = self._euler_steer(steer, acceleration)
-        a = 2.0 * (acceleration - a_lo) / (a_hi - a_lo) - 1.0
         s = 2.0 * (steer - s_lo) / (s_hi - s_lo) - 1.0
+        # The tracker speaks of the rear axle's speed v cos(beta); the env integrates v.
+        ego = self.unwrapped.vehicle
+        v_rear = float(ego.speed) * math.cos(self._beta())
+        target = (v_rear + acceleration * self.dt) / math.cos(math.atan(0.5 * math.tan(steer)))
+        accel = (target - float(ego.speed)) / self.dt
+        a = 2.0 * (accel - a_lo) / (a_hi - a_lo) - 1.0
         return np.clip(np.array([a, s]), -1.0, 1.0).astype(np.float32)
 
     def crashed(self) -> bool:

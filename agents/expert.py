@@ -285,7 +285,7 @@ class ExpertPolicy:
             return False
         try:
             ep.tracker = TrackingController.from_plan(plan, adapter.vehicle, adapter.dt,
-                                                      self.tracker_settings)
+                                                      self.tracker_settings, adapter.lead_time_s)
         except ValueError as error:
             self._give_up(f"plan cannot be tracked: {error}")
             return False

@@ -58,13 +58,16 @@ class VehicleState:
     Attributes:
         x, y: rear-axle centre (m).
         heading: heading of the car body (rad).
-        speed: signed speed (m/s, negative when reversing).
+        speed: signed speed of the rear-axle centre (m/s, negative when reversing).
+        curvature: path curvature of the current steering (1/m); only needed with a
+            ``lead_time_s`` (see :class:`TrackingController`).
     """
 
     x: float
     y: float
     heading: float
     speed: float
+    curvature: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -383,7 +386,12 @@ class TrackingCommand:
 
 @functools.lru_cache(maxsize=4096)
 def _lqr_gain(h: float, q_e: float, q_theta: float, r: float) -> tuple[float, float]:
-    """Discrete LQR gain of the arc-length double integrator with step ``h`` (m)."""
+    """``(R + B'PB)^-1 B'P`` of the arc-length double integrator with step ``h`` (m).
+
+    ``P`` solves the discrete algebraic Riccati equation of ``A = [[1, h], [0, 1]]``,
+    ``B = [h^2 / 2, h]'``, ``Q = diag(q_e, q_theta) h``, ``R = r h``; the LQR gain is this
+    row times ``A``. Applied to the predicted next error it gives the same law.
+    """
     from scipy.linalg import solve_discrete_are
 
     A = np.array([[1.0, h], [0.0, 1.0]])
@@ -391,8 +399,8 @@ def _lqr_gain(h: float, q_e: float, q_theta: float, r: float) -> tuple[float, fl
     Q = np.diag([q_e, q_theta]) * h
     R = np.array([[r * h]])
     P = solve_discrete_are(A, B, Q, R)
-    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-    return float(K[0, 0]), float(K[0, 1])
+    G = np.linalg.solve(R + B.T @ P @ B, B.T @ P)
+    return float(G[0, 0]), float(G[0, 1])
 
 
 @dataclass
@@ -416,6 +424,7 @@ class TrackingController:
         vehicle: Vehicle,
         dt: float,
         settings: TrackerSettings | None = None,
+        lead_time_s: float = 0.0,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite positive number of seconds, got {dt!r}")
@@ -423,6 +432,9 @@ class TrackingController:
         self.vehicle = vehicle
         self.dt = float(dt)
         self.settings = settings or TrackerSettings()
+        if not (math.isfinite(lead_time_s) and lead_time_s >= 0):
+            raise ValueError(f"lead_time_s must be a finite number >= 0, got {lead_time_s!r}")
+        self.lead_time_s = float(lead_time_s)
         s = self.settings
         r_min = vehicle.min_turning_radius
         self._omega = s.bandwidth / r_min  # natural frequency per metre of travel (1/m)
@@ -438,11 +450,13 @@ class TrackingController:
     # ------------------------------------------------------------------ public
     @classmethod
     def from_plan(cls, plan, vehicle: Vehicle, dt: float,
-                  settings: TrackerSettings | None = None) -> TrackingController:
+                  settings: TrackerSettings | None = None,
+                  lead_time_s: float = 0.0) -> TrackingController:
         """A controller for a :class:`~planner.plan.Plan` (its dense trajectory)."""
         if plan.trajectory is None:
             raise ValueError(f"plan has no trajectory (status {plan.status!r}: {plan.reason})")
-        return cls(Reference.from_trajectory(plan.trajectory), vehicle, dt, settings)
+        return cls(Reference.from_trajectory(plan.trajectory), vehicle, dt, settings,
+                   lead_time_s)
 
     @property
     def segment_index(self) -> int:
@@ -457,6 +471,12 @@ class TrackingController:
 
     def command(self, state: VehicleState) -> TrackingCommand:
         """The acceleration (m/s^2) and steering (rad) for the next ``dt`` seconds."""
+        if self.lead_time_s > 0.0:  # track the motion heading (see the class doc)
+            state = VehicleState(
+                state.x, state.y,
+                state.heading - state.speed * state.curvature * self.lead_time_s,
+                state.speed, state.curvature,
+            )
         segments = self.reference.segments
         stop = self.settings.stop_speed
         while True:
@@ -480,7 +500,7 @@ class TrackingController:
         accel = min(a_max, max(-a_max, accel))
         v_end = state.speed + accel * self.dt
         travel = abs(0.5 * (state.speed + v_end)) * self.dt  # distance of this step (m)
-        kappa = self._curvature(seg, error, state, travel)
+        kappa = self._curvature(seg, error, state, travel, v_end)
         k_max = self.vehicle.max_curvature
         kappa = min(k_max, max(-k_max, kappa))
         steer = math.atan(kappa * self.vehicle.wheelbase)
@@ -527,13 +547,17 @@ class TrackingController:
         return TrackingCommand(accel, steer, kappa, 0.0, finished=True)
 
     # ------------------------------------------------------------------ geometry
-    def _errors(self, seg: Segment, state: VehicleState) -> TrackingError:
-        """Nearest point on ``seg`` around the last match, and the errors there."""
-        cursor = self._cursor
-        s_cfg = self.settings
-        reach = s_cfg.search_ahead_m + 3.0 * abs(state.speed) * self.dt
-        lo = np.searchsorted(seg.s, cursor.progress - s_cfg.search_back_m, side="right") - 1
-        hi = np.searchsorted(seg.s, cursor.progress + reach, side="left") + 1
+    def _project(self, seg: Segment, x: float, y: float, heading: float, around: float,
+                 reach: float) -> tuple[float, float, float, float]:
+        """Nearest point of ``seg`` to (x, y) with arc length in
+        ``[around - search_back_m, around + reach]``.
+
+        Returns ``(s*, lateral m (left +), heading error rad, along m)``; ``along`` is the
+        offset along the path tangent, non-zero only beyond the segment's ends.
+        """
+        back = self.settings.search_back_m
+        lo = np.searchsorted(seg.s, around - back, side="right") - 1
+        hi = np.searchsorted(seg.s, around + reach, side="left") + 1
         lo, hi = max(int(lo), 0), min(int(hi), len(seg.s))
         if hi - lo < 2:
             lo, hi = max(0, min(lo, len(seg.s) - 2)), min(len(seg.s), max(hi, lo + 2))
@@ -542,24 +566,29 @@ class TrackingController:
         bx, by = px[1:] - ax, py[1:] - ay
         length2 = bx * bx + by * by
         with np.errstate(invalid="ignore", divide="ignore"):
-            t = ((state.x - ax) * bx + (state.y - ay) * by) / length2
+            t = ((x - ax) * bx + (y - ay) * by) / length2
         t = np.clip(np.nan_to_num(t), 0.0, 1.0)
         cx, cy = ax + t * bx, ay + t * by
-        dist2 = (state.x - cx) ** 2 + (state.y - cy) ** 2
-        j = int(np.argmin(dist2))
+        j = int(np.argmin((x - cx) ** 2 + (y - cy) ** 2))
         s_star = float(seg.s[lo + j] + t[j] * (seg.s[lo + j + 1] - seg.s[lo + j]))
         h_ref = float(seg.heading_at(s_star))
-        rx, ry = float(cx[j]), float(cy[j])
         ch, sh = math.cos(h_ref), math.sin(h_ref)
-        ox, oy = state.x - rx, state.y - ry
-        lateral = -sh * ox + ch * oy
-        along = ch * ox + sh * oy  # non-zero only beyond the segment's ends
-        remaining = seg.length - s_star - seg.direction * along
+        ox, oy = x - float(cx[j]), y - float(cy[j])
+        return (s_star, -sh * ox + ch * oy, float(wrap_angle(heading - h_ref)),
+                ch * ox + sh * oy)
+
+    def _errors(self, seg: Segment, state: VehicleState) -> TrackingError:
+        """Nearest point on ``seg`` around the last match, and the errors there."""
+        cursor = self._cursor
+        reach = self.settings.search_ahead_m + 3.0 * abs(state.speed) * self.dt
+        s_star, lateral, heading_error, along = self._project(
+            seg, state.x, state.y, state.heading, cursor.progress, reach
+        )
         cursor.progress = s_star
         return TrackingError(
             lateral_m=float(lateral),
-            heading_rad=float(wrap_angle(state.heading - h_ref)),
-            remaining_m=float(remaining),
+            heading_rad=heading_error,
+            remaining_m=float(seg.length - s_star - seg.direction * along),
             segment=cursor.index,
             progress_m=s_star,
         )
@@ -571,20 +600,33 @@ class TrackingController:
         return seg.direction * dtheta / h
 
     def _curvature(self, seg: Segment, error: TrackingError, state: VehicleState,
-                   travel: float) -> float:
+                   travel: float, v_end: float) -> float:
         law = self.settings.lateral_law
         d = seg.direction
         e, th = error.lateral_m, error.heading_rad
         if law == "pure_pursuit":
             return self._pure_pursuit(seg, error, state)
-        kappa_ff = self._feedforward(seg, error.progress_m, travel)
+        tau = self.lead_time_s
+        kappa_ff = self._feedforward(seg, error.progress_m + tau * abs(state.speed), travel)
+        lag_change = (v_end - state.speed) * tau  # change of the heading lag per unit kappa
+        if tau > 0.0 and travel > 1e-6:
+            factor = 1.0 - d * lag_change / travel
+            kappa_ff /= min(2.0, max(0.5, factor))
         w, zeta = self._omega, self.settings.damping
         if law == "lqr":
             q_e = w ** 4
             q_th = (4.0 * zeta * zeta - 2.0) * w * w
             h = round(max(travel, 1e-3 * self.vehicle.min_turning_radius), 4)
-            k1, k2 = _lqr_gain(h, q_e, q_th, 1.0)
-            return kappa_ff - k1 * e - k2 * d * th
+            g1, g2 = _lqr_gain(h, q_e, q_th, 1.0)
+            # Predict the errors at the end of the step (feedforward only, exact arc) and
+            # apply the one-step LQR law to that prediction: u = -(R + B'PB)^-1 B'P z1.
+            # In the linear case z1 = A z and this is the usual u = -K z; the prediction
+            # adds what the reference does within the step (curvature changes).
+            end = arc_step(np.array([state.x, state.y, state.heading]), d * h, kappa_ff, 1.0)
+            heading_end = float(end[2]) - kappa_ff * lag_change  # motion heading (tau > 0)
+            s1, e1, th1, _ = self._project(seg, float(end[0]), float(end[1]), heading_end,
+                                           error.progress_m, h + self.settings.search_ahead_m)
+            return kappa_ff - g1 * e1 - g2 * d * th1
         # rear_feedback (Samson): kappa = k_r cos(th)/(1 - k_r e) - k_th d th - k_e e sinc(th)
         k_e, k_th = w * w, 2.0 * zeta * w
         denom = max(1.0 - kappa_ff * e, 0.2)

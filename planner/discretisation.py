@@ -142,7 +142,7 @@ def rollout(
         sec = layout.interval_section[j]
         dt = sigma[sec] * dtau
         u0, u1 = U[k0], U[k0 + 1]
-        n = max(1, math.ceil(0.5 * (abs(u0[0]) + abs(u1[0])) * dt / step_m))
+        n = max(1, math.ceil(max(abs(u0[0]), abs(u1[0])) * dt / step_m))
         for i in range(n):
             mid, end = (i + 0.5) / n, (i + 1) / n
             v = (1 - mid) * u0[0] + mid * u1[0]

@@ -153,9 +153,16 @@ class Planner:
             if time.perf_counter() > deadline:
                 break
             margin, current = settings.margin, settings
-            for _ in range(settings.repair_attempts + 1):
+            if scenario.collision_model == "footprint":
+                nodes = _nodes_for(guess, settings)
+                if nodes != settings.nodes_per_section:
+                    current = settings.with_(nodes_per_section=nodes)
+                    guess = _refine(guess.X, guess.U, guess.sigma, guess, nodes)
+            for repair in range(settings.repair_attempts + 1):
+                if repair and time.perf_counter() > deadline:
+                    break
                 attempts += 1
-                cold = init == "linear" and current is settings
+                cold = init == "linear" and repair == 0
                 result, lay, build_s = self._solve(scenario, current, guess, margin, deadline, cold)
                 totals["build"] += build_s
                 totals["disc"] += result.discretise_time_s
@@ -166,11 +173,15 @@ class Planner:
                          guess.directions, plan.status, plan.reason)
                 if plan.status != "collision" or time.perf_counter() > deadline:
                     break
-                # Repair: the path is clear at nodes but not between them.
-                margin = 2 * margin + 0.05
-                current = current.with_(nodes_per_section=int(current.nodes_per_section * 1.5))
-                guess = _resample(result, lay, Layout(lay.sections, current.nodes_per_section),
-                                  guess)
+                # Repair: the path is clear at nodes but not between them. Widen the
+                # margin first (cheap), then also add nodes; warm-start from this result.
+                margin = 2 * margin + 0.03
+                if repair >= 1:
+                    nodes = current.nodes_per_section * 3 // 2
+                    current = current.with_(nodes_per_section=next(
+                        (k for k in NODE_COUNTS if k >= nodes), nodes))
+                guess = _refine(result.X, result.U, result.sigma, guess,
+                                current.nodes_per_section)
             if plan.converged:
                 return plan
             if best is None or _rank(plan) > _rank(best):
@@ -221,17 +232,37 @@ def _box_around(scenario: Scenario, guess: Guess) -> tuple[float, float, float, 
     return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 
-def _resample(result: ScvxResult, old: Layout, new: Layout, guess: Guess) -> Guess:
-    """The converged nodes re-interpolated onto a finer layout (same sections)."""
-    K0, K1 = old.nodes_per_section, new.nodes_per_section
-    t0, t1 = np.linspace(0, 1, K0), np.linspace(0, 1, K1)
-    X, U = [], []
-    for s in range(old.sections):
+def _refine(X: np.ndarray, U: np.ndarray, sigma: np.ndarray, guess: Guess,
+            nodes_per_section: int) -> Guess:
+    """Nodes re-interpolated in normalised time onto ``nodes_per_section`` per section."""
+    S = len(guess.directions)
+    K0 = len(X) // S
+    t0, t1 = np.linspace(0, 1, K0), np.linspace(0, 1, nodes_per_section)
+    Xs, Us = [], []
+    for s in range(S):
         rows = slice(s * K0, (s + 1) * K0)
-        X.append(np.stack([np.interp(t1, t0, result.X[rows, i]) for i in range(3)], 1))
-        U.append(np.stack([np.interp(t1, t0, result.U[rows, i]) for i in range(2)], 1))
-    return Guess(np.concatenate(X), np.concatenate(U), result.sigma.copy(), guess.directions,
+        Xs.append(np.stack([np.interp(t1, t0, X[rows, i]) for i in range(3)], 1))
+        Us.append(np.stack([np.interp(t1, t0, U[rows, i]) for i in range(2)], 1))
+    return Guess(np.concatenate(Xs), np.concatenate(Us), sigma.copy(), guess.directions,
                  guess.goal)
+
+
+#: Node counts per section that the planner uses, so that few subproblems are built.
+NODE_COUNTS = (12, 18, 24)
+
+
+def _nodes_for(guess: Guess, settings: PlannerSettings) -> int:
+    """Nodes per section so that nodes lie at most ``node_spacing_m`` apart along the guess.
+
+    Constraints hold at nodes only; a whole car moving far between two nodes can cut an
+    obstacle's corner, so long sections get more nodes (rounded up to NODE_COUNTS).
+    """
+    S = len(guess.directions)
+    K = len(guess.X) // S
+    steps = np.hypot(*np.diff(guess.X[:, :2].reshape(S, K, 2), axis=1).transpose(2, 0, 1))
+    needed = math.ceil(steps.sum(axis=1).max() / settings.node_spacing_m) + 1
+    needed = max(needed, settings.nodes_per_section)
+    return next((k for k in NODE_COUNTS if k >= needed), max(NODE_COUNTS[-1], needed))
 
 
 def plan(scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:

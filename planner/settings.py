@@ -62,7 +62,9 @@ class PlannerSettings:
         sections: number of curve sections stitched at joins (cusps happen at joins).
         max_sections: a warm start whose gear pattern needs more sections gets them, up
             to this many.
-        nodes_per_section: discretisation nodes in each section (K).
+        nodes_per_section: discretisation nodes in each section (K), at least.
+        node_spacing_m: for the whole-car model, sections get more nodes (up to 24) so
+            that nodes of the first guess lie at most this far apart (m).
         init: ``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"``
             (Reeds-Shepp warm start that also fixes each section's driving direction).
         directions: driving direction per section (+1 forward, -1 reverse); ``None``
@@ -91,6 +93,7 @@ class PlannerSettings:
     sections: int = 3
     max_sections: int = 5
     nodes_per_section: int = 12
+    node_spacing_m: float = 0.5
     init: Init = "rs"
     directions: tuple[int, ...] | None = None
     solver: Solver = "clarabel"

@@ -167,6 +167,9 @@ class ConvexSubproblem:
         self.problem = cp.Problem(cp.Minimize(objective), cons)
         if not self.problem.is_dpp():
             raise AssertionError("subproblem must be DPP to be re-solved without rebuilding")
+        # compile now (cvxpy caches the parametrised program), so that the first solve
+        # costs no more than the others and the build time is accounted where it happens
+        self.problem.get_problem_data(_SOLVERS[structure.solver][0])
 
     # ------------------------------------------------------------------ updates
     def set_problem(
@@ -222,6 +225,9 @@ class ConvexSubproblem:
             raise SubproblemError(f"{self.structure.solver} failed: {error}") from None
         if self.problem.status not in ("optimal", "optimal_inaccurate") or self.Xh.value is None:
             raise SubproblemError(f"{self.structure.solver} returned status {self.problem.status}")
+        if not (np.all(np.isfinite(self.Xh.value)) and np.all(np.isfinite(self.Uh.value))
+                and np.all(np.isfinite(self.sh.value))):
+            raise SubproblemError(f"{self.structure.solver} returned a non-finite point")
         sc = self.scaling
         stats = self.problem.solver_stats
         return SubproblemSolution(

@@ -20,7 +20,7 @@ def update_radius(ratio: float, radius: float, rule: TrustRegion) -> Decision:
     ``shrink_below``: accept but shrink. Above ``grow_above``: accept and grow.
     Otherwise accept and keep the radius.
     """
-    if ratio < rule.reject_below:
+    if not ratio >= rule.reject_below:  # also rejects a NaN ratio
         return Decision(False, max(radius / rule.shrink, rule.minimum))
     if ratio < rule.shrink_below:
         return Decision(True, max(radius / rule.shrink, rule.minimum))

@@ -169,24 +169,26 @@ def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: i
     return best, best_hits
 
 
-def _via_poses(start: np.ndarray, goal: np.ndarray, car_length: float) -> list[np.ndarray]:
-    """Intermediate poses for two-word detours, nearest the goal first.
+def _via_poses(start: np.ndarray, goal: np.ndarray, scales: tuple[float, ...]) -> list[np.ndarray]:
+    """Intermediate poses for two-word detours, at each length scale (m).
 
     Poses on the goal's heading line (ahead of and behind it) and beside it towards
     the start (a driver lines up next to the slot), then on the start's heading line
     (a driver pulls forward or backs up first).
     """
     vias = []
-    c, s = math.cos(goal[2]), math.sin(goal[2])
-    side = 1.0 if (-s * (start[0] - goal[0]) + c * (start[1] - goal[1])) >= 0 else -1.0
-    for along in (0.25, -0.25, 0.5, -0.5, 1.0, 1.5):
-        for lateral in (0.0, 0.5, 1.0):
-            a, b = along * car_length, side * lateral * car_length
-            vias.append(np.array([goal[0] + a * c - b * s, goal[1] + a * s + b * c, goal[2]]))
-    c, s = math.cos(start[2]), math.sin(start[2])
-    for along in (0.5, -0.5, 1.0, -1.0, 2.0, -2.0):
-        a = along * car_length
-        vias.append(np.array([start[0] + a * c, start[1] + a * s, start[2]]))
+    cg, sg = math.cos(goal[2]), math.sin(goal[2])
+    side = 1.0 if (-sg * (start[0] - goal[0]) + cg * (start[1] - goal[1])) >= 0 else -1.0
+    cs, ss = math.cos(start[2]), math.sin(start[2])
+    for scale in scales:
+        for along in (0.25, -0.25, 0.5, -0.5, 1.0, 1.5):
+            for lateral in (0.0, 0.5, 1.0):
+                a, b = along * scale, side * lateral * scale
+                vias.append(np.array([goal[0] + a * cg - b * sg, goal[1] + a * sg + b * cg,
+                                      goal[2]]))
+        for along in (0.5, -0.5, 1.0, -1.0, 2.0, -2.0):
+            vias.append(np.array([start[0] + along * scale * cs, start[1] + along * scale * ss,
+                                  start[2]]))
     return vias
 
 
@@ -208,7 +210,8 @@ def reeds_shepp_guess(
     max_sections = max(max_sections or layout.sections, layout.sections)
     route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
     if collides is not None and hits > 0:
-        for via in _via_poses(start, goal, car_length or 2 * turn_radius):
+        scales = (2 * turn_radius,) if car_length is None else (car_length, 2 * turn_radius)
+        for via in _via_poses(start, goal, scales):
             if collides(via[None])[0]:
                 continue
             second, h2 = _best_word(via, goal, turn_radius, collides, max_sections, 6)

@@ -383,7 +383,8 @@ def test_linearised_trigger_rows_have_the_gradient_of_h() -> None:
 def test_stack_rows_concatenates_providers() -> None:
     sc = make_scene("paper_reverse")
     X = paper_states(np.random.default_rng(13), 20)
-    parts = [WorkspaceBounds(sc.bounds, body_points(sc), 0.0).rows(X), PaperReverseTrigger().rows(X)]
+    parts = [WorkspaceBounds(sc.bounds, body_points(sc), 0.0).rows(X),
+             PaperReverseTrigger().rows(X)]
     rows = stack_rows(parts, len(X))
     assert rows.count == 4 + 1
     np.testing.assert_array_equal(rows.G[:, 4], parts[1].G[:, 0])

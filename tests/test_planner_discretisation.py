@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from planner.discretisation import Layout, discretise
+from planner.discretisation import Layout, discretise, rollout
 from planner.model import dynamics, jacobians
 
 SECTIONS, K = 3, 12
@@ -93,21 +93,21 @@ def test_model_jacobians_match_finite_differences(seed: int) -> None:
     A, B, S = jacobians(x, u, sigma)
     assert A.shape == (n, 3, 3) and B.shape == (n, 3, 2) and S.shape == (n, 3)
 
-    def F(x, u, sigma):
+    def big_f(x, u, sigma):  # F = sigma * f, the time-dilated dynamics
         return sigma[:, None] * dynamics(x, u)
 
     h = 1e-6
     for j in range(3):
         dx = np.zeros(3)
         dx[j] = h
-        fd = (F(x + dx, u, sigma) - F(x - dx, u, sigma)) / (2 * h)
+        fd = (big_f(x + dx, u, sigma) - big_f(x - dx, u, sigma)) / (2 * h)
         np.testing.assert_allclose(A[:, :, j], fd, atol=1e-7)
     for j in range(2):
         du = np.zeros(2)
         du[j] = h
-        fd = (F(x, u + du, sigma) - F(x, u - du, sigma)) / (2 * h)
+        fd = (big_f(x, u + du, sigma) - big_f(x, u - du, sigma)) / (2 * h)
         np.testing.assert_allclose(B[:, :, j], fd, atol=1e-7)
-    fd = (F(x, u, sigma + h) - F(x, u, sigma - h)) / (2 * h)
+    fd = (big_f(x, u, sigma + h) - big_f(x, u, sigma - h)) / (2 * h)
     np.testing.assert_allclose(S, fd, atol=1e-7)
 
 
@@ -256,3 +256,57 @@ def test_z_makes_the_linear_model_exact_at_the_reference(seed: int) -> None:
         errors.append(np.abs(linear(Xp, Up, sigma_p[layout.interval_section]) - true).max())
     assert errors[0] > 0
     assert 3.0 < errors[0] / errors[1] < 5.0
+
+
+# ---------------------------------------------------------------------------- rollout
+@pytest.mark.parametrize("step_m", [0.05, 0.1])
+def test_rollout_matches_fine_integration_of_the_same_controls(step_m: float) -> None:
+    """The dense re-simulation: exact arcs of midpoint controls, at most step_m apart."""
+    rng = np.random.default_rng(30)
+    layout, X, U, sigma = random_reference(rng)
+    start = X[0]
+    rows = rollout(layout, start, U, sigma, step_m)
+    t, poses, v, kappa, section = rows[:, 0], rows[:, 1:4], rows[:, 4], rows[:, 5], rows[:, 6]
+    np.testing.assert_allclose(poses[0], start)
+    assert t[-1] == pytest.approx(sigma.sum())
+    assert np.all(np.diff(t) > 0)
+    # the controls at the sample times are the FOH blend of the node controls
+    K_ = layout.nodes_per_section
+    begin = np.concatenate([[0.0], np.cumsum(sigma)])
+    for sec in range(layout.sections):
+        mine = section == sec
+        node_t = begin[sec] + sigma[sec] * np.linspace(0.0, 1.0, K_)
+        nodes = slice(sec * K_, sec * K_ + K_)
+        np.testing.assert_allclose(v[mine], np.interp(t[mine], node_t, U[nodes, 0]), atol=1e-9)
+        np.testing.assert_allclose(kappa[mine], np.interp(t[mine], node_t, U[nodes, 1]),
+                                   atol=1e-9)
+    np.testing.assert_allclose([v[0], kappa[0]], U[0])
+    assert set(np.unique(section).tolist()) == set(range(layout.sections))
+    # substeps are sized by the interval's mean speed, so none is longer than twice
+    # step_m (and at most step_m itself, see below)
+    chord = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    assert chord.max() <= 2 * step_m + 1e-9
+
+
+def test_rollout_converges_to_the_fine_integration_of_the_same_controls() -> None:
+    rng = np.random.default_rng(30)
+    layout, X, U, sigma = random_reference(rng)
+    x = X[0].copy()
+    dtau = 1.0 / (layout.nodes_per_section - 1)
+    for k, s in zip(layout.interval_start, layout.interval_section, strict=True):
+        x = fine_end(x, U[k], U[k + 1], sigma[s], dtau)
+    errors = [np.abs(rollout(layout, X[0], U, sigma, step)[-1, 1:4] - x).max()
+              for step in (0.1, 0.05, 0.025)]
+    # midpoint hold of speed and curvature: the error falls at least ~2x per halving
+    # (measured 0.046, 0.0099, 0.0031 on these wild random controls)
+    assert errors[0] / errors[1] > 2.0 and errors[1] / errors[2] > 2.0
+    assert errors[2] < 5e-3
+
+
+def test_rollout_samples_are_at_most_step_m_apart() -> None:
+    layout = Layout(1, 3)
+    U = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]])  # speed ramps 0 -> 1 -> 0
+    rows = rollout(layout, np.zeros(3), U, np.array([2.0]), step_m=0.1)
+    chord = np.hypot(*np.diff(rows[:, 1:3], axis=0).T)
+    assert chord.sum() == pytest.approx(1.0, rel=1e-6)  # 1 m in all
+    assert chord.max() <= 0.1 + 1e-9

@@ -75,3 +75,9 @@ def test_default_schedule_is_in_the_range_design_md_gives() -> None:
     assert rule.shrink == 2.0
     assert 2.0 <= rule.grow <= 3.2
     assert rule.minimum < rule.initial < rule.maximum
+
+
+def test_update_radius_rejects_a_nan_ratio() -> None:
+    decision = update_radius(float("nan"), 1.0, RULE)
+    assert not decision.accepted
+    assert decision.radius < 1.0

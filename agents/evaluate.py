@@ -1,0 +1,378 @@
+"""Run a policy on seeded episodes and report how well it parks.
+
+    python -m agents.evaluate --policy expert --env ParkEnv/Bay-v0 --episodes 20 --seed 0
+    python -m agents.evaluate --policy expert --env parking-v0 --config '{"vehicles_count": 10}' \\
+        --episodes 20 --seed 0 --json out/eval_parking.json
+
+Episode ``i`` is ``env.reset(seed=S + i)``. ``ParkEnv/...`` ids are made with
+``gymnasium.make(id, **config)``; any other id (highway-env's ``parking-v0``) with
+``gymnasium.make(id, config=config)`` after ``import highway_env``.
+
+Per episode the report holds:
+
+* ``success`` — the env's own ``info["is_success"]`` was true at some step before any
+  crash (highway-env's loose test; in highway-env it ends the episode).
+* ``parked`` — the strict test: within 0.1 m and 3 deg of the goal (rear axle) and
+  stopped (|v| <= 0.05 m/s): park_env's ``info["is_parked"]``, the same test computed from
+  the car's state in highway-env.
+* ``crashed`` — ``info["crashed"]`` at any step.
+* driven path length of the rear axle (m), cusps driven (gear changes between
+  stretches of at least 5 cm), time to park (s), the plan's
+  length and cusps, planning time (s) and planner calls, and the failure class:
+  ``"planner"`` (the policy gave up: no plan), ``"tracking"`` (stopped off the goal),
+  ``"timeout"`` (truncated while driving), ``"crash"``, or ``""`` when parked.
+
+So that the strict test can be measured, an episode does not end at the env's success
+termination: it runs until the car is parked and the policy is done, a crash, the time
+limit, or the policy stops for good. ``--stop-at-success`` ends episodes at the env's own
+termination instead (then ``parked`` is usually false in highway-env, whose success
+fires metres before the goal).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.adapters import EnvAdapter, make_adapter
+
+log = logging.getLogger(__name__)
+
+POLICIES = ("expert",)
+#: Driven cusps count gear changes between stretches of at least this travel (m), so the
+#: centimetre creep that settles the car on the goal is not counted as a manoeuvre.
+CUSP_MIN_TRAVEL_M = 0.05
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One evaluated episode (lengths in m, times in s, angles in deg)."""
+
+    seed: int
+    success: bool
+    parked: bool
+    crashed: bool
+    steps: int
+    time_to_park_s: float
+    time_to_success_s: float
+    path_length_m: float
+    cusps: int
+    final_position_error_m: float
+    final_heading_error_deg: float
+    plan_status: str
+    plan_path_length_m: float
+    plan_cusps: int
+    planning_time_s: float
+    first_planning_time_s: float
+    planner_calls: int
+    replans: int
+    corrections: int
+    gave_up: bool
+    failure: str
+    reason: str
+
+
+def make_env(env_id: str, config: dict[str, Any] | None = None, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make`` for park_env ids (config as keywords) and highway-env ids
+    (``config=``)."""
+    config = dict(config or {})
+    if env_id.startswith("ParkEnv/"):
+        import park_env  # noqa: F401  (registers the ids)
+
+        return gym.make(env_id, **config, **kwargs)
+    try:
+        import highway_env  # noqa: F401  (registers parking-v0 and friends)
+    except ImportError:  # pragma: no cover - highway-env is a dependency
+        log.warning("highway_env is not importable; trying gymnasium.make(%r) as is", env_id)
+    if config:
+        return gym.make(env_id, config=config, **kwargs)
+    return gym.make(env_id, **kwargs)
+
+
+def make_policy(name: str, env: gym.Env, planner: dict[str, Any] | None = None,
+                tracker: dict[str, Any] | None = None,
+                expert: dict[str, Any] | None = None) -> Any:
+    """The policy ``name`` of :data:`POLICIES` for ``env`` (settings as plain dicts)."""
+    if name != "expert":
+        raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")
+    from agents.expert import ExpertPolicy, ExpertSettings
+    from agents.tracking import TrackerSettings
+    from planner import PlannerSettings
+
+    return ExpertPolicy(
+        env,
+        planner_settings=PlannerSettings(**(planner or {})),
+        tracker_settings=TrackerSettings(**(tracker or {})),
+        settings=ExpertSettings(**(expert or {})),
+    )
+
+
+def _heading_error(state, goal) -> float:
+    return abs(math.remainder(state.heading - goal[2], 2 * math.pi))
+
+
+def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = False,
+                adapter: EnvAdapter | None = None) -> EpisodeResult:
+    """Roll out one seeded episode (see the module doc for when it ends)."""
+    obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    adapter = adapter or getattr(policy, "adapter", None) or make_adapter(env)
+    dt = adapter.dt
+    state = adapter.state()
+    success = crashed = parked = False
+    t_park = t_success = math.nan
+    length = 0.0
+    runs: list[list[float]] = []  # [gear, travel m] of consecutive motion in one gear
+    steps = 0
+    while True:
+        action = policy(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        new = adapter.state()
+        dx, dy = new.x - state.x, new.y - state.y
+        moved = math.hypot(dx, dy)
+        if moved > 1e-4:
+            length += moved
+            g = 1 if dx * math.cos(state.heading) + dy * math.sin(state.heading) >= 0 else -1
+            if runs and runs[-1][0] == g:
+                runs[-1][1] += moved
+            else:
+                runs.append([g, moved])
+        state = new
+        crashed = crashed or bool(info.get("crashed", False))
+        if not crashed and bool(info.get("is_success", False)) and not success:
+            success, t_success = True, steps * dt
+        parked_now = bool(info["is_parked"]) if "is_parked" in info else adapter.is_parked()
+        parked_now = parked_now and not crashed
+        if parked_now and math.isnan(t_park):
+            t_park = steps * dt
+        parked = parked_now
+        policy_done = bool(getattr(policy, "done", False))
+        if crashed or truncated:
+            break
+        if terminated and stop_at_success:
+            break
+        if policy_done and abs(state.speed) <= 0.05:
+            break  # parked and holding, or given up and stopped: nothing more happens
+    if not parked:
+        t_park = math.nan
+    gears = [g for g, travel in runs if travel >= CUSP_MIN_TRAVEL_M]
+    cusps = sum(a != b for a, b in zip(gears, gears[1:], strict=False))
+    info_p: dict[str, Any] = dict(getattr(policy, "last_info", {}) or {})
+    plans = info_p.get("plans") or []
+    goal = adapter.goal()
+    gave_up = bool(info_p.get("gave_up", False))
+    if parked:
+        failure = ""
+    elif crashed:
+        failure = "crash"
+    elif gave_up:
+        failure = "planner"
+    elif truncated and not bool(getattr(policy, "done", False)):
+        failure = "timeout"
+    else:
+        failure = "tracking"
+    reason = info_p.get("gave_up_reason") or ""
+    if failure == "planner" and not reason and plans:
+        reason = str(plans[-1].get("reason", ""))
+    return EpisodeResult(
+        seed=seed, success=success, parked=parked, crashed=crashed, steps=steps,
+        time_to_park_s=t_park, time_to_success_s=t_success,
+        path_length_m=length, cusps=cusps,
+        final_position_error_m=math.hypot(state.x - goal[0], state.y - goal[1]),
+        final_heading_error_deg=math.degrees(_heading_error(state, goal)),
+        plan_status=str(plans[0]["status"]) if plans else "",
+        plan_path_length_m=float(info_p.get("plan_path_length_m", math.nan)),
+        plan_cusps=int(info_p.get("plan_cusps", 0)),
+        planning_time_s=float(info_p.get("planning_time_total_s", 0.0)),
+        first_planning_time_s=float(plans[0]["time_s"]) if plans else 0.0,
+        planner_calls=int(info_p.get("planner_calls", 0)),
+        replans=int(info_p.get("replans", 0)),
+        corrections=int(info_p.get("corrections", 0)),
+        gave_up=gave_up, failure=failure, reason=reason,
+    )
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(finite)) if finite else None
+
+
+def summarise(results: Sequence[EpisodeResult]) -> dict[str, Any]:
+    """Rates and means over episodes (means of times over the episodes that have them)."""
+    n = len(results)
+    if n == 0:
+        raise ValueError("no episodes to summarise")
+    planning = [r.planning_time_s for r in results]
+    first = [r.first_planning_time_s for r in results if r.planner_calls]
+    parked = [r for r in results if r.parked]
+    return {
+        "episodes": n,
+        "success_rate": sum(r.success for r in results) / n,
+        "parked_rate": len(parked) / n,
+        "crash_rate": sum(r.crashed for r in results) / n,
+        "mean_path_length_m": _mean([r.path_length_m for r in results]),
+        "mean_plan_path_length_m": _mean([r.plan_path_length_m for r in results]),
+        "mean_time_to_park_s": _mean([r.time_to_park_s for r in parked]),
+        "mean_time_to_success_s": _mean([r.time_to_success_s for r in results]),
+        "mean_cusps": _mean([float(r.cusps) for r in results]),
+        "mean_plan_cusps": _mean([float(r.plan_cusps) for r in results]),
+        "mean_planning_time_s": _mean(planning),
+        "max_planning_time_s": float(max(planning)),
+        "mean_first_planning_time_s": _mean(first),
+        "mean_final_position_error_m": _mean([r.final_position_error_m for r in results]),
+        "max_final_position_error_m": float(max(r.final_position_error_m for r in results)),
+        "mean_final_heading_error_deg": _mean([r.final_heading_error_deg for r in results]),
+        "max_final_heading_error_deg": float(max(r.final_heading_error_deg for r in results)),
+        "planner_failure_rate": sum(r.failure == "planner" for r in results) / n,
+        "replan_rate": sum(r.replans > 0 for r in results) / n,
+        "correction_rate": sum(r.corrections > 0 for r in results) / n,
+        "failures": dict(Counter(r.failure for r in results if r.failure)),
+    }
+
+
+def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] | None = None,
+             policy: str = "expert", planner: dict[str, Any] | None = None,
+             tracker: dict[str, Any] | None = None, expert: dict[str, Any] | None = None,
+             stop_at_success: bool = False, progress: bool = True,
+             on_episode: Callable[[EpisodeResult], None] | None = None) -> dict[str, Any]:
+    """Evaluate ``policy`` on ``episodes`` seeded episodes of ``env_id``; see the module doc.
+
+    Returns the report: the summary of :func:`summarise` plus ``env``, ``config``,
+    ``seed``, ``policy``, the settings, ``wall_time_s`` and ``per_episode`` (dicts).
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    from tqdm import tqdm
+
+    env = make_env(env_id, config)
+    try:
+        env.reset(seed=seed)  # highway-env builds its road on reset
+        pol = make_policy(policy, env, planner, tracker, expert)
+        results: list[EpisodeResult] = []
+        t0 = time.perf_counter()
+        bar = tqdm(range(episodes), desc=f"{policy} on {env_id}", unit="ep",
+                   disable=not progress, file=sys.stderr)
+        for i in bar:
+            result = run_episode(env, pol, seed + i, stop_at_success)
+            results.append(result)
+            if on_episode is not None:
+                on_episode(result)
+            k = len(results)
+            bar.set_postfix(success=f"{sum(r.success for r in results) / k:.0%}",
+                            parked=f"{sum(r.parked for r in results) / k:.0%}",
+                            crash=f"{sum(r.crashed for r in results) / k:.0%}")
+        wall = time.perf_counter() - t0
+    finally:
+        env.close()
+    report: dict[str, Any] = summarise(results)
+    report.update({
+        "env": env_id, "config": dict(config or {}), "seed": seed, "policy": policy,
+        "planner_settings": dict(planner or {}), "tracker_settings": dict(tracker or {}),
+        "expert_settings": dict(expert or {}), "stop_at_success": stop_at_success,
+        "wall_time_s": wall, "steps_per_s": sum(r.steps for r in results) / max(wall, 1e-9),
+        "per_episode": [_jsonable(asdict(r)) for r in results],
+    })
+    return report
+
+
+def _jsonable(data: dict[str, Any]) -> dict[str, Any]:
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in data.items()}
+
+
+def _json_arg(text: str | None, name: str) -> dict[str, Any]:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise SystemExit(f"--{name}: not valid JSON ({error})") from None
+    if not isinstance(value, dict):
+        raise SystemExit(f"--{name}: expected a JSON object, got {type(value).__name__}")
+    return value
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """A few lines of plain text for the terminal."""
+    def num(key: str, fmt: str = ".2f", unit: str = "") -> str:
+        value = report.get(key)
+        return "n/a" if value is None else f"{value:{fmt}}{unit}"
+
+    last_seed = report["seed"] + report["episodes"] - 1
+    lines = [
+        f"{report['policy']} on {report['env']} config={json.dumps(report['config'])} "
+        f"episodes={report['episodes']} seeds={report['seed']}..{last_seed}",
+        f"  success (env's is_success) {report['success_rate']:.1%}   strict parked "
+        f"{report['parked_rate']:.1%}   crashes {report['crash_rate']:.1%}",
+        f"  path length {num('mean_path_length_m', '.1f', ' m')} (plan "
+        f"{num('mean_plan_path_length_m', '.1f', ' m')})   cusps {num('mean_cusps')} (plan "
+        f"{num('mean_plan_cusps')})   time to park {num('mean_time_to_park_s', '.1f', ' s')}",
+        f"  planning {num('mean_planning_time_s', '.2f', ' s')} mean / "
+        f"{num('max_planning_time_s', '.2f', ' s')} max per episode   planner failures "
+        f"{report['planner_failure_rate']:.1%}   replans {report['replan_rate']:.1%}   "
+        f"goal corrections {report['correction_rate']:.1%}",
+        f"  final error {num('mean_final_position_error_m', '.3f', ' m')} mean / "
+        f"{num('max_final_position_error_m', '.3f', ' m')} max, "
+        f"{num('mean_final_heading_error_deg', '.2f', ' deg')} / "
+        f"{num('max_final_heading_error_deg', '.2f', ' deg')}",
+        f"  failures {report['failures'] or 'none'}   wall {report['wall_time_s']:.0f} s "
+        f"({report['steps_per_s']:.0f} steps/s)",
+    ]
+    failed = [e for e in report["per_episode"] if e["failure"]]
+    for e in failed[:10]:
+        lines.append(f"    seed {e['seed']}: {e['failure']} (plan {e['plan_status']}) "
+                     f"{e['reason'][:80]}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.evaluate", description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--policy", default="expert", choices=POLICIES)
+    parser.add_argument("--env", required=True, help="env id, e.g. ParkEnv/Bay-v0 or parking-v0")
+    parser.add_argument("--config", help="JSON object: env config (park_env: keywords)")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0, help="episode i uses seed S + i")
+    parser.add_argument("--json", type=Path, help="write the report here")
+    parser.add_argument("--planner", help="JSON object: PlannerSettings fields")
+    parser.add_argument("--tracker", help="JSON object: TrackerSettings fields")
+    parser.add_argument("--expert", help="JSON object: ExpertSettings fields")
+    parser.add_argument("--stop-at-success", action="store_true",
+                        help="end episodes at the env's own termination")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--log-level", default="WARNING")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    report = evaluate(
+        args.env, args.episodes, args.seed, _json_arg(args.config, "config"), args.policy,
+        _json_arg(args.planner, "planner"), _json_arg(args.tracker, "tracker"),
+        _json_arg(args.expert, "expert"), args.stop_at_success, progress=not args.quiet,
+    )
+    print(format_report(report))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,241 @@
+"""Whole planning calls on the paper's scenes and a realistic bay, and the plan record.
+
+One ``Planner`` is shared by the module (it caches the built convex subproblems), and
+each scene is planned once and looked at by several tests.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from park_env.geometry import CollisionChecker
+from park_env.kinematics import wrap_angle
+from park_env.scenes import make_scene
+from planner import Plan, Planner, PlannerSettings
+from planner.discretisation import Layout
+from planner.model import dynamics
+
+SCENES = ("paper_reverse", "paper_parallel", "bay")
+TRAJECTORY_KEYS = ("t", "x", "y", "heading", "v", "steer")
+
+
+@pytest.fixture(scope="module")
+def planner() -> Planner:
+    return Planner()
+
+
+@pytest.fixture(scope="module")
+def plans(planner: Planner) -> dict[str, Plan]:
+    return {name: planner.plan(make_scene(name)) for name in SCENES}
+
+
+@pytest.fixture(scope="module")
+def linear_plan(planner: Planner) -> Plan:
+    return planner.plan(make_scene("paper_reverse"), PlannerSettings(init="linear"))
+
+
+def layout_of(plan: Plan) -> Layout:
+    sections = len(plan.directions)
+    return Layout(sections, len(plan.X) // sections)
+
+
+def check_converged_plan(plan: Plan, name: str) -> None:
+    scene = make_scene(name)
+    assert plan.status == "converged", plan.reason
+    assert plan.converged and plan.reason
+    traj = plan.trajectory
+    assert traj is not None
+    poses = traj.poses
+    # obstacle-free, by the plan's own flag and by an independent dense check
+    assert plan.collision_free
+    assert not CollisionChecker(scene).collides(poses).any()
+    assert plan.min_clearance_m >= 0
+    # starts at the start; the dense re-simulation ends within 1 cm of the goal
+    np.testing.assert_allclose(poses[0], scene.start, atol=1e-9)
+    end_error = math.hypot(traj.x[-1] - scene.goal[0], traj.y[-1] - scene.goal[1])
+    assert end_error <= 0.01
+    assert plan.goal_error_m == pytest.approx(end_error)
+    assert abs(wrap_angle(traj.heading[-1] - scene.goal[2])) <= 0.01
+    # samples at most 0.1 m of travel apart (chord, and travel at the mean speed)
+    dt = np.diff(traj.t)
+    assert np.all(dt >= 0)
+    chord = np.hypot(np.diff(traj.x), np.diff(traj.y))
+    assert chord.max() <= 0.1
+    travel = 0.5 * (np.abs(traj.v[1:]) + np.abs(traj.v[:-1])) * dt
+    assert travel.max() <= 0.1 + 1e-9
+    # the car is at rest at both ends
+    assert traj.v[0] == pytest.approx(0.0, abs=1e-6) and traj.v[-1] == pytest.approx(0.0, abs=1e-6)
+    # speeds and steering within the vehicle's limits; each section in its own gear
+    vehicle = scene.vehicle
+    assert np.abs(traj.v).max() <= vehicle.max_speed + 1e-6
+    assert np.abs(traj.steer).max() <= vehicle.max_steer + 1e-6
+    directions = np.array(plan.directions)[traj.section]
+    assert np.all(traj.v * directions >= -1e-6)
+    assert plan.path_length_m == pytest.approx(chord.sum())
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_plan_converges_collision_free_to_the_goal(plans, name) -> None:
+    check_converged_plan(plans[name], name)
+
+
+@pytest.mark.parametrize("name", ["paper_reverse", "bay"])
+def test_reverse_parking_has_a_cusp(plans, name) -> None:
+    # both goals are reversed into (nose out) from a start facing along the aisle: the
+    # car must arrive in reverse, and it can only get its nose past the gap going forward
+    plan = plans[name]
+    assert plan.cusps >= 1
+    assert plan.directions[-1] == -1
+    assert 1 in plan.directions
+
+
+def test_paper_parallel_arrives_in_reverse(plans) -> None:
+    plan = plans["paper_parallel"]
+    assert plan.directions[-1] == -1
+    assert plan.cusps == sum(a != b for a, b in zip(plan.directions, plan.directions[1:],
+                                                    strict=False))
+
+
+def test_bay_is_a_footprint_plan(plans) -> None:
+    # the whole car, not only the rear axle, stays clear of the parked cars
+    assert make_scene("bay").collision_model == "footprint"
+    assert plans["bay"].min_clearance_m > 0
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_dense_trajectory_is_resimulated_from_the_controls(plans, name) -> None:
+    """Integrating the plan's first-order-hold controls with scipy lands where the dense
+    trajectory does (it is a simulation, not an interpolation of the nodes)."""
+    plan = plans[name]
+    layout = layout_of(plan)
+    K = layout.nodes_per_section
+    x = np.array(make_scene(name).start, dtype=float)
+    for k, s in zip(layout.interval_start, layout.interval_section, strict=True):
+        u0, u1, sg = plan.U[k], plan.U[k + 1], plan.sigma[s]
+
+        def rhs(tau, x, u0=u0, u1=u1, sg=sg):
+            lam = tau * (K - 1)
+            return sg * dynamics(x[None], ((1 - lam) * u0 + lam * u1)[None])[0]
+
+        x = solve_ivp(rhs, (0.0, 1.0 / (K - 1)), x, rtol=1e-10, atol=1e-10).y[:, -1]
+    np.testing.assert_allclose(plan.trajectory.poses[-1], x, atol=1e-3)
+    assert plan.trajectory.t[-1] == pytest.approx(plan.sigma.sum())
+
+
+def test_linear_initialisation_converges(linear_plan) -> None:
+    """The paper's initialisation: straight-line states, zero controls."""
+    assert linear_plan.init == "linear"
+    check_converged_plan(linear_plan, "paper_reverse")
+    assert linear_plan.cusps >= 1
+
+
+def test_ecos_solver(planner) -> None:
+    plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(solver="ecos"))
+    check_converged_plan(plan, "paper_reverse")
+
+
+def test_paper_trigger_form_on_the_paper_scene(planner) -> None:
+    plan = planner.plan(make_scene("paper_reverse"),
+                        PlannerSettings(obstacle_form="paper_trigger"))
+    check_converged_plan(plan, "paper_reverse")
+
+
+# ---------------------------------------------------------------------------- budgets
+@pytest.mark.parametrize("max_iterations", [1, 2, 3])
+def test_plan_never_exceeds_max_iterations(planner, max_iterations) -> None:
+    settings = PlannerSettings(init="linear", max_iterations=max_iterations)
+    t0 = time.perf_counter()
+    plan = planner.plan(make_scene("paper_reverse"), settings)
+    assert time.perf_counter() - t0 < 5.0
+    assert 1 <= len(plan.iterations) <= max_iterations
+    # the straight-line guess needs more than three iterations
+    assert plan.status == "iteration_limit"
+    assert str(max_iterations) in plan.reason
+    assert not plan.converged
+
+
+def test_plan_returns_within_its_time_budget(planner, linear_plan) -> None:
+    # the straight-line guess needs ~15 iterations of ~15 ms; its subproblem is built
+    # and compiled already (linear_plan), so the budget is checked between iterations
+    budget = 0.05
+    t0 = time.perf_counter()
+    plan = planner.plan(make_scene("paper_reverse"),
+                        PlannerSettings(init="linear", time_budget_s=budget))
+    elapsed = time.perf_counter() - t0
+    assert plan.status == "time_limit", plan.reason
+    assert "budget" in plan.reason
+    assert elapsed <= budget + 0.3  # slack: one subproblem solve and the dense check
+    assert plan.timings.total_s <= elapsed
+    assert len(plan.iterations) < len(linear_plan.iterations)
+
+
+def test_tiny_time_budget(planner) -> None:
+    t0 = time.perf_counter()
+    plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(time_budget_s=1e-4))
+    assert time.perf_counter() - t0 < 0.5
+    assert plan.status == "time_limit"
+    assert "budget" in plan.reason
+    json.dumps(plan.to_dict(), allow_nan=False)
+
+
+# ---------------------------------------------------------------------------- record
+def test_plan_to_dict_is_the_plan_json(plans) -> None:
+    plan = plans["paper_reverse"]
+    data = json.loads(json.dumps(plan.to_dict(), allow_nan=False))
+    assert data["status"] == "converged"
+    assert data["iterations"] == len(plan.iterations) >= 1
+    assert data["solve_time_s"] == pytest.approx(plan.timings.total_s) and data["solve_time_s"] > 0
+    assert data["path_length_m"] == pytest.approx(plan.path_length_m) and data["path_length_m"] > 0
+    assert data["cusps"] == plan.cusps >= 1
+    traj = data["trajectory"]
+    lengths = {key: len(traj[key]) for key in TRAJECTORY_KEYS}
+    assert len(set(lengths.values())) == 1 and lengths["t"] > 10, lengths
+    assert traj["x"][-1] == pytest.approx(plan.trajectory.x[-1])
+    assert all(isinstance(v, float) for key in TRAJECTORY_KEYS for v in traj[key])
+    # node arrays and section durations are there too
+    assert len(data["nodes"]["sigma"]) == len(plan.directions)
+    assert len(data["nodes"]["x"]) == len(plan.X)
+
+
+def test_plan_timings_add_up(plans) -> None:
+    timings = plans["bay"].timings
+    assert timings.total_s > 0
+    assert 0 <= timings.solve_s <= timings.total_s
+    assert 0 <= timings.discretise_s <= timings.total_s
+    assert timings.build_s + timings.solve_s + timings.discretise_s <= timings.total_s + 1e-6
+
+
+def test_iteration_log(plans, linear_plan) -> None:
+    for plan in (plans["bay"], linear_plan):
+        log = plan.to_dict()["iteration_log"]
+        assert len(log) == len(plan.iterations) >= 1
+        for entry in log:
+            for key in ("merit", "defect", "trust_radius", "ratio", "accepted"):
+                assert key in entry
+            assert isinstance(entry["accepted"], bool)
+            assert entry["trust_radius"] > 0 and entry["defect"] >= 0
+            assert math.isfinite(entry["merit"]) and math.isfinite(entry["ratio"])
+        assert [e["iteration"] for e in log] == list(range(1, len(log) + 1))
+        assert log[-1]["accepted"]  # converged on an accepted step
+    # from the straight line the merit falls over the accepted iterations
+    accepted = [r.merit for r in linear_plan.iterations if r.accepted]
+    assert accepted[-1] < accepted[0]
+
+
+def test_trust_radius_follows_the_schedule(linear_plan) -> None:
+    """Each logged radius is the previous one updated by the previous ratio."""
+    from planner.trust_region import update_radius
+
+    rule = PlannerSettings().trust_region
+    records = linear_plan.iterations
+    assert len(records) >= 3
+    for prev, cur in zip(records, records[1:], strict=False):
+        decision = update_radius(prev.ratio, prev.trust_radius, rule)
+        assert decision.accepted == prev.accepted
+        assert cur.trust_radius == pytest.approx(decision.radius)
