@@ -1,0 +1,41 @@
+"""agents: the planner as an expert in park_env and highway-env.
+
+* :mod:`agents.tracking` — :class:`TrackingController`: a planned trajectory to
+  ``[acceleration, steering]`` commands (split at cusps, speed profile, LQR on the
+  path-error dynamics in both gears).
+* :mod:`agents.adapters` — :func:`make_adapter`: state, scenario and action mapping of
+  park_env's ``ParkingEnv`` and highway-env's ``parking-v0``.
+* :mod:`agents.expert` — :class:`ExpertPolicy`: plan on each episode, track, replan,
+  fall back; SB3's ``predict`` signature.
+* :mod:`agents.evaluate` — ``python -m agents.evaluate``: seeded episodes, success,
+  strict parking, crashes, path length, cusps, planning time.
+
+Names are imported lazily, so ``import agents`` stays light.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+_EXPORTS = {
+    "ExpertPolicy": "agents.expert",
+    "ExpertSettings": "agents.expert",
+    "TrackingController": "agents.tracking",
+    "TrackerSettings": "agents.tracking",
+    "Reference": "agents.tracking",
+    "VehicleState": "agents.tracking",
+    "EnvReadError": "agents.adapters",
+    "make_adapter": "agents.adapters",
+    "ParkEnvAdapter": "agents.adapters",
+    "HighwayEnvAdapter": "agents.adapters",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        import importlib
+
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -399,8 +399,11 @@ def _bounds_inside(walls: list, point: tuple[float, float]
     return None
 
 
-def make_adapter(env: gym.Env) -> EnvAdapter:
+def make_adapter(env: gym.Env, compensate_discretisation: bool = True) -> EnvAdapter:
     """The adapter for ``env``: park_env's ParkingEnv or a highway-env parking env.
+
+    ``compensate_discretisation`` is passed to :class:`HighwayEnvAdapter` (park_env
+    integrates exactly and needs none).
 
     Raises:
         EnvReadError: the env is neither; the message names what was looked for.
@@ -409,7 +412,7 @@ def make_adapter(env: gym.Env) -> EnvAdapter:
     if all(hasattr(u, n) for n in ParkEnvAdapter.REQUIRED):
         return ParkEnvAdapter(env)
     if hasattr(u, "road") and hasattr(u, "vehicle"):
-        return HighwayEnvAdapter(env)
+        return HighwayEnvAdapter(env, compensate_discretisation=compensate_discretisation)
     missing_park = [n for n in ParkEnvAdapter.REQUIRED if not hasattr(u, n)]
     missing_hw = [n for n in ("road", "vehicle") if not hasattr(u, n)]
     raise EnvReadError(

@@ -75,6 +75,8 @@ class ExpertSettings:
         fallbacks: planner-settings changes tried in order until a plan converges;
             the first entry is normally ``{}`` (the settings as given).
         stop_speed: speed below which the car counts as stopped before replanning (m/s).
+        compensate_discretisation: let the highway-env adapter model that env's Euler
+            substeps (see :class:`agents.adapters.HighwayEnvAdapter`).
         accept_unconverged: use a non-converged plan that is collision-free and ends
             within ``unconverged_goal_error_m`` of the goal when every fallback failed.
         unconverged_goal_error_m: see ``accept_unconverged`` (m).
@@ -87,6 +89,7 @@ class ExpertSettings:
     goal_corrections: int = 1
     fallbacks: tuple[Mapping[str, Any], ...] = DEFAULT_FALLBACKS
     stop_speed: float = 0.02
+    compensate_discretisation: bool = True
     accept_unconverged: bool = False
     unconverged_goal_error_m: float = 0.05
 
@@ -156,8 +159,8 @@ class ExpertPolicy:
         self.tracker_settings = tracker_settings or TrackerSettings()
         self.planner = Planner(self.planner_settings)  # one per policy: caches subproblems
         self._adapter = adapter
-        if adapter is None:
-            self._adapter = make_adapter(env) if _ready(env) else None
+        if adapter is None and _ready(env):
+            self._adapter = make_adapter(env, self.settings.compensate_discretisation)
         self._episode = _Episode()
         self.last_info: dict[str, Any] = {}
 
@@ -189,7 +192,7 @@ class ExpertPolicy:
     @property
     def adapter(self) -> EnvAdapter:
         if self._adapter is None:
-            self._adapter = make_adapter(self.env)
+            self._adapter = make_adapter(self.env, self.settings.compensate_discretisation)
         return self._adapter
 
     @property

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from park_env.kinematics import arc_step
 from planner.model import dynamics, jacobians
 
 
@@ -50,6 +49,15 @@ class Layout:
     @property
     def node_section(self) -> np.ndarray:
         return np.repeat(np.arange(self.sections), self.nodes_per_section)
+
+    def constraint_points(self, midpoints: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Node pairs ``(a, b)`` whose average is a point where path constraints hold:
+        every node (a = b), then, with ``midpoints``, the middle of every interval."""
+        nodes = np.arange(self.nodes)
+        if not midpoints:
+            return nodes, nodes
+        k0 = self.interval_start
+        return np.concatenate([nodes, k0]), np.concatenate([nodes, k0 + 1])
 
 
 @dataclass(frozen=True)
@@ -129,11 +137,15 @@ def rollout(
 ) -> np.ndarray:
     """Integrate the first-order-hold controls from ``start`` with exact arc steps.
 
-    Each interval is cut into substeps of at most ``step_m`` of travel; within a substep
-    speed and curvature are held at their midpoint values (error O(h^3) per substep).
+    Each interval is cut into substeps of at most ``step_m`` of travel, each integrated
+    with classical RK4 on the linearly blended controls (error O(h^5) per substep).
     Returns rows ``[t, x, y, heading, v, kappa, section]`` (s, m, m, rad, m/s, 1/m),
     the first row at the start.
     """
+
+    def rate(x: float, y: float, th: float, v: float, kappa: float) -> tuple[float, ...]:
+        return v * math.cos(th), v * math.sin(th), v * kappa
+
     dtau = 1.0 / (layout.nodes_per_section - 1)
     pose = np.asarray(start, dtype=float)
     rows = [(0.0, *pose, U[0, 0], U[0, 1], 0)]
@@ -143,12 +155,19 @@ def rollout(
         dt = sigma[sec] * dtau
         u0, u1 = U[k0], U[k0 + 1]
         n = max(1, math.ceil(max(abs(u0[0]), abs(u1[0])) * dt / step_m))
+        h = dt / n
         for i in range(n):
-            mid, end = (i + 0.5) / n, (i + 1) / n
-            v = (1 - mid) * u0[0] + mid * u1[0]
-            kappa = (1 - mid) * u0[1] + mid * u1[1]
-            pose = arc_step(pose, v, kappa, dt / n)
-            t += dt / n
+            lam = [(i + f) / n for f in (0.0, 0.5, 1.0)]
+            u = [((1 - a) * u0[0] + a * u1[0], (1 - a) * u0[1] + a * u1[1]) for a in lam]
+            x, y, th = pose
+            k1 = rate(x, y, th, *u[0])
+            k2 = rate(x + h / 2 * k1[0], y + h / 2 * k1[1], th + h / 2 * k1[2], *u[1])
+            k3 = rate(x + h / 2 * k2[0], y + h / 2 * k2[1], th + h / 2 * k2[2], *u[1])
+            k4 = rate(x + h * k3[0], y + h * k3[1], th + h * k3[2], *u[2])
+            pose = np.array([p + h / 6 * (a + 2 * b + 2 * c + d)
+                             for p, a, b, c, d in zip(pose, k1, k2, k3, k4, strict=True)])
+            end = (i + 1) / n
+            t += h
             rows.append((t, *pose, (1 - end) * u0[0] + end * u1[0],
                          (1 - end) * u0[1] + end * u1[1], sec))
     return np.array(rows)

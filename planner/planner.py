@@ -60,15 +60,26 @@ class Planner:
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
         self._subproblems: dict[Structure, ConvexSubproblem] = {}
+        self._build_s_per_row = 0.0  # slowest build seen, for the time budget
 
-    def subproblem(self, structure: Structure) -> tuple[ConvexSubproblem, float]:
-        """The cached subproblem of this structure, and the seconds spent building it."""
+    def subproblem(self, structure: Structure,
+                   deadline: float = math.inf) -> tuple[ConvexSubproblem | None, float]:
+        """The cached subproblem of this structure, and the seconds spent building it.
+
+        ``None`` when it is not built yet and building it would likely overrun the
+        deadline (estimated from the slowest build so far, per constraint row).
+        """
         if structure in self._subproblems:
             return self._subproblems[structure], 0.0
+        size = structure.sections * structure.nodes_per_section * (structure.rows_per_node + 5)
+        if time.perf_counter() + self._build_s_per_row * size > deadline:
+            return None, 0.0
         t0 = time.perf_counter()
         sub = ConvexSubproblem(structure)
+        build_s = time.perf_counter() - t0
+        self._build_s_per_row = max(self._build_s_per_row, build_s / size)
         self._subproblems[structure] = sub
-        return sub, time.perf_counter() - t0
+        return sub, build_s
 
     # ------------------------------------------------------------------ public
     def plan(self, scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:
@@ -119,14 +130,17 @@ class Planner:
         return [KeepOutZones(scenario, margin, settings.obstacle_slots)]
 
     def _solve(self, scenario: Scenario, settings: PlannerSettings, guess: Guess,
-               margin: float, deadline: float, cold: bool) -> tuple[ScvxResult, Layout, float]:
+               margin: float, deadline: float,
+               cold: bool) -> tuple[ScvxResult | None, Layout, float]:
         settings = settings.with_(sections=len(guess.directions))
         layout = Layout(settings.sections, settings.nodes_per_section)
         providers = self._providers(scenario, settings, margin)
         rows = sum(p.rows_per_node for p in providers)
         structure = Structure(settings.sections, settings.nodes_per_section, rows,
-                              settings.steer_continuous, settings.solver)
-        sub, build_s = self.subproblem(structure)
+                              settings.steer_continuous, settings.solver, settings.midpoints)
+        sub, build_s = self.subproblem(structure, deadline)
+        if sub is None:
+            return None, layout, 0.0
         vehicle = scenario.vehicle
         box = scenario.bounds or _box_around(scenario, guess)
         nominal = max(float(np.mean(guess.sigma)), 0.5)
@@ -153,6 +167,7 @@ class Planner:
             if time.perf_counter() > deadline:
                 break
             margin, current = settings.margin, settings
+            plan: Plan | None = None
             if scenario.collision_model == "footprint":
                 nodes = _nodes_for(guess, settings)
                 if nodes != settings.nodes_per_section:
@@ -164,6 +179,8 @@ class Planner:
                 attempts += 1
                 cold = init == "linear" and repair == 0
                 result, lay, build_s = self._solve(scenario, current, guess, margin, deadline, cold)
+                if result is None:  # building this structure would overrun the budget
+                    break
                 totals["build"] += build_s
                 totals["disc"] += result.discretise_time_s
                 totals["solve"] += result.solve_time_s
@@ -182,12 +199,15 @@ class Planner:
                         (k for k in NODE_COUNTS if k >= nodes), nodes))
                 guess = _refine(result.X, result.U, result.sigma, guess,
                                 current.nodes_per_section)
+            if plan is None:
+                continue
             if plan.converged:
                 return plan
             if best is None or _rank(plan) > _rank(best):
                 best = plan
         if best is None:
-            return Plan("time_limit", "time budget spent before the first attempt", scenario.name,
+            return Plan("time_limit", f"time budget {settings.time_budget_s} s spent before a "
+                        "first attempt could finish", scenario.name,
                         timings=Timings(total_s=time.perf_counter() - t_start))
         return best
 

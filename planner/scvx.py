@@ -56,13 +56,14 @@ class ScvxResult:
     solve_time_s: float
 
 
-def _measures(disc: Discretisation, X: np.ndarray, providers: list[RowProvider], Dx: np.ndarray):
-    """Scaled dynamics defects (M, 3) and the path-constraint violation per node (N,)."""
+def _measures(disc: Discretisation, points: np.ndarray, providers: list[RowProvider],
+              Dx: np.ndarray):
+    """Scaled dynamics defects (M, 3) and the path-constraint violation per point (Q,)."""
     defect = np.abs(disc.defects / Dx)
     if providers:
-        violation = np.max(np.stack([p.violation(X) for p in providers]), axis=0)
+        violation = np.max(np.stack([p.violation(points) for p in providers]), axis=0)
     else:
-        violation = np.zeros(len(X))
+        violation = np.zeros(len(points))
     return defect, violation
 
 
@@ -73,7 +74,7 @@ def run_scvx(
     """Iterate from the guess ``(X, U, sigma)`` until converged or out of budget.
 
     Converged means: the step was accepted; the path constraints hold at the nodes; the
-    path is dynamically feasible — every defect within ``defect_tolerance``, or the
+    path is dynamically feasible — every defect within ``defect_tolerance`` and the
     controls re-simulated from the start end within ``end_tolerance_m`` of the goal;
     and little is left to gain (small step, or small predicted decrease of the merit or
     of its smooth cost part).
@@ -81,19 +82,22 @@ def run_scvx(
     layout, sc, w = sub.layout, sub.scaling, settings.weights
     t_disc = t_solve = 0.0
 
+    def at_points(X):
+        return 0.5 * (X[sub.point_a] + X[sub.point_b])
+
     def evaluate(X, U, sigma):
         nonlocal t_disc
         t0 = time.perf_counter()
         disc = discretise(layout, X, U, sigma)
         t_disc += time.perf_counter() - t0
-        defect, violation = _measures(disc, X, providers, sc.Dx)
+        defect, violation = _measures(disc, at_points(X), providers, sc.Dx)
         smooth = cost_terms(layout, X, U, sigma, sc, w)
         merit = smooth + w.virtual_control * defect.sum() + w.buffer * violation.sum()
         return disc, merit, smooth, defect, violation
 
     def dynamically_feasible(X, U, sigma, defect) -> bool:
-        if np.max(defect * sc.Dx[None, :]) <= settings.defect_tolerance:
-            return True
+        if np.max(defect * sc.Dx[None, :]) > settings.defect_tolerance:
+            return False
         end = rollout(layout, X[0], U, sigma, settings.dense_step_m)[-1, 1:4]
         return bool(np.hypot(*(end[:2] - X[-1, :2])) <= settings.end_tolerance_m
                     and abs(end[2] - X[-1, 2]) <= settings.end_tolerance_m)
@@ -107,7 +111,8 @@ def run_scvx(
         if time.perf_counter() > deadline:
             status, reason = "time_limit", f"time budget {settings.time_budget_s} s spent"
             break
-        rows = stack_rows([p.rows(X) for p in providers], layout.nodes)
+        points = at_points(X)
+        rows = stack_rows([p.rows(points) for p in providers], len(points))
         sub.set_reference(X, U, sigma, disc, rows, radius)
         try:
             sol = sub.solve()
@@ -143,6 +148,11 @@ def run_scvx(
             clear = violation.max() <= settings.violation_tolerance
             if small and clear and dynamically_feasible(X, U, sigma, defect):
                 status, reason = "converged", f"converged in {it} iterations"
+                break
+            if predicted <= 1e-4 * scale and clear and (
+                    np.max(defect * sc.Dx[None, :]) <= settings.defect_tolerance):
+                status, reason = "converged", (f"converged in {it} iterations (stationary; "
+                                               "re-simulated end error above end_tolerance_m)")
                 break
             if predicted <= 1e-4 * scale:
                 status = "infeasible"

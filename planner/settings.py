@@ -76,12 +76,14 @@ class PlannerSettings:
         max_iterations: SCvx iterations per attempt; time_budget_s: wall time for the
             whole call (s), after which the best iterate is returned unconverged.
         defect_tolerance: converged only when every dynamics defect is below it (m, rad).
-        end_tolerance_m: ... or when the re-simulated controls end this close to the goal
+        end_tolerance_m: ... and the re-simulated controls end this close to the goal
             (m, and rad for the heading).
         violation_tolerance: largest allowed obstacle / bound violation at nodes (m).
         step_tolerance: converged when the largest scaled node step is below it.
         cost_tolerance: ... or when the predicted merit decrease is below this fraction.
         margin: clearance kept from obstacles at nodes (m), on top of exact geometry.
+        midpoints: also keep obstacles and bounds at the middle of every interval, where a
+            straight chord between two clear nodes could cut an obstacle's corner.
         obstacle_slots: convex obstacle pieces (walls included) considered per node,
             nearest first.
         steer_continuous: also require equal steering at joins (the paper's demo option).
@@ -102,12 +104,13 @@ class PlannerSettings:
     trust_region: TrustRegion = field(default_factory=TrustRegion)
     max_iterations: int = 40
     time_budget_s: float = 10.0
-    defect_tolerance: float = 2e-4
+    defect_tolerance: float = 2e-3
     end_tolerance_m: float = 3e-3
     violation_tolerance: float = 1e-3
     step_tolerance: float = 1e-2
     cost_tolerance: float = 5e-2
     margin: float = 0.02
+    midpoints: bool = True
     obstacle_slots: int = 3
     steer_continuous: bool = False
     max_duration_s: float = 60.0

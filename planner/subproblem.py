@@ -28,6 +28,7 @@ class Structure:
     rows_per_node: int
     steer_continuous: bool
     solver: str
+    midpoints: bool = True
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,8 @@ class ConvexSubproblem:
         S, K, R = structure.sections, structure.nodes_per_section, structure.rows_per_node
         self.layout = layout = Layout(S, K)
         N, M = layout.nodes, layout.intervals
+        self.point_a, self.point_b = layout.constraint_points(structure.midpoints)
+        Q = len(self.point_a)  # points where the path rows hold
         k0 = layout.interval_start
         k1 = k0 + 1
         sec_of_interval = layout.interval_section
@@ -98,7 +101,7 @@ class ConvexSubproblem:
         self.Uh = Uh = cp.Variable((N, 2), name="u_hat")
         self.sh = sh = cp.Variable(S, name="sigma_hat")
         self.nu = nu = cp.Variable((M, 3), name="virtual_control")
-        self.buf = buf = cp.Variable(N, nonneg=True, name="virtual_buffer")
+        self.buf = buf = cp.Variable(Q, nonneg=True, name="virtual_buffer")
 
         # ---- parameters: every coefficient multiplies a hat variable directly (DPP)
         P = cp.Parameter
@@ -110,8 +113,8 @@ class ConvexSubproblem:
         self.start, self.goal = P(3, name="start_hat"), P(3, name="goal_hat")
         self.v_lo, self.v_hi = P(N, name="v_lo_hat"), P(N, name="v_hi_hat")
         self.sigma_lo, self.sigma_hi = P(S, name="sigma_lo_hat"), P(S, name="sigma_hi_hat")
-        self.G = [P(N * R, name=f"G{i}") for i in range(3)]
-        self.e = P(N * R, name="e")
+        self.G = [P(Q * R, name=f"G{i}") for i in range(3)]
+        self.e = P(Q * R, name="e")
         self.Xh_ref, self.Uh_ref = P((N, 3), name="x_hat_ref"), P((N, 2), name="u_hat_ref")
         self.sh_ref = P(S, name="sigma_hat_ref")
         self.radius = P(nonneg=True, name="trust_radius")
@@ -140,10 +143,12 @@ class ConvexSubproblem:
         # convex control bounds: the direction of each section is a sign bound on v
         cons += [Uh[:, 0] >= self.v_lo, Uh[:, 0] <= self.v_hi, cp.abs(Uh[:, 1]) <= 1.0,
                  sh >= self.sigma_lo, sh <= self.sigma_hi]
-        # path rows (obstacles, bounds, triggers) with a virtual buffer per node
+        # path rows (obstacles, bounds, triggers) with a virtual buffer per point; a
+        # midpoint is the average of its interval's two nodes
         if R:
-            rep = np.repeat(np.arange(N), R)
-            lhs = sum(cp.multiply(self.G[i], Xh[rep, i]) for i in range(3))
+            rep = np.repeat(np.arange(Q), R)
+            a, b = np.repeat(self.point_a, R), np.repeat(self.point_b, R)
+            lhs = sum(cp.multiply(self.G[i], 0.5 * (Xh[a, i] + Xh[b, i])) for i in range(3))
             cons.append(lhs + buf[rep] >= self.e)
         # hard trust region, l1 per node over state, control and its section's duration
         step = (cp.sum(cp.abs(Xh - self.Xh_ref), axis=1) + cp.sum(cp.abs(Uh - self.Uh_ref), axis=1)

@@ -1,0 +1,57 @@
+"""Tests of the evaluation command (agents.evaluate)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from agents.evaluate import EpisodeResult, main, summarise
+
+REQUIRED = {"episodes", "success_rate", "crash_rate", "mean_path_length_m", "parked_rate",
+            "mean_time_to_park_s", "mean_cusps", "mean_planning_time_s", "per_episode"}
+
+
+@pytest.mark.parametrize("env_id, config", [
+    ("ParkEnv/PaperReverse-v0", None),
+    ("parking-v0", '{"vehicles_count": 2}'),
+])
+def test_evaluate_writes_a_json_report(tmp_path, capsys, env_id, config) -> None:
+    out = tmp_path / "report.json"
+    argv = ["--policy", "expert", "--env", env_id, "--episodes", "2", "--seed", "5",
+            "--json", str(out), "--quiet"]
+    if config:
+        argv += ["--config", config]
+    assert main(argv) == 0
+    report = json.loads(out.read_text())
+    assert set(report) >= REQUIRED
+    assert report["episodes"] == 2 and len(report["per_episode"]) == 2
+    assert [e["seed"] for e in report["per_episode"]] == [5, 6]
+    assert report["success_rate"] == 1.0 and report["crash_rate"] == 0.0
+    assert report["parked_rate"] == 1.0
+    assert report["mean_path_length_m"] > 0
+    if config:
+        assert report["config"] == {"vehicles_count": 2}
+    text = capsys.readouterr().out
+    assert "strict parked 100.0%" in text and str(out) in text
+
+
+def test_evaluate_rejects_bad_json() -> None:
+    with pytest.raises(SystemExit, match="--config"):
+        main(["--env", "parking-v0", "--config", "{not json", "--episodes", "1"])
+
+
+def test_summarise_counts_failures() -> None:
+    base = dict(seed=0, success=True, parked=True, crashed=False, steps=10,
+                time_to_park_s=2.0, time_to_success_s=1.0, path_length_m=5.0, cusps=1,
+                final_position_error_m=0.01, final_heading_error_deg=0.1,
+                plan_status="converged", plan_path_length_m=5.0, plan_cusps=1,
+                planning_time_s=0.5, first_planning_time_s=0.5, planner_calls=1, replans=0,
+                corrections=0, gave_up=False, failure="", reason="")
+    failed = dict(base, seed=1, success=False, parked=False, time_to_park_s=float("nan"),
+                  failure="planner", gave_up=True, plan_status="infeasible")
+    report = summarise([EpisodeResult(**base), EpisodeResult(**failed)])
+    assert report["success_rate"] == 0.5 and report["parked_rate"] == 0.5
+    assert report["planner_failure_rate"] == 0.5
+    assert report["failures"] == {"planner": 1}
+    assert report["mean_time_to_park_s"] == 2.0
