@@ -17,8 +17,7 @@ Per episode the report holds:
   the car's state in highway-env.
 * ``crashed`` — ``info["crashed"]`` at any step.
 * driven path length of the rear axle (m), cusps driven (gear changes between
-  stretches of at least 5 cm), time to park (s), the plan's
-  length and cusps, planning time (s) and planner calls, and the failure class:
+  stretches of at least 5 cm), time to park (s), the first plan's length and cusps, planning time (s) and planner calls, and the failure class:
   ``"planner"`` (the policy gave up: no plan), ``"tracking"`` (stopped off the goal),
   ``"timeout"`` (truncated while driving), ``"crash"``, or ``""`` when parked.
 
@@ -195,8 +194,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = Fa
         final_position_error_m=math.hypot(state.x - goal[0], state.y - goal[1]),
         final_heading_error_deg=math.degrees(_heading_error(state, goal)),
         plan_status=str(plans[0]["status"]) if plans else "",
-        plan_path_length_m=float(info_p.get("plan_path_length_m", math.nan)),
-        plan_cusps=int(info_p.get("plan_cusps", 0)),
+        plan_path_length_m=float(plans[0]["path_length_m"]) if plans else math.nan,
+        plan_cusps=int(plans[0]["cusps"]) if plans else 0,
         planning_time_s=float(info_p.get("planning_time_total_s", 0.0)),
         first_planning_time_s=float(plans[0]["time_s"]) if plans else 0.0,
         planner_calls=int(info_p.get("planner_calls", 0)),

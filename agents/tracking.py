@@ -499,7 +499,7 @@ class TrackingController:
         a_max = self.vehicle.max_acceleration
         accel = min(a_max, max(-a_max, accel))
         v_end = state.speed + accel * self.dt
-        travel = abs(0.5 * (state.speed + v_end)) * self.dt  # distance of this step (m)
+        travel = abs(self._step_distance(state.speed, v_end))  # distance of this step (m)
         kappa = self._curvature(seg, error, state, travel, v_end)
         k_max = self.vehicle.max_curvature
         kappa = min(k_max, max(-k_max, kappa))
@@ -516,15 +516,29 @@ class TrackingController:
         guide = float(np.max(seg.speed)) if len(seg.speed) else cap
         return min(cap, max(guide, s.min_speed_fraction * cap))
 
+    def _step_distance(self, v0: float, v1: float) -> float:
+        """Signed distance (m) of a step whose speed ramps from ``v0`` to ``v1`` (m/s):
+        ``(v0 + v1) / 2 * dt``, less ``(v1 - v0) * tau`` for an env that lags by ``tau``
+        (Euler substeps use each substep's starting speed)."""
+        return 0.5 * (v0 + v1) * self.dt - (v1 - v0) * self.lead_time_s
+
     def _brake_speed(self, remaining: float, v0: float) -> float:
         """Largest speed (m/s) at the end of this step from which the car can still stop
-        in ``remaining`` metres braking at the profile's deceleration, given that the step
-        itself travels ``(v0 + v1) / 2 * dt``."""
-        a, dt = self._accel, self.dt
-        rest = remaining - 0.5 * v0 * dt
+        in ``remaining`` metres braking at the profile's deceleration ``a``, given that the
+        step itself travels :meth:`_step_distance`: the root of
+        ``v1^2 / (2 a) + c v1 = remaining - b v0`` with ``c = dt/2 - tau``, ``b = dt/2 + tau``.
+        """
+        a = self._accel
+        c = 0.5 * self.dt - self.lead_time_s
+        rest = remaining - v0 * (0.5 * self.dt + self.lead_time_s)
         if rest <= 0.0:
-            return max(0.0, 2.0 * remaining / dt - v0)
-        return 0.5 * (-a * dt + math.sqrt(a * a * dt * dt + 8.0 * a * rest))
+            return max(0.0, rest / c) if c > 0 else 0.0  # stop as close as possible
+        continuous = a * (-c + math.sqrt(c * c + 2.0 * rest / a))
+        # At low speed the car stops within one step, which travels v1 (dt/2 + tau):
+        # this step plus that stop cover exactly ``remaining`` when v1 = rest / dt. Without
+        # this bound a car creeping the last centimetres overshoots, creeps back and
+        # cycles (seen in highway-env at 5 Hz).
+        return min(continuous, rest / self.dt)
 
     def _target_speed(self, seg: Segment, error: TrackingError, state: VehicleState,
                       last: bool) -> float:
@@ -611,7 +625,7 @@ class TrackingController:
         lag_change = (v_end - state.speed) * tau  # change of the heading lag per unit kappa
         if tau > 0.0 and travel > 1e-6:
             factor = 1.0 - d * lag_change / travel
-            kappa_ff /= min(2.0, max(0.5, factor))
+            kappa_ff /= min(1.25, max(0.8, factor))  # creeping from rest: keep it modest
         w, zeta = self._omega, self.settings.damping
         if law == "lqr":
             q_e = w ** 4

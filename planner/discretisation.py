@@ -50,14 +50,9 @@ class Layout:
     def node_section(self) -> np.ndarray:
         return np.repeat(np.arange(self.sections), self.nodes_per_section)
 
-    def constraint_points(self, midpoints: bool) -> tuple[np.ndarray, np.ndarray]:
-        """Node pairs ``(a, b)`` whose average is a point where path constraints hold:
-        every node (a = b), then, with ``midpoints``, the middle of every interval."""
-        nodes = np.arange(self.nodes)
-        if not midpoints:
-            return nodes, nodes
-        k0 = self.interval_start
-        return np.concatenate([nodes, k0]), np.concatenate([nodes, k0 + 1])
+    def constraint_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two end nodes ``(a, b)`` of every interval, where path constraints hold."""
+        return self.interval_start, self.interval_start + 1
 
 
 @dataclass(frozen=True)

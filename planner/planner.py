@@ -137,7 +137,7 @@ class Planner:
         providers = self._providers(scenario, settings, margin)
         rows = sum(p.rows_per_node for p in providers)
         structure = Structure(settings.sections, settings.nodes_per_section, rows,
-                              settings.steer_continuous, settings.solver, settings.midpoints)
+                              settings.steer_continuous, settings.solver)
         sub, build_s = self.subproblem(structure, deadline)
         if sub is None:
             return None, layout, 0.0

@@ -56,14 +56,14 @@ class ScvxResult:
     solve_time_s: float
 
 
-def _measures(disc: Discretisation, points: np.ndarray, providers: list[RowProvider],
-              Dx: np.ndarray):
-    """Scaled dynamics defects (M, 3) and the path-constraint violation per point (Q,)."""
+def _measures(disc: Discretisation, Xa: np.ndarray, Xb: np.ndarray,
+              providers: list[RowProvider], Dx: np.ndarray):
+    """Scaled dynamics defects (M, 3) and the path-constraint violation per interval."""
     defect = np.abs(disc.defects / Dx)
     if providers:
-        violation = np.max(np.stack([p.violation(points) for p in providers]), axis=0)
+        violation = np.max(np.stack([p.violation(Xa, Xb) for p in providers]), axis=0)
     else:
-        violation = np.zeros(len(points))
+        violation = np.zeros(len(Xa))
     return defect, violation
 
 
@@ -82,15 +82,12 @@ def run_scvx(
     layout, sc, w = sub.layout, sub.scaling, settings.weights
     t_disc = t_solve = 0.0
 
-    def at_points(X):
-        return 0.5 * (X[sub.point_a] + X[sub.point_b])
-
     def evaluate(X, U, sigma):
         nonlocal t_disc
         t0 = time.perf_counter()
         disc = discretise(layout, X, U, sigma)
         t_disc += time.perf_counter() - t0
-        defect, violation = _measures(disc, at_points(X), providers, sc.Dx)
+        defect, violation = _measures(disc, X[sub.point_a], X[sub.point_b], providers, sc.Dx)
         smooth = cost_terms(layout, X, U, sigma, sc, w)
         merit = smooth + w.virtual_control * defect.sum() + w.buffer * violation.sum()
         return disc, merit, smooth, defect, violation
@@ -111,8 +108,8 @@ def run_scvx(
         if time.perf_counter() > deadline:
             status, reason = "time_limit", f"time budget {settings.time_budget_s} s spent"
             break
-        points = at_points(X)
-        rows = stack_rows([p.rows(points) for p in providers], len(points))
+        rows = stack_rows([p.pair_rows(X[sub.point_a], X[sub.point_b]) for p in providers],
+                          len(sub.point_a))
         sub.set_reference(X, U, sigma, disc, rows, radius)
         try:
             sol = sub.solve()

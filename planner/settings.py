@@ -82,8 +82,6 @@ class PlannerSettings:
         step_tolerance: converged when the largest scaled node step is below it.
         cost_tolerance: ... or when the predicted merit decrease is below this fraction.
         margin: clearance kept from obstacles at nodes (m), on top of exact geometry.
-        midpoints: also keep obstacles and bounds at the middle of every interval, where a
-            straight chord between two clear nodes could cut an obstacle's corner.
         obstacle_slots: convex obstacle pieces (walls included) considered per node,
             nearest first.
         steer_continuous: also require equal steering at joins (the paper's demo option).
@@ -110,7 +108,6 @@ class PlannerSettings:
     step_tolerance: float = 1e-2
     cost_tolerance: float = 5e-2
     margin: float = 0.02
-    midpoints: bool = True
     obstacle_slots: int = 3
     steer_continuous: bool = False
     max_duration_s: float = 60.0

@@ -28,7 +28,6 @@ class Structure:
     rows_per_node: int
     steer_continuous: bool
     solver: str
-    midpoints: bool = True
 
 
 @dataclass(frozen=True)
@@ -89,8 +88,8 @@ class ConvexSubproblem:
         S, K, R = structure.sections, structure.nodes_per_section, structure.rows_per_node
         self.layout = layout = Layout(S, K)
         N, M = layout.nodes, layout.intervals
-        self.point_a, self.point_b = layout.constraint_points(structure.midpoints)
-        Q = len(self.point_a)  # points where the path rows hold
+        self.point_a, self.point_b = layout.constraint_pairs()
+        Q = len(self.point_a)  # intervals; each has 2 * R path rows over its two nodes
         k0 = layout.interval_start
         k1 = k0 + 1
         sec_of_interval = layout.interval_section
@@ -113,8 +112,8 @@ class ConvexSubproblem:
         self.start, self.goal = P(3, name="start_hat"), P(3, name="goal_hat")
         self.v_lo, self.v_hi = P(N, name="v_lo_hat"), P(N, name="v_hi_hat")
         self.sigma_lo, self.sigma_hi = P(S, name="sigma_lo_hat"), P(S, name="sigma_hi_hat")
-        self.G = [P(Q * R, name=f"G{i}") for i in range(3)]
-        self.e = P(Q * R, name="e")
+        self.G = [P(2 * Q * R, name=f"G{i}") for i in range(6)]
+        self.e = P(2 * Q * R, name="e")
         self.Xh_ref, self.Uh_ref = P((N, 3), name="x_hat_ref"), P((N, 2), name="u_hat_ref")
         self.sh_ref = P(S, name="sigma_hat_ref")
         self.radius = P(nonneg=True, name="trust_radius")
@@ -143,12 +142,13 @@ class ConvexSubproblem:
         # convex control bounds: the direction of each section is a sign bound on v
         cons += [Uh[:, 0] >= self.v_lo, Uh[:, 0] <= self.v_hi, cp.abs(Uh[:, 1]) <= 1.0,
                  sh >= self.sigma_lo, sh <= self.sigma_hi]
-        # path rows (obstacles, bounds, triggers) with a virtual buffer per point; a
-        # midpoint is the average of its interval's two nodes
+        # path rows (obstacles, bounds, triggers) over both nodes of each interval, with
+        # a virtual buffer per interval
         if R:
-            rep = np.repeat(np.arange(Q), R)
-            a, b = np.repeat(self.point_a, R), np.repeat(self.point_b, R)
-            lhs = sum(cp.multiply(self.G[i], 0.5 * (Xh[a, i] + Xh[b, i])) for i in range(3))
+            rep = np.repeat(np.arange(Q), 2 * R)
+            a, b = np.repeat(self.point_a, 2 * R), np.repeat(self.point_b, 2 * R)
+            lhs = (sum(cp.multiply(self.G[i], Xh[a, i]) for i in range(3))
+                   + sum(cp.multiply(self.G[i + 3], Xh[b, i]) for i in range(3)))
             cons.append(lhs + buf[rep] >= self.e)
         # hard trust region, l1 per node over state, control and its section's duration
         step = (cp.sum(cp.abs(Xh - self.Xh_ref), axis=1) + cp.sum(cp.abs(Uh - self.Uh_ref), axis=1)
@@ -213,9 +213,9 @@ class ConvexSubproblem:
             self.Sg[i].value = disc.S[:, i] * sc.Ds / Dx[i]
         self.z.value = (disc.z + disc.A @ Cx - Cx) / Dx
         if self.structure.rows_per_node:
-            for i in range(3):
-                self.G[i].value = (rows.G[:, :, i] * Dx[i]).reshape(-1)
-            self.e.value = (rows.e - rows.G @ Cx).reshape(-1)
+            for i in range(6):
+                self.G[i].value = (rows.G[:, :, i] * Dx[i % 3]).reshape(-1)
+            self.e.value = (rows.e - rows.G @ np.concatenate([Cx, Cx])).reshape(-1)
         self.Xh_ref.value = sc.scale_x(X)
         self.Uh_ref.value = sc.scale_u(U)
         self.sh_ref.value = sigma / sc.Ds

@@ -388,4 +388,5 @@ def test_stack_rows_concatenates_providers() -> None:
     rows = stack_rows(parts, len(X))
     assert rows.count == 4 + 1
     np.testing.assert_array_equal(rows.G[:, 4], parts[1].G[:, 0])
-    assert stack_rows([], 7).G.shape == (7, 0, 3)
+    assert stack_rows([], 7, columns=3).G.shape == (7, 0, 3)
+    assert stack_rows([], 7).G.shape == (7, 0, 6)  # interval rows span both end poses

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.constraints.rows import Rows, corner_rows
+from planner.constraints.rows import Rows, corner_rows, pair_of
 
 _INWARD = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 
@@ -36,8 +36,13 @@ class WorkspaceBounds:
         offsets = np.broadcast_to(self.offsets, (N, 4))
         return corner_rows(X, self.body, normals, offsets)
 
-    def violation(self, X: np.ndarray) -> np.ndarray:
+    def pair_rows(self, Xa: np.ndarray, Xb: np.ndarray) -> Rows:
+        return pair_of(self.rows(Xa), self.rows(Xb))
+
+    def violation(self, X: np.ndarray, X2: np.ndarray | None = None) -> np.ndarray:
         """Largest distance (m) by which a body point leaves the shrunk box, per node."""
+        if X2 is not None:
+            return np.maximum(self.violation(X), self.violation(X2))
         if self.box is None:
             return np.zeros(X.shape[0])
         depth = self.offsets - self._points(X) @ _INWARD.T  # (N, C, 4) > 0 is outside

@@ -27,7 +27,7 @@ import numpy as np
 
 from park_env.geometry import convex_parts
 from park_env.scenario import Scenario
-from planner.constraints.rows import Rows, corner_rows
+from planner.constraints.rows import Rows, corner_rows, pair_of
 
 _FAR = 1e3  # offset of a padding row that can never bind (m)
 
@@ -95,26 +95,32 @@ class KeepOutZones:
         return np.stack([X[:, 0:1] + c * b[:, 0] - s * b[:, 1],
                          X[:, 1:2] + s * b[:, 0] + c * b[:, 1]], axis=-1)
 
-    def separation(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Best separating line per node and piece.
+    def separation(
+        self, X: np.ndarray, X2: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Best separating line per pose (or pose pair) and piece.
 
-        Returns the separation (N, P) in m (negative: penetration depth), the unit
-        normal (N, P, 2) pointing from the piece to the car, and the line offset (N, P)
-        such that the piece lies in ``n . q <= offset``.
+        With ``X2`` the line must separate the piece from the car at both poses ``X[q]``
+        and ``X2[q]`` (the two ends of an interval): the convex hull of the two bodies,
+        which contains the car moving between them up to the arcs' sagitta, lies on
+        the car's side. Returns the separation (Q, P) in m (negative: penetration
+        depth), the unit normal (Q, P, 2) pointing from the piece to the car, and the
+        line offset (Q, P) such that the piece lies in ``n . q <= offset``.
         """
-        pts = self._world_points(X)  # (N, C, 2)
+        poses = [X] if X2 is None else [X, X2]
+        pts = np.concatenate([self._world_points(x) for x in poses], axis=1)  # (Q, C', 2)
         V, normals = self.V, self.normals
         N, C = pts.shape[:2]
         P, m = V.shape[:2]
         # (a) the pieces' own edge normals
         cand = [np.broadcast_to(normals[None], (N, P, m, 2))]
         # (b) the car's edge normals, pointing from the piece to the car
-        if C > 1:
-            th = X[:, 2]
-            c, s = np.cos(th), np.sin(th)
-            car = np.stack([np.stack([c, s], 1), np.stack([-s, c], 1),
-                            np.stack([-c, -s], 1), np.stack([s, -c], 1)], axis=1)  # (N, 4, 2)
-            cand.append(np.broadcast_to(-car[:, None], (N, P, 4, 2)))
+        if len(self.body) > 1:
+            for x in poses:
+                c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+                car = np.stack([np.stack([c, s], 1), np.stack([-s, c], 1),
+                                np.stack([-c, -s], 1), np.stack([s, -c], 1)], axis=1)
+                cand.append(np.broadcast_to(-car[:, None], (N, P, 4, 2)))
         # (c) vertex-to-point directions (closest features that are two vertices)
         d = pts[:, None, None, :, :] - V[None, :, :, None, :]  # (N, P, m, C, 2)
         d = d.reshape(N, P, m * C, 2)
@@ -131,21 +137,32 @@ class KeepOutZones:
         normal = np.take_along_axis(axes, take[..., None], axis=2)[:, :, 0, :]
         return sep_best, normal, offset
 
-    def rows(self, X: np.ndarray) -> Rows:
-        N = X.shape[0]
-        if self.rows_per_node == 0:
-            return Rows(G=np.zeros((N, 0, 3)), e=np.zeros((N, 0)))
-        sep, normal, offset = self.separation(X)
+    def _lines(self, X: np.ndarray, X2: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Normals (Q, slots, 2) and offsets (Q, slots) of the most critical pieces."""
+        sep, normal, offset = self.separation(X, X2)
         nearest = np.argsort(sep, axis=1)[:, : self.slots]  # most critical pieces first
         n = np.take_along_axis(normal, nearest[..., None], axis=1)
         d = np.take_along_axis(offset, nearest, axis=1) + self.margin
         far = np.take_along_axis(sep, nearest, axis=1) > _FAR / 10
-        d = np.where(far, -_FAR, d)  # pieces far away: a row that cannot bind
+        return n, np.where(far, -_FAR, d)  # pieces far away: a row that cannot bind
+
+    def rows(self, X: np.ndarray) -> Rows:
+        """Rows per pose: every body point beyond its pose's separating lines."""
+        N = X.shape[0]
+        if self.rows_per_node == 0:
+            return Rows(G=np.zeros((N, 0, 3)), e=np.zeros((N, 0)))
+        n, d = self._lines(X, None)
         return corner_rows(X, self.body, n, d)
 
-    def violation(self, X: np.ndarray) -> np.ndarray:
-        """Largest shortfall (m) of the separation below the margin, per node."""
+    def pair_rows(self, Xa: np.ndarray, Xb: np.ndarray) -> Rows:
+        """Rows per interval (Q, 2 * rows_per_node, 6) over ``[X_a, X_b]``: the body at
+        both ends beyond one shared separating line per critical piece."""
+        n, d = self._lines(Xa, Xb)
+        return pair_of(corner_rows(Xa, self.body, n, d), corner_rows(Xb, self.body, n, d))
+
+    def violation(self, X: np.ndarray, X2: np.ndarray | None = None) -> np.ndarray:
+        """Largest shortfall (m) of the separation below the margin, per pose or pair."""
         if self.pieces == 0:
             return np.zeros(X.shape[0])
-        sep, _, _ = self.separation(X)
+        sep, _, _ = self.separation(X, X2)
         return np.maximum(self.margin - sep.min(axis=1), 0.0)

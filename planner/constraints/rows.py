@@ -10,7 +10,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Rows:
-    """Linear rows per node: ``G[n, r] . X[n] >= e[n, r]`` with G (N, R, 3), e (N, R)."""
+    """Linear rows ``G[q, r] . z[q] >= e[q, r]``: G (Q, R, 3) over a pose, or (Q, R, 6)
+    over the two poses of an interval."""
 
     G: np.ndarray
     e: np.ndarray
@@ -21,19 +22,36 @@ class Rows:
 
 
 class RowProvider(Protocol):
-    """A family of path constraints (see the package docstring)."""
+    """A family of path constraints (see the package docstring).
+
+    ``rows(X)`` gives rows per pose; ``pair_rows(Xa, Xb)`` gives ``2 * rows_per_node``
+    rows per interval over the stacked state ``[X_a, X_b]`` (G has 6 columns), which
+    is what the subproblem uses; ``violation(Xa, Xb)`` is the true violation (m) of the
+    interval (the worse of its two ends, or of the swept body).
+    """
 
     rows_per_node: int
 
     def rows(self, X: np.ndarray) -> Rows: ...
 
-    def violation(self, X: np.ndarray) -> np.ndarray: ...
+    def pair_rows(self, Xa: np.ndarray, Xb: np.ndarray) -> Rows: ...
+
+    def violation(self, X: np.ndarray, X2: np.ndarray | None = None) -> np.ndarray: ...
 
 
-def stack_rows(parts: list[Rows], nodes: int) -> Rows:
+def pair_of(rows_a: Rows, rows_b: Rows) -> Rows:
+    """Rows of the two ends of an interval stacked over the 6-column state [X_a, X_b]."""
+    Q, R = rows_a.e.shape
+    G = np.zeros((Q, 2 * R, 6))
+    G[:, :R, :3] = rows_a.G
+    G[:, R:, 3:] = rows_b.G
+    return Rows(G=G, e=np.concatenate([rows_a.e, rows_b.e], axis=1))
+
+
+def stack_rows(parts: list[Rows], nodes: int, columns: int = 6) -> Rows:
     """Concatenate the rows of several providers along the row axis."""
     if not parts:
-        return Rows(G=np.zeros((nodes, 0, 3)), e=np.zeros((nodes, 0)))
+        return Rows(G=np.zeros((nodes, 0, columns)), e=np.zeros((nodes, 0)))
     return Rows(G=np.concatenate([p.G for p in parts], axis=1),
                 e=np.concatenate([p.e for p in parts], axis=1))
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.constraints.rows import Rows
+from planner.constraints.rows import Rows, pair_of
 
 
 def stc(trigger: np.ndarray, constraint: np.ndarray) -> np.ndarray:
@@ -55,6 +55,10 @@ class PaperReverseTrigger:
         e = (h - np.einsum("ni,ni->n", grad, X))[:, None]
         return Rows(G=G, e=e)
 
-    def violation(self, X: np.ndarray) -> np.ndarray:
+    def pair_rows(self, Xa: np.ndarray, Xb: np.ndarray) -> Rows:
+        return pair_of(self.rows(Xa), self.rows(Xb))
+
+    def violation(self, X: np.ndarray, X2: np.ndarray | None = None) -> np.ndarray:
         """max(h, 0): in m^2 (the product of two lengths), zero when satisfied."""
-        return np.maximum(self.h(X), 0.0)
+        v = np.maximum(self.h(X), 0.0)
+        return v if X2 is None else np.maximum(v, self.violation(X2))
