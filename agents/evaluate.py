@@ -17,7 +17,8 @@ Per episode the report holds:
   the car's state in highway-env.
 * ``crashed`` — ``info["crashed"]`` at any step.
 * driven path length of the rear axle (m), cusps driven (gear changes between
-  stretches of at least 5 cm), time to park (s), the first plan's length and cusps, planning time (s) and planner calls, and the failure class:
+  stretches of at least 5 cm), time to park (s), the first plan's length and cusps,
+  planning time (s) and planner calls, and the failure class:
   ``"planner"`` (the policy gave up: no plan), ``"tracking"`` (stopped off the goal),
   ``"timeout"`` (truncated while driving), ``"crash"``, or ``""`` when parked.
 

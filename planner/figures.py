@@ -3,8 +3,11 @@
 1. an unconstrained manoeuvre beside its Reeds-Shepp curve (paper Fig. 3),
 2. reverse parking with the obstacles and the sections colour-coded (Fig. 4),
 3. its control signals (Fig. 5),
-4. parallel parking (Fig. 6).
-Each plan uses the paper's initialisation (straight lines, zero controls).
+4. parallel parking (Fig. 6),
+each with the paper's initialisation (straight lines, zero controls); and beyond the
+paper, the whole car planned into
+5. a perpendicular bay between parked cars and
+6. a parallel gap at a kerb, with the Reeds-Shepp warm start.
 """
 
 from __future__ import annotations
@@ -63,14 +66,23 @@ def main(args) -> int:
     fig.savefig(out / "2_reverse_parking.png", dpi=120)
     controls_figure(plan, "reverse parking: control signals").savefig(
         out / "3_reverse_parking_controls.png", dpi=120)
-    report["reverse"] = plan.to_dict()
+    report["paper_reverse"] = plan.to_dict()
 
     # 4. parallel parking
     scene = make_scene("paper_parallel")
     plan = planner.plan(scene)
     plan_figure(scene, plan, reference=_rs_curve(scene)).savefig(
         out / "4_parallel_parking.png", dpi=120)
-    report["parallel"] = plan.to_dict()
+    report["paper_parallel"] = plan.to_dict()
+
+    # 5-6. beyond the paper: the whole car, realistic scenes, Reeds-Shepp warm start
+    warm = Planner(PlannerSettings(init="rs"))
+    for number, name in ((5, "bay"), (6, "parallel")):
+        scene = make_scene(name)
+        plan = warm.plan(scene)
+        plan_figure(scene, plan, footprints_every=12).savefig(
+            out / f"{number}_{name}_whole_car.png", dpi=120)
+        report[f"{name}_whole_car"] = plan.to_dict()
     plt.close("all")
 
     summary = {k: {f: v[f] for f in ("status", "iterations", "solve_time_s", "path_length_m",

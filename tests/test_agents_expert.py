@@ -283,3 +283,33 @@ def test_expert_parks_among_parked_cars_and_reverse_in(seed: int) -> None:
         if crashed or truncated or (policy.done and abs(policy.adapter.state().speed) < 0.05):
             break
     assert policy.adapter.is_parked() and not crashed, policy.last_info
+
+
+def test_highway_adapter_lag_model_predicts_the_euler_step() -> None:
+    """One policy step of highway-env on a 40 deg arc at ~3.7 m/s: the continuous
+    rear-axle model is 16 mm off sideways; started from the motion heading
+    ``h - v kappa tau`` it is within 1 mm sideways (the tracker's model)."""
+    from park_env.kinematics import arc_step
+
+    env = gym.make("parking-v0")
+    env.reset(seed=0)
+    ego = env.unwrapped.vehicle
+    delta = math.radians(40.0)
+    ego.speed = 4.0
+    ego.action = {"steering": delta, "acceleration": 0.0}
+    adapter = make_adapter(env)
+    tau = adapter.lead_time_s
+    assert tau == pytest.approx(0.5 / 15)
+    s0 = adapter.state()
+    assert s0.curvature == pytest.approx(math.tan(delta) / 5.0)
+    env.step(adapter.action(0.0, delta))
+    s1 = adapter.state()
+    assert s1.speed == pytest.approx(s0.speed)  # zero acceleration for the rear axle
+
+    def lateral_miss(heading0: float) -> float:
+        p = arc_step(np.array([s0.x, s0.y, heading0]), s0.speed * adapter.dt, s0.curvature, 1.0)
+        dx, dy = s1.x - p[0], s1.y - p[1]
+        return abs(-math.sin(p[2]) * dx + math.cos(p[2]) * dy)
+
+    assert lateral_miss(s0.heading) > 0.012
+    assert lateral_miss(s0.heading - s0.speed * s0.curvature * tau) < 0.001

@@ -16,6 +16,7 @@ from scipy.integrate import solve_ivp
 
 from park_env.geometry import CollisionChecker
 from park_env.kinematics import wrap_angle
+from park_env.scenario import Scenario
 from park_env.scenes import make_scene
 from planner import Plan, Planner, PlannerSettings
 from planner.discretisation import Layout
@@ -239,3 +240,18 @@ def test_trust_radius_follows_the_schedule(linear_plan) -> None:
         decision = update_radius(prev.ratio, prev.trust_radius, rule)
         assert decision.accepted == prev.accepted
         assert cur.trust_radius == pytest.approx(decision.radius)
+
+
+def test_obstacle_free_unbounded_query_matches_reeds_shepp(planner) -> None:
+    """No obstacles and no bounds: nothing to keep out, and the plan is as short as the
+    Reeds-Shepp optimum (the obstacle-free lower bound) within 1 %."""
+    from park_env.vehicle import TPCAP_CAR
+    from planner.warm_start import reeds_shepp_length
+
+    scenario = Scenario(start=(0.0, 0.0, 0.0), goal=(6.0, 4.0, 1.0), vehicle=TPCAP_CAR)
+    plan = planner.plan(scenario)
+    assert plan.converged, plan.reason
+    optimum = reeds_shepp_length(np.zeros(3), np.array(scenario.goal),
+                                 TPCAP_CAR.min_turning_radius)
+    assert optimum <= plan.path_length_m <= 1.01 * optimum
+    assert plan.goal_error_m <= 0.01

@@ -157,6 +157,8 @@ class KeepOutZones:
     def pair_rows(self, Xa: np.ndarray, Xb: np.ndarray) -> Rows:
         """Rows per interval (Q, 2 * rows_per_node, 6) over ``[X_a, X_b]``: the body at
         both ends beyond one shared separating line per critical piece."""
+        if self.rows_per_node == 0:
+            return Rows(G=np.zeros((Xa.shape[0], 0, 6)), e=np.zeros((Xa.shape[0], 0)))
         n, d = self._lines(Xa, Xb)
         return pair_of(corner_rows(Xa, self.body, n, d), corner_rows(Xb, self.body, n, d))
 
