@@ -44,6 +44,7 @@ class Suite:
     scene: str  # a park_env scene name, or "free"
     init: str
     description: str
+    obstacle_form: str = "keepout"
 
     def make(self, seed: int | None) -> Scenario:
         if self.scene == "free":
@@ -54,6 +55,9 @@ class Suite:
 
 
 SUITES = (
+    Suite("reverse_trigger_linear", "paper_reverse", "linear",
+          "paper reverse parking, the paper's own trigger and straight-line init",
+          obstacle_form="paper_trigger"),
     Suite("reverse_linear", "paper_reverse", "linear", "paper reverse parking, straight-line init"),
     Suite("reverse_rs", "paper_reverse", "rs", "paper reverse parking, Reeds-Shepp warm start"),
     Suite("parallel_paper_linear", "paper_parallel", "linear", "paper parallel parking, linear"),
@@ -74,7 +78,8 @@ def _run_case(args: tuple[str, int | None]) -> dict:
     suite = next(s for s in SUITES if s.name == suite_name)
     planners = _run_case.__dict__.setdefault("planners", {})
     if suite_name not in planners:
-        planner = Planner(PlannerSettings(init=suite.init))  # type: ignore[arg-type]
+        planner = Planner(PlannerSettings(init=suite.init,  # type: ignore[arg-type]
+                                          obstacle_form=suite.obstacle_form))  # type: ignore
         t0 = time.perf_counter()
         planner.plan(suite.make(None))  # warm-up: builds the subproblem(s)
         planners[suite_name] = (planner, time.perf_counter() - t0)

@@ -1,7 +1,7 @@
 """Smoke tests of the commands and the example that README.md gives.
 
-They keep README honest: the main job (``python -m park_env.demo``) runs headless and
-writes its pictures, the test command is the CI script, the Python example runs, and
+They keep README honest: the main job is the planner's figures (run in
+tests/test_planner_cli.py), the scripted env demo runs headless and writes its pictures, the test command is the CI script, the Python example runs, and
 the speed benchmark's command line works (on a handful of steps; speed itself is
 measured by running the benchmark, never asserted here).
 """
@@ -45,7 +45,7 @@ def test_readme_first_screen_gives_two_commands() -> None:
     commands = _first_screen_commands()
     assert len(commands) == 2, commands
     main_job, tests = commands
-    assert "python -m park_env.demo" in main_job
+    assert "python -m planner figures" in main_job
     assert "pip install -e ." in main_job
     assert tests == "bash .ci/run"
     assert (ROOT / ".ci" / "run").is_file()
