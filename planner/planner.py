@@ -90,6 +90,12 @@ class Planner:
         except ScenarioError as error:
             return Plan("bad_input", str(error), scenario.name,
                         timings=Timings(total_s=time.perf_counter() - t_start))
+        if (settings.obstacle_form == "paper_trigger"
+                and not PaperReverseTrigger().describes(scenario)):
+            return Plan("bad_input", "obstacle_form 'paper_trigger' encodes the paper's reverse "
+                        "parking layout (point model, a 2 m x 2 m gap at x = 0); use 'keepout' "
+                        "for other scenes", scenario.name,
+                        timings=Timings(total_s=time.perf_counter() - t_start))
         reason = _unreachable_reason(scenario)
         if reason is not None:
             return Plan("infeasible", reason, scenario.name,

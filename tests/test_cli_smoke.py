@@ -1,9 +1,10 @@
 """Smoke tests of the commands and the example that README.md gives.
 
-They keep README honest: the main job is the planner's figures (run in
-tests/test_planner_cli.py), the scripted env demo runs headless and writes its pictures, the test command is the CI script, the Python example runs, and
-the speed benchmark's command line works (on a handful of steps; speed itself is
-measured by running the benchmark, never asserted here).
+They keep README honest: the first screen gives the two commands (the main job, the
+planner's figures, runs in tests/test_planner_cli.py), the scripted env demo runs
+headless and writes its pictures, the test command is the CI script, the Python example
+runs, and the speed benchmark's command line works (on a handful of steps; speed itself
+is measured by running the benchmark, never asserted here).
 """
 
 from __future__ import annotations

@@ -209,3 +209,13 @@ def test_non_finite_subproblem_solution_never_raises(planner, monkeypatch) -> No
     monkeypatch.setattr(ConvexSubproblem, "solve", nan_point)
     plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(init="linear"))
     assert plan.status in ("solver_error", "infeasible", "iteration_limit")
+
+
+def test_paper_trigger_refuses_another_layout(planner) -> None:
+    """The paper's trigger encodes one layout; on another it would be silently wrong."""
+    from planner.settings import PlannerSettings
+
+    settings = PlannerSettings(obstacle_form="paper_trigger")
+    assert planner.plan(make_scene("paper_reverse", 4), settings).status == "converged"
+    plan = planner.plan(make_scene("paper_parallel"), settings)
+    assert plan.status == "bad_input" and "paper_trigger" in plan.reason

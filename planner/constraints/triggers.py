@@ -35,8 +35,23 @@ class PaperReverseTrigger:
     rows_per_node = 1
 
     def __init__(self, half_gap: float = 1.0, gap_depth: float = 2.0, margin: float = 0.0) -> None:
+        self.margin = margin
         self.b = half_gap - margin
         self.y_gap = gap_depth + margin
+
+    def describes(self, scenario) -> bool:
+        """True if the scenario is the paper's layout this trigger encodes: point model,
+        bounds, and exactly the two blocks beside the gap ``|x| <= b``, ``y <= depth``."""
+        import shapely
+
+        if scenario.collision_model != "point" or scenario.bounds is None:
+            return False
+        xmin, ymin, xmax, _ = scenario.bounds
+        b, depth = self.b + self.margin, self.y_gap - self.margin
+        blocks = shapely.union_all([shapely.box(xmin, ymin, -b, depth),
+                                    shapely.box(b, ymin, xmax, depth)])
+        given = shapely.union_all([shapely.Polygon(p) for p in scenario.obstacles])
+        return bool(blocks.symmetric_difference(given).area < 1e-9)
 
     def h(self, X: np.ndarray) -> np.ndarray:
         g = np.minimum(X[:, 0] + self.b, self.b - X[:, 0])
