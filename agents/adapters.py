@@ -211,11 +211,16 @@ class HighwayEnvAdapter(EnvAdapter):
     highway-env integrates it with explicit Euler substeps (``simulation_frequency``,
     15 Hz): each substep moves the centre along the heading of the substep's *start*,
     then turns. The heading per metre is exact, but the rear axle runs half a substep
-    behind the turn: on a full-lock arc at 4 m/s the Euler car drifts 16 mm sideways per
-    policy step against the continuous model, and its circle sits 0.13 m off the planned
-    one. With ``compensate_discretisation`` (default) :attr:`lead_time_s` is half a
-    substep, and the tracker models that delay (see
-    :class:`~agents.tracking.TrackingController`).
+    behind the turn: on a 40 deg arc at 3.7 m/s the Euler car ends a policy step 16 mm
+    to the side of where the continuous model puts it, and started from the *motion
+    heading* ``h - v kappa tau`` (``tau`` = half a substep) the continuous model is within
+    1 mm (``tests/test_agents_expert.py::test_highway_adapter_lag_model_predicts_the_euler_step``).
+    With ``compensate_discretisation`` (default) :attr:`lead_time_s` is that ``tau`` and
+    the tracker models the delay (see :class:`~agents.tracking.TrackingController`).
+    Without it the final position error on 20 seeded parking-v0 episodes is 0.058 m mean,
+    0.099 m max (3 of 20 need a corrective plan); with it 0.020 m mean, 0.031 m max
+    (``python -m agents.evaluate --env parking-v0 --episodes 20 --seed 0
+    [--expert '{"compensate_discretisation": false}']``).
 
     Speed: the reported speed is the rear axle's ``speed * cos(beta)``; commanded
     accelerations are divided by ``cos(beta)`` of the new steering on the way back.

@@ -18,14 +18,23 @@ segment is tracked by path (nearest point), not by time:
   forward and reverse. Three laws are available (:data:`LATERAL_LAWS`):
 
   - ``"lqr"`` (default): discrete-time LQR on that double integrator, re-solved for the
-    step length ``|v| dt`` (m) of the current step, weights matching a closed loop of
-    natural frequency ``bandwidth / R_min`` (1/m) and damping ``damping``;
+    step length ``|v| dt`` (m) of the current step (weights matching a closed loop of
+    natural frequency ``bandwidth / R_min`` per metre and damping ``damping``), applied
+    to the error *predicted* at the end of the step with the feedforward alone, so
+    curvature changes inside a 0.2 s step are seen before they bend the car off;
   - ``"rear_feedback"``: the nonlinear rear-wheel-feedback law (Samson), continuous
-    gains ``k_e = w^2``, ``k_theta = 2 zeta w``;
+    gains ``k_e = w^2``, ``k_theta = 2 zeta w``, same feedforward;
   - ``"pure_pursuit"``: the arc through a look-ahead point on the path (behind the car
-    when reversing), look-ahead ``lookahead_min_m + lookahead_gain * |v|``.
+    when reversing), look-ahead ``lookahead_min_m + lookahead_gain * |v|``; no
+    feedforward.
 
-  The measurements behind the default are in :mod:`agents.evaluate` and the tests.
+  Measured with ``python -m agents.evaluate --env ENV --episodes 20 --seed 0 --tracker
+  '{"lateral_law": LAW}'``: ``lqr`` and ``rear_feedback`` park every episode of
+  ParkEnv/PaperReverse-v0, ParkEnv/Bay-v0 and highway-env parking-v0 with final errors
+  of 2-3 mm (park_env) and about 2 cm (highway-env); ``pure_pursuit`` cuts corners on
+  arcs (2-4 deg final heading error; strict parking 40 %, 60 %, 25 %; 25 % crashes in
+  the bay). The two feedback laws share the linearisation and differ little; ``lqr`` is
+  the default for its step-length-aware gain and its prediction.
 
 The controller works in physical units (m/s^2 and rad); an adapter of
 :mod:`agents.adapters` maps them to an env's normalised actions.
@@ -34,7 +43,6 @@ The controller works in physical units (m/s^2 and rad); an adapter of
 from __future__ import annotations
 
 import functools
-import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -44,8 +52,6 @@ import numpy as np
 
 from park_env.kinematics import arc_step, wrap_angle
 from park_env.vehicle import Vehicle
-
-log = logging.getLogger(__name__)
 
 LateralLaw = Literal["lqr", "rear_feedback", "pure_pursuit"]
 LATERAL_LAWS: tuple[str, ...] = ("lqr", "rear_feedback", "pure_pursuit")
@@ -457,6 +463,11 @@ class TrackingController:
             raise ValueError(f"plan has no trajectory (status {plan.status!r}: {plan.reason})")
         return cls(Reference.from_trajectory(plan.trajectory), vehicle, dt, settings,
                    lead_time_s)
+
+    @property
+    def last_steer(self) -> float:
+        """The front-wheel angle (rad) of the last command (0 before the first)."""
+        return self._last_steer
 
     @property
     def segment_index(self) -> int:

@@ -125,7 +125,7 @@ def run_scvx(
         ratio = actual / predicted if predicted > 1e-9 * scale else 1.0
         step = float(np.max(np.abs(sc.scale_x(sol.X) - sc.scale_x(X)).sum(1)
                             + np.abs(sc.scale_u(sol.U) - sc.scale_u(U)).sum(1)))
-        decision = update_radius(ratio, radius, settings.trust_region)
+        decision = update_radius(ratio, radius, settings.trust_region, step)
         records.append(IterationRecord(
             it, float(new_merit), float(predicted), float(actual), float(ratio),
             float(new_defect.max()), float(new_violation.max()), float(radius), step,

@@ -92,6 +92,11 @@ def reeds_shepp_candidates(start: np.ndarray, goal: np.ndarray, turn_radius: flo
     return sorted(paths, key=lambda p: p.total_length)
 
 
+#: Metres a gear change is worth when ranking detours (as Hybrid A*'s switch cost): each
+#: one adds a section to the problem and a stop to the manoeuvre.
+CUSP_COST_M = 2.0
+
+
 @dataclass(frozen=True)
 class Route:
     """A path to warm-start on: dense poses, their arc length, and gear groups.
@@ -109,6 +114,11 @@ class Route:
     @property
     def length(self) -> float:
         return float(self.s[-1])
+
+    @property
+    def cost(self) -> float:
+        """Length plus CUSP_COST_M per gear change: detours are ranked by this."""
+        return self.length + CUSP_COST_M * (len(self.groups) - 1)
 
     @classmethod
     def from_rs(cls, path, step: float = 0.1) -> Route:
@@ -221,7 +231,7 @@ def reeds_shepp_guess(
             if first is None or h1 > 0:
                 continue
             joined = first.then(second)
-            if len(joined.groups) <= max_sections and (hits > 0 or joined.length < route.length):
+            if len(joined.groups) <= max_sections and (hits > 0 or joined.cost < route.cost):
                 route, hits = joined, 0
     if route is None:
         return None

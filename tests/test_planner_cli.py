@@ -7,8 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from park_env.scenario_io import save_scenario
 from park_env.scenes import make_scene
 
@@ -57,7 +55,6 @@ def test_plan_unknown_scenario_is_a_clear_failure(tmp_path: Path) -> None:
     assert plan["status"] == "bad_input" and "no_such_scene" in plan["reason"]
 
 
-@pytest.mark.slow
 def test_figures_command_makes_every_picture(tmp_path: Path) -> None:
     result = _run("figures", str(tmp_path), cwd=tmp_path)
     assert result.returncode == 0, result.stderr

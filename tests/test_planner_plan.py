@@ -230,14 +230,14 @@ def test_iteration_log(plans, linear_plan) -> None:
 
 
 def test_trust_radius_follows_the_schedule(linear_plan) -> None:
-    """Each logged radius is the previous one updated by the previous ratio."""
+    """Each logged radius is the previous one updated by the previous ratio and step."""
     from planner.trust_region import update_radius
 
     rule = PlannerSettings().trust_region
     records = linear_plan.iterations
     assert len(records) >= 3
     for prev, cur in zip(records, records[1:], strict=False):
-        decision = update_radius(prev.ratio, prev.trust_radius, rule)
+        decision = update_radius(prev.ratio, prev.trust_radius, rule, prev.step)
         assert decision.accepted == prev.accepted
         assert cur.trust_radius == pytest.approx(decision.radius)
 

@@ -81,3 +81,12 @@ def test_update_radius_rejects_a_nan_ratio() -> None:
     decision = update_radius(float("nan"), 1.0, RULE)
     assert not decision.accepted
     assert decision.radius < 1.0
+
+
+def test_shrink_starts_from_the_step_actually_taken() -> None:
+    """A failed step well inside the region shrinks the radius below that step."""
+    rule = TrustRegion()
+    assert update_radius(-1.0, 1.0, rule, step=0.2).radius == pytest.approx(0.1)
+    assert update_radius(0.1, 1.0, rule, step=0.2).radius == pytest.approx(0.1)
+    assert update_radius(-1.0, 1.0, rule, step=3.0).radius == pytest.approx(0.5)  # radius caps
+    assert update_radius(0.95, 1.0, rule, step=0.2).radius == pytest.approx(2.0)  # growth as before
