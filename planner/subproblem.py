@@ -104,15 +104,18 @@ class ConvexSubproblem:
 
         # ---- parameters: every coefficient multiplies a hat variable directly (DPP)
         P = cp.Parameter
-        self.A = [[P(M, name=f"A{i}{j}") for j in range(3)] for i in range(3)]
-        self.Bm = [[P(M, name=f"Bm{i}{j}") for j in range(2)] for i in range(3)]
-        self.Bp = [[P(M, name=f"Bp{i}{j}") for j in range(2)] for i in range(3)]
-        self.Sg = [P(M, name=f"S{i}") for i in range(3)]
-        self.z = P((M, 3), name="z")
+        # the scaled FOH model of every interval, one row each: A (9 columns, row-major),
+        # Bm (6), Bp (6), S (3), z (3); few large Parameters are cheap to update
+        self.model = P((M, 27), name="foh_model")
+        col = {name: i for i, name in enumerate(
+            [f"A{i}{j}" for i in range(3) for j in range(3)]
+            + [f"Bm{i}{j}" for i in range(3) for j in range(2)]
+            + [f"Bp{i}{j}" for i in range(3) for j in range(2)]
+            + [f"S{i}" for i in range(3)] + [f"z{i}" for i in range(3)])}
         self.start, self.goal = P(3, name="start_hat"), P(3, name="goal_hat")
         self.v_lo, self.v_hi = P(N, name="v_lo_hat"), P(N, name="v_hi_hat")
         self.sigma_lo, self.sigma_hi = P(S, name="sigma_lo_hat"), P(S, name="sigma_hi_hat")
-        self.G = [P(2 * Q * R, name=f"G{i}") for i in range(6)]
+        self.G = P((2 * Q * R, 6), name="G")
         self.e = P(2 * Q * R, name="e")
         self.Xh_ref, self.Uh_ref = P((N, 3), name="x_hat_ref"), P((N, 2), name="u_hat_ref")
         self.sh_ref = P(S, name="sigma_hat_ref")
@@ -123,13 +126,14 @@ class ConvexSubproblem:
         cons = []
         # linearised FOH dynamics with virtual control, in scaled variables
         sig_i = sh[sec_of_interval]
+        m = self.model
         for i in range(3):
-            rhs = cp.multiply(self.Sg[i], sig_i) + self.z[:, i]
+            rhs = cp.multiply(m[:, col[f"S{i}"]], sig_i) + m[:, col[f"z{i}"]]
             for j in range(3):
-                rhs = rhs + cp.multiply(self.A[i][j], Xh[k0, j])
+                rhs = rhs + cp.multiply(m[:, col[f"A{i}{j}"]], Xh[k0, j])
             for j in range(2):
-                rhs = rhs + cp.multiply(self.Bm[i][j], Uh[k0, j])
-                rhs = rhs + cp.multiply(self.Bp[i][j], Uh[k1, j])
+                rhs = rhs + cp.multiply(m[:, col[f"Bm{i}{j}"]], Uh[k0, j])
+                rhs = rhs + cp.multiply(m[:, col[f"Bp{i}{j}"]], Uh[k1, j])
             cons.append(Xh[k1, i] - rhs == nu[:, i])
         # boundary conditions and joins
         ends = [s * K + K - 1 for s in range(S)]
@@ -147,8 +151,8 @@ class ConvexSubproblem:
         if R:
             rep = np.repeat(np.arange(Q), 2 * R)
             a, b = np.repeat(self.point_a, 2 * R), np.repeat(self.point_b, 2 * R)
-            lhs = (sum(cp.multiply(self.G[i], Xh[a, i]) for i in range(3))
-                   + sum(cp.multiply(self.G[i + 3], Xh[b, i]) for i in range(3)))
+            lhs = (sum(cp.multiply(self.G[:, i], Xh[a, i]) for i in range(3))
+                   + sum(cp.multiply(self.G[:, i + 3], Xh[b, i]) for i in range(3)))
             cons.append(lhs + buf[rep] >= self.e)
         # hard trust region, l1 per node over state, control and its section's duration
         step = (cp.sum(cp.abs(Xh - self.Xh_ref), axis=1) + cp.sum(cp.abs(Uh - self.Uh_ref), axis=1)
@@ -204,17 +208,17 @@ class ConvexSubproblem:
         """
         sc = self.scaling
         Dx, Cx, Du = sc.Dx, sc.Cx, sc.Du
-        for i in range(3):
-            for j in range(3):
-                self.A[i][j].value = disc.A[:, i, j] * Dx[j] / Dx[i]
-            for j in range(2):
-                self.Bm[i][j].value = disc.Bm[:, i, j] * Du[j] / Dx[i]
-                self.Bp[i][j].value = disc.Bp[:, i, j] * Du[j] / Dx[i]
-            self.Sg[i].value = disc.S[:, i] * sc.Ds / Dx[i]
-        self.z.value = (disc.z + disc.A @ Cx - Cx) / Dx
+        M = disc.A.shape[0]
+        z = (disc.z + np.einsum("mij,j->mi", disc.A, Cx) - Cx) / Dx
+        self.model.value = np.hstack([
+            (disc.A * Dx[None, None, :] / Dx[None, :, None]).reshape(M, 9),
+            (disc.Bm * Du[None, None, :] / Dx[None, :, None]).reshape(M, 6),
+            (disc.Bp * Du[None, None, :] / Dx[None, :, None]).reshape(M, 6),
+            disc.S * sc.Ds / Dx, z,
+        ])
         if self.structure.rows_per_node:
-            for i in range(6):
-                self.G[i].value = (rows.G[:, :, i] * Dx[i % 3]).reshape(-1)
+            D2 = np.concatenate([Dx, Dx])
+            self.G.value = (rows.G * D2).reshape(-1, 6)
             self.e.value = (rows.e - rows.G @ np.concatenate([Cx, Cx])).reshape(-1)
         self.Xh_ref.value = sc.scale_x(X)
         self.Uh_ref.value = sc.scale_u(U)
