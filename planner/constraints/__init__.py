@@ -1,8 +1,9 @@
-"""Path constraints at nodes: obstacle keep-out zones, workspace bounds, state triggers.
+"""Path constraints: obstacle keep-out zones, workspace bounds, state triggers.
 
 Every constraint family is a *row provider*: around a reference path it returns linear
-rows ``g . [x, y, heading] >= e`` per node (the convexification the subproblem uses)
-and, for any path, the true nonlinear violation per node (m) that the merit sees.
+rows over the two end poses of every interval, ``g . [x_a, y_a, th_a, x_b, y_b, th_b]
+>= e`` (the convexification the subproblem uses), and, for any path, the true nonlinear
+violation per interval (m) that the merit sees.
 """
 
 from planner.constraints.bounds import WorkspaceBounds
