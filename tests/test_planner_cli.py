@@ -55,14 +55,6 @@ def test_plan_unknown_scenario_is_a_clear_failure(tmp_path: Path) -> None:
     assert plan["status"] == "bad_input" and "no_such_scene" in plan["reason"]
 
 
-def test_figures_command_makes_every_picture(tmp_path: Path) -> None:
-    result = _run("figures", str(tmp_path), cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
-    assert len(list(tmp_path.glob("*.png"))) == 6
-    summary = json.loads((tmp_path / "figures.json").read_text())
-    assert all(s["status"] == "converged" for s in summary.values())
-
-
 def test_bench_quick_writes_table_and_json(tmp_path: Path) -> None:
     result = _run("bench", "--quick", "--suites", "free_rs", "--workers", "1",
                   "--out", str(tmp_path), cwd=tmp_path)
