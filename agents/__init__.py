@@ -8,7 +8,10 @@
 * :mod:`agents.expert` — :class:`ExpertPolicy`: plan on each episode, track, replan,
   fall back; SB3's ``predict`` signature.
 * :mod:`agents.evaluate` — ``python -m agents.evaluate``: seeded episodes, success,
-  strict parking, crashes, path length, cusps, planning time.
+  strict parking, crashes, path length, cusps, planning time; ``--video`` GIF / MP4.
+* :mod:`agents.video` — small GIF / MP4 files of episodes (subsampled, scaled down).
+* :mod:`agents.collect` — ``python -m agents.collect``: expert rollouts as a Minari
+  dataset, in worker processes or on Ray, written atomically.
 
 Names are imported lazily, so ``import agents`` stays light.
 """
@@ -28,6 +31,8 @@ _EXPORTS = {
     "make_adapter": "agents.adapters",
     "ParkEnvAdapter": "agents.adapters",
     "HighwayEnvAdapter": "agents.adapters",
+    "CollectSettings": "agents.collect",
+    "VideoSettings": "agents.video",
 }
 
 __all__ = sorted(_EXPORTS)

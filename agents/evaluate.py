@@ -3,6 +3,7 @@
     python -m agents.evaluate --policy expert --env ParkEnv/Bay-v0 --episodes 20 --seed 0
     python -m agents.evaluate --policy expert --env parking-v0 --config '{"vehicles_count": 10}' \\
         --episodes 20 --seed 0 --json out/eval_parking.json
+    python -m agents.evaluate --env ParkEnv/PaperReverse-v0 --episodes 1 --video out/reverse.gif
 
 Episode ``i`` is ``env.reset(seed=S + i)``. ``ParkEnv/...`` ids are made with
 ``gymnasium.make(id, **config)``; any other id (highway-env's ``parking-v0``) with
@@ -27,6 +28,12 @@ termination: it runs until the car is parked and the policy is done, a crash, th
 limit, or the policy stops for good. ``--stop-at-success`` ends episodes at the env's own
 termination instead (then ``parked`` is usually false in highway-env, whose success
 fires metres before the goal).
+
+``--video OUT.gif|OUT.mp4`` renders the first episode (``--video-episodes K``: the first
+K, ``0``: all, one after another in one file) with the env's ``rgb_array`` rendering and
+the planned path drawn on top (see :mod:`agents.video`); frames are subsampled to at
+most ``--video-max-frames`` (150) and scaled to at most 480 px wide. Rendering changes
+neither the env nor the policy's actions (only the wall time).
 """
 
 from __future__ import annotations
@@ -47,10 +54,18 @@ import gymnasium as gym
 import numpy as np
 
 from agents.adapters import EnvAdapter, make_adapter
+from agents.video import (
+    FrameRecorder,
+    VideoError,
+    VideoSettings,
+    check_video_path,
+    prepare_headless,
+    render_frame,
+    write_video,
+)
 
 log = logging.getLogger(__name__)
 
-POLICIES = ("expert",)
 #: Driven cusps count gear changes between stretches of at least this travel (m), so the
 #: centimetre creep that settles the car on the goal is not counted as a manoeuvre.
 CUSP_MIN_TRAVEL_M = 0.05
@@ -104,9 +119,12 @@ def make_env(env_id: str, config: dict[str, Any] | None = None, **kwargs: Any) -
 def make_policy(name: str, env: gym.Env, planner: dict[str, Any] | None = None,
                 tracker: dict[str, Any] | None = None,
                 expert: dict[str, Any] | None = None) -> Any:
-    """The policy ``name`` of :data:`POLICIES` for ``env`` (settings as plain dicts)."""
+    """``"expert"`` (settings as plain dicts), or the path of a model zip or run folder
+    written by ``agents.train_rl`` / ``agents.train_bc`` (loaded with SB3)."""
     if name != "expert":
-        raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")
+        from agents.bc_policy import load_policy
+
+        return load_policy(name, env)
     from agents.expert import ExpertPolicy, ExpertSettings
     from agents.tracking import TrackerSettings
     from planner import PlannerSettings
@@ -124,11 +142,21 @@ def _heading_error(state, goal) -> float:
 
 
 def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = False,
-                adapter: EnvAdapter | None = None) -> EpisodeResult:
-    """Roll out one seeded episode (see the module doc for when it ends)."""
+                adapter: EnvAdapter | None = None,
+                recorder: FrameRecorder | None = None) -> EpisodeResult:
+    """Roll out one seeded episode (see the module doc for when it ends).
+
+    With a ``recorder`` (the env made with ``render_mode="rgb_array"``) the frames it
+    wants are rendered after the reset and after each action, and the last one always.
+    """
     obs, info = env.reset(seed=seed)
     if hasattr(policy, "reset"):
         policy.reset()
+    if recorder is not None:
+        clear_overlay = getattr(env.unwrapped, "set_path_overlay", None)
+        if clear_overlay is not None:
+            clear_overlay(None)  # park_env keeps the last episode's path over a reset
+        recorder.add(0, render_frame(env, policy))
     adapter = adapter or getattr(policy, "adapter", None) or make_adapter(env)
     dt = adapter.dt
     state = adapter.state()
@@ -152,6 +180,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = Fa
             else:
                 runs.append([g, moved])
         state = new
+        if recorder is not None and recorder.wants(steps):
+            recorder.add(steps, render_frame(env, policy))
         crashed = crashed or bool(info.get("crashed", False))
         if not crashed and bool(info.get("is_success", False)) and not success:
             success, t_success = True, steps * dt
@@ -167,6 +197,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = Fa
             break
         if policy_done and abs(state.speed) <= 0.05:
             break  # parked and holding, or given up and stopped: nothing more happens
+    if recorder is not None:
+        recorder.finish(steps, render_frame(env, policy))
     if not parked:
         t_park = math.nan
     gears = [g for g, travel in runs if travel >= CUSP_MIN_TRAVEL_M]
@@ -248,17 +280,36 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
              policy: str = "expert", planner: dict[str, Any] | None = None,
              tracker: dict[str, Any] | None = None, expert: dict[str, Any] | None = None,
              stop_at_success: bool = False, progress: bool = True,
-             on_episode: Callable[[EpisodeResult], None] | None = None) -> dict[str, Any]:
+             on_episode: Callable[[EpisodeResult], None] | None = None,
+             video: str | Path | None = None,
+             video_settings: VideoSettings | None = None) -> dict[str, Any]:
     """Evaluate ``policy`` on ``episodes`` seeded episodes of ``env_id``; see the module doc.
 
+    With ``video`` (a ``.gif`` or ``.mp4`` path) the first episodes, as
+    ``video_settings`` says, are recorded into that file (written as soon as they are
+    done); the env is then made with ``render_mode="rgb_array"``.
+
     Returns the report: the summary of :func:`summarise` plus ``env``, ``config``,
-    ``seed``, ``policy``, the settings, ``wall_time_s`` and ``per_episode`` (dicts).
+    ``seed``, ``policy``, the settings, ``wall_time_s`` and ``per_episode`` (dicts), and
+    ``video`` / ``video_frames`` when a video was written.
+
+    Raises:
+        VideoError: ``video`` has a suffix that cannot be written (checked before any
+            episode runs).
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     from tqdm import tqdm
 
-    env = make_env(env_id, config)
+    video_path = check_video_path(video) if video is not None else None
+    vs = video_settings or VideoSettings()
+    recorded = vs.recorded_episodes(episodes) if video_path is not None else 0
+    frames: list[np.ndarray] = []
+    if video_path is not None:
+        prepare_headless()
+        env = make_env(env_id, config, render_mode="rgb_array")
+    else:
+        env = make_env(env_id, config)
     try:
         env.reset(seed=seed)  # highway-env builds its road on reset
         pol = make_policy(policy, env, planner, tracker, expert)
@@ -267,8 +318,16 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
         bar = tqdm(range(episodes), desc=f"{policy} on {env_id}", unit="ep",
                    disable=not progress, file=sys.stderr)
         for i in bar:
-            result = run_episode(env, pol, seed + i, stop_at_success)
+            recorder = FrameRecorder(vs.frames_per_episode(recorded), vs.max_width) \
+                if i < recorded else None
+            result = run_episode(env, pol, seed + i, stop_at_success, recorder=recorder)
             results.append(result)
+            if recorder is not None:
+                episode_frames = recorder.frames
+                frames += episode_frames + [episode_frames[-1]] * vs.hold_frames()
+                if i + 1 == recorded:
+                    assert video_path is not None
+                    write_video(frames, video_path, vs.fps)
             if on_episode is not None:
                 on_episode(result)
             k = len(results)
@@ -286,6 +345,9 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
         "wall_time_s": wall, "steps_per_s": sum(r.steps for r in results) / max(wall, 1e-9),
         "per_episode": [_jsonable(asdict(r)) for r in results],
     })
+    if video_path is not None:
+        report.update({"video": str(video_path), "video_frames": len(frames),
+                       "video_episodes": recorded})
     return report
 
 
@@ -344,7 +406,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m agents.evaluate", description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--policy", default="expert", choices=POLICIES)
+    parser.add_argument("--policy", default="expert",
+                        help="expert, or PATH: a model zip or run folder written by "
+                             "agents.train_rl / agents.train_bc")
     parser.add_argument("--env", required=True, help="env id, e.g. ParkEnv/Bay-v0 or parking-v0")
     parser.add_argument("--config", help="JSON object: env config (park_env: keywords)")
     parser.add_argument("--episodes", type=int, default=20)
@@ -355,18 +419,49 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--expert", help="JSON object: ExpertSettings fields")
     parser.add_argument("--stop-at-success", action="store_true",
                         help="end episodes at the env's own termination")
+    parser.add_argument("--video", type=Path, metavar="OUT.gif|OUT.mp4",
+                        help="record the first episode(s) into this file (MP4 needs "
+                             "imageio-ffmpeg: the 'video' extra)")
+    parser.add_argument("--video-episodes", type=int, default=1, metavar="K",
+                        help="episodes recorded into the video, one after another "
+                             "(0: all; default 1)")
+    parser.add_argument("--video-max-frames", type=int, default=150,
+                        help="most frames in the video file (default 150)")
+    parser.add_argument("--video-fps", type=float, default=10.0,
+                        help="playback frames per second (default 10)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--log-level", default="WARNING")
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
-    report = evaluate(
-        args.env, args.episodes, args.seed, _json_arg(args.config, "config"), args.policy,
-        _json_arg(args.planner, "planner"), _json_arg(args.tracker, "tracker"),
-        _json_arg(args.expert, "expert"), args.stop_at_success, progress=not args.quiet,
-    )
+    video_settings = None
+    if args.video is not None:
+        try:
+            check_video_path(args.video)
+            video_settings = VideoSettings(episodes=args.video_episodes,
+                                           max_frames=args.video_max_frames,
+                                           fps=args.video_fps)
+        except (VideoError, ValueError) as error:
+            parser.error(str(error))
+    from agents.bc_policy import PolicyLoadError
+
+    try:
+        report = evaluate(
+            args.env, args.episodes, args.seed, _json_arg(args.config, "config"), args.policy,
+            _json_arg(args.planner, "planner"), _json_arg(args.tracker, "tracker"),
+            # a learned policy never says it is done: end its episodes at the env's own
+            # termination, as training and highway-env do
+            _json_arg(args.expert, "expert"), args.stop_at_success or args.policy != "expert",
+            progress=not args.quiet,
+            video=args.video, video_settings=video_settings,
+        )
+    except (FileNotFoundError, PolicyLoadError) as error:
+        parser.error(str(error))
     print(format_report(report))
+    if args.video is not None:
+        print(f"wrote {args.video} ({report['video_frames']} frames, "
+              f"{report['video_episodes']} episode(s))")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=2) + "\n")

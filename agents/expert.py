@@ -197,6 +197,23 @@ class ExpertPolicy:
         """Forget the current episode: the next call reads the env and plans afresh."""
         self._episode = _Episode()
 
+    def forget_solver_state(self) -> None:
+        """Make the next plans independent of the plans made before.
+
+        The planner keeps each built subproblem, and cvxpy keeps its Clarabel solver
+        between solves and updates the solver's data in place (cvxpy's default
+        ``warm_start=True``). The result then depends, at the solver's tolerance, on what
+        was solved before: on ParkEnv/PaperReverse-v0 seed 2, the actions after seeds 0
+        and 1 differ from a fresh policy's by up to 4e-4. Dropping the kept solvers at
+        each episode start (the built subproblems stay) makes an episode depend only on
+        its seed, so :mod:`agents.collect` gives the same dataset with any number of
+        workers.
+        """
+        for sub in getattr(self.planner, "_subproblems", {}).values():
+            cache = getattr(getattr(sub, "problem", None), "_solver_cache", None)
+            if isinstance(cache, dict):
+                cache.clear()
+
     @property
     def adapter(self) -> EnvAdapter:
         if self._adapter is None:

@@ -1,7 +1,7 @@
 """Smoke tests of the commands and the example that README.md gives.
 
-They keep README honest: the first screen gives the two commands (the main job, the
-planner's figures, runs in tests/test_planner_cli.py), the scripted env demo runs
+They keep README honest: the first screen gives the two commands and the main job
+(``python -m agents.demo``) runs headless end to end, the scripted env demo runs
 headless and writes its pictures, the test command is the CI script, the Python example
 runs, and the speed benchmark's command line works (on a handful of steps; speed itself
 is measured by running the benchmark, never asserted here).
@@ -46,7 +46,7 @@ def test_readme_first_screen_gives_two_commands() -> None:
     commands = _first_screen_commands()
     assert len(commands) == 2, commands
     main_job, tests = commands
-    assert "python -m planner figures" in main_job
+    assert "python -m agents.demo" in main_job
     assert "pip install -e ." in main_job
     assert tests == "bash .ci/run"
     assert (ROOT / ".ci" / "run").is_file()
@@ -101,3 +101,18 @@ def test_env_speed_benchmark_command_line(tmp_path: Path, env_id: str) -> None:
     assert result.returncode == 0, result.stderr
     assert env_id in result.stdout
     assert out.is_file()
+
+
+def test_main_job_runs_headless_end_to_end(tmp_path: Path) -> None:
+    """README's main job: planner figures plus the expert's GIFs, all successful."""
+    import json
+
+    result = _run([sys.executable, "-m", "agents.demo", str(tmp_path / "demo")], cwd=tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    figures = json.loads((tmp_path / "demo" / "figures" / "figures.json").read_text())
+    assert all(s["status"] == "converged" for s in figures.values())
+    assert len(list((tmp_path / "demo" / "figures").glob("*.png"))) == 6
+    for name in ("paper_reverse", "paper_parallel", "parking_v0"):
+        report = json.loads((tmp_path / "demo" / "expert" / f"{name}.json").read_text())
+        assert report["success_rate"] == 1.0 and report["crash_rate"] == 0.0
+        assert (tmp_path / "demo" / "expert" / f"{name}.gif").stat().st_size > 10_000

@@ -1,0 +1,313 @@
+"""Trained policies as SB3 models: build, load and run them.
+
+Both learned baselines are stored as ordinary Stable-Baselines3 model zips, so one loader
+serves both and SB3 itself can restore or fine-tune either:
+
+* :mod:`agents.train_rl` writes ``DIR/model.zip`` (``SAC`` or sb3-contrib's ``TQC``).
+* :mod:`agents.train_bc` writes ``DIR/policy.zip``: a ``SAC`` (or ``TQC``) model whose
+  actor was trained by behaviour cloning and whose critics are untrained. It loads with
+  ``SAC.load(path)``; to fine-tune it with HER, load it with the env and a replay buffer::
+
+      from stable_baselines3 import SAC, HerReplayBuffer
+      model = SAC.load("out/bc/policy.zip", env=env, replay_buffer_class=HerReplayBuffer,
+                       learning_starts=501)
+      model.learn(10_000)
+
+  or start :mod:`agents.train_rl` from its actor with ``--init out/bc/policy.zip``.
+
+:func:`load_policy` returns a :class:`SB3Policy`: SB3's
+``predict(obs, deterministic=True) -> (action, state)`` plus ``policy(obs) -> action``,
+``reset()`` and ``done`` as :mod:`agents.evaluate` drives its policies.
+
+torch and stable-baselines3 (and sb3-contrib for TQC) come with the ``rl`` extra; they are
+imported when a function needs them, so importing this module stays light.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+log = logging.getLogger(__name__)
+
+#: Algorithms a policy zip may hold (SB3 class name in lower case).
+ALGOS = ("sac", "tqc")
+#: File names looked for when :func:`load_policy` is given a directory, in this order.
+POLICY_FILES = ("model.zip", "policy.zip")
+
+_POLICY_MODULES = {
+    "stable_baselines3.sac.policies": "sac",
+    "sb3_contrib.tqc.policies": "tqc",
+}
+
+
+class PolicyLoadError(ValueError):
+    """A policy file that exists but cannot serve the requested env."""
+
+
+def algo_class(algo: str) -> type[OffPolicyAlgorithm]:
+    """The SB3 class of ``algo`` (``"sac"`` or ``"tqc"``)."""
+    if algo == "sac":
+        from stable_baselines3 import SAC
+
+        return SAC
+    if algo == "tqc":
+        try:
+            from sb3_contrib import TQC
+        except ImportError as error:  # pragma: no cover - sb3-contrib is in the rl extra
+            raise ImportError("TQC needs sb3-contrib: pip install -e '.[rl]'") from error
+        return TQC
+    raise ValueError(f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)}")
+
+
+def resolve_policy_path(path: str | Path) -> Path:
+    """The policy zip at ``path``: the file itself, or ``model.zip`` / ``policy.zip`` in a
+    directory.
+
+    Raises:
+        FileNotFoundError: nothing to load there (the message names the path).
+    """
+    p = Path(path)
+    if p.is_dir():
+        for name in POLICY_FILES:
+            if (p / name).is_file():
+                return p / name
+        raise FileNotFoundError(
+            f"policy directory {p} holds none of {', '.join(POLICY_FILES)} "
+            "(written by agents.train_rl / agents.train_bc)"
+        )
+    if not p.is_file():
+        raise FileNotFoundError(
+            f"policy file not found: {p} (expected an SB3 model zip written by "
+            "agents.train_rl or agents.train_bc)"
+        )
+    return p
+
+
+def detect_algo(path: str | Path) -> str:
+    """``"sac"`` or ``"tqc"``: the algorithm that saved the SB3 zip at ``path``.
+
+    Read from the policy class recorded in the zip's ``data`` entry.
+
+    Raises:
+        PolicyLoadError: not an SB3 zip, or a policy class other than SAC's or TQC's.
+    """
+    p = Path(path)
+    try:
+        with zipfile.ZipFile(p) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError) as error:
+        raise PolicyLoadError(f"{p} is not a Stable-Baselines3 model zip ({error})") from None
+    module = str((data.get("policy_class") or {}).get("__module__", ""))
+    if module in _POLICY_MODULES:
+        return _POLICY_MODULES[module]
+    raise PolicyLoadError(
+        f"{p} holds a policy of {module or 'an unknown module'}; only SAC and TQC "
+        "models are supported"
+    )
+
+
+def load_sb3_model(path: str | Path, device: str = "cpu") -> OffPolicyAlgorithm:
+    """Load the SAC / TQC model zip at ``path`` (a file or a run directory) to act with.
+
+    No env is attached and the replay buffer is a one-transition placeholder; to train
+    on, load it with SB3 itself (see the module doc).
+
+    Raises:
+        FileNotFoundError: no such file (named in the message).
+        PolicyLoadError: the file is not a SAC / TQC model zip.
+    """
+    p = resolve_policy_path(path)
+    algo = detect_algo(p)
+    cls = algo_class(algo)
+    # For acting only: schedules are pickled closures (constants avoid unpickling them),
+    # and a one-transition plain buffer replaces HER's, which would need the env.
+    custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0}
+    try:
+        return cls.load(p, device=device, custom_objects=custom, buffer_size=1,
+                        replay_buffer_class=None, replay_buffer_kwargs={})
+    except (ValueError, KeyError, RuntimeError) as error:
+        raise PolicyLoadError(f"cannot load {algo.upper()} model {p}: {error}") from error
+
+
+def space_signature(space: gym.Space) -> Any:
+    """Keys and shapes of a (Dict of) Box space: what a policy's network depends on."""
+    if isinstance(space, spaces.Dict):
+        return {key: space_signature(sub) for key, sub in sorted(space.spaces.items())}
+    if isinstance(space, spaces.Box):
+        return tuple(int(n) for n in space.shape)
+    return repr(space)
+
+
+def check_spaces(what: str, observation_space: gym.Space, action_space: gym.Space,
+                 env: gym.Env, env_name: str | None = None) -> None:
+    """Raise :class:`PolicyLoadError` unless ``env`` has the same keys and shapes.
+
+    Bounds and dtypes may differ (highway-env's float64 Box(-inf, inf) and park_env's
+    float32 boxes carry the same features).
+    """
+    name = env_name or (env.spec.id if env.spec is not None else type(env.unwrapped).__name__)
+    for kind, ours, theirs in (("observation", observation_space, env.observation_space),
+                               ("action", action_space, env.action_space)):
+        if space_signature(ours) != space_signature(theirs):
+            raise PolicyLoadError(
+                f"{what} expects the {kind} space {space_signature(ours)} but env {name} "
+                f"has {space_signature(theirs)}: it was trained for another env"
+            )
+
+
+class SB3Policy:
+    """A loaded SB3 model with the interface :mod:`agents.evaluate` uses.
+
+    Attributes:
+        model: the SB3 model (SAC or TQC).
+        path: the zip it was loaded from.
+        algo: ``"sac"`` or ``"tqc"``.
+        done: always ``False`` (a learned policy never declares itself finished).
+        last_info: this episode's inference time: ``inference_time_total_s`` (s, summed
+            over ``predict`` calls since :meth:`reset`), ``inference_steps`` and, under the
+            key the expert uses for its planning time, ``planning_time_total_s`` (the same
+            number), so evaluation reports compute time per episode for every policy.
+    """
+
+    done = False
+
+    def __init__(self, model: OffPolicyAlgorithm, path: Path, algo: str) -> None:
+        self.model = model
+        self.path = path
+        self.algo = algo
+        self.last_info: dict[str, Any] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        """Start of an episode: zero the inference-time counters (the policy is memoryless)."""
+        self._time_s = 0.0
+        self._steps = 0
+        self.last_info = {"inference_time_total_s": 0.0, "inference_steps": 0,
+                          "planning_time_total_s": 0.0}
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3's ``predict``: ``(action, state)``; deterministic (the mean action) by default."""
+        t0 = time.perf_counter()
+        result = self.model.predict(observation, state=state, episode_start=episode_start,
+                                    deterministic=deterministic)
+        self._time_s += time.perf_counter() - t0
+        self._steps += 1
+        self.last_info.update(inference_time_total_s=self._time_s, inference_steps=self._steps,
+                              planning_time_total_s=self._time_s)
+        return result
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        """The deterministic action for one observation."""
+        action, _ = self.predict(observation, deterministic=True)
+        return action
+
+    def __repr__(self) -> str:
+        return f"SB3Policy({self.algo.upper()}, {str(self.path)!r})"
+
+
+def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu") -> SB3Policy:
+    """Load a policy saved by :mod:`agents.train_rl` or :mod:`agents.train_bc`.
+
+    Args:
+        path: the model zip, or a run directory holding ``model.zip`` or ``policy.zip``.
+        env: when given, the policy's observation and action spaces must have the same
+            keys and shapes as this env's.
+        device: torch device (``"cpu"``).
+
+    Returns:
+        An :class:`SB3Policy` (``predict(obs, deterministic=True) -> (action, state)``).
+
+    Raises:
+        FileNotFoundError: no policy at ``path`` (the message names it).
+        PolicyLoadError: not a SAC / TQC zip, or made for an env with other spaces.
+    """
+    p = resolve_policy_path(path)
+    model = load_sb3_model(p, device=device)
+    if env is not None:
+        check_spaces(f"policy {p}", model.observation_space, model.action_space, env)
+        _warn_on_other_env(p, env)
+    return SB3Policy(model, p, detect_algo(p))
+
+
+def _warn_on_other_env(path: Path, env: gym.Env) -> None:
+    """Log a warning when the run.json beside ``path`` names another env id."""
+    run = path.parent / "run.json"
+    if env.spec is None or not run.is_file():
+        return
+    try:
+        trained_on = json.loads(run.read_text()).get("env")
+    except (OSError, json.JSONDecodeError):
+        return
+    if trained_on and trained_on != env.spec.id:
+        log.warning("policy %s was trained on %s, running it on %s", path, trained_on,
+                    env.spec.id)
+
+
+class SpacesEnv(gym.Env):
+    """An env that only has spaces: lets SB3 build a model without a simulator.
+
+    Used to build the BC model from a dataset's spaces; it cannot be stepped.
+    """
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space) -> None:
+        super().__init__()
+        self.observation_space = observation_space
+        self.action_space = action_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        raise NotImplementedError("SpacesEnv has no dynamics; train with a real env")
+
+    def step(self, action: Any) -> Any:
+        raise NotImplementedError("SpacesEnv has no dynamics; train with a real env")
+
+
+def make_offline_model(observation_space: gym.Space, action_space: gym.Space, algo: str = "sac",
+                       net_arch: Sequence[int] = (256, 256), seed: int = 0,
+                       device: str = "cpu", **kwargs: Any) -> OffPolicyAlgorithm:
+    """A fresh SAC / TQC model with ``MultiInputPolicy`` for these spaces and no env.
+
+    ``kwargs`` go to the algorithm (e.g. ``gamma``); the replay buffer is kept to one
+    transition since the model is not trained online here.
+    """
+    cls = algo_class(algo)
+    policy_kwargs: dict[str, Any] = {"net_arch": list(net_arch)}
+    policy = "MultiInputPolicy" if isinstance(observation_space, spaces.Dict) else "MlpPolicy"
+    kwargs.setdefault("buffer_size", 1)
+    return cls(policy, SpacesEnv(observation_space, action_space), policy_kwargs=policy_kwargs,
+               seed=seed, device=device, verbose=0, **kwargs)
+
+
+def copy_actor(source: OffPolicyAlgorithm, target: OffPolicyAlgorithm,
+               name: str = "source") -> None:
+    """Copy the actor weights of ``source`` into ``target`` (same spaces and network).
+
+    Raises:
+        PolicyLoadError: the two actors have different shapes.
+    """
+    src, dst = source.actor.state_dict(), target.actor.state_dict()
+    shapes_src = {k: tuple(v.shape) for k, v in src.items()}
+    shapes_dst = {k: tuple(v.shape) for k, v in dst.items()}
+    if shapes_src != shapes_dst:
+        raise PolicyLoadError(
+            f"the actor of {name} does not fit: its layers {_layer_shapes(shapes_src)} vs "
+            f"{_layer_shapes(shapes_dst)} (pass the same --net)"
+        )
+    target.actor.load_state_dict(src)
+
+
+def _layer_shapes(shapes: dict[str, tuple[int, ...]]) -> list[tuple[int, ...]]:
+    return [s for k, s in shapes.items() if k.endswith("weight")]
