@@ -69,7 +69,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.evaluate import _json_arg, make_env, make_policy
+from agents.evaluate import json_object, make_env, make_policy
 
 log = logging.getLogger(__name__)
 
@@ -703,9 +703,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.workers is not None and args.workers < 1:
         parser.error("--workers must be >= 1")
     settings = CollectSettings(
-        args.env, args.episodes, args.seed, _json_arg(args.config, "config"),
-        _json_arg(args.planner, "planner"), _json_arg(args.tracker, "tracker"),
-        _json_arg(args.expert, "expert"), args.policy_factory,
+        args.env, args.episodes, args.seed, json_object(args.config, "config"),
+        json_object(args.planner, "planner"), json_object(args.tracker, "tracker"),
+        json_object(args.expert, "expert"), args.policy_factory,
     )
     try:
         report = collect(settings, args.out, args.workers, args.ray, args.overwrite,

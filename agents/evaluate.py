@@ -356,7 +356,8 @@ def _jsonable(data: dict[str, Any]) -> dict[str, Any]:
             for k, v in data.items()}
 
 
-def _json_arg(text: str | None, name: str) -> dict[str, Any]:
+def json_object(text: str | None, name: str) -> dict[str, Any]:
+    """Parse a JSON object given on the command line (``SystemExit`` naming ``--name``)."""
     if not text:
         return {}
     try:
@@ -448,11 +449,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         report = evaluate(
-            args.env, args.episodes, args.seed, _json_arg(args.config, "config"), args.policy,
-            _json_arg(args.planner, "planner"), _json_arg(args.tracker, "tracker"),
+            args.env, args.episodes, args.seed, json_object(args.config, "config"), args.policy,
+            json_object(args.planner, "planner"), json_object(args.tracker, "tracker"),
             # a learned policy never says it is done: end its episodes at the env's own
             # termination, as training and highway-env do
-            _json_arg(args.expert, "expert"), args.stop_at_success or args.policy != "expert",
+            json_object(args.expert, "expert"), args.stop_at_success or args.policy != "expert",
             progress=not args.quiet,
             video=args.video, video_settings=video_settings,
         )

@@ -444,7 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from agents.train_rl import EnvIdError, json_object
+    from agents.evaluate import json_object
+    from agents.train_rl import EnvIdError
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -632,19 +632,6 @@ def parse_net(text: str) -> tuple[int, ...]:
     return widths
 
 
-def json_object(text: str | None, name: str) -> dict[str, Any]:
-    """Parse a JSON object given on the command line (``SystemExit`` naming ``--name``)."""
-    if not text:
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise SystemExit(f"--{name}: not valid JSON ({error})") from None
-    if not isinstance(value, dict):
-        raise SystemExit(f"--{name}: expected a JSON object, got {type(value).__name__}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
     d = HyperParams()
@@ -687,6 +674,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from agents.evaluate import json_object
+
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
