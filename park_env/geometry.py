@@ -40,7 +40,9 @@ class CollisionChecker:
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
         """Boolean per pose: touches an obstacle or leaves the bounds."""
-        shapes = self.shapes(poses)
+        return self._collides(self.shapes(poses))
+
+    def _collides(self, shapes: np.ndarray) -> np.ndarray:
         hit = shapely.intersects(self.obstacles, shapes)
         if self.region is not None:
             hit |= ~shapely.covers(self.region, shapes)
@@ -57,7 +59,7 @@ class CollisionChecker:
             distance = shapely.distance(self.obstacles, shapes)
         if self.boundary is not None:
             distance = np.minimum(distance, shapely.distance(self.boundary, shapes))
-        distance[self.collides(poses)] = 0.0
+        distance[self._collides(shapes)] = 0.0
         return distance
 
     def trajectory_collides(self, poses: np.ndarray) -> bool:

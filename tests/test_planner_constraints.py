@@ -23,6 +23,7 @@ from planner.constraints import (
     stack_rows,
     stc,
 )
+from planner.constraints.rows import world_points
 
 #: convex obstacles of several shapes, CCW and CW (the planner must not care)
 BOX = ((2.0, 1.0), (5.0, 1.0), (5.0, 3.0), (2.0, 3.0))
@@ -81,7 +82,7 @@ def test_separation_line_separates_car_and_piece(model, vehicle) -> None:
     poses = random_poses(np.random.default_rng(1), 200)
     sep, normal, offset = zones.separation(poses)
     np.testing.assert_allclose(np.linalg.norm(normal, axis=-1), 1.0, atol=1e-12)
-    corners = zones._world_points(poses)  # (N, C, 2)
+    corners = world_points(poses, zones.body)  # (N, C, 2)
     for p, poly in enumerate(OBSTACLES):
         V = np.asarray(poly)
         np.testing.assert_allclose((normal[:, p] @ V.T).max(axis=1), offset[:, p], atol=1e-9)
@@ -165,7 +166,7 @@ def test_rows_are_the_linearisation_of_the_corner_constraint() -> None:
     delta = np.random.default_rng(6).normal(size=poses.shape)
     for eps, bound in ((1e-3, 1e-5), (1e-4, 1e-7)):
         moved = poses + eps * delta
-        corners = zones._world_points(moved)  # (N, 4, 2)
+        corners = world_points(moved, zones.body)  # (N, 4, 2)
         true = np.einsum("nx,ncx->nc", n, corners) - d[:, None]
         linear = np.einsum("nri,ni->nr", rows.G, moved) - rows.e
         assert np.abs(linear - true).max() < bound

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.constraints.rows import Rows, corner_rows, pair_of
+from planner.constraints.rows import Rows, corner_rows, pair_of, world_points
 
 _INWARD = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 
@@ -21,12 +21,6 @@ class WorkspaceBounds:
         if box is not None:
             xmin, ymin, xmax, ymax = box
             self.offsets = np.array([xmin, ymin, -xmax, -ymax]) + margin
-
-    def _points(self, X: np.ndarray) -> np.ndarray:
-        c, s = np.cos(X[:, 2])[:, None], np.sin(X[:, 2])[:, None]
-        b = self.body
-        return np.stack([X[:, 0:1] + c * b[:, 0] - s * b[:, 1],
-                         X[:, 1:2] + s * b[:, 0] + c * b[:, 1]], axis=-1)  # (N, C, 2)
 
     def rows(self, X: np.ndarray) -> Rows:
         N = X.shape[0]
@@ -45,5 +39,5 @@ class WorkspaceBounds:
             return np.maximum(self.violation(X), self.violation(X2))
         if self.box is None:
             return np.zeros(X.shape[0])
-        depth = self.offsets - self._points(X) @ _INWARD.T  # (N, C, 4) > 0 is outside
+        depth = self.offsets - world_points(X, self.body) @ _INWARD.T  # (N, C, 4) > 0 is outside
         return np.maximum(depth.max(axis=(1, 2)), 0.0)

@@ -27,7 +27,7 @@ import numpy as np
 
 from park_env.geometry import convex_parts
 from park_env.scenario import Scenario
-from planner.constraints.rows import Rows, corner_rows, pair_of
+from planner.constraints.rows import Rows, corner_rows, pair_of, world_points
 
 _FAR = 1e3  # offset of a padding row that can never bind (m)
 
@@ -80,6 +80,7 @@ class KeepOutZones:
                  include_bounds: bool = True) -> None:
         self.body = body_points(scenario)
         self.margin = margin
+        self._last: tuple | None = None  # (X, X2, separation) of the latest query
         pieces = [piece for poly in scenario.obstacles for piece in convex_parts(poly)]
         if include_bounds:
             pieces += wall_pieces(scenario.bounds)
@@ -89,13 +90,24 @@ class KeepOutZones:
         if pieces:
             self.V, self.normals, self.supports = _pad(pieces)
 
-    def _world_points(self, X: np.ndarray) -> np.ndarray:
-        c, s = np.cos(X[:, 2])[:, None], np.sin(X[:, 2])[:, None]
-        b = self.body
-        return np.stack([X[:, 0:1] + c * b[:, 0] - s * b[:, 1],
-                         X[:, 1:2] + s * b[:, 0] + c * b[:, 1]], axis=-1)
-
     def separation(
+        self, X: np.ndarray, X2: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Best separating line per pose (or pose pair) and piece (see ``_separation``).
+
+        The last answer is kept: the SCvx loop asks for the violation of an accepted
+        path and then for the rows around that same path.
+        """
+        last = self._last
+        if (last is not None and np.array_equal(last[0], X)
+                and (X2 is None) == (last[1] is None)
+                and (X2 is None or np.array_equal(last[1], X2))):
+            return last[2]
+        result = self._separation(X, X2)
+        self._last = (X.copy(), None if X2 is None else X2.copy(), result)
+        return result
+
+    def _separation(
         self, X: np.ndarray, X2: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Best separating line per pose (or pose pair) and piece.
@@ -108,7 +120,7 @@ class KeepOutZones:
         line offset (Q, P) such that the piece lies in ``n . q <= offset``.
         """
         poses = [X] if X2 is None else [X, X2]
-        pts = np.concatenate([self._world_points(x) for x in poses], axis=1)  # (Q, C', 2)
+        pts = np.concatenate([world_points(x, self.body) for x in poses], axis=1)  # (Q, C', 2)
         V, normals = self.V, self.normals
         N, C = pts.shape[:2]
         P, m = V.shape[:2]

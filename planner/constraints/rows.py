@@ -56,6 +56,13 @@ def stack_rows(parts: list[Rows], nodes: int, columns: int = 6) -> Rows:
                 e=np.concatenate([p.e for p in parts], axis=1))
 
 
+def world_points(X: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """World positions (N, C, 2) of body-frame points ``body`` (C, 2) at poses X (N, 3)."""
+    c, s = np.cos(X[:, 2])[:, None], np.sin(X[:, 2])[:, None]
+    return np.stack([X[:, 0:1] + c * body[:, 0] - s * body[:, 1],
+                     X[:, 1:2] + s * body[:, 0] + c * body[:, 1]], axis=-1)
+
+
 def corner_rows(
     X: np.ndarray, body: np.ndarray, normals: np.ndarray, offsets: np.ndarray
 ) -> Rows:
@@ -68,8 +75,7 @@ def corner_rows(
     th = X[:, 2]
     c, s = np.cos(th), np.sin(th)
     # R b and dR/dth b for each node and body point: (N, C, 2)
-    Rb = np.stack([c[:, None] * body[:, 0] - s[:, None] * body[:, 1],
-                   s[:, None] * body[:, 0] + c[:, None] * body[:, 1]], axis=-1)
+    Rb = world_points(X, body) - X[:, None, :2]
     dRb = np.stack([-s[:, None] * body[:, 0] - c[:, None] * body[:, 1],
                     c[:, None] * body[:, 0] - s[:, None] * body[:, 1]], axis=-1)
     n = normals[:, :, None, :]  # (N, L, 1, 2)
