@@ -92,6 +92,7 @@ class EpisodeResult:
     planning_time_s: float
     first_planning_time_s: float
     planner_calls: int
+    policy_time_s: float
     replans: int
     corrections: int
     gave_up: bool
@@ -143,11 +144,14 @@ def _heading_error(state, goal) -> float:
 
 def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = False,
                 adapter: EnvAdapter | None = None,
-                recorder: FrameRecorder | None = None) -> EpisodeResult:
+                recorder: FrameRecorder | None = None,
+                trace: list[tuple[float, float, float]] | None = None) -> EpisodeResult:
     """Roll out one seeded episode (see the module doc for when it ends).
 
     With a ``recorder`` (the env made with ``render_mode="rgb_array"``) the frames it
     wants are rendered after the reset and after each action, and the last one always.
+    With a ``trace`` list, the rear-axle pose ``(x, y, heading)`` (m, m, rad) after the
+    reset and after every step is appended to it.
     """
     obs, info = env.reset(seed=seed)
     if hasattr(policy, "reset"):
@@ -160,16 +164,23 @@ def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = Fa
     adapter = adapter or getattr(policy, "adapter", None) or make_adapter(env)
     dt = adapter.dt
     state = adapter.state()
+    if trace is not None:
+        trace.append((state.x, state.y, state.heading))
     success = crashed = parked = False
     t_park = t_success = math.nan
     length = 0.0
     runs: list[list[float]] = []  # [gear, travel m] of consecutive motion in one gear
     steps = 0
+    policy_time = 0.0
     while True:
+        t_call = time.perf_counter()
         action = policy(obs)
+        policy_time += time.perf_counter() - t_call
         obs, _, terminated, truncated, info = env.step(action)
         steps += 1
         new = adapter.state()
+        if trace is not None:
+            trace.append((new.x, new.y, new.heading))
         dx, dy = new.x - state.x, new.y - state.y
         moved = math.hypot(dx, dy)
         if moved > 1e-4:
@@ -232,6 +243,7 @@ def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = Fa
         planning_time_s=float(info_p.get("planning_time_total_s", 0.0)),
         first_planning_time_s=float(plans[0]["time_s"]) if plans else 0.0,
         planner_calls=int(info_p.get("planner_calls", 0)),
+        policy_time_s=policy_time,
         replans=int(info_p.get("replans", 0)),
         corrections=int(info_p.get("corrections", 0)),
         gave_up=gave_up, failure=failure, reason=reason,
@@ -459,6 +471,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except (FileNotFoundError, PolicyLoadError) as error:
         parser.error(str(error))
+    except gym.error.Error as error:  # e.g. an env id that is not registered
+        parser.error(f"cannot make env {args.env!r}: {error}")
     print(format_report(report))
     if args.video is not None:
         print(f"wrote {args.video} ({report['video_frames']} frames, "

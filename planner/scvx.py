@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -102,6 +102,8 @@ def run_scvx(
     disc, merit, smooth, defect, violation = evaluate(X, U, sigma)
     tr = settings.trust_region
     radius = tr.initial_cold if cold_start else tr.initial
+    if cold_start:
+        tr = replace(tr, maximum=min(tr.maximum, tr.maximum_cold))
     records: list[IterationRecord] = []
     status, reason = "iteration_limit", f"not converged in {settings.max_iterations} iterations"
     for it in range(1, settings.max_iterations + 1):
@@ -125,7 +127,7 @@ def run_scvx(
         ratio = actual / predicted if predicted > 1e-9 * scale else 1.0
         step = float(np.max(np.abs(sc.scale_x(sol.X) - sc.scale_x(X)).sum(1)
                             + np.abs(sc.scale_u(sol.U) - sc.scale_u(U)).sum(1)))
-        decision = update_radius(ratio, radius, settings.trust_region, step)
+        decision = update_radius(ratio, radius, tr, step)
         records.append(IterationRecord(
             it, float(new_merit), float(predicted), float(actual), float(ratio),
             float(new_defect.max()), float(new_violation.max()), float(radius), step,
@@ -158,7 +160,7 @@ def run_scvx(
                           "unreachable")
                 break
         radius = decision.radius
-        floor = settings.trust_region.minimum
+        floor = tr.minimum
         if (len(records) >= 2 and not records[-1].accepted and not records[-2].accepted
                 and records[-2].trust_radius <= floor and radius <= floor):
             status, reason = "infeasible", "trust region collapsed: no step improves the merit"

@@ -37,6 +37,11 @@ class TrustRegion:
         initial: starting trust radius (l1 norm of the scaled step at one node) from a
             warm start; initial_cold: from the straight-line guess, which is far off.
         minimum / maximum: the radius never leaves this range.
+        maximum_cold: from the straight-line guess the radius never grows above this.
+            The first cold step's ratio is ~1 (the guess's defects are nearly linear
+            about it), and doubling the radius then overshoots: on 60 seeded paper
+            scenes the second step was rejected in nearly every plan; capping saves
+            0.8 (parallel) and 0.4 (reverse) iterations a plan at equal success.
         reject_below: ratio below which the step is rejected (rho_0).
         shrink_below: ratio below which an accepted step shrinks the radius (rho_1).
         grow_above: ratio above which the radius grows (rho_2).
@@ -47,6 +52,7 @@ class TrustRegion:
     initial_cold: float = 1.0
     minimum: float = 1e-3
     maximum: float = 4.0
+    maximum_cold: float = 1.0
     reject_below: float = 0.0
     shrink_below: float = 0.25
     grow_above: float = 0.9

@@ -230,12 +230,17 @@ def test_iteration_log(plans, linear_plan) -> None:
 
 
 def test_trust_radius_follows_the_schedule(linear_plan) -> None:
-    """Each logged radius is the previous one updated by the previous ratio and step."""
+    """Each logged radius is the previous one updated by the previous ratio and step;
+    from the straight-line guess it never grows above ``maximum_cold``."""
+    from dataclasses import replace
+
     from planner.trust_region import update_radius
 
     rule = PlannerSettings().trust_region
     records = linear_plan.iterations
     assert len(records) >= 3
+    assert max(r.trust_radius for r in records) <= rule.maximum_cold
+    rule = replace(rule, maximum=rule.maximum_cold)
     for prev, cur in zip(records, records[1:], strict=False):
         decision = update_radius(prev.ratio, prev.trust_radius, rule, prev.step)
         assert decision.accepted == prev.accepted

@@ -1,0 +1,527 @@
+"""Every parking method on the same seeded episodes of every scene: tables and plots.
+
+    python -m agents.benchmark --out out/benchmark                 # default, < 30 min
+    python -m agents.benchmark --quick --out out/benchmark_quick   # a few episodes, < 3 min
+    python -m agents.benchmark --episodes 100 --scenes parking,bay --methods scvx_rs,bc \\
+        --out out/bench_small
+
+Scenes (:data:`SCENES`): highway-env's ``parking-v0`` with its walls, the same with 10
+parked cars, and park_env's paper reverse and parallel scenes and the realistic bay and
+kerb-side parallel gap. Methods (:mod:`agents.methods`): the SCvx expert from the
+straight-line and from the Reeds–Shepp initialisation, the Reeds–Shepp path tracked with
+obstacles ignored, the SB3 baseline (``--sb3``, trained on ``parking-v0`` and run as it is
+on every scene) and behaviour cloning (``--bc``: one run folder per scene).
+
+Episode ``i`` of every scene is ``env.reset(seed=S + i)`` for every method, and run by
+:func:`agents.evaluate.run_episode`: the experts drive until parked (strict test), learned
+policies until the env's own success termination (they never say they are done), so
+strict parking is the expert's measure and success the env's. Per scene and method the
+table gives success (the env's ``is_success``), strict parking, crash rate, mean path
+length, cusps and time to success of the successful episodes, mean time to park of the
+parked ones, compute time of the policy per env step (planning included) and the env
+steps (and expert episodes) of training used.
+
+Writes into ``--out``: ``episodes.csv`` (one row per episode, appended as episodes
+finish), ``results.csv`` and ``results.md`` (rewritten as each scene-method pair
+finishes), ``traces.json`` (rear-axle paths of the first ``--traces`` episodes with their
+scenes) and, at the end, the plots of :mod:`agents.benchmark_plots`. Interrupted
+(Ctrl-C), it keeps every finished episode and writes the tables and plots of what is
+done; ``--resume`` continues a run, skipping the episodes already in ``episodes.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+import multiprocessing as mp
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.evaluate import EpisodeResult
+from agents.methods import LABELS, LEARNED, METHODS, training_record
+
+log = logging.getLogger(__name__)
+
+BASELINES = Path(__file__).resolve().parent.parent / "benchmarks" / "baselines"
+DEFAULT_SB3 = BASELINES / "tqc_parking-v0"
+DEFAULT_BC = BASELINES / "bc"
+DEFAULT_EPISODES = 50
+QUICK_EPISODES = 2
+CHUNK_EPISODES = 25  # episodes per worker task (one policy, planner build, model load each)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One benchmark scene: an env id with its config.
+
+    Attributes:
+        name: short name (table rows, file names, ``--scenes``).
+        label: what the table and plots call it.
+        env_id: Gymnasium id.
+        config: env config (highway-env ``config`` / park_env keywords).
+        bc_run: the folder under ``--bc`` whose policy runs on this scene.
+    """
+
+    name: str
+    label: str
+    env_id: str
+    config: dict[str, Any] = field(default_factory=dict)
+    bc_run: str = ""
+
+    @property
+    def bc_folder(self) -> str:
+        return self.bc_run or self.name
+
+
+SCENES = (
+    Scene("parking", "parking-v0 (walls)", "parking-v0"),
+    Scene("parking_cars", "parking-v0, 10 parked cars", "parking-v0", {"vehicles_count": 10},
+          bc_run="parking"),
+    Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0"),
+    Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0"),
+    Scene("bay", "bay between cars", "ParkEnv/Bay-v0"),
+    Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0"),
+)
+SCENE_BY_NAME = {s.name: s for s in SCENES}
+
+SUMMARY_COLUMNS = (
+    "scene", "method", "episodes", "success_rate", "parked_rate", "crash_rate",
+    "path_length_m", "cusps", "time_to_success_s", "time_to_park_s", "policy_ms_per_step",
+    "train_env_steps", "expert_episodes", "note",
+)
+EPISODE_COLUMNS = ("scene", "method", *(f.name for f in fields(EpisodeResult)))
+
+
+class BenchmarkError(RuntimeError):
+    """The benchmark cannot start or a worker failed (the message says which)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """Episodes of one scene and method, run in one worker with one policy."""
+
+    scene: Scene
+    method: str
+    model: str | None
+    seeds: tuple[int, ...]
+    traced: tuple[int, ...]  # seeds whose paths are recorded
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    task: Task
+    episodes: tuple[EpisodeResult, ...]
+    traces: dict[int, dict[str, Any]]  # seed -> {"path": [[x, y, heading]...], "scenario"}
+
+
+def model_for(method: str, scene: Scene, sb3: Path, bc: Path) -> Path | None:
+    """The model a learned method runs on ``scene`` (``None`` for the experts)."""
+    if method == "sb3":
+        return sb3
+    if method == "bc":
+        return bc / scene.bc_folder
+    return None
+
+
+def run_task(task: Task) -> TaskResult:
+    """Run a task's episodes (in a worker process or here)."""
+    from agents.adapters import make_adapter
+    from agents.evaluate import make_env, run_episode
+    from agents.methods import make_method_policy
+
+    env = make_env(task.scene.env_id, task.scene.config)
+    try:
+        env.reset(seed=task.seeds[0])  # highway-env builds its road on reset
+        policy = make_method_policy(task.method, env, task.model)
+        adapter = make_adapter(env)
+        results: list[EpisodeResult] = []
+        traces: dict[int, dict[str, Any]] = {}
+        for seed in task.seeds:
+            if hasattr(policy, "forget_solver_state"):
+                policy.forget_solver_state()  # an episode depends on its seed only
+            trace: list[tuple[float, float, float]] | None = None
+            scenario = None
+            if seed in task.traced:
+                env.reset(seed=seed)
+                scenario = adapter.scenario().to_dict()
+                trace = []
+            results.append(run_episode(env, policy, seed, stop_at_success=task.method in LEARNED,
+                                       adapter=adapter, trace=trace))
+            if trace is not None:
+                traces[seed] = {"path": [[round(v, 4) for v in p] for p in trace],
+                                "scenario": scenario}
+    finally:
+        env.close()
+    return TaskResult(task, tuple(results), traces)
+
+
+def _init_worker(level: int) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+# --------------------------------------------------------------------------- tables
+def _finite_mean(values: Iterable[float]) -> float:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(finite)) if finite else math.nan
+
+
+def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]],
+                   model: Path | None) -> dict[str, Any]:
+    """One table row from the episode rows of a scene and method."""
+    n = len(episodes)
+    ok = [e for e in episodes if e["success"]]
+    parked = [e for e in episodes if e["parked"]]
+    steps = sum(int(e["steps"]) for e in episodes)
+    row: dict[str, Any] = {
+        "scene": scene.name, "method": method, "episodes": n,
+        "success_rate": sum(bool(e["success"]) for e in episodes) / n,
+        "parked_rate": len(parked) / n,
+        "crash_rate": sum(bool(e["crashed"]) for e in episodes) / n,
+        "path_length_m": _finite_mean(float(e["path_length_m"]) for e in ok),
+        "cusps": _finite_mean(float(e["cusps"]) for e in ok),
+        "time_to_success_s": _finite_mean(float(e["time_to_success_s"]) for e in ok),
+        "time_to_park_s": _finite_mean(float(e["time_to_park_s"]) for e in parked),
+        "policy_ms_per_step": 1e3 * sum(float(e["policy_time_s"]) for e in episodes)
+        / max(steps, 1),
+        "train_env_steps": 0, "expert_episodes": 0, "note": "",
+    }
+    if model is not None:
+        record = training_record(model)
+        row["train_env_steps"] = record.env_steps
+        row["expert_episodes"] = record.expert_episodes
+        if record.trained_on and record.trained_on != scene.env_id:
+            row["note"] = f"trained on {record.trained_on}"
+    return row
+
+
+def _fmt(value: Any, kind: str) -> str:
+    if isinstance(value, float) and not math.isfinite(value):
+        return "–"
+    if kind == "pct":
+        return f"{100 * value:.0f} %"
+    if kind == "int":
+        return f"{int(value):,}"
+    if kind == "f1":
+        return f"{value:.1f}"
+    if kind == "f2":
+        return f"{value:.2f}"
+    return str(value)
+
+
+MARKDOWN_COLUMNS = (  # (key, header, format)
+    ("method", "method", "label"), ("episodes", "episodes", "int"),
+    ("success_rate", "success", "pct"), ("parked_rate", "strict parking", "pct"),
+    ("crash_rate", "crash", "pct"), ("path_length_m", "path length (m)", "f1"),
+    ("cusps", "cusps", "f1"), ("time_to_success_s", "time to success (s)", "f1"),
+    ("time_to_park_s", "time to park (s)", "f1"),
+    ("policy_ms_per_step", "compute per step (ms)", "f2"),
+    ("train_env_steps", "training env steps", "int"),
+    ("expert_episodes", "expert episodes", "int"), ("note", "note", "str"),
+)
+
+
+def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The results as Markdown: one table per scene, methods in :data:`METHODS` order."""
+    parts: list[str] = []
+    for scene in SCENES:
+        mine = sorted((r for r in rows if r["scene"] == scene.name),
+                      key=lambda r: METHODS.index(r["method"]))
+        if not mine:
+            continue
+        parts.append(f"**{scene.label}** (`{scene.env_id}`"
+                     + (f", `{json.dumps(scene.config)}`" if scene.config else "") + ")\n")
+        parts.append("| " + " | ".join(h for _, h, _ in MARKDOWN_COLUMNS) + " |")
+        parts.append("|" + "|".join("---" for _ in MARKDOWN_COLUMNS) + "|")
+        for r in mine:
+            cells = [LABELS[r["method"]] if kind == "label" else _fmt(r[key], kind)
+                     for key, _, kind in MARKDOWN_COLUMNS]
+            parts.append("| " + " | ".join(cells) + " |")
+        parts.append("")
+    return "\n".join(parts)
+
+
+# --------------------------------------------------------------------------- output files
+class Output:
+    """The files of one benchmark run; every write keeps what was there."""
+
+    def __init__(self, out: Path, resume: bool, overwrite: bool) -> None:
+        self.out = out
+        self.episodes_csv = out / "episodes.csv"
+        self.traces_json = out / "traces.json"
+        if self.episodes_csv.exists() and not (resume or overwrite):
+            raise BenchmarkError(f"{out} already holds a benchmark (episodes.csv); pass "
+                                 "--resume to continue it or --overwrite to replace it")
+        out.mkdir(parents=True, exist_ok=True)
+        if overwrite and not resume:
+            for p in (self.episodes_csv, self.traces_json):
+                p.unlink(missing_ok=True)
+        self.episodes: list[dict[str, Any]] = []
+        self.traces: dict[str, Any] = {}
+        if self.episodes_csv.exists():
+            with self.episodes_csv.open(newline="") as f:
+                self.episodes = [_parse_episode(r) for r in csv.DictReader(f)]
+        else:
+            with self.episodes_csv.open("w", newline="") as f:
+                csv.writer(f).writerow(EPISODE_COLUMNS)
+        if self.traces_json.exists():
+            self.traces = json.loads(self.traces_json.read_text())
+
+    def done(self, scene: str, method: str) -> set[int]:
+        return {int(e["seed"]) for e in self.episodes
+                if e["scene"] == scene and e["method"] == method}
+
+    def add(self, result: TaskResult) -> None:
+        rows = [{"scene": result.task.scene.name, "method": result.task.method, **asdict(e)}
+                for e in result.episodes]
+        with self.episodes_csv.open("a", newline="") as f:
+            writer = csv.DictWriter(f, EPISODE_COLUMNS)
+            writer.writerows(rows)
+        self.episodes += rows
+        if result.traces:
+            key = f"{result.task.scene.name}/{result.task.method}"
+            self.traces.setdefault(key, {}).update({str(s): t for s, t in result.traces.items()})
+            tmp = self.traces_json.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(self.traces))
+            tmp.replace(self.traces_json)
+
+    def write_tables(self, rows: Sequence[dict[str, Any]], header: str) -> None:
+        with (self.out / "results.csv").open("w", newline="") as f:
+            writer = csv.DictWriter(f, SUMMARY_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        (self.out / "results.md").write_text(header + "\n\n" + markdown_table(rows))
+
+
+_BOOL = {"True": True, "False": False}
+
+
+def _parse_episode(raw: dict[str, str]) -> dict[str, Any]:
+    row: dict[str, Any] = {}
+    for key, value in raw.items():
+        if value in _BOOL:
+            row[key] = _BOOL[value]
+        else:
+            try:
+                row[key] = int(value)
+            except ValueError:
+                try:
+                    row[key] = float(value)
+                except ValueError:
+                    row[key] = value
+    return row
+
+
+# --------------------------------------------------------------------------- the run
+@dataclass(frozen=True)
+class BenchmarkSettings:
+    """What to run (see the module doc)."""
+
+    out: Path
+    episodes: int = DEFAULT_EPISODES
+    seed: int = 2000
+    scenes: tuple[str, ...] = tuple(s.name for s in SCENES)
+    methods: tuple[str, ...] = METHODS
+    sb3: Path = DEFAULT_SB3
+    bc: Path = DEFAULT_BC
+    workers: int = 2
+    traces: int = 3
+    resume: bool = False
+    overwrite: bool = False
+    plots: bool = True
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        unknown = [s for s in self.scenes if s not in SCENE_BY_NAME]
+        if unknown:
+            raise ValueError(f"unknown scene(s) {', '.join(unknown)}; choose from "
+                             f"{', '.join(SCENE_BY_NAME)}")
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise ValueError(f"unknown method(s) {', '.join(unknown)}; choose from "
+                             f"{', '.join(METHODS)}")
+
+
+def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
+    """The tasks still to run, longest first (highway-env scenes, then the experts)."""
+    from agents.bc_policy import resolve_policy_path
+
+    seeds = range(settings.seed, settings.seed + settings.episodes)
+    traced = tuple(seeds[:settings.traces])
+    tasks: list[Task] = []
+    for name in settings.scenes:
+        scene = SCENE_BY_NAME[name]
+        for method in settings.methods:
+            model = model_for(method, scene, settings.sb3, settings.bc)
+            if model is not None:
+                model = resolve_policy_path(model)  # FileNotFoundError names it
+                training_record(model)
+            todo = [s for s in seeds if s not in output.done(name, method)]
+            for i in range(0, len(todo), CHUNK_EPISODES):
+                chunk = tuple(todo[i:i + CHUNK_EPISODES])
+                tasks.append(Task(scene, method, str(model) if model else None, chunk,
+                                  tuple(s for s in chunk if s in traced)))
+    weight = {"scvx_linear": 3, "scvx_rs": 2, "rs_blind": 2, "sb3": 1, "bc": 1}
+    tasks.sort(key=lambda t: (not t.scene.env_id.startswith("parking"), -weight[t.method]))
+    return tasks
+
+
+def _rows(settings: BenchmarkSettings, output: Output) -> list[dict[str, Any]]:
+    rows = []
+    for name in settings.scenes:
+        scene = SCENE_BY_NAME[name]
+        for method in settings.methods:
+            mine = [e for e in output.episodes if e["scene"] == name and e["method"] == method
+                    and settings.seed <= int(e["seed"]) < settings.seed + settings.episodes]
+            if mine:
+                model = model_for(method, scene, settings.sb3, settings.bc)
+                rows.append(summarise_cell(scene, method, mine, model))
+    return rows
+
+
+def _header(settings: BenchmarkSettings, wall_s: float, complete: bool) -> str:
+    state = "complete" if complete else "INCOMPLETE (interrupted; finished episodes only)"
+    return (f"Benchmark: {settings.episodes} episodes per scene (seeds {settings.seed}–"
+            f"{settings.seed + settings.episodes - 1}), {state}, {wall_s:.0f} s wall time "
+            f"with {settings.workers} worker(s).")
+
+
+def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
+    """Run (or resume) the benchmark; returns the table rows. See the module doc.
+
+    Raises:
+        BenchmarkError: the output folder holds a run (without resume / overwrite), or a
+            worker failed.
+        FileNotFoundError: a learned method's model is missing (the message names it).
+        KeyboardInterrupt: after writing what was finished.
+    """
+    from tqdm import tqdm
+
+    output = Output(settings.out, settings.resume, settings.overwrite)
+    tasks = plan_tasks(settings, output)
+    t0 = time.perf_counter()
+    bar = tqdm(total=sum(len(t.seeds) for t in tasks), desc="benchmark", unit="ep",
+               disable=not settings.progress, file=sys.stderr)
+    complete = False
+    try:
+        for result in _results(tasks, settings.workers):
+            output.add(result)
+            bar.update(len(result.episodes))
+            bar.set_postfix_str(f"{result.task.scene.name}/{result.task.method}")
+            output.write_tables(_rows(settings, output),
+                                _header(settings, time.perf_counter() - t0, False))
+        complete = True
+    finally:
+        bar.close()
+        rows = _rows(settings, output)
+        output.write_tables(rows, _header(settings, time.perf_counter() - t0, complete))
+        if settings.plots and rows:
+            from agents.benchmark_plots import write_plots
+
+            try:
+                write_plots(settings.out, rows, output.episodes, output.traces,
+                            settings.sb3 if "sb3" in settings.methods else None)
+            except Exception:  # noqa: BLE001 - plots must not lose the tables
+                log.exception("could not draw the plots")
+    return rows
+
+
+def _results(tasks: Sequence[Task], workers: int) -> Iterable[TaskResult]:
+    """Task results as they finish: here (one worker) or in spawned processes."""
+    if workers == 1 or len(tasks) <= 1:
+        for task in tasks:
+            yield run_task(task)
+        return
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                               initializer=_init_worker, initargs=(logging.getLogger().level,))
+    finished = False
+    try:
+        pending: set[Future[TaskResult]] = {pool.submit(run_task, t) for t in tasks}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                try:
+                    yield future.result()
+                except Exception as error:
+                    raise BenchmarkError(f"a worker failed: {type(error).__name__}: {error}"
+                                         ) from error
+        finished = True
+    finally:
+        if not finished:  # stop now: do not wait for the tasks still running
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.benchmark", description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--episodes", type=int,
+                        help=f"episodes per scene and method (default {DEFAULT_EPISODES}; "
+                             f"--quick: {QUICK_EPISODES})")
+    parser.add_argument("--seed", type=int, default=2000, help="episode i uses seed S + i")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"{QUICK_EPISODES} episodes per scene and method (CI)")
+    parser.add_argument("--scenes", help=f"comma-separated subset of {','.join(SCENE_BY_NAME)}")
+    parser.add_argument("--methods", help=f"comma-separated subset of {','.join(METHODS)}")
+    parser.add_argument("--sb3", type=Path, default=DEFAULT_SB3,
+                        help="SB3 baseline: model zip or agents.train_rl run folder")
+    parser.add_argument("--bc", type=Path, default=DEFAULT_BC,
+                        help="folder of agents.train_bc runs, one per scene name "
+                             "(parking serves both parking-v0 scenes)")
+    parser.add_argument("--workers", type=int, default=min(2, mp.cpu_count()))
+    parser.add_argument("--traces", type=int, default=3,
+                        help="episodes per scene whose paths are plotted")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out (skip finished episodes)")
+    parser.add_argument("--overwrite", action="store_true", help="replace the run in --out")
+    parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--log-level", default="ERROR")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    episodes = args.episodes or (QUICK_EPISODES if args.quick else DEFAULT_EPISODES)
+    try:
+        settings = BenchmarkSettings(
+            out=args.out, episodes=episodes, seed=args.seed,
+            scenes=tuple(args.scenes.split(",")) if args.scenes else BenchmarkSettings.scenes,
+            methods=tuple(args.methods.split(",")) if args.methods else METHODS,
+            sb3=args.sb3, bc=args.bc, workers=args.workers, traces=args.traces,
+            resume=args.resume, overwrite=args.overwrite, plots=not args.no_plots,
+            progress=not args.quiet)
+    except ValueError as error:
+        parser.error(str(error))
+    t0 = time.perf_counter()
+    try:
+        rows = run_benchmark(settings)
+    except (BenchmarkError, FileNotFoundError) as error:
+        parser.error(str(error))
+    except KeyboardInterrupt:
+        print(f"interrupted: finished episodes kept in {args.out}", file=sys.stderr)
+        return 130
+    print(markdown_table(rows))
+    print(f"wrote {args.out}/results.md, results.csv, episodes.csv and plots "
+          f"in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

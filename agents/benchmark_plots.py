@@ -1,0 +1,181 @@
+"""The benchmark's figures (matplotlib, files only).
+
+* ``success.png`` — success (solid) and strict parking (hatched) per scene and method.
+* ``path_length.png`` — distributions of the driven path length (m) of successful
+  episodes, per scene and method.
+* ``trajectories.png`` — rear-axle paths of every method over the same episodes (rows:
+  scenes, columns: the first traced episodes), drawn on each episode's scene.
+* ``rl_curve.png`` — the SB3 baseline's evaluation success against env steps of
+  training, with the expert's and BC's success on ``parking-v0`` as lines.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from agents.methods import LABELS, METHODS  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+COLOURS = {"scvx_linear": "tab:blue", "scvx_rs": "tab:green", "rs_blind": "tab:orange",
+           "sb3": "tab:red", "bc": "tab:purple"}
+
+
+def _scenes(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    from agents.benchmark import SCENES
+
+    present = {r["scene"] for r in rows}
+    return [s.name for s in SCENES if s.name in present]
+
+
+def _label(scene: str) -> str:
+    from agents.benchmark import SCENE_BY_NAME
+
+    return SCENE_BY_NAME[scene].label
+
+
+def success_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+    scenes = _scenes(rows)
+    methods = [m for m in METHODS if any(r["method"] == m for r in rows)]
+    width = 0.8 / max(len(methods), 1)
+    fig, ax = plt.subplots(figsize=(max(7.0, 1.6 * len(scenes)), 3.8))
+    x = np.arange(len(scenes))
+    for k, method in enumerate(methods):
+        by_scene = {r["scene"]: r for r in rows if r["method"] == method}
+        success = [100 * by_scene[s]["success_rate"] if s in by_scene else np.nan for s in scenes]
+        parked = [100 * by_scene[s]["parked_rate"] if s in by_scene else np.nan for s in scenes]
+        pos = x - 0.4 + width * (k + 0.5)
+        ax.bar(pos, success, width, color=COLOURS[method], alpha=0.45, label=LABELS[method])
+        ax.bar(pos, parked, width, color="none", edgecolor=COLOURS[method], hatch="///", lw=0)
+    ax.set_xticks(x, [_label(s) for s in scenes], rotation=15, ha="right", fontsize=8)
+    ax.set_ylabel("episodes [%]")
+    ax.set_ylim(0, 105)
+    ax.set_title("success (bars) and strict parking (hatched)")
+    ax.legend(fontsize=7, ncol=3, loc="lower center", bbox_to_anchor=(0.5, 1.08))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def path_length_figure(episodes: Sequence[Mapping[str, Any]], path: Path) -> None:
+    scenes = _scenes(episodes)
+    fig, axes = plt.subplots(1, len(scenes), figsize=(2.6 * len(scenes), 3.6), squeeze=False)
+    for ax, scene in zip(axes[0], scenes, strict=True):
+        data, names, colours = [], [], []
+        for method in METHODS:
+            lengths = [float(e["path_length_m"]) for e in episodes
+                       if e["scene"] == scene and e["method"] == method and e["success"]]
+            if lengths:
+                data.append(lengths)
+                names.append(method)
+                colours.append(COLOURS[method])
+        if data:
+            parts = ax.boxplot(data, patch_artist=True, widths=0.6)
+            for patch, colour in zip(parts["boxes"], colours, strict=True):
+                patch.set_facecolor(colour)
+                patch.set_alpha(0.5)
+            ax.set_xticks(range(1, len(names) + 1), names, rotation=45, ha="right", fontsize=7)
+        ax.set_title(_label(scene), fontsize=8)
+    axes[0][0].set_ylabel("path length of successful episodes [m]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def trajectories_figure(traces: Mapping[str, Mapping[str, Any]], path: Path) -> None:
+    from park_env.scenario import Scenario
+    from planner.plotting import draw_scenario
+
+    scenes = _scenes([{"scene": key.split("/")[0]} for key in traces])
+    seeds = sorted({int(s) for t in traces.values() for s in t})
+    if not scenes or not seeds:
+        return
+    fig, axes = plt.subplots(len(scenes), len(seeds),
+                             figsize=(3.6 * len(seeds), 3.0 * len(scenes)), squeeze=False)
+    for i, scene in enumerate(scenes):
+        for j, seed in enumerate(seeds):
+            ax = axes[i][j]
+            drawn = False
+            extent: list[np.ndarray] = []
+            for method in METHODS:
+                episode = traces.get(f"{scene}/{method}", {}).get(str(seed))
+                if episode is None:
+                    continue
+                if not drawn:
+                    scenario = Scenario.from_dict(episode["scenario"])
+                    draw_scenario(ax, scenario)
+                    extent += [np.array(scenario.start[:2]), np.array(scenario.goal[:2])]
+                    drawn = True
+                xy = np.array(episode["path"])
+                extent.append(xy[:, :2])
+                ax.plot(xy[:, 0], xy[:, 1], color=COLOURS[method], lw=1.2,
+                        label=LABELS[method] if (i, j) == (0, 0) else None)
+            if extent:  # zoom on the manoeuvre (highway-env's lot is 70 m wide)
+                pts = np.vstack(extent)
+                lo, hi = pts.min(axis=0) - 5.0, pts.max(axis=0) + 5.0
+                ax.set_xlim(lo[0], hi[0])
+                ax.set_ylim(lo[1], hi[1])
+            ax.set_title(f"{_label(scene)}, seed {seed}", fontsize=8)
+            ax.tick_params(labelsize=6)
+            ax.set_xlabel("")
+            ax.set_ylabel("")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    keep = [(h, lab) for h, lab in zip(handles, labels, strict=True) if lab in LABELS.values()]
+    if keep:
+        fig.legend(*zip(*keep, strict=True), loc="upper center", ncol=len(keep), fontsize=8)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def rl_curve_figure(sb3_run: Path, rows: Sequence[Mapping[str, Any]], path: Path) -> bool:
+    """Plot the baseline's learning curve; ``False`` when its eval.csv is missing."""
+    run = sb3_run if sb3_run.is_dir() else sb3_run.parent
+    eval_csv = run / "eval.csv"
+    if not eval_csv.is_file():
+        return False
+    with eval_csv.open(newline="") as f:
+        curve = [(int(r["env_steps"]), 100 * float(r["success_rate"])) for r in csv.DictReader(f)]
+    fig, ax = plt.subplots(figsize=(6.0, 3.6))
+    steps, success = zip(*curve, strict=True)
+    ax.plot(steps, success, "o-", color=COLOURS["sb3"], label="SB3 baseline (evaluation)")
+    for method in ("scvx_rs", "scvx_linear", "bc"):
+        row = next((r for r in rows if r["scene"] == "parking" and r["method"] == method), None)
+        if row is not None:
+            ax.axhline(100 * row["success_rate"], color=COLOURS[method], ls="--", lw=1,
+                       label=f"{LABELS[method]} (0 env steps)")
+    ax.set_xlabel("env steps of training")
+    ax.set_ylabel("success on parking-v0 [%]")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
+def write_plots(out: Path, rows: Sequence[Mapping[str, Any]],
+                episodes: Sequence[Mapping[str, Any]],
+                traces: Mapping[str, Mapping[str, Any]], sb3_run: Path | None) -> list[Path]:
+    """Write the figures of the module doc into ``out``; returns the files written."""
+    written = [out / "success.png", out / "path_length.png"]
+    success_figure(rows, written[0])
+    path_length_figure(episodes, written[1])
+    if traces:
+        trajectories_figure(traces, out / "trajectories.png")
+        written.append(out / "trajectories.png")
+    if sb3_run is not None and rl_curve_figure(sb3_run, rows, out / "rl_curve.png"):
+        written.append(out / "rl_curve.png")
+    return written

@@ -1,0 +1,150 @@
+"""Tests of the comparison benchmark (agents.benchmark) and its methods (agents.methods).
+
+The quick-mode test runs every scene and method with the baselines kept in the repo
+(benchmarks/baselines); its numbers are not checked here (they come from the command).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+import agents.benchmark as benchmark
+from agents.benchmark import SCENES, SUMMARY_COLUMNS, BenchmarkSettings, run_benchmark
+from agents.methods import LABELS, METHODS, ObstacleBlindPlanner, training_record
+from park_env.scenes import make_scene
+from planner import Planner, PlannerSettings
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None:
+    out = tmp_path / "quick"
+    assert benchmark.main(["--quick", "--out", str(out), "--quiet"]) == 0
+    rows = read_csv(out / "results.csv")
+    assert list(rows[0]) == list(SUMMARY_COLUMNS)
+    assert {(r["scene"], r["method"]) for r in rows} == {
+        (s.name, m) for s in SCENES for m in METHODS}
+    for r in rows:
+        assert int(r["episodes"]) == benchmark.QUICK_EPISODES
+        for key in ("success_rate", "parked_rate", "crash_rate"):
+            assert 0.0 <= float(r[key]) <= 1.0
+        assert float(r["policy_ms_per_step"]) > 0.0
+    learned = [r for r in rows if r["method"] == "sb3"]
+    assert all(int(r["train_env_steps"]) > 0 for r in learned)
+    assert all(int(r["expert_episodes"]) > 0 for r in rows if r["method"] == "bc")
+    assert all(int(r["train_env_steps"]) == 0 for r in rows if r["method"] != "sb3")
+    episodes = read_csv(out / "episodes.csv")
+    assert len(episodes) == len(SCENES) * len(METHODS) * benchmark.QUICK_EPISODES
+    table = (out / "results.md").read_text()
+    assert "complete" in table and "INCOMPLETE" not in table
+    for label in LABELS.values():
+        assert label in table
+    for figure in ("success.png", "path_length.png", "trajectories.png", "rl_curve.png"):
+        assert (out / figure).stat().st_size > 1000, figure
+    traces = json.loads((out / "traces.json").read_text())
+    assert set(traces) == {f"{s.name}/{m}" for s in SCENES for m in METHODS}
+
+
+def small(out: Path, **changes) -> BenchmarkSettings:
+    settings = BenchmarkSettings(out=out, episodes=2, scenes=("paper_reverse",),
+                                 methods=("scvx_rs", "rs_blind"), workers=1, traces=1,
+                                 plots=False, progress=False)
+    return replace(settings, **changes)
+
+
+def test_interrupted_run_keeps_finished_episodes_and_resumes(tmp_path: Path,
+                                                            monkeypatch) -> None:
+    real = benchmark.run_task
+    calls = []
+
+    def interrupt_second(task):
+        calls.append(task.method)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(benchmark, "run_task", interrupt_second)
+    with pytest.raises(KeyboardInterrupt):
+        run_benchmark(small(tmp_path))
+    kept = read_csv(tmp_path / "episodes.csv")
+    assert [(r["method"], r["seed"]) for r in kept] == [("scvx_rs", "2000"), ("scvx_rs", "2001")]
+    assert "INCOMPLETE" in (tmp_path / "results.md").read_text()
+    assert [r["method"] for r in read_csv(tmp_path / "results.csv")] == ["scvx_rs"]
+
+    with pytest.raises(benchmark.BenchmarkError, match="--resume"):
+        run_benchmark(small(tmp_path))  # a run is there: neither resumed nor overwritten
+
+    monkeypatch.setattr(benchmark, "run_task", real)
+    calls.clear()
+    rows = run_benchmark(small(tmp_path, resume=True))
+    assert [r["method"] for r in rows] == ["scvx_rs", "rs_blind"]
+    assert len(read_csv(tmp_path / "episodes.csv")) == 4  # only rs_blind's two were run
+    assert "INCOMPLETE" not in (tmp_path / "results.md").read_text()
+
+
+def test_same_seed_gives_the_same_episodes(tmp_path: Path) -> None:
+    a = run_benchmark(small(tmp_path / "a", methods=("scvx_rs",)))
+    b = run_benchmark(small(tmp_path / "b", methods=("scvx_rs",)))
+    drop = ("policy_ms_per_step",)  # wall time
+    assert [{k: v for k, v in r.items() if k not in drop} for r in a] == \
+        [{k: v for k, v in r.items() if k not in drop} for r in b]
+
+
+def test_missing_model_and_unknown_names_are_refused(tmp_path: Path, capsys) -> None:
+    missing = tmp_path / "no_such_model.zip"
+    with pytest.raises(SystemExit):
+        benchmark.main(["--quick", "--out", str(tmp_path / "x"), "--sb3", str(missing)])
+    assert str(missing) in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        benchmark.main(["--out", str(tmp_path / "y"), "--scenes", "moon"])
+    assert "moon" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        benchmark.main(["--out", str(tmp_path / "z"), "--methods", "teleport"])
+    assert "teleport" in capsys.readouterr().err
+
+
+def test_obstacle_blind_planner_plans_the_empty_scene() -> None:
+    scene = make_scene("bay")
+    settings = PlannerSettings()
+    blind = ObstacleBlindPlanner(settings).plan(scene, settings)
+    empty = Planner(settings).plan(replace(scene, obstacles=(), bounds=None), settings)
+    assert blind.converged and empty.converged
+    assert blind.path_length_m == pytest.approx(empty.path_length_m, rel=1e-3)
+
+
+def test_training_record_reads_rl_and_bc_runs(tmp_path: Path) -> None:
+    rl, bc = tmp_path / "rl", tmp_path / "bc"
+    rl.mkdir()
+    bc.mkdir()
+    (rl / "run.json").write_text(json.dumps({"env": "parking-v0", "steps": 100,
+                                             "steps_done": 90, "wall_time_s": 5.0}))
+    (bc / "run.json").write_text(json.dumps({"env": "parking-v0", "train_episodes": 50,
+                                             "wall_time_s": 2.0}))
+    assert training_record(rl / "model.zip").env_steps == 90
+    record = training_record(bc)
+    assert (record.env_steps, record.expert_episodes, record.trained_on) == (0, 50, "parking-v0")
+    with pytest.raises(FileNotFoundError, match="run.json"):
+        training_record(tmp_path / "nothing" / "model.zip")
+
+
+def test_summary_means_count_successful_episodes_only() -> None:
+    scene = benchmark.SCENE_BY_NAME["bay"]
+    base = {"steps": 10, "policy_time_s": 0.01, "cusps": 1, "time_to_park_s": float("nan")}
+    episodes = [
+        {**base, "success": True, "parked": True, "crashed": False, "path_length_m": 10.0,
+         "time_to_success_s": 4.0, "time_to_park_s": 5.0},
+        {**base, "success": False, "parked": False, "crashed": True, "path_length_m": 2.0,
+         "time_to_success_s": float("nan")},
+    ]
+    row = benchmark.summarise_cell(scene, "scvx_rs", episodes, None)
+    assert (row["success_rate"], row["parked_rate"], row["crash_rate"]) == (0.5, 0.5, 0.5)
+    assert row["path_length_m"] == 10.0 and row["time_to_park_s"] == 5.0
+    assert row["policy_ms_per_step"] == pytest.approx(1.0)
