@@ -277,18 +277,28 @@ class SpacesEnv(gym.Env):
 
 def make_offline_model(observation_space: gym.Space, action_space: gym.Space, algo: str = "sac",
                        net_arch: Sequence[int] = (256, 256), seed: int = 0,
-                       device: str = "cpu", **kwargs: Any) -> OffPolicyAlgorithm:
+                       device: str = "cpu", extractor: dict[str, Any] | None = None,
+                       **kwargs: Any) -> OffPolicyAlgorithm:
     """A fresh SAC / TQC model with ``MultiInputPolicy`` for these spaces and no env.
 
-    ``kwargs`` go to the algorithm (e.g. ``gamma``); the replay buffer is kept to one
-    transition since the model is not trained online here.
+    ``extractor`` (``features_extractor_class`` / ``features_extractor_kwargs``, see
+    :func:`extractor_kwargs`) goes into the policy kwargs; ``kwargs`` go to the algorithm
+    (e.g. ``gamma``); the replay buffer is kept to one transition since the model is not
+    trained online here.
     """
     cls = algo_class(algo)
-    policy_kwargs: dict[str, Any] = {"net_arch": list(net_arch)}
+    policy_kwargs: dict[str, Any] = {"net_arch": list(net_arch), **(extractor or {})}
     policy = "MultiInputPolicy" if isinstance(observation_space, spaces.Dict) else "MlpPolicy"
     kwargs.setdefault("buffer_size", 1)
     return cls(policy, SpacesEnv(observation_space, action_space), policy_kwargs=policy_kwargs,
                seed=seed, device=device, verbose=0, **kwargs)
+
+
+def extractor_kwargs(model: OffPolicyAlgorithm) -> dict[str, Any]:
+    """The policy kwargs that choose ``model``'s features extractor (empty: SB3's default),
+    so a model made to receive its actor (``copy_actor``) gets the same extractor."""
+    keys = ("features_extractor_class", "features_extractor_kwargs")
+    return {k: model.policy_kwargs[k] for k in keys if k in model.policy_kwargs}
 
 
 def copy_actor(source: OffPolicyAlgorithm, target: OffPolicyAlgorithm,

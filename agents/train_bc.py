@@ -86,6 +86,9 @@ class BCSettings:
         learning_rate: Adam step size.
         weight_decay: Adam L2 penalty.
         val_fraction: fraction of the dataset's episodes (its last ones) held out.
+        standardise: standardise each observation input with the training data's mean
+            and standard deviation inside the policy
+            (:class:`agents.standardise.StandardisedExtractor`; Dict observations only).
         seed: seed of torch, NumPy (shuffling) and the model.
         device: torch device.
         threads: torch CPU threads (``None``: torch's default).
@@ -105,6 +108,7 @@ class BCSettings:
     learning_rate: float = 1e-3
     weight_decay: float = 0.0
     val_fraction: float = 0.1
+    standardise: bool = True
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
@@ -319,9 +323,15 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
     if settings.threads is not None:
         torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
+    extractor = None
+    if settings.standardise and isinstance(dataset.observation_space, spaces.Dict):
+        from agents.standardise import StandardisedExtractor, statistics
+
+        extractor = {"features_extractor_class": StandardisedExtractor,
+                     "features_extractor_kwargs": statistics(train_obs)}
     model = make_offline_model(dataset.observation_space, dataset.action_space,
                                settings.algo, settings.net_arch, settings.seed,
-                               settings.device)
+                               settings.device, extractor)
     if not isinstance(dataset.observation_space, spaces.Dict):
         train_obs, val_obs = train_obs.get("obs"), val_obs.get("obs")  # type: ignore[assignment]
     policy, actor = model.policy, model.actor
@@ -434,6 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr", type=float, default=d.learning_rate)
     p.add_argument("--weight-decay", type=float, default=d.weight_decay)
     p.add_argument("--val-fraction", type=float, default=d.val_fraction)
+    p.add_argument("--no-standardise", action="store_true",
+                   help="feed the raw observations (default: standardised in the policy)")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--device", default=d.device)
@@ -455,7 +467,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             dataset_id=args.dataset, out=args.out, epochs=args.epochs, episodes=args.episodes,
             env_id=args.env, config=json_object(args.config, "config"), algo=args.algo,
             net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
-            weight_decay=args.weight_decay, val_fraction=args.val_fraction, seed=args.seed,
+            weight_decay=args.weight_decay, val_fraction=args.val_fraction,
+            standardise=not args.no_standardise, seed=args.seed,
             device=args.device, threads=args.threads, progress=not args.no_progress,
             overwrite=args.overwrite,
         )

@@ -292,14 +292,15 @@ def resolve_learning_starts(hyper: HyperParams, env: gym.Env, env_id: str) -> tu
 
 def make_model(algo: str, env: gym.Env, hyper: HyperParams, learning_starts: int, seed: int,
                buffer_size: int, tensorboard_log: str | None = None, device: str = "cpu",
-               verbose: int = 0) -> OffPolicyAlgorithm:
-    """An SB3 SAC / TQC model with ``MultiInputPolicy`` and ``HerReplayBuffer`` on ``env``."""
+               verbose: int = 0, extractor: dict[str, Any] | None = None) -> OffPolicyAlgorithm:
+    """An SB3 SAC / TQC model with ``MultiInputPolicy`` and ``HerReplayBuffer`` on ``env``
+    (``extractor``: the features-extractor policy kwargs of an ``--init`` model)."""
     from stable_baselines3 import HerReplayBuffer
 
     from agents.bc_policy import algo_class
 
     policy_kwargs: dict[str, Any] = {"net_arch": list(hyper.net_arch),
-                                     "n_critics": hyper.n_critics}
+                                     "n_critics": hyper.n_critics, **(extractor or {})}
     extra: dict[str, Any] = {}
     if algo == "tqc":
         policy_kwargs["n_quantiles"] = hyper.n_quantiles
@@ -530,15 +531,17 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
             log.warning("learning_starts=%d >= steps=%d: no gradient step will be taken",
                         learning_starts, run.steps)
         buffer_size = min(hyper.buffer_size, run.steps)
-        model = make_model(run.algo, env, hyper, learning_starts, run.seed, buffer_size,
-                           str(out / "tb") if run.tensorboard else None, run.device,
-                           run.verbose)
+        source = None
         if run.init is not None:
-            from agents.bc_policy import check_spaces, copy_actor, load_sb3_model
+            from agents.bc_policy import check_spaces, copy_actor, extractor_kwargs, load_sb3_model
 
             source = load_sb3_model(run.init, device=run.device)
             check_spaces(f"--init {run.init}", source.observation_space, source.action_space,
                          env, run.env_id)
+        model = make_model(run.algo, env, hyper, learning_starts, run.seed, buffer_size,
+                           str(out / "tb") if run.tensorboard else None, run.device,
+                           run.verbose, extractor_kwargs(source) if source else None)
+        if source is not None:
             copy_actor(source, model, str(run.init))
             log.info("actor initialised from %s", run.init)
         out.mkdir(parents=True, exist_ok=True)

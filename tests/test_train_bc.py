@@ -195,3 +195,26 @@ def test_bc_policy_fine_tunes_with_her(datasets_path, tmp_path) -> None:
     # 5 steps < learning_starts: no update, so the actor is still the BC actor
     for key, value in load_sb3_model(result.model_path).actor.state_dict().items():
         assert bool((value == started[key]).all()), key
+
+
+def test_observations_are_standardised_inside_the_saved_policy(datasets_path, tmp_path) -> None:
+    from stable_baselines3.common.torch_layers import CombinedExtractor
+
+    from agents.standardise import StandardisedExtractor
+    from agents.train_bc import load_minari_dataset, load_transitions
+
+    result = train_bc(_settings(tmp_path / "std", epochs=1))
+    extractor = load_sb3_model(result.policy_path).actor.features_extractor
+    assert isinstance(extractor, StandardisedExtractor)
+    obs, _ = load_transitions(load_minari_dataset(DATASET), np.arange(3))
+    np.testing.assert_allclose(extractor.mean_observation.numpy(), obs["observation"].mean(0),
+                               rtol=1e-5, atol=1e-6)
+    x = obs["observation"]
+    scaled = (x - extractor.mean_observation.numpy()) / extractor.std_observation.numpy()
+    varying = x.std(0) > 1e-5  # the car moves: positions and speeds vary
+    assert varying.sum() >= 2
+    np.testing.assert_allclose(scaled.std(0)[varying], 1.0, rtol=1e-3)
+
+    raw = train_bc(_settings(tmp_path / "raw", epochs=1, standardise=False))
+    extractor = load_sb3_model(raw.policy_path).actor.features_extractor
+    assert type(extractor) is CombinedExtractor
