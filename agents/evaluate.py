@@ -21,7 +21,8 @@ Per episode the report holds:
   stretches of at least 5 cm), time to park (s), the first plan's length and cusps,
   planning time (s) and planner calls, and the failure class:
   ``"planner"`` (the policy gave up: no plan), ``"tracking"`` (stopped off the goal),
-  ``"timeout"`` (truncated while driving), ``"crash"``, or ``""`` when parked.
+  ``"timeout"`` (truncated while driving), ``"crash"``, or ``""`` when parked (or, with
+  ``--stop-at-success``, when the episode ended at the env's success).
 
 So that the strict test can be measured, an episode does not end at the env's success
 termination: it runs until the car is parked and the policy is done, a crash, the time
@@ -222,6 +223,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int, stop_at_success: bool = Fa
         failure = ""
     elif crashed:
         failure = "crash"
+    elif stop_at_success and success:
+        failure = ""  # ended at the env's own success, as asked
     elif gave_up:
         failure = "planner"
     elif truncated and not bool(getattr(policy, "done", False)):
@@ -473,13 +476,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(error))
     except gym.error.Error as error:  # e.g. an env id that is not registered
         parser.error(f"cannot make env {args.env!r}: {error}")
+    if args.json is not None:  # written first: a closed stdout must not lose it
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
     print(format_report(report))
     if args.video is not None:
         print(f"wrote {args.video} ({report['video_frames']} frames, "
               f"{report['video_episodes']} episode(s))")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0
 

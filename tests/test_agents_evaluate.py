@@ -46,8 +46,8 @@ def test_summarise_counts_failures() -> None:
                 time_to_park_s=2.0, time_to_success_s=1.0, path_length_m=5.0, cusps=1,
                 final_position_error_m=0.01, final_heading_error_deg=0.1,
                 plan_status="converged", plan_path_length_m=5.0, plan_cusps=1,
-                planning_time_s=0.5, first_planning_time_s=0.5, planner_calls=1, replans=0,
-                corrections=0, gave_up=False, failure="", reason="")
+                planning_time_s=0.5, first_planning_time_s=0.5, planner_calls=1,
+                policy_time_s=0.6, replans=0, corrections=0, gave_up=False, failure="", reason="")
     failed = dict(base, seed=1, success=False, parked=False, time_to_park_s=float("nan"),
                   failure="planner", gave_up=True, plan_status="infeasible")
     report = summarise([EpisodeResult(**base), EpisodeResult(**failed)])
