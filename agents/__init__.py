@@ -12,6 +12,14 @@
 * :mod:`agents.video` — small GIF / MP4 files of episodes (subsampled, scaled down).
 * :mod:`agents.collect` — ``python -m agents.collect``: expert rollouts as a Minari
   dataset, in worker processes or on Ray, written atomically.
+* :mod:`agents.train_rl` — ``python -m agents.train_rl``: the SB3 SAC / TQC + HER baseline.
+* :mod:`agents.train_bc` — ``python -m agents.train_bc``: behaviour cloning from a Minari
+  dataset into an SB3 policy (:mod:`agents.standardise` scales its inputs);
+  :mod:`agents.bc_policy` loads and runs either kind of learned policy.
+* :mod:`agents.methods` — the methods compared: SCvx expert (two initialisations), the
+  obstacle-blind Reeds–Shepp tracker, SB3, BC.
+* :mod:`agents.benchmark` — ``python -m agents.benchmark``: every method on the same seeded
+  episodes of six scenes; tables, and plots by :mod:`agents.benchmark_plots`.
 
 Names are imported lazily, so ``import agents`` stays light.
 """

@@ -40,7 +40,6 @@ import multiprocessing as mp
 import sys
 import time
 from collections.abc import Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -55,7 +54,7 @@ log = logging.getLogger(__name__)
 BASELINES = Path(__file__).resolve().parent.parent / "benchmarks" / "baselines"
 DEFAULT_SB3 = BASELINES / "tqc_parking-v0"
 DEFAULT_BC = BASELINES / "bc"
-DEFAULT_EPISODES = 50
+DEFAULT_EPISODES = 100
 QUICK_EPISODES = 2
 CHUNK_EPISODES = 25  # episodes per worker task (one policy, planner build, model load each)
 
@@ -165,11 +164,10 @@ def run_task(task: Task) -> TaskResult:
     return TaskResult(task, tuple(results), traces)
 
 
-def _init_worker(level: int) -> None:
+def _init_worker() -> None:
     import torch
 
-    torch.set_num_threads(1)
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    torch.set_num_threads(1)  # one core per worker
 
 
 # --------------------------------------------------------------------------- tables
@@ -445,28 +443,10 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
 def _results(tasks: Sequence[Task], workers: int) -> Iterable[TaskResult]:
     """Task results as they finish: here (one worker) or in spawned processes."""
     if workers == 1 or len(tasks) <= 1:
-        for task in tasks:
-            yield run_task(task)
-        return
-    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
-                               initializer=_init_worker, initargs=(logging.getLogger().level,))
-    finished = False
-    try:
-        pending: set[Future[TaskResult]] = {pool.submit(run_task, t) for t in tasks}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                try:
-                    yield future.result()
-                except Exception as error:
-                    raise BenchmarkError(f"a worker failed: {type(error).__name__}: {error}"
-                                         ) from error
-        finished = True
-    finally:
-        if not finished:  # stop now: do not wait for the tasks still running
-            for process in list(getattr(pool, "_processes", {}).values()):
-                process.terminate()
-        pool.shutdown(wait=True, cancel_futures=True)
+        return (run_task(task) for task in tasks)
+    from agents.processes import results_as_completed
+
+    return results_as_completed(run_task, tasks, workers, BenchmarkError, _init_worker)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

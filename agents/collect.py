@@ -55,7 +55,6 @@ import logging
 import math
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -273,11 +272,9 @@ class Worker:
 _PROCESS_WORKER: Worker | None = None
 
 
-def _init_process(settings: CollectSettings, level: int) -> None:
-    """Worker-process initializer: Ctrl-C is the parent's to handle; build the worker."""
+def _init_process(settings: CollectSettings) -> None:
+    """Worker-process setup: build the worker (see :func:`agents.processes.init_worker`)."""
     global _PROCESS_WORKER
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s[%(process)d]: %(message)s")
     _PROCESS_WORKER = Worker(settings)
 
 
@@ -298,32 +295,10 @@ def _run_here(settings: CollectSettings) -> Iterator[EpisodeRecord]:
 
 def _run_processes(settings: CollectSettings, workers: int) -> Iterator[EpisodeRecord]:
     """Episodes in ``workers`` spawned processes, yielded as they finish."""
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
+    from agents.processes import results_as_completed
 
-    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
-                               initializer=_init_process,
-                               initargs=(settings, logging.getLogger().level))
-    finished = False
-    try:
-        pending = {pool.submit(_run_in_process, i) for i in range(settings.episodes)}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                try:
-                    yield future.result()
-                except BrokenProcessPool as error:
-                    raise CollectError(f"a worker process died: {error}") from error
-                except Exception as error:
-                    raise CollectError(f"a worker failed: {type(error).__name__}: {error}"
-                                       ) from error
-        finished = True
-    finally:
-        if not finished:  # stop now: do not wait for the episodes still running
-            for process in list(getattr(pool, "_processes", {}).values()):
-                process.terminate()
-        pool.shutdown(wait=True, cancel_futures=True)
+    return results_as_completed(_run_in_process, range(settings.episodes), workers,
+                                CollectError, _init_process, (settings,))
 
 
 def _run_ray(settings: CollectSettings, address: str, workers: int | None
