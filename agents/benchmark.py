@@ -54,7 +54,7 @@ log = logging.getLogger(__name__)
 BASELINES = Path(__file__).resolve().parent.parent / "benchmarks" / "baselines"
 DEFAULT_SB3 = BASELINES / "tqc_parking-v0"
 DEFAULT_BC = BASELINES / "bc"
-DEFAULT_EPISODES = 100
+DEFAULT_EPISODES = 50
 QUICK_EPISODES = 2
 CHUNK_EPISODES = 25  # episodes per worker task (one policy, planner build, model load each)
 
@@ -69,6 +69,7 @@ class Scene:
         env_id: Gymnasium id.
         config: env config (highway-env ``config`` / park_env keywords).
         bc_run: the folder under ``--bc`` whose policy runs on this scene.
+        skipped: methods not run on this scene unless ``--methods`` names them, with why.
     """
 
     name: str
@@ -76,6 +77,7 @@ class Scene:
     env_id: str
     config: dict[str, Any] = field(default_factory=dict)
     bc_run: str = ""
+    skipped: dict[str, str] = field(default_factory=dict)
 
     @property
     def bc_folder(self) -> str:
@@ -89,7 +91,10 @@ SCENES = (
     Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0"),
     Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0"),
     Scene("bay", "bay between cars", "ParkEnv/Bay-v0"),
-    Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0"),
+    Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0",
+          skipped={"scvx_linear": "not in the default run: from a straight line through the "
+                                  "parked cars the expert plans 2-55 s an episode (27 s mean "
+                                  "over 25 measured episodes)"}),
 )
 SCENE_BY_NAME = {s.name: s for s in SCENES}
 
@@ -332,6 +337,7 @@ class BenchmarkSettings:
     seed: int = 2000
     scenes: tuple[str, ...] = tuple(s.name for s in SCENES)
     methods: tuple[str, ...] = METHODS
+    all_pairs: bool = False  # also the scene-method pairs a Scene skips by default
     sb3: Path = DEFAULT_SB3
     bc: Path = DEFAULT_BC
     workers: int = 2
@@ -366,6 +372,8 @@ def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
     for name in settings.scenes:
         scene = SCENE_BY_NAME[name]
         for method in settings.methods:
+            if method in scene.skipped and not settings.all_pairs:
+                continue
             model = model_for(method, scene, settings.sb3, settings.bc)
             if model is not None:
                 model = resolve_policy_path(model)  # FileNotFoundError names it
@@ -390,6 +398,13 @@ def _rows(settings: BenchmarkSettings, output: Output) -> list[dict[str, Any]]:
             if mine:
                 model = model_for(method, scene, settings.sb3, settings.bc)
                 rows.append(summarise_cell(scene, method, mine, model))
+                if method in scene.skipped and not settings.all_pairs:
+                    rows[-1]["note"] = f"{len(mine)} episodes from an earlier run; " \
+                        + scene.skipped[method]
+            elif method in scene.skipped:
+                rows.append({**{k: math.nan for k in SUMMARY_COLUMNS}, "scene": name,
+                             "method": method, "episodes": 0, "train_env_steps": 0,
+                             "expert_episodes": 0, "note": scene.skipped[method]})
     return rows
 
 
@@ -461,7 +476,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_EPISODES} episodes per scene and method (CI)")
     parser.add_argument("--scenes", help=f"comma-separated subset of {','.join(SCENE_BY_NAME)}")
-    parser.add_argument("--methods", help=f"comma-separated subset of {','.join(METHODS)}")
+    parser.add_argument("--methods", help=f"comma-separated subset of {','.join(METHODS)} "
+                        "(given, every named method runs on every scene)")
     parser.add_argument("--sb3", type=Path, default=DEFAULT_SB3,
                         help="SB3 baseline: model zip or agents.train_rl run folder")
     parser.add_argument("--bc", type=Path, default=DEFAULT_BC,
@@ -484,6 +500,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             out=args.out, episodes=episodes, seed=args.seed,
             scenes=tuple(args.scenes.split(",")) if args.scenes else BenchmarkSettings.scenes,
             methods=tuple(args.methods.split(",")) if args.methods else METHODS,
+            all_pairs=bool(args.methods),
             sb3=args.sb3, bc=args.bc, workers=args.workers, traces=args.traces,
             resume=args.resume, overwrite=args.overwrite, plots=not args.no_plots,
             progress=not args.quiet)

@@ -32,7 +32,12 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     assert list(rows[0]) == list(SUMMARY_COLUMNS)
     assert {(r["scene"], r["method"]) for r in rows} == {
         (s.name, m) for s in SCENES for m in METHODS}
+    skipped = {(s.name, m) for s in SCENES for m in s.skipped}
+    assert skipped == {("parallel", "scvx_linear")}
     for r in rows:
+        if (r["scene"], r["method"]) in skipped:  # listed with the reason, not run
+            assert int(r["episodes"]) == 0 and "default run" in r["note"]
+            continue
         assert int(r["episodes"]) == benchmark.QUICK_EPISODES
         for key in ("success_rate", "parked_rate", "crash_rate"):
             assert 0.0 <= float(r[key]) <= 1.0
@@ -42,7 +47,7 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     assert all(int(r["expert_episodes"]) > 0 for r in rows if r["method"] == "bc")
     assert all(int(r["train_env_steps"]) == 0 for r in rows if r["method"] != "sb3")
     episodes = read_csv(out / "episodes.csv")
-    assert len(episodes) == len(SCENES) * len(METHODS) * benchmark.QUICK_EPISODES
+    assert len(episodes) == (len(SCENES) * len(METHODS) - len(skipped)) * benchmark.QUICK_EPISODES
     table = (out / "results.md").read_text()
     assert "complete" in table and "INCOMPLETE" not in table
     for label in LABELS.values():
@@ -50,7 +55,8 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     for figure in ("success.png", "path_length.png", "trajectories.png", "rl_curve.png"):
         assert (out / figure).stat().st_size > 1000, figure
     traces = json.loads((out / "traces.json").read_text())
-    assert set(traces) == {f"{s.name}/{m}" for s in SCENES for m in METHODS}
+    assert set(traces) == {f"{s.name}/{m}" for s in SCENES for m in METHODS
+                           if (s.name, m) not in skipped}
 
 
 def small(out: Path, **changes) -> BenchmarkSettings:
