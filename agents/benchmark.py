@@ -39,7 +39,7 @@ import math
 import multiprocessing as mp
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Generator, Iterable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -412,7 +412,9 @@ def _header(settings: BenchmarkSettings, wall_s: float, complete: bool) -> str:
     state = "complete" if complete else "INCOMPLETE (interrupted; finished episodes only)"
     return (f"Benchmark: {settings.episodes} episodes per scene (seeds {settings.seed}–"
             f"{settings.seed + settings.episodes - 1}), {state}, {wall_s:.0f} s wall time "
-            f"with {settings.workers} worker(s).")
+            f"with {settings.workers} worker(s)"
+            + (" in this resumed invocation (earlier episodes ran before)." if settings.resume
+               else "."))
 
 
 def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
@@ -432,8 +434,9 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
     bar = tqdm(total=sum(len(t.seeds) for t in tasks), desc="benchmark", unit="ep",
                disable=not settings.progress, file=sys.stderr)
     complete = False
+    results = _results(tasks, settings.workers)
     try:
-        for result in _results(tasks, settings.workers):
+        for result in results:
             output.add(result)
             bar.update(len(result.episodes))
             bar.set_postfix_str(f"{result.task.scene.name}/{result.task.method}")
@@ -441,6 +444,7 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
                                 _header(settings, time.perf_counter() - t0, False))
         complete = True
     finally:
+        results.close()  # stops the worker processes now, even when interrupted mid-write
         bar.close()
         rows = _rows(settings, output)
         output.write_tables(rows, _header(settings, time.perf_counter() - t0, complete))
@@ -455,7 +459,7 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
     return rows
 
 
-def _results(tasks: Sequence[Task], workers: int) -> Iterable[TaskResult]:
+def _results(tasks: Sequence[Task], workers: int) -> Generator[TaskResult, None, None]:
     """Task results as they finish: here (one worker) or in spawned processes."""
     if workers == 1 or len(tasks) <= 1:
         return (run_task(task) for task in tasks)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import signal
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
@@ -31,7 +31,7 @@ def init_worker(level: int, setup: Callable[..., None] | None = None, *args: Any
 def results_as_completed(fn: Callable[[T], R], items: Iterable[T], workers: int,
                          error: type[Exception] = RuntimeError,
                          setup: Callable[..., None] | None = None,
-                         setup_args: tuple[Any, ...] = ()) -> Iterator[R]:
+                         setup_args: tuple[Any, ...] = ()) -> Generator[R, None, None]:
     """``fn(item)`` for every item in ``workers`` spawned processes, in finishing order.
 
     ``setup(*setup_args)`` runs once in each worker (module-level callables only: they
@@ -57,4 +57,4 @@ def results_as_completed(fn: Callable[[T], R], items: Iterable[T], workers: int,
         if not finished:  # stop now: do not wait for the tasks still running
             for process in list(getattr(pool, "_processes", {}).values()):
                 process.terminate()
-        pool.shutdown(wait=True, cancel_futures=True)
+        pool.shutdown(wait=finished, cancel_futures=True)
