@@ -39,9 +39,8 @@ class TrustRegion:
         minimum / maximum: the radius never leaves this range.
         maximum_cold: from the straight-line guess the radius never grows above this.
             The first cold step's ratio is ~1 (the guess's defects are nearly linear
-            about it), and doubling the radius then overshoots: on 60 seeded paper
-            scenes the second step was rejected in nearly every plan; capping saves
-            0.8 (parallel) and 0.4 (reverse) iterations a plan at equal success.
+            about it), and doubling the radius then overshoots: the second step was
+            rejected in nearly every straight-line plan of the paper's scenes.
         reject_below: ratio below which the step is rejected (rho_0).
         shrink_below: ratio below which an accepted step shrinks the radius (rho_1).
         grow_above: ratio above which the radius grows (rho_2).
