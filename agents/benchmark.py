@@ -39,6 +39,7 @@ import math
 import multiprocessing as mp
 import sys
 import time
+from collections import defaultdict
 from collections.abc import Generator, Iterable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -389,12 +390,15 @@ def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
 
 
 def _rows(settings: BenchmarkSettings, output: Output) -> list[dict[str, Any]]:
+    cells: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for e in output.episodes:  # one pass, rather than one per scene and method
+        if settings.seed <= int(e["seed"]) < settings.seed + settings.episodes:
+            cells[(e["scene"], e["method"])].append(e)
     rows = []
     for name in settings.scenes:
         scene = SCENE_BY_NAME[name]
         for method in settings.methods:
-            mine = [e for e in output.episodes if e["scene"] == name and e["method"] == method
-                    and settings.seed <= int(e["seed"]) < settings.seed + settings.episodes]
+            mine = cells.get((name, method))
             if mine:
                 model = model_for(method, scene, settings.sb3, settings.bc)
                 rows.append(summarise_cell(scene, method, mine, model))

@@ -55,7 +55,6 @@ import logging
 import math
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -393,31 +392,24 @@ def _datasets_path(path: Path) -> Iterator[None]:
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
-def _versions() -> dict[str, str]:
-    from importlib import metadata
+#: The packages whose versions a dataset's metadata records.
+DATASET_PACKAGES = ("scvx-parking", "gymnasium", "highway-env", "minari", "numpy", "cvxpy",
+                    "clarabel")
 
-    out = {"python": sys.version.split()[0]}
-    for name in ("scvx-parking", "gymnasium", "highway-env", "minari", "numpy", "cvxpy",
-                 "clarabel"):
-        with contextlib.suppress(metadata.PackageNotFoundError):
-            out[name] = metadata.version(name)
-    return out
+
+def _versions() -> dict[str, str]:
+    """Versions of Python and the installed :data:`DATASET_PACKAGES`."""
+    from agents.provenance import package_versions
+
+    return {k: v for k, v in package_versions(DATASET_PACKAGES).items() if v is not None}
 
 
 def _git_commit() -> str | None:
     """``HEAD`` of the checkout this package runs from (``+dirty`` if modified), if any."""
-    root = Path(__file__).resolve().parent.parent
-    if not (root / ".git").exists():
-        return None
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=True,
-                              capture_output=True, text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
-                                "--untracked-files=no"], check=True, capture_output=True,
-                               text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head + ("+dirty" if dirty else "")
+    from agents.provenance import git_commit
+
+    git = git_commit()
+    return None if git is None else git["commit"] + ("+dirty" if git["dirty"] else "")
 
 
 def settings_record(settings: CollectSettings) -> dict[str, Any]:

@@ -101,21 +101,32 @@ class EpisodeResult:
     reason: str
 
 
+class EnvIdError(ValueError):
+    """An env id that Gymnasium cannot make (the message names it)."""
+
+
 def make_env(env_id: str, config: dict[str, Any] | None = None, **kwargs: Any) -> gym.Env:
     """``gymnasium.make`` for park_env ids (config as keywords) and highway-env ids
-    (``config=``)."""
+    (``config=``).
+
+    Raises:
+        EnvIdError: the id is not registered (or Gymnasium refuses it otherwise).
+    """
     config = dict(config or {})
     if env_id.startswith("ParkEnv/"):
         import park_env  # noqa: F401  (registers the ids)
 
-        return gym.make(env_id, **config, **kwargs)
+        make_kwargs = {**config, **kwargs}
+    else:
+        try:
+            import highway_env  # noqa: F401  (registers parking-v0 and friends)
+        except ImportError:  # pragma: no cover - highway-env is a dependency
+            log.warning("highway_env is not importable; trying gymnasium.make(%r) as is", env_id)
+        make_kwargs = {"config": config, **kwargs} if config else dict(kwargs)
     try:
-        import highway_env  # noqa: F401  (registers parking-v0 and friends)
-    except ImportError:  # pragma: no cover - highway-env is a dependency
-        log.warning("highway_env is not importable; trying gymnasium.make(%r) as is", env_id)
-    if config:
-        return gym.make(env_id, config=config, **kwargs)
-    return gym.make(env_id, **kwargs)
+        return gym.make(env_id, **make_kwargs)
+    except gym.error.Error as error:
+        raise EnvIdError(f"cannot make env {env_id!r}: {error}") from error
 
 
 def make_policy(name: str, env: gym.Env, planner: dict[str, Any] | None = None,
@@ -474,8 +485,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except (FileNotFoundError, PolicyLoadError) as error:
         parser.error(str(error))
-    except gym.error.Error as error:  # e.g. an env id that is not registered
-        parser.error(f"cannot make env {args.env!r}: {error}")
+    except EnvIdError as error:
+        parser.error(str(error))
     if args.json is not None:  # written first: a closed stdout must not lose it
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=2) + "\n")

@@ -144,6 +144,8 @@ class ExpertPolicy:
         tracker_settings: settings of the tracking controller.
         settings: the policy's own settings (:class:`ExpertSettings`).
         adapter: a ready adapter (default: :func:`agents.adapters.make_adapter`).
+        planner: the planner to call (default: a ``Planner(planner_settings)``), e.g.
+            :class:`agents.methods.ObstacleBlindPlanner`.
 
     Raises:
         EnvReadError: the env's internals cannot be read (raised here, at construction,
@@ -158,6 +160,7 @@ class ExpertPolicy:
         tracker_settings: TrackerSettings | None = None,
         settings: ExpertSettings | None = None,
         adapter: EnvAdapter | None = None,
+        planner: Planner | None = None,
     ) -> None:
         self.env = env
         self.settings = settings or ExpertSettings()
@@ -165,7 +168,8 @@ class ExpertPolicy:
             self.settings = replace(self.settings, replan_error_m=float(replan_error_m))
         self.planner_settings = planner_settings or PlannerSettings()
         self.tracker_settings = tracker_settings or TrackerSettings()
-        self.planner = Planner(self.planner_settings)  # one per policy: caches subproblems
+        # one per policy: it caches the built subproblems
+        self.planner = planner or Planner(self.planner_settings)
         self._adapter = adapter
         if adapter is None and _ready(env):
             self._adapter = make_adapter(env, self.settings.compensate_discretisation)
@@ -209,10 +213,7 @@ class ExpertPolicy:
         its seed, so :mod:`agents.collect` gives the same dataset with any number of
         workers.
         """
-        for sub in getattr(self.planner, "_subproblems", {}).values():
-            cache = getattr(getattr(sub, "problem", None), "_solver_cache", None)
-            if isinstance(cache, dict):
-                cache.clear()
+        self.planner.forget_solver_state()
 
     @property
     def adapter(self) -> EnvAdapter:

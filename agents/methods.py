@@ -40,24 +40,17 @@ LABELS = {
 LEARNED = ("sb3", "bc")
 
 
-class ObstacleBlindPlanner:
+class ObstacleBlindPlanner(Planner):
     """A :class:`~planner.Planner` that plans every scene as if it were empty.
 
     Obstacles and bounds are dropped and the Reeds–Shepp warm start is used, so the
     plan is the shortest Reeds–Shepp manoeuvre made drivable (speed, steering limits).
     """
 
-    def __init__(self, settings: PlannerSettings) -> None:
-        self._planner = Planner(settings.with_(init="rs"))
-
-    @property
-    def _subproblems(self) -> dict[Any, Any]:  # read by ExpertPolicy.forget_solver_state
-        return self._planner._subproblems
-
     def plan(self, scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:
         """Plan ``scenario`` without its obstacles and bounds (see the class doc)."""
         empty = replace(scenario, obstacles=(), bounds=None)
-        return self._planner.plan(empty, settings.with_(init="rs") if settings else None)
+        return super().plan(empty, (settings or self.settings).with_(init="rs"))
 
 
 @dataclass(frozen=True)
@@ -102,20 +95,18 @@ def make_method_policy(method: str, env: gym.Env, model: str | Path | None = Non
         ValueError: unknown method, or a learned method without ``model``.
         FileNotFoundError / agents.bc_policy.PolicyLoadError: the model cannot be loaded.
     """
+    from agents.evaluate import make_policy
     from agents.expert import ExpertPolicy
 
     if method == "scvx_linear":
-        return ExpertPolicy(env, PlannerSettings(init="linear"))
+        return make_policy("expert", env, planner={"init": "linear"})
     if method == "scvx_rs":
-        return ExpertPolicy(env, PlannerSettings(init="rs"))
+        return make_policy("expert", env, planner={"init": "rs"})
     if method == "rs_blind":
-        policy = ExpertPolicy(env, PlannerSettings(init="rs"))
-        policy.planner = ObstacleBlindPlanner(policy.planner_settings)  # type: ignore[assignment]
-        return policy
+        settings = PlannerSettings(init="rs")
+        return ExpertPolicy(env, settings, planner=ObstacleBlindPlanner(settings))
     if method in LEARNED:
         if model is None:
             raise ValueError(f"method {method!r} needs a model path")
-        from agents.bc_policy import load_policy
-
-        return load_policy(model, env)
+        return make_policy(str(model), env)
     raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")

@@ -290,13 +290,8 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
     import torch
     from tqdm import tqdm
 
-    from agents.train_rl import (
-        git_commit,
-        machine_info,
-        make_training_env,
-        package_versions,
-        write_json,
-    )
+    from agents.evaluate import make_env
+    from agents.provenance import git_commit, machine_info, package_versions, write_json
 
     out = settings.out
     if (out / "run.json").exists() and not settings.overwrite:
@@ -305,7 +300,7 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
     dataset = load_minari_dataset(settings.dataset_id)
     recorded_env = dataset_env_id(dataset)
     if settings.env_id is not None:
-        env = make_training_env(settings.env_id, settings.config)
+        env = make_env(settings.env_id, settings.config)
         try:
             check_dataset_env(dataset, settings.env_id, env)
         finally:
@@ -456,8 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from agents.evaluate import json_object
-    from agents.train_rl import EnvIdError
+    from agents.evaluate import EnvIdError, json_object
 
     parser = build_parser()
     args = parser.parse_args(argv)

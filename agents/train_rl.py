@@ -47,24 +47,22 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import logging
 import math
-import os
-import platform
 import shlex
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+
+from agents.evaluate import EnvIdError, make_env
+from agents.provenance import git_commit, machine_info, package_versions, write_json
 
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -74,9 +72,6 @@ log = logging.getLogger(__name__)
 ALGOS = ("sac", "tqc")
 EVAL_COLUMNS = ("env_steps", "wall_time_s", "episodes", "success_rate", "parked_rate",
                 "crash_rate", "mean_return", "mean_episode_steps")
-#: Packages whose versions go into run.json.
-VERSION_PACKAGES = ("scvx-parking", "stable-baselines3", "sb3-contrib", "torch", "gymnasium",
-                    "highway-env", "numpy", "minari")
 
 
 @dataclass(frozen=True)
@@ -229,24 +224,6 @@ class TrainResult:
     wall_time_s: float
     final_eval: EvalSummary | None
     status: str
-
-
-class EnvIdError(ValueError):
-    """An env id that Gymnasium (with highway-env and park_env imported) does not know."""
-
-
-def make_training_env(env_id: str, config: dict[str, Any] | None = None) -> gym.Env:
-    """:func:`agents.evaluate.make_env`, with a clear error for an unknown id.
-
-    Raises:
-        EnvIdError: the id is not registered (the message names it).
-    """
-    from agents.evaluate import make_env
-
-    try:
-        return make_env(env_id, config)
-    except gym.error.Error as error:
-        raise EnvIdError(f"cannot make env {env_id!r}: {error}") from error
 
 
 def episode_length(env: gym.Env) -> int | None:
@@ -444,60 +421,6 @@ def plot_learning_curve(eval_csv: Path, png: Path, title: str = "") -> Path:
     return png
 
 
-def package_versions() -> dict[str, str | None]:
-    """Versions of Python and of :data:`VERSION_PACKAGES` (``None``: not installed)."""
-    versions: dict[str, str | None] = {"python": platform.python_version()}
-    for name in VERSION_PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
-    return versions
-
-
-def git_commit() -> dict[str, Any] | None:
-    """The repository's HEAD commit and whether the tree has changes, if it is a git tree."""
-    root = Path(__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
-                              text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=root, capture_output=True, text=True, timeout=10,
-                               check=True).stdout.strip() != ""
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return {"commit": head, "dirty": dirty}
-
-
-def machine_info() -> dict[str, Any]:
-    """CPU count, torch threads and platform (where the wall time was measured)."""
-    import torch
-
-    return {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-            "platform": platform.platform(), "processor": platform.processor() or None}
-
-
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    """Write ``data`` as indented JSON (NaN and inf as null), atomically."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(_json_safe(data), indent=2) + "\n")
-    tmp.replace(path)
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, np.generic):
-        return _json_safe(value.item())
-    return value
-
-
 def train(run: RunSettings, hyper: HyperParams | None = None,
           command: str | None = None) -> TrainResult:
     """Train ``run.algo`` with HER on ``run.env_id``; see the module doc for the outputs.
@@ -523,8 +446,8 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
                               "or choose another --out")
     if run.threads is not None:
         torch.set_num_threads(run.threads)
-    env = make_training_env(run.env_id, run.config)
-    eval_env = make_training_env(run.env_id, run.config)
+    env = make_env(run.env_id, run.config)
+    eval_env = make_env(run.env_id, run.config)
     try:
         learning_starts, length = resolve_learning_starts(hyper, env, run.env_id)
         if learning_starts >= run.steps:

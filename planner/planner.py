@@ -81,6 +81,12 @@ class Planner:
         self._subproblems[structure] = sub
         return sub, build_s
 
+    def forget_solver_state(self) -> None:
+        """Make the next plans independent of the plans made before (the built
+        subproblems stay; see :meth:`ConvexSubproblem.forget_solver_state`)."""
+        for sub in self._subproblems.values():
+            sub.forget_solver_state()
+
     # ------------------------------------------------------------------ public
     def plan(self, scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:
         settings = settings or self.settings

@@ -180,6 +180,12 @@ class ConvexSubproblem:
         # costs no more than the others and the build time is accounted where it happens
         self.problem.get_problem_data(_SOLVERS[structure.solver][0])
 
+    def forget_solver_state(self) -> None:
+        """Drop the solver object cvxpy keeps between solves (its default
+        ``warm_start=True`` updates it in place), so the next solve depends only on the
+        parameters, not on what was solved before; the compiled problem stays."""
+        self.problem._solver_cache.clear()
+
     # ------------------------------------------------------------------ updates
     def set_problem(
         self, scaling: Scaling, start: np.ndarray, goal: np.ndarray, v_lo: np.ndarray,

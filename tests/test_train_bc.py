@@ -176,10 +176,11 @@ def test_dataset_for_another_env_is_refused(datasets_path, tmp_path) -> None:
 def test_bc_policy_fine_tunes_with_her(datasets_path, tmp_path) -> None:
     from stable_baselines3 import SAC, HerReplayBuffer
 
-    from agents.train_rl import HyperParams, RunSettings, make_training_env, train
+    from agents.evaluate import make_env
+    from agents.train_rl import HyperParams, RunSettings, train
 
     bc = train_bc(_settings(tmp_path / "bc", epochs=2))
-    env = make_training_env(ENV, {"max_episode_steps": 20})
+    env = make_env(ENV, {"max_episode_steps": 20})
     model = SAC.load(bc.policy_path, env=env, replay_buffer_class=HerReplayBuffer,
                      buffer_size=100, learning_starts=21)
     model.learn(30)

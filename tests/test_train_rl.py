@@ -15,13 +15,13 @@ import pytest
 
 import park_env  # noqa: F401  (registers the ids)
 from agents.bc_policy import PolicyLoadError, load_policy, load_sb3_model
+from agents.evaluate import make_env
 from agents.train_rl import (
     EVAL_COLUMNS,
     HyperParams,
     RunSettings,
     episode_length,
     main,
-    make_training_env,
     resolve_learning_starts,
     train,
 )
@@ -79,7 +79,7 @@ def test_smoke_run_writes_model_eval_and_run_json(tmp_path, capsys) -> None:
 
     from stable_baselines3 import SAC
 
-    model = SAC.load(out / "model.zip", env=make_training_env(ENV, {"max_episode_steps": 40}))
+    model = SAC.load(out / "model.zip", env=make_env(ENV, {"max_episode_steps": 40}))
     assert model.num_timesteps == 300
 
 
@@ -118,9 +118,9 @@ def test_highway_parking_smoke_run(tmp_path) -> None:
 
 
 def test_episode_length_and_learning_starts() -> None:
-    assert episode_length(make_training_env("parking-v0")) == 500  # 100 s at 5 Hz
-    assert episode_length(make_training_env(ENV)) == 300
-    short = make_training_env(ENV, {"max_episode_steps": 40})
+    assert episode_length(make_env("parking-v0")) == 500  # 100 s at 5 Hz
+    assert episode_length(make_env(ENV)) == 300
+    short = make_env(ENV, {"max_episode_steps": 40})
     assert episode_length(short) == 40
     assert resolve_learning_starts(HyperParams(), short, ENV) == (41, 40)
     assert resolve_learning_starts(HyperParams(learning_starts=100), short, ENV) == (100, 40)
@@ -188,7 +188,7 @@ def test_loaded_policy_runs_in_agents_evaluate(tmp_path) -> None:
                       eval_episodes=1, config={"max_episode_steps": 5}, checkpoint_freq=0,
                       progress=False, tensorboard=False)
     train(run, HyperParams(net_arch=(8,), batch_size=4))
-    env = make_training_env(ENV, {"max_episode_steps": 12})
+    env = make_env(ENV, {"max_episode_steps": 12})
     policy = load_policy(tmp_path, env)
     result = run_episode(env, policy, seed=3)
     assert 1 <= result.steps <= 12 and result.seed == 3
