@@ -54,10 +54,15 @@ class SubproblemSolution:
 
 #: Interior-point tolerances: 1e-6 is ample for a subproblem whose answer only guides
 #: the next linearisation, and saves about a fifth of the iterations of the defaults.
-_SOLVERS = {
-    "clarabel": (cp.CLARABEL, {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}),
-    "ecos": (cp.ECOS, {"abstol": 1e-6, "reltol": 1e-6, "feastol": 1e-6}),
+_TOLERANCES = {
+    "clarabel": {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6},
+    "ecos": {"abstol": 1e-6, "reltol": 1e-6, "feastol": 1e-6},
 }
+#: Options tried first. Clarabel's iterative refinement of every KKT solve (to 1e-13)
+#: takes half its time on these small SOCPs and changes the optimal cost by ~1e-5
+#: relative, far below what moves an SCvx step; a failed fast solve is retried with it.
+_FAST = {"clarabel": {"iterative_refinement_enable": False}, "ecos": {}}
+_SOLVER_IDS = {"clarabel": cp.CLARABEL, "ecos": cp.ECOS}
 
 
 class SubproblemError(RuntimeError):
@@ -178,7 +183,7 @@ class ConvexSubproblem:
             raise AssertionError("subproblem must be DPP to be re-solved without rebuilding")
         # compile now (cvxpy caches the parametrised program), so that the first solve
         # costs no more than the others and the build time is accounted where it happens
-        self.problem.get_problem_data(_SOLVERS[structure.solver][0])
+        self.problem.get_problem_data(_SOLVER_IDS[structure.solver])
 
     def forget_solver_state(self) -> None:
         """Drop the solver object cvxpy keeps between solves (its default
@@ -232,17 +237,16 @@ class ConvexSubproblem:
         self.radius.value = radius
 
     def solve(self) -> SubproblemSolution:
-        """Solve; raise SubproblemError when the solver fails or gives no point."""
-        solver, options = _SOLVERS[self.structure.solver]
-        try:
-            self.problem.solve(solver=solver, **options)
-        except cp.error.SolverError as error:
-            raise SubproblemError(f"{self.structure.solver} failed: {error}") from None
-        if self.problem.status not in ("optimal", "optimal_inaccurate") or self.Xh.value is None:
-            raise SubproblemError(f"{self.structure.solver} returned status {self.problem.status}")
-        if not (np.all(np.isfinite(self.Xh.value)) and np.all(np.isfinite(self.Uh.value))
-                and np.all(np.isfinite(self.sh.value))):
-            raise SubproblemError(f"{self.structure.solver} returned a non-finite point")
+        """Solve; raise SubproblemError when the solver fails or gives no point.
+
+        The fast options are tried first; a failure is retried once with the solver's
+        careful defaults before it is reported."""
+        name = self.structure.solver
+        error = self._try_solve(_TOLERANCES[name] | _FAST[name])
+        if error and _FAST[name]:
+            error = self._try_solve(_TOLERANCES[name])
+        if error:
+            raise SubproblemError(f"{name} {error}")
         sc = self.scaling
         stats = self.problem.solver_stats
         return SubproblemSolution(
@@ -257,3 +261,16 @@ class ConvexSubproblem:
             virtual_control_penalty=float(self.w["virtual_control"].value * self.vc_cost.value),
             buffer_penalty=float(self.w["buffer"].value * self.buf_cost.value),
         )
+
+    def _try_solve(self, options: dict) -> str | None:
+        """One solve with these options; what went wrong, or None for a usable point."""
+        try:
+            self.problem.solve(solver=_SOLVER_IDS[self.structure.solver], **options)
+        except cp.error.SolverError as error:
+            return f"failed: {error}"
+        if self.problem.status not in ("optimal", "optimal_inaccurate") or self.Xh.value is None:
+            return f"returned status {self.problem.status}"
+        if not (np.all(np.isfinite(self.Xh.value)) and np.all(np.isfinite(self.Uh.value))
+                and np.all(np.isfinite(self.sh.value))):
+            return "returned a non-finite point"
+        return None

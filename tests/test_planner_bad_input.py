@@ -179,6 +179,24 @@ def test_non_optimal_solver_status_becomes_solver_error(planner, monkeypatch, st
     assert status in plan.reason
 
 
+def test_failed_fast_solve_is_retried_with_careful_options(planner, monkeypatch) -> None:
+    """Clarabel runs without iterative refinement first; when that fails the same
+    subproblem is solved again with refinement, and the plan does not notice."""
+    original = cp.Problem.solve
+    options_seen = []
+
+    def fast_fails(self, *args, **kwargs):
+        options_seen.append(kwargs.get("iterative_refinement_enable", True))
+        if kwargs.get("iterative_refinement_enable") is False:
+            raise cp.error.SolverError("injected: fast solve failed")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(cp.Problem, "solve", fast_fails)
+    plan = planner.plan(make_scene("paper_reverse"))
+    assert plan.status == "converged", plan.reason
+    assert options_seen[:2] == [False, True]
+
+
 def test_solver_error_after_some_iterations_keeps_the_log(planner, monkeypatch) -> None:
     original = ConvexSubproblem.solve
     count = {"n": 0}
