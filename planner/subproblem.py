@@ -8,11 +8,13 @@ driving directions and the constraint rows — is a ``cp.Parameter``; the struct
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
 
+from planner.cone_program import ConeProgram, UnsupportedProgramError
 from planner.constraints.rows import Rows
 from planner.discretisation import Discretisation, Layout
 from planner.scaling import Scaling
@@ -64,6 +66,22 @@ _TOLERANCES = {
 _FAST = {"clarabel": {"iterative_refinement_enable": False}, "ecos": {}}
 _SOLVER_IDS = {"clarabel": cp.CLARABEL, "ecos": cp.ECOS}
 
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class _Point:
+    """The solver's answer in scaled variables, before it is unscaled."""
+
+    Xh: np.ndarray
+    Uh: np.ndarray
+    sh: np.ndarray
+    nu: np.ndarray
+    buf: np.ndarray
+    cost: float
+    solve_time_s: float
+    iterations: int
+
 
 class SubproblemError(RuntimeError):
     """The convex solver failed or returned no usable point."""
@@ -105,7 +123,9 @@ class ConvexSubproblem:
         self.Uh = Uh = cp.Variable((N, 2), name="u_hat")
         self.sh = sh = cp.Variable(S, name="sigma_hat")
         self.nu = nu = cp.Variable((M, 3), name="virtual_control")
-        self.buf = buf = cp.Variable(Q, nonneg=True, name="virtual_buffer")
+        # (nonneg as a constraint, not an attribute: cvxpy would swap in a new variable)
+        self.buf = buf = cp.Variable(Q, name="virtual_buffer")
+        self._variables = (Xh, Uh, sh, nu, buf)
 
         # ---- parameters: every coefficient multiplies a hat variable directly (DPP)
         P = cp.Parameter
@@ -150,7 +170,7 @@ class ConvexSubproblem:
                 cons.append(Uh[ends[:-1], 1] == Uh[starts[1:], 1])
         # convex control bounds: the direction of each section is a sign bound on v
         cons += [Uh[:, 0] >= self.v_lo, Uh[:, 0] <= self.v_hi, cp.abs(Uh[:, 1]) <= 1.0,
-                 sh >= self.sigma_lo, sh <= self.sigma_hi]
+                 sh >= self.sigma_lo, sh <= self.sigma_hi, buf >= 0]
         # path rows (obstacles, bounds, triggers) over both nodes of each interval, with
         # a virtual buffer per interval
         if R:
@@ -173,23 +193,31 @@ class ConvexSubproblem:
             jerk = jerk + cp.norm(dU[:, 0], 2) + cp.norm(dU[:, 1], 2)
             dP = Xh[rows][1:, :2] - Xh[rows][:-1, :2]
             length = length + cp.sum(cp.norm(dP, 2, axis=1))
-        self.vc_cost = cp.sum(cp.abs(nu))
-        self.buf_cost = cp.sum(buf)
-        objective = (self.w["duration"] * cp.sum(sh) + self.w["virtual_control"] * self.vc_cost
+        objective = (self.w["duration"] * cp.sum(sh)
+                     + self.w["virtual_control"] * cp.sum(cp.abs(nu))
                      + self.w["jerk"] * jerk + self.w["length"] * length
-                     + self.w["buffer"] * self.buf_cost)
+                     + self.w["buffer"] * cp.sum(buf))
         self.problem = cp.Problem(cp.Minimize(objective), cons)
         if not self.problem.is_dpp():
             raise AssertionError("subproblem must be DPP to be re-solved without rebuilding")
-        # compile now (cvxpy caches the parametrised program), so that the first solve
-        # costs no more than the others and the build time is accounted where it happens
-        self.problem.get_problem_data(_SOLVER_IDS[structure.solver])
+        # compile now, so that the first solve costs no more than the others and the
+        # build time is accounted where it happens; Clarabel is called directly
+        self.program: ConeProgram | None = None
+        if structure.solver == "clarabel":
+            try:
+                self.program = ConeProgram(self.problem)
+            except UnsupportedProgramError as error:
+                logger.warning("%s", error)
+        if self.program is None:
+            self.problem.get_problem_data(_SOLVER_IDS[structure.solver])
 
     def forget_solver_state(self) -> None:
-        """Drop the solver object cvxpy keeps between solves (its default
-        ``warm_start=True`` updates it in place), so the next solve depends only on the
-        parameters, not on what was solved before; the compiled problem stays."""
+        """Drop the solver object kept between solves (it is updated in place), so the
+        next solve depends only on the parameters, not on what was solved before; the
+        compiled problem stays."""
         self.problem._solver_cache.clear()
+        if self.program is not None:
+            self.program.forget_solver()
 
     # ------------------------------------------------------------------ updates
     def set_problem(
@@ -242,35 +270,50 @@ class ConvexSubproblem:
         The fast options are tried first; a failure is retried once with the solver's
         careful defaults before it is reported."""
         name = self.structure.solver
-        error = self._try_solve(_TOLERANCES[name] | _FAST[name])
-        if error and _FAST[name]:
-            error = self._try_solve(_TOLERANCES[name])
-        if error:
-            raise SubproblemError(f"{name} {error}")
+        attempt = self._solve_clarabel if self.program is not None else self._solve_cvxpy
+        found = attempt(_TOLERANCES[name] | _FAST[name])
+        if isinstance(found, str) and _FAST[name]:
+            found = attempt(_TOLERANCES[name])
+        if isinstance(found, str):
+            raise SubproblemError(f"{name} {found}")
         sc = self.scaling
-        stats = self.problem.solver_stats
+        vc, bc = float(np.abs(found.nu).sum()), float(found.buf.sum())
         return SubproblemSolution(
-            X=self.Xh.value * sc.Dx + sc.Cx,
-            U=self.Uh.value * sc.Du + sc.Cu,
-            sigma=self.sh.value * sc.Ds,
-            cost=float(self.problem.value),
-            virtual_control=float(self.vc_cost.value),
-            buffer=float(self.buf_cost.value),
-            solve_time_s=float(stats.solve_time or 0.0),
-            solver_iterations=int(stats.num_iters or 0),
-            virtual_control_penalty=float(self.w["virtual_control"].value * self.vc_cost.value),
-            buffer_penalty=float(self.w["buffer"].value * self.buf_cost.value),
+            X=found.Xh * sc.Dx + sc.Cx, U=found.Uh * sc.Du + sc.Cu, sigma=found.sh * sc.Ds,
+            cost=found.cost, virtual_control=vc, buffer=bc, solve_time_s=found.solve_time_s,
+            solver_iterations=found.iterations,
+            virtual_control_penalty=float(self.w["virtual_control"].value * vc),
+            buffer_penalty=float(self.w["buffer"].value * bc),
         )
 
-    def _try_solve(self, options: dict) -> str | None:
-        """One solve with these options; what went wrong, or None for a usable point."""
+    def _solve_clarabel(self, options: dict) -> _Point | str:
+        """One direct Clarabel solve: the variables' values, or what went wrong."""
+        assert self.program is not None
+        try:
+            result = self.program.solve(options)
+        except BaseException as error:  # Clarabel's Rust panics are BaseExceptions
+            if isinstance(error, (KeyboardInterrupt, SystemExit)):
+                raise
+            self.program.forget_solver()
+            return f"failed: {error}"
+        if not result.usable:
+            self.program.forget_solver()
+            return f"returned status {result.status}"
+        x = result.x
+        Xh, Uh, sh, nu, buf = (self.program.value(v, x) for v in self._variables)
+        return _Point(Xh, Uh, sh, nu, buf, result.cost, result.solve_time_s, result.iterations)
+
+    def _solve_cvxpy(self, options: dict) -> _Point | str:
+        """One solve through cvxpy (ECOS): the variables' values, or what went wrong."""
         try:
             self.problem.solve(solver=_SOLVER_IDS[self.structure.solver], **options)
         except cp.error.SolverError as error:
             return f"failed: {error}"
         if self.problem.status not in ("optimal", "optimal_inaccurate") or self.Xh.value is None:
             return f"returned status {self.problem.status}"
-        if not (np.all(np.isfinite(self.Xh.value)) and np.all(np.isfinite(self.Uh.value))
-                and np.all(np.isfinite(self.sh.value))):
+        values = [v.value for v in self._variables]
+        if not all(np.all(np.isfinite(v)) for v in values):
             return "returned a non-finite point"
-        return None
+        stats = self.problem.solver_stats
+        return _Point(*values, float(self.problem.value), float(stats.solve_time or 0.0),
+                      int(stats.num_iters or 0))

@@ -15,6 +15,7 @@ from park_env.scenario import Scenario, ScenarioError
 from park_env.scenes import make_scene
 from park_env.vehicle import PAPER_CAR, TPCAP_CAR
 from planner import Planner, PlannerSettings
+from planner.cone_program import ConeProgram
 from planner.subproblem import ConvexSubproblem, SubproblemError
 
 
@@ -158,22 +159,52 @@ def test_subproblem_error_becomes_solver_error(planner, monkeypatch) -> None:
 
 
 def test_cvxpy_solver_error_becomes_solver_error(planner, monkeypatch) -> None:
+    """ECOS is solved through cvxpy; its SolverError becomes a status."""
     def fail(self, *args, **kwargs):
-        raise cp.error.SolverError("Solver 'CLARABEL' failed. Try another solver.")
+        raise cp.error.SolverError("Solver 'ECOS' failed. Try another solver.")
 
     monkeypatch.setattr(cp.Problem, "solve", fail)
-    plan = planner.plan(make_scene("paper_reverse"))
+    plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(solver="ecos"))
     assert plan.status == "solver_error"
     assert "failed" in plan.reason
 
 
 @pytest.mark.parametrize("status", ["infeasible", "unbounded", "solver_error"])
-def test_non_optimal_solver_status_becomes_solver_error(planner, monkeypatch, status) -> None:
+def test_non_optimal_cvxpy_status_becomes_solver_error(planner, monkeypatch, status) -> None:
     def give_up(self, *args, **kwargs):
         self._status = status
         return None
 
     monkeypatch.setattr(cp.Problem, "solve", give_up)
+    plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(solver="ecos"))
+    assert plan.status == "solver_error"
+    assert status in plan.reason
+
+
+class RustPanic(BaseException):
+    """Stands in for pyo3's PanicException, which is not an Exception."""
+
+
+@pytest.mark.parametrize("failure", [RustPanic("clarabel panicked"), RuntimeError("boom")])
+def test_clarabel_exception_becomes_solver_error(planner, monkeypatch, failure) -> None:
+    def fail(self, settings):
+        raise failure
+
+    monkeypatch.setattr(ConeProgram, "solve", fail)
+    plan = planner.plan(make_scene("paper_reverse"))
+    assert plan.status == "solver_error"
+    assert str(failure) in plan.reason
+
+
+@pytest.mark.parametrize("status", ["PrimalInfeasible", "MaxIterations", "NumericalError"])
+def test_clarabel_status_without_a_point_becomes_solver_error(planner, monkeypatch,
+                                                              status) -> None:
+    original = ConeProgram.solve
+
+    def give_up(self, settings):
+        return dataclasses.replace(original(self, settings), status=status)
+
+    monkeypatch.setattr(ConeProgram, "solve", give_up)
     plan = planner.plan(make_scene("paper_reverse"))
     assert plan.status == "solver_error"
     assert status in plan.reason
@@ -182,19 +213,20 @@ def test_non_optimal_solver_status_becomes_solver_error(planner, monkeypatch, st
 def test_failed_fast_solve_is_retried_with_careful_options(planner, monkeypatch) -> None:
     """Clarabel runs without iterative refinement first; when that fails the same
     subproblem is solved again with refinement, and the plan does not notice."""
-    original = cp.Problem.solve
-    options_seen = []
+    original = ConeProgram.solve
+    refinement = []
 
-    def fast_fails(self, *args, **kwargs):
-        options_seen.append(kwargs.get("iterative_refinement_enable", True))
-        if kwargs.get("iterative_refinement_enable") is False:
-            raise cp.error.SolverError("injected: fast solve failed")
-        return original(self, *args, **kwargs)
+    def fast_fails(self, settings):
+        refinement.append(settings.get("iterative_refinement_enable", True))
+        result = original(self, settings)
+        if settings.get("iterative_refinement_enable") is False:
+            return dataclasses.replace(result, status="InsufficientProgress")
+        return result
 
-    monkeypatch.setattr(cp.Problem, "solve", fast_fails)
+    monkeypatch.setattr(ConeProgram, "solve", fast_fails)
     plan = planner.plan(make_scene("paper_reverse"))
     assert plan.status == "converged", plan.reason
-    assert options_seen[:2] == [False, True]
+    assert refinement[:2] == [False, True]
 
 
 def test_solver_error_after_some_iterations_keeps_the_log(planner, monkeypatch) -> None:
