@@ -51,14 +51,22 @@ class ConeProgram:
 
     def __init__(self, problem: cp.Problem) -> None:
         data, _, _ = problem.get_problem_data(cp.CLARABEL)
+        try:
+            self._map(problem, data)
+        except (AttributeError, KeyError, TypeError) as error:  # another cvxpy's internals
+            raise UnsupportedProgramError(f"cannot read cvxpy's compiled program ({error!r}); "
+                                          "solve through cvxpy") from None
+        self._solver: clarabel.DefaultSolver | None = None
+
+    def _map(self, problem: cp.Problem, data: dict) -> None:
+        """Read the parameter-to-data map out of cvxpy's compiled program."""
         prog = data["param_prob"]
         missing = ([v.name() for v in problem.variables() if v.id not in prog.var_id_to_col]
                    + [p.name() for p in problem.parameters() if p.id not in prog.param_id_to_col])
         if missing or prog.P is not None:
             raise UnsupportedProgramError(f"cvxpy replaced {missing or 'the objective'} while "
-                                     "compiling; solve through cvxpy")
-        self.parameters = problem.parameters()
-        self._columns = [(p, prog.param_id_to_col[p.id], p.size) for p in self.parameters]
+                                          "compiling; solve through cvxpy")
+        self._columns = [(p, prog.param_id_to_col[p.id], p.size) for p in problem.parameters()]
         self._constant_column = prog.total_param_size  # the parameter vector ends with a 1
         self._var_columns = dict(prog.var_id_to_col)
         self.n = prog.x.size
@@ -77,7 +85,6 @@ class ConeProgram:
         b = order[:, [self.n]].tocoo()
         self._b_rows, self._b_source = b.row, b.data.astype(np.int64) - 1
         self.cones = dims_to_solver_cones(data["dims"])
-        self._solver: clarabel.DefaultSolver | None = None
 
     # ------------------------------------------------------------------ data
     def data(self) -> tuple[np.ndarray, float, sp.csc_array, np.ndarray]:
