@@ -29,7 +29,7 @@ from planner.warm_start import (
     Guess,
     direction_candidates,
     linear_guess,
-    reeds_shepp_guess,
+    reeds_shepp_guesses,
 )
 
 log = logging.getLogger(__name__)
@@ -120,16 +120,13 @@ class Planner:
         else:
             patterns = direction_candidates(start, goal, settings.sections)[:4]
         if settings.init == "rs":
-            guess = reeds_shepp_guess(layout, start, goal, vehicle.min_turning_radius,
-                                      vehicle.max_speed, checker.collides,
-                                      max_sections=settings.max_sections,
-                                      car_length=vehicle.length)
-            if (guess is not None and settings.directions is not None
-                    and guess.directions != settings.directions):
-                guess = None
-            if guess is not None:
-                yield "rs", guess
-                patterns = [p for p in patterns if p != guess.directions]
+            for guess in reeds_shepp_guesses(layout, start, goal, vehicle.min_turning_radius,
+                                             vehicle.max_speed, checker.collides,
+                                             max_sections=settings.max_sections,
+                                             car_length=vehicle.length):
+                if settings.directions is None or guess.directions == settings.directions:
+                    yield "rs", guess
+                    patterns = [p for p in patterns if p != guess.directions]
         for pattern in patterns:
             yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
 

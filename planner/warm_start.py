@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -179,6 +179,12 @@ def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: i
     return best, best_hits
 
 
+def _start_side(start: np.ndarray, goal: np.ndarray) -> float:
+    """+1 if the start lies to the left of the goal's heading line, else -1."""
+    cg, sg = math.cos(goal[2]), math.sin(goal[2])
+    return 1.0 if (-sg * (start[0] - goal[0]) + cg * (start[1] - goal[1])) >= 0 else -1.0
+
+
 def _via_poses(start: np.ndarray, goal: np.ndarray, scales: tuple[float, ...]) -> list[np.ndarray]:
     """Intermediate poses for two-word detours, at each length scale (m).
 
@@ -188,7 +194,7 @@ def _via_poses(start: np.ndarray, goal: np.ndarray, scales: tuple[float, ...]) -
     """
     vias = []
     cg, sg = math.cos(goal[2]), math.sin(goal[2])
-    side = 1.0 if (-sg * (start[0] - goal[0]) + cg * (start[1] - goal[1])) >= 0 else -1.0
+    side = _start_side(start, goal)
     cs, ss = math.cos(start[2]), math.sin(start[2])
     for scale in scales:
         for along in (0.25, -0.25, 0.5, -0.5, 1.0, 1.5):
@@ -199,6 +205,21 @@ def _via_poses(start: np.ndarray, goal: np.ndarray, scales: tuple[float, ...]) -
         for along in (0.5, -0.5, 1.0, -1.0, 2.0, -2.0):
             vias.append(np.array([start[0] + along * scale * cs, start[1] + along * scale * ss,
                                   start[2]]))
+    return vias
+
+
+def _angled_vias(start: np.ndarray, goal: np.ndarray, car_length: float) -> list[np.ndarray]:
+    """Poses near the goal turned towards the start's side (a car half-way into a tight
+    kerb-side gap, nose out): the turning point of a back-forth-back manoeuvre."""
+    cg, sg = math.cos(goal[2]), math.sin(goal[2])
+    side = _start_side(start, goal)
+    vias = []
+    for turn in (0.15, 0.3, 0.45):
+        for along in (0.0, -0.1, 0.1):
+            for lateral in (0.0, 0.1, 0.2):
+                a, b = along * car_length, side * lateral * car_length
+                vias.append(np.array([goal[0] + a * cg - b * sg, goal[1] + a * sg + b * cg,
+                                      goal[2] + side * turn]))
     return vias
 
 
@@ -217,11 +238,24 @@ def reeds_shepp_guess(
     through a parked car; a clear detour converges much faster. A route with more gear
     groups than ``layout.sections`` gets more sections, up to ``max_sections``.
     """
+    return next(reeds_shepp_guesses(layout, start, goal, turn_radius, max_speed, collides,
+                                    max_words, max_sections, car_length, alternatives=0), None)
+
+
+def reeds_shepp_guesses(
+    layout: Layout, start: np.ndarray, goal: np.ndarray, turn_radius: float, max_speed: float,
+    collides: Callable[[np.ndarray], np.ndarray] | None = None, max_words: int = 24,
+    max_sections: int | None = None, car_length: float | None = None, alternatives: int = 2,
+) -> Iterator[Guess]:
+    """Warm starts on Reeds-Shepp routes, best first: :func:`reeds_shepp_guess`'s, then
+    (computed only when asked for, i.e. when planning from the first one failed) up to
+    ``alternatives`` collision-free routes with other gear patterns, cheapest first. A
+    tight kerb-side gap, for one, may need a back-forth-back the shortest word lacks."""
     max_sections = max(max_sections or layout.sections, layout.sections)
-    route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
-    if collides is not None and hits > 0:
-        scales = (2 * turn_radius,) if car_length is None else (car_length, 2 * turn_radius)
-        for via in _via_poses(start, goal, scales):
+    scales = (2 * turn_radius,) if car_length is None else (car_length, 2 * turn_radius)
+
+    def detours(vias: list[np.ndarray]) -> Iterator[Route]:
+        for via in vias:
             if collides(via[None])[0]:
                 continue
             second, h2 = _best_word(via, goal, turn_radius, collides, max_sections, 6)
@@ -231,13 +265,43 @@ def reeds_shepp_guess(
             if first is None or h1 > 0:
                 continue
             joined = first.then(second)
-            if len(joined.groups) <= max_sections and (hits > 0 or joined.cost < route.cost):
-                route, hits = joined, 0
+            if len(joined.groups) <= max_sections:
+                yield joined
+
+    def guess(route: Route) -> Guess:
+        sections = max(layout.sections, len(route.groups))
+        return _guess_from_route(Layout(sections, layout.nodes_per_section), route, start, goal,
+                                 turn_radius, max_speed)
+
+    route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
+    clear: list[Route] = []
+    if collides is not None and hits > 0:
+        clear = sorted(detours(_via_poses(start, goal, scales)), key=lambda r: r.cost)
+        if clear:
+            route = clear[0]
     if route is None:
-        return None
-    sections = max(layout.sections, len(route.groups))
-    return _guess_from_route(Layout(sections, layout.nodes_per_section), route, start, goal,
-                             turn_radius, max_speed)
+        return
+    first = guess(route)
+    yield first
+    if collides is None or alternatives <= 0:
+        return
+    if not clear:
+        clear = list(detours(_via_poses(start, goal, scales)))
+    if car_length is not None:
+        clear += detours(_angled_vias(start, goal, car_length))
+    words = [Route.from_rs(p) for p in reeds_shepp_candidates(start, goal, turn_radius)[:max_words]]
+    clear += [w for w in words if len(w.groups) <= max_sections
+              and not np.any(collides(w.poses))]
+    tried = {first.directions}
+    for other in sorted(clear, key=lambda r: r.cost):
+        candidate = guess(other)
+        if candidate.directions in tried:
+            continue
+        tried.add(candidate.directions)
+        yield candidate
+        alternatives -= 1
+        if alternatives == 0:
+            return
 
 
 def _guess_from_route(

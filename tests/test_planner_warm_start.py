@@ -18,6 +18,7 @@ from planner.warm_start import (
     linear_guess,
     reeds_shepp_candidates,
     reeds_shepp_guess,
+    reeds_shepp_guesses,
     reeds_shepp_length,
     reeds_shepp_path,
 )
@@ -232,6 +233,40 @@ def test_collision_aware_choice_detours_when_every_word_collides() -> None:
     assert not collides(guess.X).any()
     np.testing.assert_allclose(guess.X[0], start)
     np.testing.assert_allclose(guess.X[-1], goal, atol=1e-9)
+
+
+def test_alternatives_follow_the_best_guess_with_other_gear_patterns() -> None:
+    """After the first guess (reeds_shepp_guess's), the alternatives are clear routes
+    whose direction patterns differ from every guess before them, at most as many as
+    asked for, and only computed when asked for."""
+    start, goal = np.zeros(3), np.array([6.0, 0.0, 0.0])
+    checked = []
+
+    def collides(poses):
+        poses = np.atleast_2d(poses)
+        checked.append(len(poses))
+        return (np.abs(poses[:, 0] - 3.0) < 0.5) & (np.abs(poses[:, 1]) < 0.3)
+
+    args = (Layout(3, 12), start, goal, 1.0, 1.0, collides)
+    guesses = reeds_shepp_guesses(*args, max_sections=5, car_length=1.5, alternatives=2)
+    first = next(guesses)
+    before = len(checked)
+    rest = list(guesses)
+    assert len(checked) > before  # the alternatives were searched only now
+    expected = reeds_shepp_guess(*args, max_sections=5, car_length=1.5)
+    np.testing.assert_array_equal(first.X, expected.X)
+    assert 1 <= len(rest) <= 2
+    patterns = [g.directions for g in (first, *rest)]
+    assert len(set(patterns)) == len(patterns)
+    for guess in rest:
+        assert not collides(guess.X).any()
+        np.testing.assert_allclose(guess.X[0], start)
+        np.testing.assert_allclose(guess.X[-1], goal, atol=1e-9)
+
+
+def test_no_alternatives_without_a_collision_check() -> None:
+    guesses = list(reeds_shepp_guesses(Layout(3, 12), PAPER_START, PAPER_GOAL, 1.0, 1.0))
+    assert len(guesses) == 1
 
 
 # ---------------------------------------------------------------------------- linear guess
