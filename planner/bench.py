@@ -45,6 +45,7 @@ class Suite:
     init: str
     description: str
     obstacle_form: str = "keepout"
+    solver: str = "clarabel"
 
     def make(self, seed: int | None) -> Scenario:
         if self.scene == "free":
@@ -59,6 +60,9 @@ SUITES = (
           "paper reverse parking, the paper's own trigger and straight-line init",
           obstacle_form="paper_trigger"),
     Suite("reverse_linear", "paper_reverse", "linear", "paper reverse parking, straight-line init"),
+    Suite("reverse_linear_ecos", "paper_reverse", "linear",
+          "reference: as reverse_linear with the paper's solver, ECOS, through cvxpy's "
+          "own solve path", solver="ecos"),
     Suite("reverse_rs", "paper_reverse", "rs", "paper reverse parking, Reeds-Shepp warm start"),
     Suite("parallel_paper_linear", "paper_parallel", "linear", "paper parallel parking, linear"),
     Suite("parallel_paper_rs", "paper_parallel", "rs", "paper parallel parking, Reeds-Shepp"),
@@ -79,7 +83,8 @@ def _run_case(args: tuple[str, int | None]) -> dict:
     planners = _run_case.__dict__.setdefault("planners", {})
     if suite_name not in planners:
         planner = Planner(PlannerSettings(init=suite.init,  # type: ignore[arg-type]
-                                          obstacle_form=suite.obstacle_form))  # type: ignore
+                                          obstacle_form=suite.obstacle_form,  # type: ignore
+                                          solver=suite.solver))  # type: ignore[arg-type]
         t0 = time.perf_counter()
         planner.plan(suite.make(None))  # warm-up: builds the subproblem(s)
         planners[suite_name] = (planner, time.perf_counter() - t0)

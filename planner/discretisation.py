@@ -13,7 +13,6 @@ with the next node is the dynamics defect used by the merit function.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,39 +129,45 @@ def discretise(
 def rollout(
     layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray, step_m: float
 ) -> np.ndarray:
-    """Integrate the first-order-hold controls from ``start`` with exact arc steps.
+    """Integrate the first-order-hold controls from ``start``, all substeps at once.
 
-    Each interval is cut into substeps of at most ``step_m`` of travel, each integrated
-    with classical RK4 on the linearly blended controls (error O(h^5) per substep).
-    Returns rows ``[t, x, y, heading, v, kappa, section]`` (s, m, m, rad, m/s, 1/m),
-    the first row at the start.
+    Each interval is cut into substeps of at most ``step_m`` of travel. With speed and
+    curvature linear in time the heading rate ``v * kappa`` is a quadratic, so the heading
+    is an exact cubic of time; x and y integrate ``v cos(heading)``, ``v sin(heading)``
+    by Simpson's rule on each substep (error O(h^5) per substep, like RK4), and a
+    cumulative sum joins the substeps. No Python loop: a dense re-simulation costs well
+    under a millisecond. Returns rows ``[t, x, y, heading, v, kappa, section]`` (s, m, m,
+    rad, m/s, 1/m), the first row at the start.
     """
+    k0 = layout.interval_start
+    dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)  # (M,) s
+    v0, kappa0 = U[k0, 0], U[k0, 1]
+    dv, dkappa = U[k0 + 1, 0] - v0, U[k0 + 1, 1] - kappa0
 
-    def rate(x: float, y: float, th: float, v: float, kappa: float) -> tuple[float, ...]:
-        return v * math.cos(th), v * math.sin(th), v * kappa
+    def turned(j: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """Heading change over the first fraction ``lam`` of interval j (rad)."""
+        return dt[j] * lam * (v0[j] * kappa0[j] + lam * (v0[j] * dkappa[j] + dv[j] * kappa0[j])
+                              / 2 + lam ** 2 * dv[j] * dkappa[j] / 3)
 
-    dtau = 1.0 / (layout.nodes_per_section - 1)
-    pose = np.asarray(start, dtype=float)
-    rows = [(0.0, *pose, U[0, 0], U[0, 1], 0)]
-    t = 0.0
-    for j, k0 in enumerate(layout.interval_start):
-        sec = layout.interval_section[j]
-        dt = sigma[sec] * dtau
-        u0, u1 = U[k0], U[k0 + 1]
-        n = max(1, math.ceil(max(abs(u0[0]), abs(u1[0])) * dt / step_m))
-        h = dt / n
-        for i in range(n):
-            lam = [(i + f) / n for f in (0.0, 0.5, 1.0)]
-            u = [((1 - a) * u0[0] + a * u1[0], (1 - a) * u0[1] + a * u1[1]) for a in lam]
-            x, y, th = pose
-            k1 = rate(x, y, th, *u[0])
-            k2 = rate(x + h / 2 * k1[0], y + h / 2 * k1[1], th + h / 2 * k1[2], *u[1])
-            k3 = rate(x + h / 2 * k2[0], y + h / 2 * k2[1], th + h / 2 * k2[2], *u[1])
-            k4 = rate(x + h * k3[0], y + h * k3[1], th + h * k3[2], *u[2])
-            pose = np.array([p + h / 6 * (a + 2 * b + 2 * c + d)
-                             for p, a, b, c, d in zip(pose, k1, k2, k3, k4, strict=True)])
-            end = (i + 1) / n
-            t += h
-            rows.append((t, *pose, (1 - end) * u0[0] + end * u1[0],
-                         (1 - end) * u0[1] + end * u1[1], sec))
-    return np.array(rows)
+    every = np.arange(len(k0))
+    heading0 = start[2] + np.concatenate([[0.0], np.cumsum(turned(every, np.ones(len(k0))))])
+    fastest = np.maximum(np.abs(v0), np.abs(v0 + dv))
+    n = np.maximum(1, np.ceil(fastest * dt / step_m)).astype(int)  # substeps per interval
+    j = np.repeat(every, n)
+    i = np.arange(len(j)) - np.repeat(np.cumsum(n) - n, n)  # substep within its interval
+
+    def rates_at(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        heading = heading0[j] + turned(j, lam)
+        v = v0[j] + lam * dv[j]
+        return v * np.cos(heading), v * np.sin(heading), heading
+
+    h = dt[j] / n[j]
+    (xa, ya, _), (xm, ym, _), (xb, yb, heading) = (
+        rates_at((i + f) / n[j]) for f in (0.0, 0.5, 1.0))
+    x = start[0] + np.cumsum(h / 6 * (xa + 4 * xm + xb))
+    y = start[1] + np.cumsum(h / 6 * (ya + 4 * ym + yb))
+    end = (i + 1) / n[j]
+    rows = np.column_stack([np.cumsum(h), x, y, heading, v0[j] + end * dv[j],
+                            kappa0[j] + end * dkappa[j], layout.interval_section[j]])
+    first = [0.0, *np.asarray(start, dtype=float), U[0, 0], U[0, 1], 0]
+    return np.vstack([first, rows])

@@ -261,7 +261,7 @@ def test_z_makes_the_linear_model_exact_at_the_reference(seed: int) -> None:
 # ---------------------------------------------------------------------------- rollout
 @pytest.mark.parametrize("step_m", [0.05, 0.1])
 def test_rollout_matches_fine_integration_of_the_same_controls(step_m: float) -> None:
-    """The dense re-simulation: exact arcs of midpoint controls, at most step_m apart."""
+    """The dense re-simulation: FOH controls at the sample times, samples step_m apart."""
     rng = np.random.default_rng(30)
     layout, X, U, sigma = random_reference(rng)
     start = X[0]
@@ -297,10 +297,10 @@ def test_rollout_converges_to_the_fine_integration_of_the_same_controls() -> Non
         x = fine_end(x, U[k], U[k + 1], sigma[s], dtau)
     errors = [np.abs(rollout(layout, X[0], U, sigma, step)[-1, 1:4] - x).max()
               for step in (0.1, 0.05, 0.025)]
-    # midpoint hold of speed and curvature: the error falls at least ~2x per halving
-    # (measured 0.046, 0.0099, 0.0031 on these wild random controls)
-    assert errors[0] / errors[1] > 2.0 and errors[1] / errors[2] > 2.0
-    assert errors[2] < 5e-3
+    # exact heading, Simpson's rule for x and y: the error falls ~10x per halving
+    # (measured 1.2e-5, 1.1e-6, 1.1e-7 m on these wild random controls)
+    assert errors[0] / errors[1] > 4.0 and errors[1] / errors[2] > 4.0
+    assert errors[2] < 1e-6
 
 
 def test_rollout_samples_are_at_most_step_m_apart() -> None:
