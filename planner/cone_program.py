@@ -105,9 +105,10 @@ class ConeProgram:
 
     # ------------------------------------------------------------------ solve
     def forget_solver(self) -> None:
-        """Start the next solve from a fresh Clarabel solver. An updated solver keeps the
-        equilibration of the problem it was built for, so its answers depend a little on
-        what it solved first; a fresh one per planning attempt keeps plans reproducible."""
+        """Start the next solve from a fresh Clarabel solver. A solver updated in place
+        keeps the equilibration of the problem it was built for, so its answers depend a
+        little on what it solved first; forgetting it (as the expert does between
+        episodes) makes what follows depend on the parameters only."""
         self._solver = None
 
     def solve(self, settings: dict) -> ConeSolution:
