@@ -94,8 +94,8 @@ SCENES = (
     Scene("bay", "bay between cars", "ParkEnv/Bay-v0"),
     Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0",
           skipped={"scvx_linear": "not in the default run: from a straight line through the "
-                                  "parked cars the expert plans 2-55 s an episode (27 s mean "
-                                  "over 25 measured episodes)"}),
+                                  "parked cars the expert plans 1-33 s an episode (16 s mean "
+                                  "over 50 measured episodes)"}),
 )
 SCENE_BY_NAME = {s.name: s for s in SCENES}
 

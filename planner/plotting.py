@@ -62,8 +62,10 @@ def plan_figure(scenario: Scenario, plan: Plan, reference: np.ndarray | None = N
     if reference is not None:
         ax.plot(reference[:, 0], reference[:, 1], "k--", lw=1.0, label="Reeds-Shepp")
     draw_plan(ax, scenario, plan, footprints_every)
+    built = (f" incl. {plan.timings.build_s * 1e3:.0f} ms building the subproblem"
+             if plan.timings.build_s > 0 else "")
     ax.set_title(title or f"{scenario.name}: {plan.status}, {plan.path_length_m:.2f} m, "
-                 f"{plan.cusps} cusps, {plan.timings.total_s * 1e3:.0f} ms")
+                 f"{plan.cusps} cusps, {plan.timings.total_s * 1e3:.0f} ms{built}")
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     return fig
