@@ -57,6 +57,7 @@ class ConeProgram:
             raise UnsupportedProgramError(f"cannot read cvxpy's compiled program ({error!r}); "
                                           "solve through cvxpy") from None
         self._solver: clarabel.DefaultSolver | None = None
+        self._settings_key: tuple = ()  # the settings the solver was last given
 
     def _map(self, problem: cp.Problem, data: dict) -> None:
         """Read the parameter-to-data map out of cvxpy's compiled program."""
@@ -90,6 +91,12 @@ class ConeProgram:
     def data(self) -> tuple[np.ndarray, float, sp.csc_array, np.ndarray]:
         """``(c, offset, A, b)`` of ``min c'x + offset s.t. b - A x in K`` for the current
         parameter values (cvxpy's convention negated: Clarabel's ``A x + s = b``)."""
+        c, offset, a_values, b = self._data_values()
+        return c, offset, self._matrix(a_values), b
+
+    def _data_values(self) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+        """As :meth:`data`, with A as its values in the fixed CSC pattern (all a re-solve
+        needs)."""
         vector = np.zeros(self._constant_column + 1)
         for parameter, column, size in self._columns:
             if parameter.value is None:
@@ -98,10 +105,12 @@ class ConeProgram:
         vector[self._constant_column] = 1.0
         q = self._q @ vector
         values = self._values @ vector
-        A = sp.csc_array((-values[self._a_source], *self._a_pattern), shape=(self.m, self.n))
         b = np.zeros(self.m)
         b[self._b_rows] = values[self._b_source]
-        return q[: self.n], float(q[self.n]), A, b
+        return q[: self.n], float(q[self.n]), -values[self._a_source], b
+
+    def _matrix(self, a_values: np.ndarray) -> sp.csc_array:
+        return sp.csc_array((a_values, *self._a_pattern), shape=(self.m, self.n))
 
     # ------------------------------------------------------------------ solve
     def forget_solver(self) -> None:
@@ -113,17 +122,17 @@ class ConeProgram:
 
     def solve(self, settings: dict) -> ConeSolution:
         """Solve for the current parameter values with these Clarabel settings."""
-        c, offset, A, b = self.data()
-        options = clarabel.DefaultSettings()
-        options.verbose = False
-        options.presolve_enable = False  # presolve would forbid in-place updates
-        for name, value in settings.items():
-            setattr(options, name, value)
+        c, offset, a_values, b = self._data_values()
+        key = tuple(sorted(settings.items()))
         if self._solver is None:
             P = sp.csc_array((self.n, self.n))
-            self._solver = clarabel.DefaultSolver(P, c, A, b, self.cones, options)
+            self._solver = clarabel.DefaultSolver(P, c, self._matrix(a_values), b, self.cones,
+                                                  _clarabel_settings(settings))
+        elif key != self._settings_key:
+            self._solver.update(q=c, A=a_values, b=b, settings=_clarabel_settings(settings))
         else:
-            self._solver.update(q=c, A=A.data, b=b, settings=options)
+            self._solver.update(q=c, A=a_values, b=b)
+        self._settings_key = key
         result = self._solver.solve()
         x = np.asarray(result.x, dtype=float)
         return ConeSolution(status=str(result.status), x=x, cost=float(result.obj_val) + offset,
@@ -134,3 +143,14 @@ class ConeProgram:
         """The value of one of the problem's variables in a solution vector."""
         start = self._var_columns[variable.id]
         return np.reshape(x[start:start + variable.size], variable.shape, order="F")
+
+
+def _clarabel_settings(settings: dict) -> clarabel.DefaultSettings:
+    """Clarabel's settings: quiet, no presolve (it would forbid in-place updates), and
+    ``settings`` on top."""
+    options = clarabel.DefaultSettings()
+    options.verbose = False
+    options.presolve_enable = False
+    for name, value in settings.items():
+        setattr(options, name, value)
+    return options

@@ -144,30 +144,34 @@ def rollout(
     v0, kappa0 = U[k0, 0], U[k0, 1]
     dv, dkappa = U[k0 + 1, 0] - v0, U[k0 + 1, 1] - kappa0
 
-    def turned(j: np.ndarray, lam: np.ndarray) -> np.ndarray:
-        """Heading change over the first fraction ``lam`` of interval j (rad)."""
-        return dt[j] * lam * (v0[j] * kappa0[j] + lam * (v0[j] * dkappa[j] + dv[j] * kappa0[j])
-                              / 2 + lam ** 2 * dv[j] * dkappa[j] / 3)
+    def turned(lam, dt, v0, kappa0, dv, dkappa) -> np.ndarray:
+        """Heading change over the first fraction ``lam`` of an interval (rad): the
+        integral of the quadratic heading rate ``v * kappa``."""
+        return dt * lam * (v0 * kappa0 + lam * (v0 * dkappa + dv * kappa0) / 2
+                           + lam ** 2 * dv * dkappa / 3)
 
-    every = np.arange(len(k0))
-    heading0 = start[2] + np.concatenate([[0.0], np.cumsum(turned(every, np.ones(len(k0))))])
+    heading0 = start[2] + np.concatenate(
+        [[0.0], np.cumsum(turned(np.ones(len(k0)), dt, v0, kappa0, dv, dkappa))])
     fastest = np.maximum(np.abs(v0), np.abs(v0 + dv))
     n = np.maximum(1, np.ceil(fastest * dt / step_m)).astype(int)  # substeps per interval
-    j = np.repeat(every, n)
+    j = np.repeat(np.arange(len(k0)), n)  # the interval of each substep
+    # each interval's data gathered once per substep
+    dt_j, v0_j, kappa0_j, dv_j, dkappa_j = dt[j], v0[j], kappa0[j], dv[j], dkappa[j]
+    n_j, heading0_j = n[j], heading0[j]
     i = np.arange(len(j)) - np.repeat(np.cumsum(n) - n, n)  # substep within its interval
 
     def rates_at(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        heading = heading0[j] + turned(j, lam)
-        v = v0[j] + lam * dv[j]
+        heading = heading0_j + turned(lam, dt_j, v0_j, kappa0_j, dv_j, dkappa_j)
+        v = v0_j + lam * dv_j
         return v * np.cos(heading), v * np.sin(heading), heading
 
-    h = dt[j] / n[j]
+    h = dt_j / n_j
     (xa, ya, _), (xm, ym, _), (xb, yb, heading) = (
-        rates_at((i + f) / n[j]) for f in (0.0, 0.5, 1.0))
+        rates_at((i + f) / n_j) for f in (0.0, 0.5, 1.0))
     x = start[0] + np.cumsum(h / 6 * (xa + 4 * xm + xb))
     y = start[1] + np.cumsum(h / 6 * (ya + 4 * ym + yb))
-    end = (i + 1) / n[j]
-    rows = np.column_stack([np.cumsum(h), x, y, heading, v0[j] + end * dv[j],
-                            kappa0[j] + end * dkappa[j], layout.interval_section[j]])
+    end = (i + 1) / n_j
+    rows = np.column_stack([np.cumsum(h), x, y, heading, v0_j + end * dv_j,
+                            kappa0_j + end * dkappa_j, layout.interval_section[j]])
     first = [0.0, *np.asarray(start, dtype=float), U[0, 0], U[0, 1], 0]
     return np.vstack([first, rows])

@@ -274,7 +274,7 @@ def reeds_shepp_guesses(
                                  turn_radius, max_speed)
 
     route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
-    clear: list[Route] = []
+    clear: list[Route] | None = None  # the detours through _via_poses, once searched
     if collides is not None and hits > 0:
         clear = sorted(detours(_via_poses(start, goal, scales)), key=lambda r: r.cost)
         if clear:
@@ -285,7 +285,7 @@ def reeds_shepp_guesses(
     yield first
     if collides is None or alternatives <= 0:
         return
-    if not clear:
+    if clear is None:
         clear = list(detours(_via_poses(start, goal, scales)))
     if car_length is not None:
         clear += detours(_angled_vias(start, goal, car_length))
