@@ -152,8 +152,6 @@ def run_task(task: Task) -> TaskResult:
         results: list[EpisodeResult] = []
         traces: dict[int, dict[str, Any]] = {}
         for seed in task.seeds:
-            if hasattr(policy, "forget_solver_state"):
-                policy.forget_solver_state()  # an episode depends on its seed only
             trace: list[tuple[float, float, float]] | None = None
             scenario = None
             if seed in task.traced:

@@ -20,11 +20,11 @@ Parallelism: episodes run in ``--workers`` worker processes (default: all cores;
 runs in this process), or as Ray actors with ``--ray ADDRESS`` (``local`` starts a
 local Ray instance, ``auto`` joins the cluster this machine belongs to; cluster nodes
 need this package installed). Each worker builds one env and one expert and returns
-whole episodes; before each episode the expert drops its solvers' warm data
-(:meth:`~agents.expert.ExpertPolicy.forget_solver_state`), so an episode depends only
-on its seed, and the parent writes the episodes in seed order: the same seed gives the
-same dataset whatever the number of workers (unless a planning call hits its wall-clock
-``time_budget_s``, which a loaded machine can change).
+whole episodes; a plan depends only on its scenario and settings (the planner keeps
+no solver state between calls), so an episode depends only on its seed, and the parent
+writes the episodes in seed order: the same seed gives the same dataset whatever the
+number of workers (unless a planning call hits the planner's ``time_budget_s`` safety
+net, whose firing the plan's status reports).
 
 Nothing half-written is left behind: episodes are kept in memory until all are done,
 then written into a staging directory under the Minari datasets root
@@ -224,8 +224,6 @@ class Worker:
         obs, info = env.reset(seed=seed)
         if hasattr(policy, "reset"):
             policy.reset()
-        if hasattr(policy, "forget_solver_state"):
-            policy.forget_solver_state()
         observations, infos = [obs], [info]
         actions: list[np.ndarray] = []
         rewards: list[float] = []

@@ -54,7 +54,7 @@ DEFAULT_FALLBACKS: tuple[Mapping[str, Any], ...] = (
     {"sections": 4},
     {"sections": 5},
     {"curvature_margin": 0.0},
-    {"curvature_margin": 0.0, "nodes_per_section": 18, "time_budget_s": 20.0},
+    {"curvature_margin": 0.0, "nodes_per_section": 18},
 )
 
 
@@ -71,9 +71,9 @@ class ExpertSettings:
             0.43 vs 1.62 deg max, corrective plans 0 vs 15 % of episodes
             (``python -m agents.evaluate --env parking-v0 --episodes 20 --seed 0
             --expert '{"curvature_margin": 0.0}'``).
-        max_planning_time_s: wall time (s) after which no further fallback is tried
-            for the same planning event (the call running then finishes within its own
-            ``time_budget_s``).
+        max_planning_time_s: a safety net: wall time (s) after which no further
+            fallback is tried for the same planning event (the plans themselves never
+            depend on wall time; this fires only on a machine far slower than usual).
         replan_error_m: replan when the lateral tracking error exceeds this (m).
         replan_heading_rad: ... or when the heading error exceeds this (rad).
         max_replans: tracking-error replans allowed per episode.
@@ -200,20 +200,6 @@ class ExpertPolicy:
     def reset(self) -> None:
         """Forget the current episode: the next call reads the env and plans afresh."""
         self._episode = _Episode()
-
-    def forget_solver_state(self) -> None:
-        """Make the next plans independent of the plans made before.
-
-        The planner keeps each built subproblem, and cvxpy keeps its Clarabel solver
-        between solves and updates the solver's data in place (cvxpy's default
-        ``warm_start=True``). The result then depends, at the solver's tolerance, on what
-        was solved before: on ParkEnv/PaperReverse-v0 seed 2, the actions after seeds 0
-        and 1 differ from a fresh policy's by up to 4e-4. Dropping the kept solvers at
-        each episode start (the built subproblems stay) makes an episode depend only on
-        its seed, so :mod:`agents.collect` gives the same dataset with any number of
-        workers.
-        """
-        self.planner.forget_solver_state()
 
     @property
     def adapter(self) -> EnvAdapter:

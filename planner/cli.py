@@ -59,8 +59,9 @@ def _write_plan(plan: Plan, scenario: Scenario | None, out: Path, plot: Path | N
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    settings = PlannerSettings(init=args.init, solver=args.solver, sections=args.sections,
-                               nodes_per_section=args.nodes, time_budget_s=args.time_budget)
+    settings = PlannerSettings(init=args.init, backend=args.backend, solver=args.solver,
+                               sections=args.sections, nodes_per_section=args.nodes,
+                               time_budget_s=args.time_budget)
     planner = Planner(settings)
     specs = _expand(args.scenario)
     if not specs:
@@ -111,11 +112,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("scenario", nargs="+", help="scenario JSON, TPCAP CSV, scene name, or folder")
     p.add_argument("--out", required=True, help="PLAN.json (one scenario) or a folder (several)")
     p.add_argument("--init", choices=("linear", "rs"), default="rs")
-    p.add_argument("--solver", choices=("clarabel", "ecos"), default="clarabel")
-    p.add_argument("--sections", type=int, default=3)
-    p.add_argument("--nodes", type=int, default=PlannerSettings().nodes_per_section,
+    defaults = PlannerSettings()
+    p.add_argument("--backend", choices=("direct", "cvxpy"), default=defaults.backend,
+                   help="direct: the subproblem assembled with numpy, no compilation; "
+                   "cvxpy: the cvxpy specification (compiles per problem shape)")
+    p.add_argument("--solver", choices=("clarabel", "qoco", "ecos"), default=defaults.solver)
+    p.add_argument("--sections", type=int, default=defaults.sections)
+    p.add_argument("--nodes", type=int, default=defaults.nodes_per_section,
                    help="nodes per section")
-    p.add_argument("--time-budget", type=float, default=10.0, help="seconds per scenario")
+    p.add_argument("--time-budget", type=float, default=defaults.time_budget_s,
+                   help="safety net, seconds per scenario (plans never depend on it unless "
+                   "it fires, which the status says)")
     p.add_argument("--plot", help="PNG picture of the plan (with several scenarios: any "
                    "value writes NAME.png beside each NAME.json)")
     p.set_defaults(func=cmd_plan)

@@ -1,36 +1,229 @@
-"""The kinematic car in the planner's variables, with its Jacobians.
+"""The car model seen by the optimiser: sizes, dynamics, Jacobians, bounds, scaling.
 
-State ``x = [px, py, heading]`` (m, m, rad) of the rear-axle centre; control
-``u = [v, kappa]``: speed (m/s) and path curvature (1/m). The heading rate is
-``v * kappa`` (a car cannot turn on the spot). Each section runs on normalised time
-``tau in [0, 1]`` with duration ``sigma`` (s): ``x' = sigma * f(x, u)`` (time dilation).
-All functions are vectorised over a leading axis.
+Every part of the planner that depends on what the state and the control are asks the
+model: the discretisation (dynamics and Jacobians), the subproblem (sizes, bounds,
+boundary conditions, scaling), the SCvx loop and the plan record (the dense rollout).
+A new car is one new class that satisfies :class:`CarModel`, plus its tests.
+
+Conventions shared by every model:
+
+- the first three states are the pose ``[x, y, heading]`` (m, m, rad) of the rear-axle
+  centre: obstacle and bound rows constrain these;
+- each section runs on normalised time ``tau in [0, 1]`` with its own duration
+  ``sigma`` (s), so the dynamics in ``tau`` are ``x' = sigma * f(x, u)`` (time dilation);
+- controls are first-order hold between nodes;
+- functions are vectorised over a leading axis of nodes or intervals.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
 import numpy as np
 
+from planner.scaling import Scaling
 
-def dynamics(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """f(x, u) for x (n, 3), u (n, 2): the velocity of the state in real time, (n, 3)."""
-    v, kappa = u[:, 0], u[:, 1]
-    th = x[:, 2]
-    return np.stack([v * np.cos(th), v * np.sin(th), v * kappa], axis=1)
+if TYPE_CHECKING:
+    from park_env.vehicle import Vehicle
+    from planner.discretisation import Layout
+
+#: The pose states every model starts with: x, y (m) and heading (rad).
+POSE = slice(0, 3)
 
 
-def jacobians(x: np.ndarray, u: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, ...]:
-    """A = dF/dx (n, 3, 3), B = dF/du (n, 3, 2), S = dF/dsigma (n, 3) of F = sigma * f."""
-    n = x.shape[0]
-    v, kappa = u[:, 0], u[:, 1]
-    c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
-    A = np.zeros((n, 3, 3))
-    A[:, 0, 2] = -sigma * v * s
-    A[:, 1, 2] = sigma * v * c
-    B = np.zeros((n, 3, 2))
-    B[:, 0, 0] = sigma * c
-    B[:, 1, 0] = sigma * s
-    B[:, 2, 0] = sigma * kappa
-    B[:, 2, 1] = sigma * v
-    S = np.stack([v * c, v * s, v * kappa], axis=1)
-    return A, B, S
+@dataclass(frozen=True)
+class Samples:
+    """A dense re-simulation: times t (n,) in s, states (n, n_x), controls (n, n_u) and
+    the section index of each sample, the first sample at the start."""
+
+    t: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    section: np.ndarray
+
+
+@dataclass(frozen=True)
+class NodeBounds:
+    """Per-node box bounds in physical units; ``inf`` entries are not constrained.
+
+    Attributes: x_lo, x_hi (N, n_x); u_lo, u_hi (N, n_u).
+    """
+
+    x_lo: np.ndarray
+    x_hi: np.ndarray
+    u_lo: np.ndarray
+    u_hi: np.ndarray
+
+    def clip(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A guess moved inside the box (a reference outside it cannot be converged to)."""
+        return np.clip(X, self.x_lo, self.x_hi), np.clip(U, self.u_lo, self.u_hi)
+
+
+class CarModel(Protocol):
+    """What the planner needs to know about a car (see the module docstring).
+
+    Attributes:
+        state_names / control_names: the components, in order, with the pose first.
+        rest: ``("x" | "u", index)`` entries that are zero at the start and at the end of
+            the manoeuvre (the car stands still).
+        join_controls: control indices that are continuous where sections meet (states
+            always are); ``steer_join_controls`` adds to them when the steering must be
+            continuous at joins too.
+    """
+
+    state_names: tuple[str, ...]
+    control_names: tuple[str, ...]
+    rest: tuple[tuple[str, int], ...]
+    join_controls: tuple[int, ...]
+    steer_join_controls: tuple[int, ...]
+
+    @property
+    def n_x(self) -> int: ...
+
+    @property
+    def n_u(self) -> int: ...
+
+    def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """f(x, u) (n, n_x): the rate of the state in real time."""
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray,
+                  sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """dF/dx (n, n_x, n_x), dF/du (n, n_x, n_u), dF/dsigma (n, n_x) of F = sigma f."""
+
+    def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
+        """Box bounds of every node; ``directions`` (N,) is +1 / -1, the gear of each
+        node's section (a sign bound on the speed)."""
+
+    def scaling(self, box: tuple[float, float, float, float], vehicle: Vehicle,
+                nominal_duration: float) -> Scaling:
+        """Scales that make the solver's variables of order one in this workspace."""
+
+    def rollout(self, layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray,
+                step_m: float) -> Samples:
+        """The nonlinear motion of the FOH controls from ``start``, sampled at most
+        ``step_m`` of travel apart."""
+
+    def speed(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """Signed speed (m/s) of each sample."""
+
+    def curvature(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """Path curvature (1/m) of each sample."""
+
+
+class KinematicCar:
+    """The paper's car: state ``[x, y, heading]``, control ``u = [v, kappa]``.
+
+    Speed v (m/s) and path curvature kappa (1/m) are the controls, so the heading rate
+    is ``v * kappa`` (a car cannot turn on the spot). Speed and curvature may jump from
+    node to node: the paper's model, without acceleration or steering-rate limits.
+    """
+
+    state_names = ("x", "y", "heading")
+    control_names = ("v", "kappa")
+    rest = (("u", 0), )
+    join_controls = (0,)  # speed is continuous at joins, so a cusp passes through v = 0
+    steer_join_controls = (1,)
+    n_x = 3
+    n_u = 2
+
+    def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        v, kappa = u[:, 0], u[:, 1]
+        th = x[:, 2]
+        return np.stack([v * np.cos(th), v * np.sin(th), v * kappa], axis=1)
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray,
+                  sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = x.shape[0]
+        v, kappa = u[:, 0], u[:, 1]
+        c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+        A = np.zeros((n, 3, 3))
+        A[:, 0, 2] = -sigma * v * s
+        A[:, 1, 2] = sigma * v * c
+        B = np.zeros((n, 3, 2))
+        B[:, 0, 0] = sigma * c
+        B[:, 1, 0] = sigma * s
+        B[:, 2, 0] = sigma * kappa
+        B[:, 2, 1] = sigma * v
+        S = np.stack([v * c, v * s, v * kappa], axis=1)
+        return A, B, S
+
+    def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
+        N = len(directions)
+        forward = np.asarray(directions) > 0
+        k = vehicle.max_curvature
+        u_lo = np.stack([np.where(forward, 0.0, -vehicle.max_speed), np.full(N, -k)], axis=1)
+        u_hi = np.stack([np.where(forward, vehicle.max_speed, 0.0), np.full(N, k)], axis=1)
+        unbounded = np.full((N, 3), np.inf)
+        return NodeBounds(-unbounded, unbounded, u_lo, u_hi)
+
+    def scaling(self, box: tuple[float, float, float, float], vehicle: Vehicle,
+                nominal_duration: float) -> Scaling:
+        """Position by the larger half-range of the box (one scale for x and y, so the
+        trust region is round in the plane), heading by pi, speed and curvature by their
+        limits, durations by a nominal duration (s)."""
+        xmin, ymin, xmax, ymax = box
+        half = max(xmax - xmin, ymax - ymin) / 2.0
+        return Scaling(
+            Dx=np.array([half, half, np.pi]),
+            Cx=np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0, 0.0]),
+            Du=np.array([vehicle.max_speed, vehicle.max_curvature]),
+            Cu=np.zeros(2),
+            Ds=float(nominal_duration),
+        )
+
+    def rollout(self, layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray,
+                step_m: float) -> Samples:
+        """Integrate the FOH controls from ``start``, all substeps at once.
+
+        Each interval is cut into substeps of at most ``step_m`` of travel. With speed and
+        curvature linear in time the heading rate ``v * kappa`` is a quadratic, so the
+        heading is an exact cubic of time; x and y integrate ``v cos(heading)``,
+        ``v sin(heading)`` by Simpson's rule on each substep (error O(h^5) per substep, like
+        RK4), and a cumulative sum joins the substeps. No Python loop.
+        """
+        k0 = layout.interval_start
+        dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)  # (M,) s
+        v0, kappa0 = U[k0, 0], U[k0, 1]
+        dv, dkappa = U[k0 + 1, 0] - v0, U[k0 + 1, 1] - kappa0
+
+        def turned(lam, dt, v0, kappa0, dv, dkappa) -> np.ndarray:
+            """Heading change over the first fraction ``lam`` of an interval (rad): the
+            integral of the quadratic heading rate ``v * kappa``."""
+            return dt * lam * (v0 * kappa0 + lam * (v0 * dkappa + dv * kappa0) / 2
+                               + lam ** 2 * dv * dkappa / 3)
+
+        heading0 = start[2] + np.concatenate(
+            [[0.0], np.cumsum(turned(np.ones(len(k0)), dt, v0, kappa0, dv, dkappa))])
+        fastest = np.maximum(np.abs(v0), np.abs(v0 + dv))
+        n = np.maximum(1, np.ceil(fastest * dt / step_m)).astype(int)  # substeps an interval
+        j = np.repeat(np.arange(len(k0)), n)  # the interval of each substep
+        dt_j, v0_j, kappa0_j, dv_j, dkappa_j = dt[j], v0[j], kappa0[j], dv[j], dkappa[j]
+        n_j, heading0_j = n[j], heading0[j]
+        i = np.arange(len(j)) - np.repeat(np.cumsum(n) - n, n)  # substep within its interval
+
+        def rates_at(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            heading = heading0_j + turned(lam, dt_j, v0_j, kappa0_j, dv_j, dkappa_j)
+            v = v0_j + lam * dv_j
+            return v * np.cos(heading), v * np.sin(heading), heading
+
+        h = dt_j / n_j
+        (xa, ya, _), (xm, ym, _), (xb, yb, heading) = (
+            rates_at((i + f) / n_j) for f in (0.0, 0.5, 1.0))
+        x = start[0] + np.cumsum(h / 6 * (xa + 4 * xm + xb))
+        y = start[1] + np.cumsum(h / 6 * (ya + 4 * ym + yb))
+        end = (i + 1) / n_j
+        start = np.asarray(start, dtype=float)
+        return Samples(
+            t=np.concatenate([[0.0], np.cumsum(h)]),
+            states=np.vstack([start[None], np.column_stack([x, y, heading])]),
+            controls=np.vstack([U[:1], np.column_stack([v0_j + end * dv_j,
+                                                        kappa0_j + end * dkappa_j])]),
+            section=np.concatenate([[0], layout.interval_section[j]]).astype(int),
+        )
+
+    def speed(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        return controls[:, 0]
+
+    def curvature(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        return controls[:, 1]

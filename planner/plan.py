@@ -10,7 +10,8 @@ import numpy as np
 
 from park_env.kinematics import steer_from_curvature
 from park_env.scenario import Scenario
-from planner.discretisation import Layout, rollout
+from planner.discretisation import Layout
+from planner.model import POSE, CarModel
 from planner.scvx import IterationRecord
 
 STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "solver_error",
@@ -45,9 +46,11 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class Timings:
-    """Wall times (s): subproblem build, discretisation, convex solves, whole call."""
+    """Wall times (s): compiling cvxpy problems (cvxpy backend only), assembling the
+    solver's data, discretisation, solver calls, and the whole call."""
 
     build_s: float = 0.0
+    assembly_s: float = 0.0
     discretise_s: float = 0.0
     solve_s: float = 0.0
     total_s: float = 0.0
@@ -112,15 +115,18 @@ class Plan:
 
 
 def resimulate(
-    layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray, scenario: Scenario,
-    step_m: float,
+    model: CarModel, layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray,
+    scenario: Scenario, step_m: float,
 ) -> Trajectory:
     """The dense trajectory of the controls, re-simulated with the nonlinear model."""
-    arr = rollout(layout, start, U, sigma, step_m)
+    samples = model.rollout(layout, start, U, sigma, step_m)
+    x, y, heading = samples.states[:, POSE].T
+    curvature = model.curvature(samples.states, samples.controls)
     return Trajectory(
-        t=arr[:, 0], x=arr[:, 1], y=arr[:, 2], heading=arr[:, 3], v=arr[:, 4],
-        steer=np.asarray(steer_from_curvature(arr[:, 5], scenario.vehicle)),
-        curvature=arr[:, 5], section=arr[:, 6].astype(int),
+        t=samples.t, x=x, y=y, heading=heading,
+        v=model.speed(samples.states, samples.controls),
+        steer=np.asarray(steer_from_curvature(curvature, scenario.vehicle)),
+        curvature=curvature, section=samples.section,
     )
 
 

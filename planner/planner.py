@@ -1,8 +1,11 @@
 """The planning call: Scenario + PlannerSettings -> Plan.
 
-``Planner`` keeps the built convex subproblems (one per problem structure) so repeated
-calls only re-solve; ``plan()`` is the one-shot convenience. A call never raises from
-solver internals and never runs past its iteration and time budgets.
+A plan is decided by iterations, attempts and convergence tests alone: the same
+scenario and settings give the same plan, bit for bit, whatever the machine load and
+whatever the same ``Planner`` planned before. ``time_budget_s`` is a safety net; when
+it fires, the status (``"time_limit"``) says so. A call never raises from solver
+internals. ``plan()`` is the one-shot convenience; a ``Planner`` only keeps cvxpy's
+compiled problems when that backend is chosen.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import shapely
@@ -17,14 +21,15 @@ import shapely
 from park_env.geometry import CollisionChecker
 from park_env.kinematics import wrap_angle
 from park_env.scenario import Scenario, ScenarioError
+from planner.backend import SubproblemSolver
 from planner.constraints import KeepOutZones, PaperReverseTrigger, WorkspaceBounds, body_points
 from planner.constraints.rows import RowProvider
 from planner.discretisation import Layout
+from planner.model import KinematicCar
 from planner.plan import Plan, Timings, count_cusps, resimulate
-from planner.scaling import Scaling
-from planner.scvx import ScvxResult, run_scvx
+from planner.scvx import ScvxResult, run_scvx, safety_net_reason
 from planner.settings import PlannerSettings
-from planner.subproblem import ConvexSubproblem, Structure
+from planner.subproblem import SubproblemSetup
 from planner.warm_start import (
     Guess,
     direction_candidates,
@@ -55,37 +60,19 @@ def _unreachable_reason(scenario: Scenario) -> str | None:
 
 
 class Planner:
-    """Plans parking manoeuvres by SCvx; reuses built subproblems across calls."""
+    """Plans parking manoeuvres by SCvx (see the module docstring)."""
 
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
-        self._subproblems: dict[Structure, ConvexSubproblem] = {}
-        self._build_s_per_row = 0.0  # slowest build seen, for the time budget
+        self.model = KinematicCar()
+        self._solvers: dict[tuple[str, str], SubproblemSolver] = {}
 
-    def subproblem(self, structure: Structure,
-                   deadline: float = math.inf) -> tuple[ConvexSubproblem | None, float]:
-        """The cached subproblem of this structure, and the seconds spent building it.
-
-        ``None`` when it is not built yet and building it would likely overrun the
-        deadline (estimated from the slowest build so far, per constraint row).
-        """
-        if structure in self._subproblems:
-            return self._subproblems[structure], 0.0
-        size = structure.sections * structure.nodes_per_section * (structure.rows_per_node + 5)
-        if time.perf_counter() + self._build_s_per_row * size > deadline:
-            return None, 0.0
-        t0 = time.perf_counter()
-        sub = ConvexSubproblem(structure)
-        build_s = time.perf_counter() - t0
-        self._build_s_per_row = max(self._build_s_per_row, build_s / size)
-        self._subproblems[structure] = sub
-        return sub, build_s
-
-    def forget_solver_state(self) -> None:
-        """Make the next plans independent of the plans made before (the built
-        subproblems stay; see :meth:`ConvexSubproblem.forget_solver_state`)."""
-        for sub in self._subproblems.values():
-            sub.forget_solver_state()
+    def _solver(self, settings: PlannerSettings) -> SubproblemSolver:
+        """The subproblem solver of these settings (cvxpy's compiled problems are kept)."""
+        key = (settings.backend, settings.solver)
+        if key not in self._solvers:
+            self._solvers[key] = SubproblemSolver(*key)
+        return self._solvers[key]
 
     # ------------------------------------------------------------------ public
     def plan(self, scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:
@@ -139,31 +126,23 @@ class Planner:
         return [KeepOutZones(scenario, margin, settings.obstacle_slots)]
 
     def _solve(self, scenario: Scenario, settings: PlannerSettings, guess: Guess,
-               margin: float, deadline: float,
-               cold: bool) -> tuple[ScvxResult | None, Layout, float]:
-        settings = settings.with_(sections=len(guess.directions))
-        layout = Layout(settings.sections, settings.nodes_per_section)
+               margin: float, deadline: float, cold: bool) -> tuple[ScvxResult, Layout, float]:
+        """One SCvx run from ``guess``; also the seconds spent compiling (cvxpy only)."""
+        layout = Layout(len(guess.directions), settings.nodes_per_section)
         providers = self._providers(scenario, settings, margin)
-        rows = sum(p.rows_per_node for p in providers)
-        structure = Structure(settings.sections, settings.nodes_per_section, rows,
-                              settings.steer_continuous, settings.solver)
-        sub, build_s = self.subproblem(structure, deadline)
-        if sub is None:
-            return None, layout, 0.0
         vehicle = scenario.vehicle
         box = scenario.bounds or _box_around(scenario, guess)
         nominal = max(float(np.mean(guess.sigma)), 0.5)
-        scaling = Scaling.for_workspace(box, vehicle.max_speed, vehicle.max_curvature, nominal)
-        d = np.repeat(np.array(guess.directions, dtype=float), layout.nodes_per_section)
-        v_lo = np.where(d > 0, 0.0, -vehicle.max_speed)
-        v_hi = np.where(d > 0, vehicle.max_speed, 0.0)
-        sub.set_problem(scaling, np.array(scenario.start), guess.goal, v_lo, v_hi,
-                        (1e-3, settings.max_duration_s), settings.weights)
-        U = np.clip(guess.U, np.stack([v_lo, -np.full_like(v_lo, vehicle.max_curvature)], 1),
-                    np.stack([v_hi, np.full_like(v_hi, vehicle.max_curvature)], 1))
-        result = run_scvx(sub, providers, guess.X, U, guess.sigma, settings, deadline,
+        setup = SubproblemSetup.for_guess(
+            self.model, layout, vehicle, box, np.array(scenario.start), guess.goal,
+            guess.directions, nominal, settings.max_duration_s, settings.weights,
+            settings.trust_norm, settings.steer_continuous)
+        X, U = setup.bounds.clip(guess.X, guess.U)
+        solver = self._solver(settings)
+        built = solver.build_s
+        result = run_scvx(setup, solver, providers, X, U, guess.sigma, settings, deadline,
                           cold_start=cold)
-        return result, layout, build_s
+        return result, layout, solver.build_s - built
 
     def _plan_attempts(self, scenario: Scenario, settings: PlannerSettings, t_start: float,
                        deadline: float) -> Plan:
@@ -171,9 +150,11 @@ class Planner:
         layout = Layout(settings.sections, settings.nodes_per_section)
         best: Plan | None = None
         attempts = 0
-        totals = {"build": 0.0, "disc": 0.0, "solve": 0.0}
+        totals = {"build": 0.0, "assembly": 0.0, "disc": 0.0, "solve": 0.0}
+        fired = False
         for init, guess in self._guesses(scenario, settings, layout, checker):
             if time.perf_counter() > deadline:
+                fired = True
                 break
             margin, current = settings.margin, settings
             plan: Plan | None = None
@@ -184,20 +165,24 @@ class Planner:
                     guess = _refine(guess.X, guess.U, guess.sigma, guess, nodes)
             for repair in range(settings.repair_attempts + 1):
                 if repair and time.perf_counter() > deadline:
+                    fired = True
                     break
                 attempts += 1
                 cold = init == "linear" and repair == 0
                 result, lay, build_s = self._solve(scenario, current, guess, margin, deadline, cold)
-                if result is None:  # building this structure would overrun the budget
-                    break
                 totals["build"] += build_s
-                totals["disc"] += result.discretise_time_s
-                totals["solve"] += result.solve_time_s
+                for r in result.iterations:
+                    totals["assembly"] += r.assembly_s
+                    totals["disc"] += r.discretise_s
+                    totals["solve"] += r.solve_s
                 plan = self._finish(scenario, current, result, lay, guess, init, checker,
                                     attempts, totals, t_start)
                 log.info("attempt %d (%s, directions %s): %s — %s", attempts, init,
                          guess.directions, plan.status, plan.reason)
-                if plan.status != "collision" or time.perf_counter() > deadline:
+                if plan.status != "collision":
+                    break
+                if time.perf_counter() > deadline:
+                    fired = True
                     break
                 # Repair: the path is clear at nodes but not between them. Widen the
                 # margin first (cheap), then also add nodes; warm-start from this result.
@@ -215,15 +200,18 @@ class Planner:
             if best is None or _rank(plan) > _rank(best):
                 best = plan
         if best is None:
-            return Plan("time_limit", f"time budget {settings.time_budget_s} s spent before a "
-                        "first attempt could finish", scenario.name,
+            return Plan("time_limit", safety_net_reason(settings), scenario.name,
                         timings=Timings(total_s=time.perf_counter() - t_start))
+        if fired and best.status != "time_limit":
+            best = replace(best, status="time_limit",
+                           reason=f"{safety_net_reason(settings)}; best attempt: {best.status}"
+                                  f" ({best.reason})")
         return best
 
     def _finish(self, scenario, settings, result: ScvxResult, layout: Layout, guess: Guess,
                 init: str, checker: CollisionChecker, attempts: int, totals, t_start) -> Plan:
-        traj = resimulate(layout, np.array(scenario.start), result.U, result.sigma, scenario,
-                          settings.dense_step_m)
+        traj = resimulate(self.model, layout, np.array(scenario.start), result.U, result.sigma,
+                          scenario, settings.dense_step_m)
         poses = traj.poses
         collides = checker.collides(poses)
         clearance = float(np.min(checker.clearance(poses)))
@@ -241,7 +229,7 @@ class Planner:
             status=status, reason=reason, scenario_name=scenario.name,
             X=result.X, U=result.U, sigma=result.sigma, directions=guess.directions, init=init,
             trajectory=traj, iterations=result.iterations, attempts=attempts,
-            timings=Timings(totals["build"], totals["disc"], totals["solve"],
+            timings=Timings(totals["build"], totals["assembly"], totals["disc"], totals["solve"],
                             time.perf_counter() - t_start),
             path_length_m=float(lengths.sum()), cusps=count_cusps(traj),
             min_clearance_m=clearance, collision_free=not bool(collides.any()),

@@ -7,6 +7,10 @@ subproblem's model equals the merit, so the predicted decrease is never negative
 reference that meets the convex constraints — and convergence needs a reference that is
 feasible (defects and violations within tolerance), so an infeasible first guess can
 never be declared converged.
+
+Every decision is made on iterations, merits and tolerances. Wall time is measured and
+reported, and decides nothing except the safety net (``time_budget_s``), whose firing
+the status says.
 """
 
 from __future__ import annotations
@@ -17,10 +21,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from planner.backend import SubproblemSolver
 from planner.constraints.rows import RowProvider, stack_rows
-from planner.discretisation import Discretisation, discretise, rollout
+from planner.discretisation import Discretisation, discretise
 from planner.settings import PlannerSettings
-from planner.subproblem import ConvexSubproblem, SubproblemError, cost_terms
+from planner.subproblem import SubproblemError, SubproblemSetup
 from planner.trust_region import update_radius
 
 log = logging.getLogger(__name__)
@@ -28,7 +33,11 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class IterationRecord:
-    """One SCvx iteration, as shown in the progress table."""
+    """One SCvx iteration (one row of the ``-v`` iteration log).
+
+    Times (s): assembly_s builds the solver's data, solve_s is the solver call,
+    discretise_s the FOH discretisation and dense end check, wall_s the whole iteration.
+    """
 
     iteration: int
     merit: float
@@ -40,8 +49,11 @@ class IterationRecord:
     trust_radius: float
     step: float
     accepted: bool
-    solve_time_s: float
     solver_iterations: int
+    assembly_s: float
+    solve_s: float
+    discretise_s: float
+    wall_s: float
 
 
 @dataclass(frozen=True)
@@ -52,54 +64,52 @@ class ScvxResult:
     status: str
     reason: str
     iterations: tuple[IterationRecord, ...]
-    discretise_time_s: float
-    solve_time_s: float
 
 
-def _measures(disc: Discretisation, Xa: np.ndarray, Xb: np.ndarray,
-              providers: list[RowProvider], Dx: np.ndarray):
-    """Scaled dynamics defects (M, 3) and the path-constraint violation per interval."""
-    defect = np.abs(disc.defects / Dx)
+@dataclass(frozen=True)
+class Evaluation:
+    """A path judged by the nonlinear merit: its FOH model, merit and smooth cost, scaled
+    dynamics defects (M, n_x) and the path-constraint violation of each interval (m)."""
+
+    disc: Discretisation
+    merit: float
+    smooth: float
+    defect: np.ndarray
+    violation: np.ndarray
+
+
+def evaluate(setup: SubproblemSetup, providers: list[RowProvider], X: np.ndarray,
+             U: np.ndarray, sigma: np.ndarray) -> Evaluation:
+    """The merit of ``(X, U, sigma)`` (see the module docstring)."""
+    disc = discretise(setup.model, setup.layout, X, U, sigma)
+    defect = np.abs(disc.defects / setup.scaling.Dx)
+    Xa, Xb = X[setup.point_a], X[setup.point_b]
     if providers:
         violation = np.max(np.stack([p.violation(Xa, Xb) for p in providers]), axis=0)
     else:
         violation = np.zeros(len(Xa))
-    return defect, violation
+    smooth = setup.cost_terms(X, U, sigma)
+    w = setup.weights
+    merit = smooth + w.virtual_control * defect.sum() + w.buffer * violation.sum()
+    return Evaluation(disc, float(merit), smooth, defect, violation)
 
 
 def run_scvx(
-    sub: ConvexSubproblem, providers: list[RowProvider], X: np.ndarray, U: np.ndarray,
-    sigma: np.ndarray, settings: PlannerSettings, deadline: float, cold_start: bool = False,
+    setup: SubproblemSetup, solver: SubproblemSolver, providers: list[RowProvider],
+    X: np.ndarray, U: np.ndarray, sigma: np.ndarray, settings: PlannerSettings,
+    deadline: float, cold_start: bool = False,
 ) -> ScvxResult:
-    """Iterate from the guess ``(X, U, sigma)`` until converged or out of budget.
+    """Iterate from the guess ``(X, U, sigma)`` until converged or out of iterations.
 
     Converged means: the step was accepted; the path constraints hold at the nodes; the
     path is dynamically feasible — every defect within ``defect_tolerance`` and the
     controls re-simulated from the start end within ``end_tolerance_m`` of the goal;
     and little is left to gain (small step, or small predicted decrease of the merit or
-    of its smooth cost part).
+    of its smooth cost part). ``deadline`` (a ``time.perf_counter()`` value) is the
+    safety net only.
     """
-    layout, sc, w = sub.layout, sub.scaling, settings.weights
-    t_disc = t_solve = 0.0
-
-    def evaluate(X, U, sigma):
-        nonlocal t_disc
-        t0 = time.perf_counter()
-        disc = discretise(layout, X, U, sigma)
-        t_disc += time.perf_counter() - t0
-        defect, violation = _measures(disc, X[sub.point_a], X[sub.point_b], providers, sc.Dx)
-        smooth = cost_terms(layout, X, U, sigma, sc, w)
-        merit = smooth + w.virtual_control * defect.sum() + w.buffer * violation.sum()
-        return disc, merit, smooth, defect, violation
-
-    def dynamically_feasible(X, U, sigma, defect) -> bool:
-        if np.max(defect * sc.Dx[None, :]) > settings.defect_tolerance:
-            return False
-        end = rollout(layout, X[0], U, sigma, settings.dense_step_m)[-1, 1:4]
-        return bool(np.hypot(*(end[:2] - X[-1, :2])) <= settings.end_tolerance_m
-                    and abs(end[2] - X[-1, 2]) <= settings.end_tolerance_m)
-
-    disc, merit, smooth, defect, violation = evaluate(X, U, sigma)
+    sc = setup.scaling
+    current = evaluate(setup, providers, X, U, sigma)
     tr = settings.trust_region
     radius = tr.initial_cold if cold_start else tr.initial
     if cold_start:
@@ -107,62 +117,94 @@ def run_scvx(
     records: list[IterationRecord] = []
     status, reason = "iteration_limit", f"not converged in {settings.max_iterations} iterations"
     for it in range(1, settings.max_iterations + 1):
-        if time.perf_counter() > deadline:
-            status, reason = "time_limit", f"time budget {settings.time_budget_s} s spent"
+        t_iteration = time.perf_counter()
+        if t_iteration > deadline:
+            status, reason = "time_limit", safety_net_reason(settings)
             break
-        rows = stack_rows([p.pair_rows(X[sub.point_a], X[sub.point_b]) for p in providers],
-                          len(sub.point_a))
-        sub.set_reference(X, U, sigma, disc, rows, radius)
+        rows = stack_rows([p.pair_rows(X[setup.point_a], X[setup.point_b]) for p in providers],
+                          len(setup.point_a))
+        sub = setup.linearised(X, U, sigma, current.disc, rows, radius)
         try:
-            sol = sub.solve()
+            point, assembly_s = solver.solve(sub)
         except SubproblemError as error:
             status, reason = "solver_error", str(error)
             break
-        t_solve += sol.solve_time_s
-        new_disc, new_merit, new_smooth, new_defect, new_violation = evaluate(sol.X, sol.U,
-                                                                              sol.sigma)
-        predicted = merit - sol.cost
-        actual = merit - new_merit
-        scale = max(1.0, abs(merit))
+        sol = setup.unscaled(point, assembly_s)
+        t0 = time.perf_counter()
+        candidate = evaluate(setup, providers, sol.X, sol.U, sol.sigma)
+        discretise_s = time.perf_counter() - t0
+        predicted = current.merit - sol.cost
+        actual = current.merit - candidate.merit
+        scale = max(1.0, abs(current.merit))
         ratio = actual / predicted if predicted > 1e-9 * scale else 1.0
         step = float(np.max(np.abs(sc.scale_x(sol.X) - sc.scale_x(X)).sum(1)
                             + np.abs(sc.scale_u(sol.U) - sc.scale_u(U)).sum(1)))
         decision = update_radius(ratio, radius, tr, step)
+        smooth_gain = current.smooth - sol.smooth_cost  # predicted decrease of the smooth cost
+        verdict = None
+        if decision.accepted:
+            X, U, sigma, current = sol.X, sol.U, sol.sigma, candidate
+            t0 = time.perf_counter()
+            verdict = _judge(setup, settings, current, X, U, sigma, step, predicted, scale,
+                             smooth_gain)
+            discretise_s += time.perf_counter() - t0
         records.append(IterationRecord(
-            it, float(new_merit), float(predicted), float(actual), float(ratio),
-            float(new_defect.max()), float(new_violation.max()), float(radius), step,
-            decision.accepted, sol.solve_time_s, sol.solver_iterations,
+            it, candidate.merit, float(predicted), float(actual), float(ratio),
+            float(candidate.defect.max()), float(candidate.violation.max()), float(radius),
+            step, decision.accepted, point.iterations, assembly_s, point.solve_time_s,
+            discretise_s, time.perf_counter() - t_iteration,
         ))
         log.debug("it %2d merit %.4g pred %.3g ratio %.3f defect %.2e viol %.2e radius %.3g %s",
-                  it, new_merit, predicted, ratio, new_defect.max(), new_violation.max(), radius,
+                  it, candidate.merit, predicted, ratio, candidate.defect.max(),
+                  candidate.violation.max(), radius,
                   "accept" if decision.accepted else "reject")
-        smooth_gain = smooth - sol.smooth_cost  # predicted decrease of the smooth cost
-        if decision.accepted:
-            X, U, sigma = sol.X, sol.U, sol.sigma
-            disc, merit, smooth, defect, violation = (new_disc, new_merit, new_smooth,
-                                                       new_defect, new_violation)
-            small = (step <= settings.step_tolerance
-                     or predicted <= settings.cost_tolerance * scale
-                     or abs(smooth_gain) <= settings.cost_tolerance * max(abs(smooth), 1e-9))
-            clear = violation.max() <= settings.violation_tolerance
-            if small and clear and dynamically_feasible(X, U, sigma, defect):
-                status, reason = "converged", f"converged in {it} iterations"
-                break
-            if predicted <= 1e-4 * scale and clear and (
-                    np.max(defect * sc.Dx[None, :]) <= settings.defect_tolerance):
-                status, reason = "converged", (f"converged in {it} iterations (stationary; "
-                                               "re-simulated end error above end_tolerance_m)")
-                break
-            if predicted <= 1e-4 * scale:
-                status = "infeasible"
-                reason = (f"stalled with dynamics defect {np.max(defect * sc.Dx):.2e} and "
-                          f"constraint violation {violation.max():.2e} m: the goal may be "
-                          "unreachable")
-                break
+        if verdict is not None:
+            status, reason = verdict[0], verdict[1].format(it=it)
+            break
         radius = decision.radius
         floor = tr.minimum
         if (len(records) >= 2 and not records[-1].accepted and not records[-2].accepted
                 and records[-2].trust_radius <= floor and radius <= floor):
             status, reason = "infeasible", "trust region collapsed: no step improves the merit"
             break
-    return ScvxResult(X, U, sigma, status, reason, tuple(records), t_disc, t_solve)
+    return ScvxResult(X, U, sigma, status, reason, tuple(records))
+
+
+def _dynamically_feasible(setup: SubproblemSetup, settings: PlannerSettings, X: np.ndarray,
+                          U: np.ndarray, sigma: np.ndarray, defect: np.ndarray) -> bool:
+    """Every defect within tolerance, and the controls re-simulated from the start end
+    within ``end_tolerance_m`` of the last node."""
+    Dx = setup.scaling.Dx
+    if np.max(defect * Dx[None, :]) > settings.defect_tolerance:
+        return False
+    end = setup.model.rollout(setup.layout, X[0], U, sigma, settings.dense_step_m).states[-1]
+    return bool(np.hypot(*(end[:2] - X[-1, :2])) <= settings.end_tolerance_m
+                and np.all(np.abs(end[2:] - X[-1, 2:]) <= settings.end_tolerance_m))
+
+
+def _judge(setup: SubproblemSetup, settings: PlannerSettings, current: Evaluation,
+           X: np.ndarray, U: np.ndarray, sigma: np.ndarray, step: float, predicted: float,
+           scale: float, smooth_gain: float) -> tuple[str, str] | None:
+    """The stopping test after an accepted step: ``(status, reason)`` or None to go on."""
+    Dx = setup.scaling.Dx
+    small = (step <= settings.step_tolerance
+             or predicted <= settings.cost_tolerance * scale
+             or abs(smooth_gain) <= settings.cost_tolerance * max(abs(current.smooth), 1e-9))
+    clear = current.violation.max() <= settings.violation_tolerance
+    if small and clear and _dynamically_feasible(setup, settings, X, U, sigma, current.defect):
+        return "converged", "converged in {it} iterations"
+    stationary = predicted <= 1e-4 * scale
+    if stationary and clear and (
+            np.max(current.defect * Dx[None, :]) <= settings.defect_tolerance):
+        return "converged", ("converged in {it} iterations (stationary; re-simulated end "
+                             "error above end_tolerance_m)")
+    if stationary:
+        return "infeasible", (f"stalled with dynamics defect "
+                              f"{np.max(current.defect * Dx):.2e} and constraint violation "
+                              f"{current.violation.max():.2e} m: the goal may be unreachable")
+    return None
+
+
+def safety_net_reason(settings: PlannerSettings) -> str:
+    return (f"safety net fired: the time budget of {settings.time_budget_s} s was spent "
+            "(this result depends on the machine's speed; raise time_budget_s)")

@@ -6,7 +6,9 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 Init = Literal["linear", "rs"]
-Solver = Literal["clarabel", "ecos"]
+Backend = Literal["direct", "cvxpy"]
+Solver = Literal["clarabel", "qoco", "ecos"]
+TrustNorm = Literal["l1", "inf"]
 ObstacleForm = Literal["keepout", "paper_trigger"]
 
 
@@ -74,12 +76,20 @@ class PlannerSettings:
             (Reeds-Shepp warm start that also fixes each section's driving direction).
         directions: driving direction per section (+1 forward, -1 reverse); ``None``
             chooses it (from the Reeds-Shepp gear pattern, or by trying a few patterns).
-        solver: ``"clarabel"`` (default) or ``"ecos"`` (the paper's solver).
+        backend: ``"direct"`` (the subproblem assembled with numpy and handed to the
+            solver's own API; no compilation) or ``"cvxpy"`` (the cvxpy specification,
+            compiled once per problem shape; seconds per new shape).
+        solver: ``"clarabel"`` (default), ``"qoco"`` or ``"ecos"`` (the paper's solver).
+        trust_norm: the hard trust region, ``"l1"`` per node over its state, control and
+            section duration, or ``"inf"`` (a box on every scaled entry).
         obstacle_form: ``"keepout"`` (compound-trigger keep-out zones of any polygon) or
             ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only).
         weights: cost weights; trust_region: the radius schedule.
-        max_iterations: SCvx iterations per attempt; time_budget_s: wall time for the
-            whole call (s), after which the best iterate is returned unconverged.
+        max_iterations: SCvx iterations per attempt. Iterations, attempts and the
+            convergence tests decide the plan, never wall time.
+        time_budget_s: a safety net (s): if a call runs this long it stops with status
+            ``"time_limit"`` and says so. Generous, so that it never fires on a healthy
+            machine; a plan stopped by it depends on the machine's speed.
         defect_tolerance: converged only when every dynamics defect is below it (m, rad).
         end_tolerance_m: ... and the re-simulated controls end this close to the goal
             (m, and rad for the heading).
@@ -101,12 +111,14 @@ class PlannerSettings:
     node_spacing_m: float = 0.5
     init: Init = "rs"
     directions: tuple[int, ...] | None = None
+    backend: Backend = "direct"
     solver: Solver = "clarabel"
+    trust_norm: TrustNorm = "l1"
     obstacle_form: ObstacleForm = "keepout"
     weights: CostWeights = field(default_factory=CostWeights)
     trust_region: TrustRegion = field(default_factory=TrustRegion)
     max_iterations: int = 40
-    time_budget_s: float = 10.0
+    time_budget_s: float = 60.0
     defect_tolerance: float = 2e-3
     end_tolerance_m: float = 3e-3
     violation_tolerance: float = 1e-3
@@ -126,8 +138,13 @@ class PlannerSettings:
             raise ValueError(f"nodes_per_section must be >= 3, got {self.nodes_per_section}")
         if self.init not in ("linear", "rs"):
             raise ValueError(f"init must be 'linear' or 'rs', got {self.init!r}")
-        if self.solver not in ("clarabel", "ecos"):
-            raise ValueError(f"solver must be 'clarabel' or 'ecos', got {self.solver!r}")
+        for name, allowed in (("backend", ("direct", "cvxpy")),
+                              ("solver", ("clarabel", "qoco", "ecos")),
+                              ("trust_norm", ("l1", "inf"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if not self.time_budget_s > 0:  # also refuses NaN
+            raise ValueError(f"time_budget_s must be positive, got {self.time_budget_s}")
         if self.obstacle_form not in ("keepout", "paper_trigger"):
             raise ValueError("obstacle_form must be 'keepout' or 'paper_trigger', "
                              f"got {self.obstacle_form!r}")

@@ -1,77 +1,102 @@
-"""The convex subproblem, built once per problem structure and re-solved (cvxpy DPP).
+"""The convex subproblem of one SCvx iteration, as numbers both backends read.
 
-Everything that changes between SCvx iterations or between scenarios of the same
-structure — the FOH matrices, the reference, the trust radius, the start and goal, the
-driving directions and the constraint rows — is a ``cp.Parameter``; the structure
-(nodes, sections, rows per node, solver, steering continuity) is fixed at build time.
+Around a reference ``(X, U, sigma)`` the subproblem is the SOCP
+
+    minimise    w_d sum(sigma) + w_nu ||nu||_1 + w_j sum_sections ||dU||_2
+                + w_l sum ||dP||_2 + w_b sum(buffer)
+    subject to  x_{k+1} = A x_k + Bm u_k + Bp u_{k+1} + S sigma + z + nu   (FOH dynamics)
+                start and goal poses, rest at both ends, continuity at joins,
+                box bounds on states, controls and durations,
+                G [pose_a, pose_b] + buffer >= e                            (path rows)
+                ||step of each node|| <= trust radius                        (l1 or l-inf)
+
+in scaled variables ``x = Dx x_hat + Cx`` (the car model chooses the scales).
+:class:`SubproblemSetup` holds what is fixed during one planning attempt;
+:meth:`SubproblemSetup.linearised` turns a reference into a :class:`ConvexSubproblem`,
+the scaled numbers. :mod:`planner.conic` assembles them into a sparse cone program for
+Clarabel, QOCO or ECOS directly; :mod:`planner.subproblem_cvxpy` states the same problem
+in cvxpy, the readable specification and a selectable backend.
 """
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
+from typing import Literal
 
-import cvxpy as cp
 import numpy as np
 
-from planner.cone_program import ConeProgram, UnsupportedProgramError
+from park_env.vehicle import Vehicle
 from planner.constraints.rows import Rows
 from planner.discretisation import Discretisation, Layout
+from planner.model import POSE, CarModel, NodeBounds
 from planner.scaling import Scaling
 from planner.settings import CostWeights
 
+TrustNorm = Literal["l1", "inf"]
 
-@dataclass(frozen=True)
-class Structure:
-    """What fixes the shape of the convex program (the cache key)."""
 
-    sections: int
-    nodes_per_section: int
-    rows_per_node: int
-    steer_continuous: bool
-    solver: str
+class SubproblemError(RuntimeError):
+    """The convex solver failed or returned no usable point."""
 
 
 @dataclass(frozen=True)
-class SubproblemSolution:
-    """Optimal point of one subproblem, unscaled, with its model cost and solve time."""
+class ConvexSubproblem:
+    """One subproblem in scaled variables (hat quantities; see the module docstring).
 
-    X: np.ndarray
-    U: np.ndarray
-    sigma: np.ndarray
-    cost: float
-    virtual_control: float
-    buffer: float
-    solve_time_s: float
-    solver_iterations: int
+    Attributes:
+        layout: sections and nodes; n_x, n_u: state and control sizes.
+        A, Bm, Bp, S, z: the scaled FOH model of every interval (M, n_x, ...).
+        start, goal: scaled start and goal poses (3,).
+        rest: ``("x" | "u", index)`` entries that are zero at the first and last node.
+        join_controls: control indices continuous at joins (states always are).
+        x_lo, x_hi (N, n_x), u_lo, u_hi (N, n_u), sigma_lo, sigma_hi (S,): scaled box
+            bounds, ``inf`` where unconstrained.
+        G (Q, R, 6), e (Q, R): scaled path rows over ``[pose_a, pose_b]`` of each interval
+            (``point_a``, ``point_b`` its two nodes); R may be 0.
+        X_ref, U_ref, sigma_ref: the scaled reference; radius: the trust radius;
+            trust_norm: ``"l1"`` per node over state, control and the section's duration,
+            or ``"inf"`` (a box on every entry).
+        weights: cost weights, ``length`` per scaled length unit.
+    """
+
+    layout: Layout
+    n_x: int
+    n_u: int
+    A: np.ndarray
+    Bm: np.ndarray
+    Bp: np.ndarray
+    S: np.ndarray
+    z: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    rest: tuple[tuple[str, int], ...]
+    join_controls: tuple[int, ...]
+    x_lo: np.ndarray
+    x_hi: np.ndarray
+    u_lo: np.ndarray
+    u_hi: np.ndarray
+    sigma_lo: np.ndarray
+    sigma_hi: np.ndarray
+    G: np.ndarray
+    e: np.ndarray
+    point_a: np.ndarray
+    point_b: np.ndarray
+    X_ref: np.ndarray
+    U_ref: np.ndarray
+    sigma_ref: np.ndarray
+    radius: float
+    trust_norm: TrustNorm
+    weights: CostWeights
 
     @property
-    def smooth_cost(self) -> float:
-        """The model cost without the virtual control and buffer penalties."""
-        return self.cost - self.virtual_control_penalty - self.buffer_penalty
-
-    virtual_control_penalty: float = 0.0
-    buffer_penalty: float = 0.0
-
-
-#: Interior-point tolerances: 1e-6 is ample for a subproblem whose answer only guides
-#: the next linearisation, and saves about a fifth of the iterations of the defaults.
-_TOLERANCES = {
-    "clarabel": {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6},
-    "ecos": {"abstol": 1e-6, "reltol": 1e-6, "feastol": 1e-6},
-}
-#: Options tried first. Clarabel's iterative refinement of every KKT solve (to 1e-13)
-#: takes half its time on these small SOCPs and changes the optimal cost by ~1e-5
-#: relative, far below what moves an SCvx step; a failed fast solve is retried with it.
-_FAST = {"clarabel": {"iterative_refinement_enable": False}, "ecos": {}}
-_SOLVER_IDS = {"clarabel": cp.CLARABEL, "ecos": cp.ECOS}
-
-logger = logging.getLogger(__name__)
+    def rows_per_interval(self) -> int:
+        return self.e.shape[1]
 
 
 @dataclass(frozen=True)
-class _Point:
-    """The solver's answer in scaled variables, before it is unscaled."""
+class ScaledPoint:
+    """A solver's answer in scaled variables, with its objective value, the solver's own
+    time (s) and iteration count."""
 
     Xh: np.ndarray
     Uh: np.ndarray
@@ -83,237 +108,135 @@ class _Point:
     iterations: int
 
 
-class SubproblemError(RuntimeError):
-    """The convex solver failed or returned no usable point."""
+@dataclass(frozen=True)
+class SubproblemSolution:
+    """Optimal point of one subproblem, unscaled, with its model cost and solve time.
 
-
-def cost_terms(
-    layout: Layout, X: np.ndarray, U: np.ndarray, sigma: np.ndarray, scaling: Scaling,
-    weights: CostWeights,
-) -> float:
-    """The paper's smooth cost terms (duration, jerk, length) evaluated numerically."""
-    K = layout.nodes_per_section
-    Uh = scaling.scale_u(U).reshape(layout.sections, K, 2)
-    jerk = np.linalg.norm(np.diff(Uh, axis=1), axis=1).sum()
-    P = X[:, :2].reshape(layout.sections, K, 2)
-    length = np.linalg.norm(np.diff(P, axis=1), axis=2).sum()
-    return float(weights.duration * np.sum(sigma / scaling.Ds) + weights.jerk * jerk
-                 + weights.length * length)
-
-
-class ConvexSubproblem:
-    """One SOCP: linearised dynamics with virtual control, boundary conditions, convex
-    control bounds, linear path rows with a virtual buffer, and a hard l1 trust region.
+    ``cost`` is the subproblem's objective; ``virtual_control_penalty`` and
+    ``buffer_penalty`` are its parts that relax the dynamics and the path rows.
+    ``solve_time_s`` is the wall time of the solver call (set-up included) and
+    ``assembly_s`` that of building the solver's data.
     """
 
-    def __init__(self, structure: Structure) -> None:
-        self.structure = structure
-        S, K, R = structure.sections, structure.nodes_per_section, structure.rows_per_node
-        self.layout = layout = Layout(S, K)
-        N, M = layout.nodes, layout.intervals
-        self.point_a, self.point_b = layout.constraint_pairs()
-        Q = len(self.point_a)  # intervals; each has 2 * R path rows over its two nodes
-        k0 = layout.interval_start
-        k1 = k0 + 1
-        sec_of_interval = layout.interval_section
-        sec_of_node = layout.node_section
+    X: np.ndarray
+    U: np.ndarray
+    sigma: np.ndarray
+    cost: float
+    virtual_control: float
+    buffer: float
+    virtual_control_penalty: float
+    buffer_penalty: float
+    solve_time_s: float
+    assembly_s: float
+    solver_iterations: int
 
-        # ---- variables (scaled)
-        self.Xh = Xh = cp.Variable((N, 3), name="x_hat")
-        self.Uh = Uh = cp.Variable((N, 2), name="u_hat")
-        self.sh = sh = cp.Variable(S, name="sigma_hat")
-        self.nu = nu = cp.Variable((M, 3), name="virtual_control")
-        # (nonneg as a constraint, not an attribute: cvxpy would swap in a new variable)
-        self.buf = buf = cp.Variable(Q, name="virtual_buffer")
-        self._variables = (Xh, Uh, sh, nu, buf)
+    @property
+    def smooth_cost(self) -> float:
+        """The model cost without the virtual control and buffer penalties."""
+        return self.cost - self.virtual_control_penalty - self.buffer_penalty
 
-        # ---- parameters: every coefficient multiplies a hat variable directly (DPP)
-        P = cp.Parameter
-        # the scaled FOH model of every interval, one row each: A (9 columns, row-major),
-        # Bm (6), Bp (6), S (3), z (3); few large Parameters are cheap to update
-        self.model = P((M, 27), name="foh_model")
-        col = {name: i for i, name in enumerate(
-            [f"A{i}{j}" for i in range(3) for j in range(3)]
-            + [f"Bm{i}{j}" for i in range(3) for j in range(2)]
-            + [f"Bp{i}{j}" for i in range(3) for j in range(2)]
-            + [f"S{i}" for i in range(3)] + [f"z{i}" for i in range(3)])}
-        self.start, self.goal = P(3, name="start_hat"), P(3, name="goal_hat")
-        self.v_lo, self.v_hi = P(N, name="v_lo_hat"), P(N, name="v_hi_hat")
-        self.sigma_lo, self.sigma_hi = P(S, name="sigma_lo_hat"), P(S, name="sigma_hi_hat")
-        self.G = P((2 * Q * R, 6), name="G")
-        self.e = P(2 * Q * R, name="e")
-        self.Xh_ref, self.Uh_ref = P((N, 3), name="x_hat_ref"), P((N, 2), name="u_hat_ref")
-        self.sh_ref = P(S, name="sigma_hat_ref")
-        self.radius = P(nonneg=True, name="trust_radius")
-        self.w = {name: P(nonneg=True, name=f"w_{name}") for name in
-                  ("duration", "virtual_control", "jerk", "length", "buffer")}
 
-        cons = []
-        # linearised FOH dynamics with virtual control, in scaled variables
-        sig_i = sh[sec_of_interval]
-        m = self.model
-        for i in range(3):
-            rhs = cp.multiply(m[:, col[f"S{i}"]], sig_i) + m[:, col[f"z{i}"]]
-            for j in range(3):
-                rhs = rhs + cp.multiply(m[:, col[f"A{i}{j}"]], Xh[k0, j])
-            for j in range(2):
-                rhs = rhs + cp.multiply(m[:, col[f"Bm{i}{j}"]], Uh[k0, j])
-                rhs = rhs + cp.multiply(m[:, col[f"Bp{i}{j}"]], Uh[k1, j])
-            cons.append(Xh[k1, i] - rhs == nu[:, i])
-        # boundary conditions and joins
-        ends = [s * K + K - 1 for s in range(S)]
-        starts = [s * K for s in range(S)]
-        cons += [Xh[0] == self.start, Xh[N - 1] == self.goal, Uh[0, 0] == 0, Uh[N - 1, 0] == 0]
-        if S > 1:
-            cons += [Xh[ends[:-1]] == Xh[starts[1:]], Uh[ends[:-1], 0] == Uh[starts[1:], 0]]
-            if structure.steer_continuous:
-                cons.append(Uh[ends[:-1], 1] == Uh[starts[1:], 1])
-        # convex control bounds: the direction of each section is a sign bound on v
-        cons += [Uh[:, 0] >= self.v_lo, Uh[:, 0] <= self.v_hi, cp.abs(Uh[:, 1]) <= 1.0,
-                 sh >= self.sigma_lo, sh <= self.sigma_hi, buf >= 0]
-        # path rows (obstacles, bounds, triggers) over both nodes of each interval, with
-        # a virtual buffer per interval
-        if R:
-            rep = np.repeat(np.arange(Q), 2 * R)
-            a, b = np.repeat(self.point_a, 2 * R), np.repeat(self.point_b, 2 * R)
-            lhs = (sum(cp.multiply(self.G[:, i], Xh[a, i]) for i in range(3))
-                   + sum(cp.multiply(self.G[:, i + 3], Xh[b, i]) for i in range(3)))
-            cons.append(lhs + buf[rep] >= self.e)
-        # hard trust region, l1 per node over state, control and its section's duration
-        step = (cp.sum(cp.abs(Xh - self.Xh_ref), axis=1) + cp.sum(cp.abs(Uh - self.Uh_ref), axis=1)
-                + cp.abs(sh - self.sh_ref)[sec_of_node])
-        cons.append(step <= self.radius)
+@dataclass(frozen=True)
+class SubproblemSetup:
+    """What stays fixed during one planning attempt, in physical units.
 
-        # ---- cost (the paper's norms); x and y share one scale, so lengths stay lengths
-        jerk = 0
-        length = 0
-        for s in range(S):
-            rows = slice(s * K, s * K + K)
-            dU = Uh[rows][1:] - Uh[rows][:-1]
-            jerk = jerk + cp.norm(dU[:, 0], 2) + cp.norm(dU[:, 1], 2)
-            dP = Xh[rows][1:, :2] - Xh[rows][:-1, :2]
-            length = length + cp.sum(cp.norm(dP, 2, axis=1))
-        objective = (self.w["duration"] * cp.sum(sh)
-                     + self.w["virtual_control"] * cp.sum(cp.abs(nu))
-                     + self.w["jerk"] * jerk + self.w["length"] * length
-                     + self.w["buffer"] * cp.sum(buf))
-        self.problem = cp.Problem(cp.Minimize(objective), cons)
-        if not self.problem.is_dpp():
-            raise AssertionError("subproblem must be DPP to be re-solved without rebuilding")
-        # compile now, so that the first solve costs no more than the others and the
-        # build time is accounted where it happens; Clarabel is called directly
-        self.program: ConeProgram | None = None
-        if structure.solver == "clarabel":
-            try:
-                self.program = ConeProgram(self.problem)
-            except UnsupportedProgramError as error:
-                logger.warning("%s", error)
-        if self.program is None:
-            self.problem.get_problem_data(_SOLVER_IDS[structure.solver])
+    Attributes:
+        model: the car model; layout: sections and nodes; scaling: the solver's scales.
+        start, goal: poses (m, m, rad), the goal's heading unwrapped to match the guess.
+        bounds: box bounds of every node; sigma_bounds: (lowest, highest) section
+            duration (s).
+        weights: cost weights; trust_norm: see :class:`ConvexSubproblem`.
+        steer_continuous: steering also continuous at joins.
+    """
 
-    def forget_solver_state(self) -> None:
-        """Drop the solver object kept between solves (it is updated in place), so the
-        next solve depends only on the parameters, not on what was solved before; the
-        compiled problem stays."""
-        self.problem._solver_cache.clear()
-        if self.program is not None:
-            self.program.forget_solver()
+    model: CarModel
+    layout: Layout
+    scaling: Scaling
+    start: np.ndarray
+    goal: np.ndarray
+    bounds: NodeBounds
+    sigma_bounds: tuple[float, float]
+    weights: CostWeights
+    trust_norm: TrustNorm = "l1"
+    steer_continuous: bool = False
 
-    # ------------------------------------------------------------------ updates
-    def set_problem(
-        self, scaling: Scaling, start: np.ndarray, goal: np.ndarray, v_lo: np.ndarray,
-        v_hi: np.ndarray, sigma_bounds: tuple[float, float], weights: CostWeights,
-    ) -> None:
-        """Set what is fixed during one planning attempt (unscaled inputs)."""
-        self.scaling = sc = scaling
-        self.start.value = sc.scale_x(np.asarray(start))
-        self.goal.value = sc.scale_x(np.asarray(goal))
-        self.v_lo.value, self.v_hi.value = v_lo / sc.Du[0], v_hi / sc.Du[0]
-        S = self.structure.sections
-        self.sigma_lo.value = np.full(S, sigma_bounds[0] / sc.Ds)
-        self.sigma_hi.value = np.full(S, sigma_bounds[1] / sc.Ds)
-        for name, p in self.w.items():
-            p.value = getattr(weights, name)
-        self.w["length"].value = weights.length * sc.Dx[0]  # metres per scaled unit
+    @classmethod
+    def for_guess(cls, model: CarModel, layout: Layout, vehicle: Vehicle,
+                  box: tuple[float, float, float, float], start: np.ndarray, goal: np.ndarray,
+                  directions: tuple[int, ...], nominal_duration: float,
+                  max_duration_s: float, weights: CostWeights, trust_norm: TrustNorm = "l1",
+                  steer_continuous: bool = False) -> SubproblemSetup:
+        """The set-up of an attempt from a guess's gear pattern and the workspace box."""
+        node_gear = np.repeat(np.array(directions, dtype=float), layout.nodes_per_section)
+        return cls(model, layout, model.scaling(box, vehicle, nominal_duration),
+                   np.asarray(start, dtype=float), np.asarray(goal, dtype=float),
+                   model.bounds(vehicle, node_gear), (1e-3, max_duration_s), weights,
+                   trust_norm, steer_continuous)
 
-    def set_reference(
-        self, X: np.ndarray, U: np.ndarray, sigma: np.ndarray, disc: Discretisation,
-        rows: Rows, radius: float,
-    ) -> None:
-        """Set the linearisation point, its FOH model, path rows and the trust radius.
+    @property
+    def point_a(self) -> np.ndarray:
+        return self.layout.interval_start
 
-        With ``x = Dx x_hat + Cx``, ``u = Du u_hat`` and ``sigma = Ds sigma_hat`` row i of
-        the model divided by ``Dx_i`` becomes ``x_hat' = A_hat x_hat + ... + z_hat``.
+    @property
+    def point_b(self) -> np.ndarray:
+        return self.layout.interval_start + 1
+
+    def linearised(self, X: np.ndarray, U: np.ndarray, sigma: np.ndarray,
+                   disc: Discretisation, rows: Rows, radius: float) -> ConvexSubproblem:
+        """The subproblem around ``(X, U, sigma)`` with its FOH model and path rows.
+
+        With ``x = Dx x_hat + Cx``, ``u = Du u_hat + Cu`` and ``sigma = Ds sigma_hat``, row i
+        of the model divided by ``Dx_i`` becomes ``x_hat' = A_hat x_hat + ... + z_hat``.
         """
-        sc = self.scaling
-        Dx, Cx, Du = sc.Dx, sc.Cx, sc.Du
-        M = disc.A.shape[0]
-        z = (disc.z + np.einsum("mij,j->mi", disc.A, Cx) - Cx) / Dx
-        self.model.value = np.hstack([
-            (disc.A * Dx[None, None, :] / Dx[None, :, None]).reshape(M, 9),
-            (disc.Bm * Du[None, None, :] / Dx[None, :, None]).reshape(M, 6),
-            (disc.Bp * Du[None, None, :] / Dx[None, :, None]).reshape(M, 6),
-            disc.S * sc.Ds / Dx, z,
-        ])
-        if self.structure.rows_per_node:
-            D2 = np.concatenate([Dx, Dx])
-            self.G.value = (rows.G * D2).reshape(-1, 6)
-            self.e.value = (rows.e - rows.G @ np.concatenate([Cx, Cx])).reshape(-1)
-        self.Xh_ref.value = sc.scale_x(X)
-        self.Uh_ref.value = sc.scale_u(U)
-        self.sh_ref.value = sigma / sc.Ds
-        self.radius.value = radius
-
-    def solve(self) -> SubproblemSolution:
-        """Solve; raise SubproblemError when the solver fails or gives no point.
-
-        The fast options are tried first; a failure is retried once with the solver's
-        careful defaults before it is reported."""
-        name = self.structure.solver
-        attempt = self._solve_clarabel if self.program is not None else self._solve_cvxpy
-        found = attempt(_TOLERANCES[name] | _FAST[name])
-        if isinstance(found, str) and _FAST[name]:
-            found = attempt(_TOLERANCES[name])
-        if isinstance(found, str):
-            raise SubproblemError(f"{name} {found}")
-        sc = self.scaling
-        vc, bc = float(np.abs(found.nu).sum()), float(found.buf.sum())
-        return SubproblemSolution(
-            X=found.Xh * sc.Dx + sc.Cx, U=found.Uh * sc.Du + sc.Cu, sigma=found.sh * sc.Ds,
-            cost=found.cost, virtual_control=vc, buffer=bc, solve_time_s=found.solve_time_s,
-            solver_iterations=found.iterations,
-            virtual_control_penalty=float(self.w["virtual_control"].value * vc),
-            buffer_penalty=float(self.w["buffer"].value * bc),
+        sc, model, S = self.scaling, self.model, self.layout.sections
+        Dx, Cx, Du, Cu = sc.Dx, sc.Cx, sc.Du, sc.Cu
+        z = (disc.z + np.einsum("mij,j->mi", disc.A, Cx) + np.einsum("mij,j->mi", disc.Bm, Cu)
+             + np.einsum("mij,j->mi", disc.Bp, Cu) - Cx) / Dx
+        pose_D = np.concatenate([Dx[POSE], Dx[POSE]])
+        pose_C = np.concatenate([Cx[POSE], Cx[POSE]])
+        bounds = self.bounds
+        w = self.weights
+        return ConvexSubproblem(
+            layout=self.layout, n_x=model.n_x, n_u=model.n_u,
+            A=disc.A * Dx[None, None, :] / Dx[None, :, None],
+            Bm=disc.Bm * Du[None, None, :] / Dx[None, :, None],
+            Bp=disc.Bp * Du[None, None, :] / Dx[None, :, None],
+            S=disc.S * sc.Ds / Dx, z=z,
+            start=(self.start - Cx[POSE]) / Dx[POSE], goal=(self.goal - Cx[POSE]) / Dx[POSE],
+            rest=model.rest,
+            join_controls=tuple(model.join_controls)
+            + (tuple(model.steer_join_controls) if self.steer_continuous else ()),
+            x_lo=sc.scale_x(bounds.x_lo), x_hi=sc.scale_x(bounds.x_hi),
+            u_lo=sc.scale_u(bounds.u_lo), u_hi=sc.scale_u(bounds.u_hi),
+            sigma_lo=np.full(S, self.sigma_bounds[0] / sc.Ds),
+            sigma_hi=np.full(S, self.sigma_bounds[1] / sc.Ds),
+            G=rows.G * pose_D, e=rows.e - rows.G @ pose_C,
+            point_a=self.point_a, point_b=self.point_b,
+            X_ref=sc.scale_x(X), U_ref=sc.scale_u(U), sigma_ref=sigma / sc.Ds,
+            radius=float(radius), trust_norm=self.trust_norm,
+            weights=CostWeights(w.duration, w.virtual_control, w.jerk,
+                                w.length * float(Dx[0]), w.buffer),
         )
 
-    def _solve_clarabel(self, options: dict) -> _Point | str:
-        """One direct Clarabel solve: the variables' values, or what went wrong."""
-        assert self.program is not None
-        try:
-            result = self.program.solve(options)
-        except BaseException as error:  # Clarabel's Rust panics are BaseExceptions
-            if isinstance(error, (KeyboardInterrupt, SystemExit)):
-                raise
-            self.program.forget_solver()
-            return f"failed: {error}"
-        if not result.usable:
-            self.program.forget_solver()
-            return f"returned status {result.status}"
-        x = result.x
-        Xh, Uh, sh, nu, buf = (self.program.value(v, x) for v in self._variables)
-        return _Point(Xh, Uh, sh, nu, buf, result.cost, result.solve_time_s, result.iterations)
+    def unscaled(self, point: ScaledPoint, assembly_s: float) -> SubproblemSolution:
+        """The solver's point in physical units, with the penalties split out."""
+        sc, w = self.scaling, self.weights
+        vc, bc = float(np.abs(point.nu).sum()), float(point.buf.sum())
+        return SubproblemSolution(
+            X=point.Xh * sc.Dx + sc.Cx, U=point.Uh * sc.Du + sc.Cu, sigma=point.sh * sc.Ds,
+            cost=point.cost, virtual_control=vc, buffer=bc,
+            virtual_control_penalty=w.virtual_control * vc, buffer_penalty=w.buffer * bc,
+            solve_time_s=point.solve_time_s, assembly_s=assembly_s,
+            solver_iterations=point.iterations,
+        )
 
-    def _solve_cvxpy(self, options: dict) -> _Point | str:
-        """One solve through cvxpy (ECOS): the variables' values, or what went wrong."""
-        try:
-            self.problem.solve(solver=_SOLVER_IDS[self.structure.solver], **options)
-        except cp.error.SolverError as error:
-            return f"failed: {error}"
-        if self.problem.status not in ("optimal", "optimal_inaccurate") or self.Xh.value is None:
-            return f"returned status {self.problem.status}"
-        values = [v.value for v in self._variables]
-        if not all(np.all(np.isfinite(v)) for v in values):
-            return "returned a non-finite point"
-        stats = self.problem.solver_stats
-        return _Point(*values, float(self.problem.value), float(stats.solve_time or 0.0),
-                      int(stats.num_iters or 0))
+    def cost_terms(self, X: np.ndarray, U: np.ndarray, sigma: np.ndarray) -> float:
+        """The smooth cost terms (duration, jerk, length) of a path, evaluated numerically
+        exactly as the subproblem's objective does."""
+        layout, sc, w = self.layout, self.scaling, self.weights
+        S, K = layout.sections, layout.nodes_per_section
+        Uh = sc.scale_u(U).reshape(S, K, -1)
+        jerk = np.linalg.norm(np.diff(Uh, axis=1), axis=1).sum()
+        P = X[:, :2].reshape(S, K, 2)
+        length = np.linalg.norm(np.diff(P, axis=1), axis=2).sum()
+        return float(w.duration * np.sum(sigma / sc.Ds) + w.jerk * jerk + w.length * length)

@@ -149,7 +149,8 @@ def test_same_seed_same_dataset_with_one_and_two_workers(root: Path) -> None:
 
 
 def test_expert_episodes_do_not_depend_on_earlier_ones() -> None:
-    """forget_solver_state: an episode after others equals the same episode first."""
+    """No solver state carries over: an episode after others equals the same episode
+    first."""
     settings = CollectSettings(ENV_ID, episodes=3, seed=0)
     shared = collect_mod.Worker(settings)
     after = [shared.run(i) for i in range(3)][2]

@@ -6,17 +6,20 @@ import dataclasses
 import json
 import math
 import time
+import types
 
+import clarabel
 import cvxpy as cp
 import numpy as np
 import pytest
 
+import planner.backend as planner_backend
 from park_env.scenario import Scenario, ScenarioError
 from park_env.scenes import make_scene
 from park_env.vehicle import PAPER_CAR, TPCAP_CAR
 from planner import Planner, PlannerSettings
-from planner.cone_program import ConeProgram
-from planner.subproblem import ConvexSubproblem, SubproblemError
+from planner.backend import SubproblemSolver
+from planner.subproblem import SubproblemError
 
 
 @pytest.fixture(scope="module")
@@ -145,11 +148,11 @@ def test_a_ring_with_a_door_is_not_called_enclosed(planner) -> None:
 def test_subproblem_error_becomes_solver_error(planner, monkeypatch) -> None:
     calls = []
 
-    def fail(self):
-        calls.append(self.structure)
+    def fail(self, sub):
+        calls.append(sub.layout)
         raise SubproblemError("clarabel failed: injected")
 
-    monkeypatch.setattr(ConvexSubproblem, "solve", fail)
+    monkeypatch.setattr(SubproblemSolver, "solve", fail)
     plan, elapsed = timed_plan(planner, make_scene("paper_reverse"))
     assert calls, "the patched solve was never called"
     assert plan.status == "solver_error"
@@ -159,24 +162,22 @@ def test_subproblem_error_becomes_solver_error(planner, monkeypatch) -> None:
 
 
 def test_cvxpy_solver_error_becomes_solver_error(planner, monkeypatch) -> None:
-    """ECOS is solved through cvxpy; its SolverError becomes a status."""
+    """On the cvxpy backend, cvxpy's SolverError becomes a status."""
     def fail(self, *args, **kwargs):
         raise cp.error.SolverError("Solver 'ECOS' failed. Try another solver.")
 
     monkeypatch.setattr(cp.Problem, "solve", fail)
-    plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(solver="ecos"))
+    plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(backend="cvxpy",
+                                                                     solver="ecos"))
     assert plan.status == "solver_error"
     assert "failed" in plan.reason
 
 
 @pytest.mark.parametrize("status", ["infeasible", "unbounded", "solver_error"])
 def test_non_optimal_cvxpy_status_becomes_solver_error(planner, monkeypatch, status) -> None:
-    def give_up(self, *args, **kwargs):
-        self._status = status
-        return None
-
-    monkeypatch.setattr(cp.Problem, "solve", give_up)
-    plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(solver="ecos"))
+    monkeypatch.setattr(cp.Problem, "solve", lambda self, *args, **kwargs: None)
+    monkeypatch.setattr(cp.Problem, "status", property(lambda self: status))
+    plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(backend="cvxpy"))
     assert plan.status == "solver_error"
     assert status in plan.reason
 
@@ -187,10 +188,10 @@ class RustPanic(BaseException):
 
 @pytest.mark.parametrize("failure", [RustPanic("clarabel panicked"), RuntimeError("boom")])
 def test_clarabel_exception_becomes_solver_error(planner, monkeypatch, failure) -> None:
-    def fail(self, settings):
+    def fail(*args, **kwargs):
         raise failure
 
-    monkeypatch.setattr(ConeProgram, "solve", fail)
+    monkeypatch.setattr(clarabel, "DefaultSolver", fail)
     plan = planner.plan(make_scene("paper_reverse"))
     assert plan.status == "solver_error"
     assert str(failure) in plan.reason
@@ -199,12 +200,18 @@ def test_clarabel_exception_becomes_solver_error(planner, monkeypatch, failure) 
 @pytest.mark.parametrize("status", ["PrimalInfeasible", "MaxIterations", "NumericalError"])
 def test_clarabel_status_without_a_point_becomes_solver_error(planner, monkeypatch,
                                                               status) -> None:
-    original = ConeProgram.solve
+    original = clarabel.DefaultSolver
 
-    def give_up(self, settings):
-        return dataclasses.replace(original(self, settings), status=status)
+    class GivesUp:
+        def __init__(self, P, q, A, b, cones, settings):
+            self.solver = original(P, q, A, b, cones, settings)
 
-    monkeypatch.setattr(ConeProgram, "solve", give_up)
+        def solve(self):
+            result = self.solver.solve()
+            return types.SimpleNamespace(status=status, x=result.x, obj_val=result.obj_val,
+                                         iterations=result.iterations)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", GivesUp)
     plan = planner.plan(make_scene("paper_reverse"))
     assert plan.status == "solver_error"
     assert status in plan.reason
@@ -213,33 +220,33 @@ def test_clarabel_status_without_a_point_becomes_solver_error(planner, monkeypat
 def test_failed_fast_solve_is_retried_with_careful_options(planner, monkeypatch) -> None:
     """Clarabel runs without iterative refinement first; when that fails the same
     subproblem is solved again with refinement, and the plan does not notice."""
-    original = ConeProgram.solve
+    original = planner_backend.solve_cone
     refinement = []
 
-    def fast_fails(self, settings):
-        refinement.append(settings.get("iterative_refinement_enable", True))
-        result = original(self, settings)
-        if settings.get("iterative_refinement_enable") is False:
-            return dataclasses.replace(result, status="InsufficientProgress")
+    def fast_fails(program, solver, options):
+        refinement.append(options.get("iterative_refinement_enable", True))
+        result = original(program, solver, options)
+        if options.get("iterative_refinement_enable") is False:
+            return dataclasses.replace(result, status="InsufficientProgress", usable=False)
         return result
 
-    monkeypatch.setattr(ConeProgram, "solve", fast_fails)
+    monkeypatch.setattr(planner_backend, "solve_cone", fast_fails)
     plan = planner.plan(make_scene("paper_reverse"))
     assert plan.status == "converged", plan.reason
     assert refinement[:2] == [False, True]
 
 
 def test_solver_error_after_some_iterations_keeps_the_log(planner, monkeypatch) -> None:
-    original = ConvexSubproblem.solve
+    original = SubproblemSolver.solve
     count = {"n": 0}
 
-    def flaky(self):
+    def flaky(self, sub):
         count["n"] += 1
         if count["n"] >= 3:
             raise SubproblemError("ecos failed: injected late")
-        return original(self)
+        return original(self, sub)
 
-    monkeypatch.setattr(ConvexSubproblem, "solve", flaky)
+    monkeypatch.setattr(SubproblemSolver, "solve", flaky)
     plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(init="linear"))
     # the straight-line guess needs more than two iterations, so the third solve fails;
     # later attempts fail at once, and the attempt that got furthest is returned
@@ -250,13 +257,13 @@ def test_solver_error_after_some_iterations_keeps_the_log(planner, monkeypatch) 
 
 
 def test_non_finite_subproblem_solution_never_raises(planner, monkeypatch) -> None:
-    original = ConvexSubproblem.solve
+    original = SubproblemSolver.solve
 
-    def nan_point(self):
-        solution = original(self)
-        return dataclasses.replace(solution, X=np.full_like(solution.X, np.nan))
+    def nan_point(self, sub):
+        point, assembly_s = original(self, sub)
+        return dataclasses.replace(point, Xh=np.full_like(point.Xh, np.nan)), assembly_s
 
-    monkeypatch.setattr(ConvexSubproblem, "solve", nan_point)
+    monkeypatch.setattr(SubproblemSolver, "solve", nan_point)
     plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(init="linear"))
     assert plan.status in ("solver_error", "infeasible", "iteration_limit")
 

@@ -11,8 +11,22 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from planner.discretisation import Layout, discretise, rollout
-from planner.model import dynamics, jacobians
+from planner.discretisation import Layout
+from planner.discretisation import discretise as discretise_model
+from planner.model import KinematicCar
+
+CAR = KinematicCar()
+dynamics, jacobians = CAR.dynamics, CAR.jacobians
+
+
+def discretise(layout: Layout, X, U, sigma, substeps: int = 4):
+    return discretise_model(CAR, layout, X, U, sigma, substeps)
+
+
+def rollout(layout: Layout, start, U, sigma, step_m: float) -> np.ndarray:
+    """The car's dense rollout as rows ``[t, x, y, heading, v, kappa, section]``."""
+    samples = CAR.rollout(layout, start, U, sigma, step_m)
+    return np.column_stack([samples.t, samples.states, samples.controls, samples.section])
 
 SECTIONS, K = 3, 12
 

@@ -20,7 +20,7 @@ from park_env.scenario import Scenario
 from park_env.scenes import make_scene
 from planner import Plan, Planner, PlannerSettings
 from planner.discretisation import Layout
-from planner.model import dynamics
+from planner.model import KinematicCar
 
 SCENES = ("paper_reverse", "paper_parallel", "bay")
 TRAJECTORY_KEYS = ("t", "x", "y", "heading", "v", "steer")
@@ -122,7 +122,7 @@ def test_dense_trajectory_is_resimulated_from_the_controls(plans, name) -> None:
 
         def rhs(tau, x, u0=u0, u1=u1, sg=sg):
             lam = tau * (K - 1)
-            return sg * dynamics(x[None], ((1 - lam) * u0 + lam * u1)[None])[0]
+            return sg * KinematicCar().dynamics(x[None], ((1 - lam) * u0 + lam * u1)[None])[0]
 
         x = solve_ivp(rhs, (0.0, 1.0 / (K - 1)), x, rtol=1e-10, atol=1e-10).y[:, -1]
     np.testing.assert_allclose(plan.trajectory.poses[-1], x, atol=1e-3)
@@ -272,3 +272,26 @@ def test_obstacle_free_unbounded_query_matches_reeds_shepp(planner) -> None:
                                  TPCAP_CAR.min_turning_radius)
     assert optimum <= plan.path_length_m <= 1.01 * optimum
     assert plan.goal_error_m <= 0.01
+
+
+# ---------------------------------------------------------------------------- determinism
+@pytest.mark.parametrize("target", [("bay", 5), ("paper_reverse", 2)])
+def test_a_plan_does_not_depend_on_what_was_planned_before(target) -> None:
+    """Bit for bit the same plan, fresh or after other scenes on the same Planner: no
+    solver state carries over and nothing depends on wall time."""
+    fresh = Planner().plan(make_scene(*target))
+    planner = Planner()
+    for other in [("parallel", 1), ("paper_parallel", None), ("bay", 9)]:
+        planner.plan(make_scene(*other))
+    again = planner.plan(make_scene(*target))
+    assert fresh.status == again.status == "converged"
+    for name in ("X", "U", "sigma"):
+        assert np.array_equal(getattr(fresh, name), getattr(again, name)), name
+    assert np.array_equal(fresh.trajectory.poses, again.trajectory.poses)
+    assert [r.merit for r in fresh.iterations] == [r.merit for r in again.iterations]
+
+
+def test_the_safety_net_says_when_it_fired() -> None:
+    plan = Planner().plan(make_scene("bay", 0), PlannerSettings(time_budget_s=1e-9))
+    assert plan.status == "time_limit"
+    assert "safety net" in plan.reason

@@ -12,6 +12,7 @@ import shapely
 
 from park_env.kinematics import wrap_angle
 from planner.discretisation import Layout, discretise
+from planner.model import KinematicCar
 from planner.warm_start import (
     Route,
     direction_candidates,
@@ -135,7 +136,7 @@ def check_guess_on_query(start, goal, radius, max_speed=1.0):
     for s in range(S - 1):
         np.testing.assert_allclose(guess.X[s * 12 + 11], guess.X[s * 12 + 12], atol=1e-12)
     # nearly dynamically feasible: the FOH model carries each node to the next
-    defects = discretise(lay, guess.X, guess.U, guess.sigma).defects
+    defects = discretise(KinematicCar(), lay, guess.X, guess.U, guess.sigma).defects
     assert np.linalg.norm(defects[:, :2], axis=1).sum() <= 0.02 * route.length
     turning = route.length / radius  # an upper bound on the total heading change
     assert np.abs(defects[:, 2]).sum() <= 0.05 * turning + 1e-6

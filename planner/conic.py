@@ -1,0 +1,246 @@
+"""The subproblem assembled directly as a sparse cone program, in a millisecond.
+
+The form is the one Clarabel, QOCO and ECOS share:
+
+    minimise c'z   subject to   A_eq z = b_eq,   h - G z in K,
+
+with K the nonnegative orthant (``dims.nonneg`` rows) followed by second-order cones
+(``dims.soc`` sizes). Every constraint of :class:`~planner.subproblem.ConvexSubproblem`
+is written as an affine expression ``E z + f`` whose terms are numpy arrays of column
+indices and coefficients, one row per constraint; an equality contributes ``E``, ``-f``
+and a cone row ``-E``, ``f``. No modelling layer, no compilation: the whole assembly is a
+few vectorised numpy operations and one COO to CSC conversion, whatever the number of
+sections, nodes and path rows.
+
+The variables ``z``: scaled states, controls, durations; the virtual control split as
+``nu = nu_plus - nu_minus`` (both nonnegative, so ``|nu|`` is linear); the virtual buffer
+of each interval (only when there are path rows); one epigraph variable per interval for
+its length and one per section and control for the jerk norm; for the l1 trust region
+one epigraph variable per state and control entry and per section duration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from planner.subproblem import ConvexSubproblem, ScaledPoint
+
+
+@dataclass(frozen=True)
+class ConeDims:
+    """Cone sizes: equality rows, nonnegative rows, and each second-order cone's size."""
+
+    zero: int
+    nonneg: int
+    soc: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class ConeProgram:
+    """``min c'z  s.t.  A_eq z = b_eq,  h - G z in K`` (CSC matrices)."""
+
+    c: np.ndarray
+    A_eq: sp.csc_matrix
+    b_eq: np.ndarray
+    G: sp.csc_matrix
+    h: np.ndarray
+    dims: ConeDims
+
+    @property
+    def variables(self) -> int:
+        return self.c.size
+
+
+@dataclass(frozen=True)
+class Columns:
+    """Where each of the subproblem's variables sits in ``z`` (index arrays)."""
+
+    X: np.ndarray
+    U: np.ndarray
+    sigma: np.ndarray
+    nu_plus: np.ndarray
+    nu_minus: np.ndarray
+    buf: np.ndarray | None
+
+    def point(self, z: np.ndarray, cost: float, solve_time_s: float,
+              iterations: int) -> ScaledPoint:
+        """The subproblem's variables read out of a solution vector."""
+        buf = np.zeros(self.nu_plus.shape[0]) if self.buf is None else z[self.buf]
+        return ScaledPoint(z[self.X], z[self.U], z[self.sigma],
+                           z[self.nu_plus] - z[self.nu_minus], buf, cost, solve_time_s,
+                           iterations)
+
+
+class _Allocator:
+    """Hands out consecutive column indices, shaped."""
+
+    def __init__(self) -> None:
+        self.n = 0
+
+    def take(self, *shape: int) -> np.ndarray:
+        size = int(np.prod(shape))
+        cols = np.arange(self.n, self.n + size).reshape(shape)
+        self.n += size
+        return cols
+
+
+class _Block:
+    """Rows of affine expressions ``sum_k vals[r, k] z[cols[r, k]] + const[r]``."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.rows = 0
+
+    def add(self, cols: np.ndarray, vals: np.ndarray | float = 1.0,
+            const: np.ndarray | float = 0.0) -> None:
+        """Rows with column indices ``cols`` (rows,) or (rows, terms); ``vals`` broadcasts
+        against ``cols``, ``const`` against the rows."""
+        cols = np.asarray(cols)
+        if cols.ndim == 1:
+            cols = cols[:, None]
+        vals = np.broadcast_to(np.asarray(vals, dtype=float), cols.shape)
+        const = np.broadcast_to(np.asarray(const, dtype=float), (cols.shape[0],))
+        self.parts.append((cols, vals, const))
+        self.rows += cols.shape[0]
+
+    def matrix(self, n: int, sign: float) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``(sign * E, -sign * f)``: with sign +1 an equality's ``A_eq, b_eq``, with -1 a
+        cone block's ``G, h``. Exact zeros are dropped."""
+        if not self.parts:
+            return sp.csc_matrix((0, n)), np.zeros(0)
+        counts = [c.shape[0] for c, _, _ in self.parts]
+        rows = np.concatenate([np.repeat(np.arange(k), c.shape[1]) + start for k, (c, _, _), start
+                               in zip(counts, self.parts, np.cumsum([0, *counts[:-1]]),
+                                      strict=True)])
+        cols = np.concatenate([c.ravel() for c, _, _ in self.parts])
+        vals = np.concatenate([v.ravel() for _, v, _ in self.parts])
+        const = np.concatenate([f for _, _, f in self.parts])
+        keep = vals != 0.0
+        matrix = sp.csc_matrix((sign * vals[keep], (rows[keep], cols[keep])), shape=(self.rows, n))
+        matrix.sort_indices()
+        return matrix, -sign * const
+
+
+def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
+    """The cone program of ``sub`` and where its variables sit (see the module docstring)."""
+    layout = sub.layout
+    S, K, N, M = layout.sections, layout.nodes_per_section, layout.nodes, layout.intervals
+    n_x, n_u = sub.n_x, sub.n_u
+    Q, R = len(sub.point_a), sub.rows_per_interval
+    w = sub.weights
+    k0 = layout.interval_start
+    k1 = k0 + 1
+    sec_of_interval, sec_of_node = layout.interval_section, layout.node_section
+
+    # ---- variables
+    alloc = _Allocator()
+    X, U, sig = alloc.take(N, n_x), alloc.take(N, n_u), alloc.take(S)
+    nu_p, nu_m = alloc.take(M, n_x), alloc.take(M, n_x)
+    buf = alloc.take(Q) if R else None
+    t_len, t_jerk = alloc.take(M), alloc.take(S, n_u)
+    l1 = sub.trust_norm == "l1"
+    if l1:
+        t_x, t_u, t_s = alloc.take(N, n_x), alloc.take(N, n_u), alloc.take(S)
+    n = alloc.n
+
+    c = np.zeros(n)
+    c[sig] = w.duration
+    c[nu_p] = c[nu_m] = w.virtual_control
+    if buf is not None:
+        c[buf] = w.buffer
+    c[t_len] = w.length
+    c[t_jerk] = w.jerk
+
+    # ---- equalities (expression = 0)
+    eq = _Block()
+    # FOH dynamics: x_{k+1} - A x_k - Bm u_k - Bp u_{k+1} - S sigma - nu_plus + nu_minus - z
+    cols = np.concatenate([
+        np.broadcast_to(X[k1][:, :, None], (M, n_x, 1)),
+        np.broadcast_to(X[k0][:, None, :], (M, n_x, n_x)),
+        np.broadcast_to(U[k0][:, None, :], (M, n_x, n_u)),
+        np.broadcast_to(U[k1][:, None, :], (M, n_x, n_u)),
+        np.broadcast_to(sig[sec_of_interval][:, None, None], (M, n_x, 1)),
+        nu_p[:, :, None], nu_m[:, :, None]], axis=2)
+    vals = np.concatenate([np.ones((M, n_x, 1)), -sub.A, -sub.Bm, -sub.Bp, -sub.S[:, :, None],
+                           -np.ones((M, n_x, 1)), np.ones((M, n_x, 1))], axis=2)
+    eq.add(cols.reshape(M * n_x, -1), vals.reshape(M * n_x, -1), -sub.z.reshape(-1))
+    # start and goal poses, rest at both ends
+    eq.add(X[0, :3], 1.0, -sub.start)
+    eq.add(X[N - 1, :3], 1.0, -sub.goal)
+    for kind, index in sub.rest:
+        var = X if kind == "x" else U
+        eq.add(var[[0, N - 1], index])
+    # joins: states, and the continuous controls, equal across each join
+    if S > 1:
+        ends, starts = np.arange(S - 1) * K + K - 1, np.arange(1, S) * K
+        pairs = [np.stack([X[ends].ravel(), X[starts].ravel()], axis=1)]
+        for j in sub.join_controls:
+            pairs.append(np.stack([U[ends, j], U[starts, j]], axis=1))
+        eq.add(np.concatenate(pairs), np.array([1.0, -1.0]))
+
+    # ---- nonnegative rows (expression >= 0)
+    nonneg = _Block()
+    for var, lo, hi in ((X, sub.x_lo, sub.x_hi), (U, sub.u_lo, sub.u_hi),
+                        (sig, sub.sigma_lo, sub.sigma_hi)):
+        finite = np.isfinite(lo)
+        nonneg.add(var[finite], 1.0, -lo[finite])
+        finite = np.isfinite(hi)
+        nonneg.add(var[finite], -1.0, hi[finite])
+    nonneg.add(np.concatenate([nu_p.ravel(), nu_m.ravel()]))
+    if buf is not None:
+        nonneg.add(buf)
+        # path rows: G . [pose_a, pose_b] + buffer - e >= 0
+        poses = np.concatenate([X[sub.point_a, :3], X[sub.point_b, :3]], axis=1)  # (Q, 6)
+        cols = np.concatenate([np.broadcast_to(poses[:, None, :], (Q, R, 6)),
+                               np.broadcast_to(buf[:, None, None], (Q, R, 1))], axis=2)
+        vals = np.concatenate([sub.G, np.ones((Q, R, 1))], axis=2)
+        nonneg.add(cols.reshape(Q * R, 7), vals.reshape(Q * R, 7), -sub.e.reshape(-1))
+    # trust region around the reference
+    entries = [(X, sub.X_ref), (U, sub.U_ref), (sig, sub.sigma_ref)]
+    if l1:
+        # |z - ref| <= t entrywise, and per node the sum of its t plus its section's
+        for (var, ref), t in zip(entries, (t_x, t_u, t_s), strict=True):
+            pair = np.stack([t.ravel(), var.ravel()], axis=1)
+            nonneg.add(pair, np.array([1.0, -1.0]), ref.ravel())
+            nonneg.add(pair, np.array([1.0, 1.0]), -ref.ravel())
+        per_node = np.concatenate([t_x, t_u, t_s[sec_of_node][:, None]], axis=1)
+        nonneg.add(per_node, -1.0, sub.radius)
+    else:
+        for var, ref in entries:
+            nonneg.add(var.ravel(), -1.0, sub.radius + ref.ravel())
+            nonneg.add(var.ravel(), 1.0, sub.radius - ref.ravel())
+
+    # ---- second-order cones: [t; v] with t >= ||v||
+    soc = _Block()
+    sizes: list[int] = []
+    # length of every interval: t_len >= ||p_{k+1} - p_k||
+    cone = np.zeros((M, 3, 2), dtype=int)
+    coef = np.zeros((M, 3, 2))
+    cone[:, 0, 0], coef[:, 0, 0] = t_len, 1.0
+    cone[:, 1:, 0], coef[:, 1:, 0] = X[k1, :2], 1.0
+    cone[:, 1:, 1], coef[:, 1:, 1] = X[k0, :2], -1.0
+    cone[:, 0, 1] = t_len  # a zero-coefficient filler keeps the rows rectangular
+    soc.add(cone.reshape(M * 3, 2), coef.reshape(M * 3, 2))
+    sizes += [3] * M
+    # jerk of every section and control: t_jerk >= ||u_{k+1} - u_k|| over the section
+    Us = U.reshape(S, K, n_u)
+    cone = np.zeros((S, n_u, K, 2), dtype=int)
+    coef = np.zeros((S, n_u, K, 2))
+    cone[:, :, 0, 0], coef[:, :, 0, 0] = t_jerk, 1.0
+    cone[:, :, 0, 1] = t_jerk
+    cone[:, :, 1:, 0], coef[:, :, 1:, 0] = Us[:, 1:, :].transpose(0, 2, 1), 1.0
+    cone[:, :, 1:, 1], coef[:, :, 1:, 1] = Us[:, :-1, :].transpose(0, 2, 1), -1.0
+    soc.add(cone.reshape(S * n_u * K, 2), coef.reshape(S * n_u * K, 2))
+    sizes += [K] * (S * n_u)
+
+    A_eq, b_eq = eq.matrix(n, 1.0)
+    G_nonneg, h_nonneg = nonneg.matrix(n, -1.0)
+    G_soc, h_soc = soc.matrix(n, -1.0)
+    G = sp.vstack([G_nonneg, G_soc], format="csc")
+    G.sort_indices()
+    program = ConeProgram(c, A_eq, b_eq, G, np.concatenate([h_nonneg, h_soc]),
+                          ConeDims(eq.rows, nonneg.rows, tuple(sizes)))
+    return program, Columns(X, U, sig, nu_p, nu_m, buf)

@@ -1,0 +1,169 @@
+"""The direct cone assembly against the cvxpy specification, and the backends' contract.
+
+Both backends solve the same :class:`ConvexSubproblem`; on random references (perturbed
+straight-line guesses with random controls and gear patterns) they must reach the same
+optimal value and point within solver tolerance, for the point and footprint models,
+the paper's trigger, one to five sections and both trust-region norms.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from park_env.scenes import make_scene
+from planner.backend import SubproblemSolver
+from planner.conic import assemble
+from planner.constraints import KeepOutZones, PaperReverseTrigger, WorkspaceBounds, body_points
+from planner.constraints.rows import stack_rows
+from planner.discretisation import Layout
+from planner.model import KinematicCar
+from planner.scvx import evaluate
+from planner.settings import CostWeights
+from planner.solvers import solve_cone
+from planner.subproblem import ConvexSubproblem, SubproblemSetup
+from planner.warm_start import linear_guess
+
+#: Tight tolerances so that the two formulations' interior-point paths end at the same
+#: point, not only at the same value.
+TIGHT = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+
+
+def random_subproblem(scene: str, sections: int, seed: int, obstacle_form: str = "keepout",
+                      trust_norm: str = "l1", radius: float = 0.5,
+                      nodes: int = 8) -> ConvexSubproblem:
+    """A subproblem around a random reference in a built-in scene."""
+    scenario = make_scene(scene, seed)
+    rng = np.random.default_rng(seed)
+    layout = Layout(sections, nodes)
+    directions = tuple(int(d) for d in rng.choice([-1, 1], sections))
+    start, goal = np.array(scenario.start), np.array(scenario.goal)
+    guess = linear_guess(layout, start, goal, directions, scenario.vehicle.max_speed)
+    X = guess.X + rng.normal(0.0, 0.05, guess.X.shape)
+    X[0], X[-1] = start, guess.goal
+    gear = np.repeat(directions, nodes)
+    U = np.stack([rng.uniform(0, 0.5, layout.nodes) * gear,
+                  rng.uniform(-0.1, 0.1, layout.nodes)], axis=1)
+    setup = SubproblemSetup.for_guess(
+        KinematicCar(), layout, scenario.vehicle, scenario.bounds or (-20, -20, 20, 20),
+        start, guess.goal, directions, float(np.mean(guess.sigma)), 60.0, CostWeights(),
+        trust_norm)  # type: ignore[arg-type]
+    X, U = setup.bounds.clip(X, U)
+    if obstacle_form == "paper_trigger":
+        providers = [WorkspaceBounds(scenario.bounds, body_points(scenario), 0.02),
+                     PaperReverseTrigger(margin=0.02)]
+    else:
+        providers = [KeepOutZones(scenario, 0.02, 3)]
+    ev = evaluate(setup, providers, X, U, guess.sigma)
+    rows = stack_rows([p.pair_rows(X[setup.point_a], X[setup.point_b]) for p in providers],
+                      len(setup.point_a))
+    return setup.linearised(X, U, guess.sigma, ev.disc, rows, radius)
+
+
+def both(sub: ConvexSubproblem):
+    """The direct point, cvxpy's point, and cvxpy's compiled problem."""
+    from planner.subproblem_cvxpy import CvxpySubproblem
+
+    program, columns = assemble(sub)
+    result = solve_cone(program, "clarabel", TIGHT)
+    assert result.usable, result.status
+    direct = columns.point(result.z, result.cost, result.time_s, result.iterations)
+    spec = CvxpySubproblem(sub)
+    reference = spec.solve(sub, "clarabel", TIGHT)
+    assert not isinstance(reference, str), reference
+    return direct, reference, spec
+
+
+CASES = [
+    ("paper_reverse", "keepout"),  # point model, keep-out zones
+    ("paper_reverse", "paper_trigger"),  # point model, the paper's trigger and bounds
+    ("bay", "keepout"),  # footprint
+    ("parallel", "keepout"),  # footprint, kerb-side gap
+]
+
+
+@pytest.mark.parametrize("scene,form", CASES)
+@pytest.mark.parametrize("sections", [1, 2, 3, 5])
+@pytest.mark.parametrize("trust_norm", ["l1", "inf"])
+def test_direct_assembly_matches_the_cvxpy_specification(scene, form, sections,
+                                                         trust_norm) -> None:
+    sub = random_subproblem(scene, sections, seed=sections, obstacle_form=form,
+                            trust_norm=trust_norm)
+    direct, reference, spec = both(sub)
+    assert direct.cost == pytest.approx(reference.cost, rel=1e-7, abs=1e-7)
+    # the direct point is feasible and optimal in the cvxpy statement of the problem
+    for variable, name in ((spec.Xh, "Xh"), (spec.Uh, "Uh"), (spec.sh, "sh"), (spec.nu, "nu"),
+                           (spec.buf, "buf")):
+        variable.value = getattr(direct, name)
+    worst = max(float(np.max(c.violation())) for c in spec.problem.constraints)
+    assert worst < 1e-6
+    assert spec.problem.objective.value == pytest.approx(reference.cost, rel=1e-7, abs=1e-7)
+    if trust_norm == "l1":
+        # unique optimum: the points agree to 2e-4 scaled units (2 mm in a 20 m
+        # workspace); the l-inf box leaves flat directions, where only the value is unique
+        for name in ("Xh", "Uh", "sh", "nu", "buf"):
+            np.testing.assert_allclose(getattr(direct, name), getattr(reference, name),
+                                       atol=2e-4, err_msg=name)
+
+
+def test_the_solution_meets_the_subproblem_constraints() -> None:
+    """Independent of cvxpy: the direct point satisfies the dynamics, boundary, bound and
+    trust-region constraints as stated in ConvexSubproblem."""
+    sub = random_subproblem("bay", 3, seed=7)
+    program, columns = assemble(sub)
+    result = solve_cone(program, "clarabel", TIGHT)
+    p = columns.point(result.z, result.cost, result.time_s, result.iterations)
+    layout = sub.layout
+    k0 = layout.interval_start
+    sig = p.sh[layout.interval_section]
+    def times(M, v):
+        return np.einsum("mij,mj->mi", M, v)
+
+    predicted = (times(sub.A, p.Xh[k0]) + times(sub.Bm, p.Uh[k0]) + times(sub.Bp, p.Uh[k0 + 1])
+                 + sub.S * sig[:, None] + sub.z)
+    np.testing.assert_allclose(p.Xh[k0 + 1], predicted + p.nu, atol=1e-7)
+    np.testing.assert_allclose(p.Xh[0], sub.start, atol=1e-8)
+    np.testing.assert_allclose(p.Xh[-1], sub.goal, atol=1e-8)
+    assert abs(p.Uh[0, 0]) < 1e-8 and abs(p.Uh[-1, 0]) < 1e-8
+    assert np.all(p.Uh >= sub.u_lo - 1e-8) and np.all(p.Uh <= sub.u_hi + 1e-8)
+    step = (np.abs(p.Xh - sub.X_ref).sum(1) + np.abs(p.Uh - sub.U_ref).sum(1)
+            + np.abs(p.sh - sub.sigma_ref)[layout.node_section])
+    assert step.max() <= sub.radius + 1e-7
+    poses = np.concatenate([p.Xh[sub.point_a], p.Xh[sub.point_b]], axis=1)
+    lhs = np.einsum("qrc,qc->qr", sub.G, poses) + p.buf[:, None]
+    assert np.all(lhs >= sub.e - 1e-7)
+
+
+@pytest.mark.parametrize("solver", ["clarabel", "qoco", "ecos"])
+def test_every_solver_reaches_the_same_optimum(solver) -> None:
+    sub = random_subproblem("paper_reverse", 3, seed=3)
+    reference, _ = SubproblemSolver("direct", "clarabel").solve(sub)
+    point, _ = SubproblemSolver("direct", solver).solve(sub)
+    assert point.cost == pytest.approx(reference.cost, rel=1e-4)
+
+
+def test_the_cvxpy_backend_compiles_once_per_shape() -> None:
+    solver = SubproblemSolver("cvxpy", "clarabel")
+    solver.solve(random_subproblem("paper_reverse", 2, seed=1))
+    built = solver.build_s
+    assert built > 0
+    solver.solve(random_subproblem("paper_reverse", 2, seed=2))  # same shape
+    assert solver.build_s == built
+
+
+def test_importing_the_planner_does_not_import_cvxpy() -> None:
+    code = ("import sys; import planner; from planner.cli import main; "
+            "assert 'cvxpy' not in sys.modules, 'cvxpy imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_unknown_backend_or_solver_is_refused() -> None:
+    with pytest.raises(ValueError, match="backend"):
+        SubproblemSolver("magic", "clarabel")
+    from planner.settings import PlannerSettings
+
+    with pytest.raises(ValueError, match="solver"):
+        PlannerSettings(solver="gurobi")  # type: ignore[arg-type]
