@@ -2,10 +2,19 @@
 
 Each suite plans the same seeded scenes with one setting. Reported per suite: success
 (converged, collision-free on the dense re-simulation, ending within 1 cm of the goal),
-median and p95 wall time of the whole planning call, iterations, cusps, and the path
-length against the Reeds-Shepp optimum (the obstacle-free lower bound). Each worker
-process plans one warm-up scene first so that building the cvxpy problem (once per
-problem structure) is not counted as planning time; the build time is reported apart.
+the planning time **cold** (a fresh ``Planner`` for the scene) and **warm** (the
+worker's ``Planner`` that has planned other scenes before), median and p95, each
+iteration split into assembly, solve, discretisation and the rest, iterations, cusps,
+and the path length against the Reeds-Shepp optimum (the obstacle-free lower bound).
+The cold and the warm plan of a scene must be the same plan bit for bit; the bench
+counts any that differ. Reference suites run the cvxpy backend and the other solvers on
+the first seeds of the same scenes, in the same run.
+
+A second table times ``python -m planner plan SCENE:SEED`` in fresh processes: the
+planning call (``solve_time_s``) and the whole process, imports included.
+
+``--load N`` keeps N extra processes spinning for the whole run (a busy machine), and
+``--compare A B`` lists the cases whose status or path length differ between two runs.
 """
 
 from __future__ import annotations
@@ -13,10 +22,15 @@ from __future__ import annotations
 import json
 import math
 import os
+import subprocess
+import sys
+import tempfile
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,12 +54,19 @@ def free_query(seed: int | None) -> Scenario:
 
 @dataclass(frozen=True)
 class Suite:
+    """Seeded scenes of one scene family planned with one setting.
+
+    ``settings`` are :class:`PlannerSettings` fields; ``max_seeds`` caps the seeds of a
+    reference suite (the first seeds of the run); ``reference_of`` names the suite whose
+    scenes it re-plans.
+    """
+
     name: str
     scene: str  # a park_env scene name, or "free"
-    init: str
     description: str
-    obstacle_form: str = "keepout"
-    solver: str = "clarabel"
+    settings: dict[str, Any] = field(default_factory=dict)
+    max_seeds: int | None = None
+    reference_of: str | None = None
 
     def make(self, seed: int | None) -> Scenario:
         if self.scene == "free":
@@ -54,55 +75,86 @@ class Suite:
 
         return make_scene(self.scene, seed)
 
+    def planner_settings(self):
+        from planner.settings import PlannerSettings
 
+        return PlannerSettings(**self.settings)
+
+
+LINEAR, TRIGGER = {"init": "linear"}, {"obstacle_form": "paper_trigger"}
 SUITES = (
-    Suite("reverse_trigger_linear", "paper_reverse", "linear",
+    Suite("reverse_trigger_linear", "paper_reverse",
           "paper reverse parking, the paper's own trigger and straight-line init",
-          obstacle_form="paper_trigger"),
-    Suite("reverse_linear", "paper_reverse", "linear", "paper reverse parking, straight-line init"),
-    Suite("reverse_linear_ecos", "paper_reverse", "linear",
-          "reference: as reverse_linear with the paper's solver, ECOS, through cvxpy's "
-          "own solve path", solver="ecos"),
-    Suite("reverse_rs", "paper_reverse", "rs", "paper reverse parking, Reeds-Shepp warm start"),
-    Suite("parallel_paper_linear", "paper_parallel", "linear", "paper parallel parking, linear"),
-    Suite("parallel_paper_rs", "paper_parallel", "rs", "paper parallel parking, Reeds-Shepp"),
-    Suite("bay_rs", "bay", "rs", "perpendicular bay between parked cars, whole car"),
-    Suite("parallel_kerb_rs", "parallel", "rs", "parallel gap 1.35-1.6 car lengths, whole car"),
-    Suite("free_rs", "free", "rs", "obstacle-free queries, TPCAP car"),
+          LINEAR | TRIGGER),
+    Suite("reverse_linear", "paper_reverse", "paper reverse parking, straight-line init",
+          LINEAR),
+    Suite("reverse_rs", "paper_reverse", "paper reverse parking, Reeds-Shepp warm start"),
+    Suite("parallel_paper_linear", "paper_parallel", "paper parallel parking, straight-line",
+          LINEAR),
+    Suite("parallel_paper_rs", "paper_parallel", "paper parallel parking, Reeds-Shepp"),
+    Suite("bay_rs", "bay", "perpendicular bay between parked cars, whole car"),
+    Suite("parallel_kerb_rs", "parallel", "parallel gap 1.35-1.6 car lengths, whole car"),
+    Suite("free_rs", "free", "obstacle-free queries, TPCAP car"),
+    # references on the first seeds of the same scenes: the cvxpy backend, other solvers,
+    # and the l-inf trust region
+    *(Suite(f"{base}_{tag}", scene, f"reference: {base} with {what}", extra | changes,
+            max_seeds=cap, reference_of=base)
+      for base, scene, extra in (("reverse_linear", "paper_reverse", LINEAR),
+                                 ("bay_rs", "bay", {}), ("parallel_kerb_rs", "parallel", {}))
+      for tag, what, changes, cap in (
+          ("cvxpy", "the cvxpy backend (Clarabel)", {"backend": "cvxpy"}, 20),
+          ("qoco", "QOCO on the direct assembly", {"solver": "qoco"}, 50),
+          ("ecos", "ECOS on the direct assembly", {"solver": "ecos"}, 50),
+          ("linf", "the l-inf trust region", {"trust_norm": "inf"}, 50),
+          ("allrows", "every row kept (no pruning)", {"prune_rows": False}, 50))),
 )
 
 
-def _run_case(args: tuple[str, int | None]) -> dict:
-    """Plan one (suite, seed) in a worker; the worker keeps one Planner per suite."""
-    from planner.planner import Planner
-    from planner.settings import PlannerSettings
+def _plan_row(suite: Suite, seed: int, plan, scenario: Scenario) -> dict:
     from planner.warm_start import reeds_shepp_length
 
-    suite_name, seed = args
-    suite = next(s for s in SUITES if s.name == suite_name)
-    planners = _run_case.__dict__.setdefault("planners", {})
-    if suite_name not in planners:
-        planner = Planner(PlannerSettings(init=suite.init,  # type: ignore[arg-type]
-                                          obstacle_form=suite.obstacle_form,  # type: ignore
-                                          solver=suite.solver))  # type: ignore[arg-type]
-        t0 = time.perf_counter()
-        planner.plan(suite.make(None))  # warm-up: builds the subproblem(s)
-        planners[suite_name] = (planner, time.perf_counter() - t0)
-    planner, warmup_s = planners[suite_name]
-    scenario = suite.make(seed)
-    plan = planner.plan(scenario)
     rs = reeds_shepp_length(np.array(scenario.start), np.array(scenario.goal),
                             scenario.vehicle.min_turning_radius)
-    success = (plan.converged and plan.collision_free and plan.goal_error_m <= GOAL_TOLERANCE_M)
+    success = plan.converged and plan.collision_free and plan.goal_error_m <= GOAL_TOLERANCE_M
+    its = plan.iterations
     return {
-        "suite": suite_name, "seed": seed, "status": plan.status, "reason": plan.reason,
+        "suite": suite.name, "seed": seed, "status": plan.status, "reason": plan.reason,
         "success": bool(success), "collision_free": plan.collision_free,
-        "time_s": plan.timings.total_s, "build_s": plan.timings.build_s,
-        "warmup_s": warmup_s, "iterations": len(plan.iterations), "attempts": plan.attempts,
+        "iterations": len(its), "attempts": plan.attempts,
+        "assembly_s": sum(r.assembly_s for r in its), "solve_s": sum(r.solve_s for r in its),
+        "discretise_s": sum(r.discretise_s for r in its),
+        "iteration_wall_s": sum(r.wall_s for r in its), "build_s": plan.timings.build_s,
         "cusps": plan.cusps, "path_length_m": plan.path_length_m, "rs_length_m": rs,
         "length_ratio": plan.path_length_m / rs if rs > 0 else math.nan,
         "goal_error_m": plan.goal_error_m, "min_clearance_m": plan.min_clearance_m,
     }
+
+
+def _run_case(args: tuple[str, int]) -> dict:
+    """Plan one (suite, seed) in a worker, cold (a fresh Planner) then warm (the worker's
+    Planner for this suite, which has planned earlier scenes)."""
+    from planner.planner import Planner
+
+    suite_name, seed = args
+    suite = next(s for s in SUITES if s.name == suite_name)
+    settings = suite.planner_settings()
+    planners = _run_case.__dict__.setdefault("planners", {})
+    if suite_name not in planners:
+        planners[suite_name] = Planner(settings)
+        planners[suite_name].plan(suite.make(None))  # the worker's first plan of this suite
+    scenario = suite.make(seed)
+    t0 = time.perf_counter()
+    cold = Planner(settings).plan(scenario)
+    cold_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    warm = planners[suite_name].plan(scenario)
+    warm_s = time.perf_counter() - t0
+    row = _plan_row(suite, seed, warm, scenario)
+    row.update(cold_s=cold_s, warm_s=warm_s, cold_build_s=cold.timings.build_s,
+               identical=bool(cold.status == warm.status and np.array_equal(cold.X, warm.X)
+                              and np.array_equal(cold.U, warm.U)
+                              and np.array_equal(cold.sigma, warm.sigma)))
+    return row
 
 
 def _init_worker() -> None:
@@ -110,46 +162,153 @@ def _init_worker() -> None:
         os.environ.setdefault(var, "1")
 
 
+def _ms(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q) * 1e3) if values else math.nan
+
+
 def summarise(rows: list[dict]) -> dict:
     """Aggregate one suite's rows."""
-    t = np.array([r["time_s"] for r in rows])
     ok = [r for r in rows if r["success"]]
     ratios = np.array([r["length_ratio"] for r in ok])
+    iterations = max(sum(r["iterations"] for r in rows), 1)
+    split = {part: 1e3 * sum(r[f"{part}_s"] for r in rows) / iterations
+             for part in ("assembly", "solve", "discretise")}
+    split["rest"] = 1e3 * sum(r["iteration_wall_s"] for r in rows) / iterations - sum(
+        split.values())
     return {
         "cases": len(rows),
         "success_rate": len(ok) / len(rows),
         "converged_rate": sum(r["status"] == "converged" for r in rows) / len(rows),
-        "median_time_ms": float(np.median(t) * 1e3),
-        "p95_time_ms": float(np.percentile(t, 95) * 1e3),
+        "cold_median_ms": _ms([r["cold_s"] for r in rows], 50),
+        "cold_p95_ms": _ms([r["cold_s"] for r in rows], 95),
+        "warm_median_ms": _ms([r["warm_s"] for r in rows], 50),
+        "warm_p95_ms": _ms([r["warm_s"] for r in rows], 95),
+        "iteration_ms": split,
         "median_iterations": float(np.median([r["iterations"] for r in rows])),
         "median_cusps": float(np.median([r["cusps"] for r in ok])) if ok else math.nan,
         "median_length_ratio": float(np.median(ratios)) if ok else math.nan,
         "within_1pct_of_rs": float(np.mean(ratios <= 1.01)) if ok else math.nan,
         "max_goal_error_mm": float(max(r["goal_error_m"] for r in ok) * 1e3) if ok else math.nan,
-        "warmup_s": float(np.median([r["warmup_s"] for r in rows])),
+        "converged_colliding": sum(r["status"] == "converged" and not r["collision_free"]
+                                   for r in rows),
+        "cold_differs_from_warm": sum(not r["identical"] for r in rows),
         "statuses": {s: sum(r["status"] == s for r in rows) for s in {r["status"] for r in rows}},
     }
 
 
-def markdown(summary: dict[str, dict], meta: dict) -> str:
-    head = ("| suite | cases | success | median ms | p95 ms | iterations | cusps | "
-            "length / RS | within 1 % of RS |\n|---|---|---|---|---|---|---|---|---|\n")
+def fresh_process_times(scenes: tuple[str, ...], seeds: int) -> list[dict]:
+    """``python -m planner plan SCENE:SEED`` in a new interpreter per case: the planning
+    call's ``solve_time_s`` and the wall time of the whole process (s)."""
+    from tqdm import tqdm
+
+    rows = []
+    env = os.environ | {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    cases = [(scene, seed) for scene in scenes for seed in range(seeds)]
+    with tempfile.TemporaryDirectory() as tmp:
+        for scene, seed in tqdm(cases, desc="fresh processes", unit="plan"):
+            out = Path(tmp) / f"{scene}_{seed}.json"
+            t0 = time.perf_counter()
+            done = subprocess.run([sys.executable, "-m", "planner", "plan", f"{scene}:{seed}",
+                                   "--out", str(out)], capture_output=True, text=True, env=env,
+                                  timeout=600)
+            wall = time.perf_counter() - t0
+            plan = json.loads(out.read_text()) if out.exists() else {}
+            rows.append({"scene": scene, "seed": seed, "exit": done.returncode,
+                         "status": plan.get("status", "no output"),
+                         "solve_time_s": plan.get("solve_time_s", math.nan),
+                         "process_s": wall})
+    return rows
+
+
+def _table(summary: dict[str, dict]) -> str:
+    head = ("| suite | cases | success | cold median / p95 ms | warm median / p95 ms | "
+            "ms per iteration: assembly / solve / discretise / rest | iterations | cusps | "
+            "length / RS |\n|---|---|---|---|---|---|---|---|---|\n")
     lines = []
     for name, s in summary.items():
+        it = s["iteration_ms"]
         lines.append(
             f"| {name} | {s['cases']} | {100 * s['success_rate']:.1f} % | "
-            f"{s['median_time_ms']:.0f} | {s['p95_time_ms']:.0f} | {s['median_iterations']:.0f} | "
-            f"{s['median_cusps']:.0f} | {s['median_length_ratio']:.4f} | "
-            f"{100 * s['within_1pct_of_rs']:.1f} % |")
-    note = (f"\n{meta['seeds']} seeds per suite, {meta['workers']} worker process(es) on "
-            f"{meta['cpus']} CPU(s), {meta['wall_s']:.0f} s wall. Success = converged, "
-            f"collision-free on the dense re-simulation and within {GOAL_TOLERANCE_M * 100:.0f} cm "
-            "of the goal. Times are whole planning calls after one warm-up call per worker.\n")
-    return head + "\n".join(lines) + "\n" + note
+            f"{s['cold_median_ms']:.0f} / {s['cold_p95_ms']:.0f} | "
+            f"{s['warm_median_ms']:.0f} / {s['warm_p95_ms']:.0f} | "
+            f"{it['assembly']:.2f} / {it['solve']:.2f} / {it['discretise']:.2f} / "
+            f"{it['rest']:.2f} | {s['median_iterations']:.0f} | {s['median_cusps']:.0f} | "
+            f"{s['median_length_ratio']:.4f} |")
+    return head + "\n".join(lines) + "\n"
 
 
-def run(seeds: int, suites: list[str] | None, workers: int, out: Path,
-        progress: Callable | None = None) -> dict:
+def _reference_table(summary: dict[str, dict], rows: list[dict]) -> str:
+    """Each reference suite against its base suite on the same seeds."""
+    head = ("| reference | seeds | success (base) | cold median ms (base) | speed-up cold | "
+            "warm median ms (base) | speed-up warm |\n|---|---|---|---|---|---|---|\n")
+    lines = []
+    for suite in SUITES:
+        if suite.reference_of is None or suite.name not in summary:
+            continue
+        ref = [r for r in rows if r["suite"] == suite.name]
+        seeds = {r["seed"] for r in ref}
+        base = [r for r in rows if r["suite"] == suite.reference_of and r["seed"] in seeds]
+        if not base:
+            continue
+        b, s = summarise(base), summarise(ref)
+        lines.append(
+            f"| {suite.name} | {len(ref)} | {100 * s['success_rate']:.1f} % "
+            f"({100 * b['success_rate']:.1f} %) | {s['cold_median_ms']:.0f} "
+            f"({b['cold_median_ms']:.0f}) | {s['cold_median_ms'] / b['cold_median_ms']:.1f}x | "
+            f"{s['warm_median_ms']:.0f} ({b['warm_median_ms']:.0f}) | "
+            f"{s['warm_median_ms'] / b['warm_median_ms']:.1f}x |")
+    return head + "\n".join(lines) + "\n"
+
+
+def _fresh_table(rows: list[dict]) -> str:
+    head = ("| scene | processes | converged | solve_time_s median / max ms | "
+            "process wall median s |\n|---|---|---|---|---|\n")
+    lines = []
+    for scene in dict.fromkeys(r["scene"] for r in rows):
+        mine = [r for r in rows if r["scene"] == scene]
+        t = [r["solve_time_s"] for r in mine]
+        lines.append(f"| {scene} | {len(mine)} | "
+                     f"{sum(r['status'] == 'converged' for r in mine)} | "
+                     f"{np.median(t) * 1e3:.0f} / {np.max(t) * 1e3:.0f} | "
+                     f"{np.median([r['process_s'] for r in mine]):.2f} |")
+    return head + "\n".join(lines) + "\n"
+
+
+def markdown(summary: dict[str, dict], rows: list[dict], fresh: list[dict], meta: dict) -> str:
+    text = _table({k: v for k, v in summary.items()
+                   if next(s for s in SUITES if s.name == k).reference_of is None})
+    refs = _reference_table(summary, rows)
+    if refs.count("\n") > 2:
+        text += "\nReferences on the first seeds of the same scenes (base suite in brackets):\n\n"
+        text += refs
+    if fresh:
+        text += "\nFresh processes, `python -m planner plan SCENE:SEED`:\n\n" + _fresh_table(fresh)
+    differ = sum(s["cold_differs_from_warm"] for s in summary.values())
+    colliding = sum(s["converged_colliding"] for s in summary.values())
+    text += (f"\n{meta['seeds']} seeds per suite, {meta['workers']} worker process(es) on "
+             f"{meta['cpus']} CPU(s), {meta['load']} extra busy process(es), "
+             f"{meta['wall_s']:.0f} s wall. Success = converged, collision-free on the dense "
+             f"re-simulation and within {GOAL_TOLERANCE_M * 100:.0f} cm of the goal. Cold = a "
+             "fresh Planner for the scene; warm = the worker's Planner after other scenes. "
+             f"Cold and warm plans that differ: {differ}. Converged plans that collide on the "
+             f"dense check: {colliding}.\n")
+    return text
+
+
+@contextmanager
+def busy_processes(count: int) -> Iterator[None]:
+    """``count`` processes spinning a core each while the block runs."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+
+
+def run(seeds: int, suites: list[str] | None, workers: int, out: Path, load: int = 0,
+        fresh_seeds: int = 0) -> dict:
     from multiprocessing import get_context
 
     from tqdm import tqdm
@@ -157,26 +316,53 @@ def run(seeds: int, suites: list[str] | None, workers: int, out: Path,
     chosen = [s for s in SUITES if not suites or s.name in suites]
     if not chosen:
         raise SystemExit(f"no such suite; choose from {[s.name for s in SUITES]}")
-    cases = [(s.name, seed) for s in chosen for seed in range(seeds)]
+    cases = [(s.name, seed) for s in chosen for seed in range(min(seeds, s.max_seeds or seeds))]
     workers = workers or os.cpu_count() or 1
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
     t0 = time.perf_counter()
-    with get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
-        for row in tqdm(pool.imap(_run_case, cases, chunksize=4), total=len(cases),
-                        desc="bench", unit="plan"):
-            rows.append(row)
-    meta = {"seeds": seeds, "workers": workers, "cpus": os.cpu_count(),
-            "wall_s": time.perf_counter() - t0}
+    with busy_processes(load):
+        with get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
+            for row in tqdm(pool.imap(_run_case, cases, chunksize=2), total=len(cases),
+                            desc="bench", unit="scene"):
+                rows.append(row)
+        fresh = fresh_process_times(("bay", "parallel", "paper_reverse"),
+                                    fresh_seeds) if fresh_seeds else []
+    meta = {"seeds": seeds, "workers": workers, "cpus": os.cpu_count(), "load": load,
+            "fresh_seeds": fresh_seeds, "wall_s": time.perf_counter() - t0}
     summary = {s.name: summarise([r for r in rows if r["suite"] == s.name]) for s in chosen}
-    (out / "bench.json").write_text(json.dumps({"meta": meta, "summary": summary, "cases": rows},
-                                               indent=1))
-    (out / "bench.md").write_text(markdown(summary, meta))
+    (out / "bench.json").write_text(json.dumps({"meta": meta, "summary": summary, "cases": rows,
+                                                "fresh_processes": fresh}, indent=1))
+    (out / "bench.md").write_text(markdown(summary, rows, fresh, meta))
     return {"meta": meta, "summary": summary}
 
 
+def compare(first: Path, second: Path) -> list[str]:
+    """The cases whose status or path length differ between two bench runs."""
+    def cases(path: Path) -> dict:
+        data = json.loads(Path(path).read_text())
+        return {(r["suite"], r["seed"]): r for r in data["cases"]}
+
+    a, b = cases(first), cases(second)
+    lines = []
+    for key in sorted(a.keys() & b.keys()):
+        ra, rb = a[key], b[key]
+        same_length = (ra["path_length_m"] == rb["path_length_m"]
+                       or (math.isnan(ra["path_length_m"]) and math.isnan(rb["path_length_m"])))
+        if ra["status"] != rb["status"] or not same_length:
+            lines.append(f"{key[0]} seed {key[1]}: {ra['status']} {ra['path_length_m']!r} vs "
+                         f"{rb['status']} {rb['path_length_m']!r}")
+    lines.append(f"{len(a.keys() & b.keys())} common cases, {len(lines)} differ")
+    return lines
+
+
 def main(args) -> int:
+    if args.compare:
+        lines = compare(*args.compare)
+        print("\n".join(lines))
+        return 0 if lines[-1].endswith(" 0 differ") else 1
     seeds = 10 if args.quick else args.seeds
-    result = run(seeds, args.suites, args.workers, Path(args.out))
+    fresh = 3 if args.quick else args.fresh_seeds
+    result = run(seeds, args.suites, args.workers, Path(args.out), args.load, fresh)
     print((Path(args.out) / "bench.md").read_text())
     return 0 if all(s["success_rate"] > 0 for s in result["summary"].values()) else 1

@@ -15,17 +15,19 @@ from planner.settings import PlannerSettings
 
 
 def load_any(spec: str) -> Scenario:
-    """A scenario from a JSON file, a TPCAP CSV file, or a built-in scene name."""
+    """A scenario from a JSON file, a TPCAP CSV file, or a built-in scene: ``NAME`` (its
+    default instance) or ``NAME:SEED`` (a seeded draw)."""
     from park_env.scenario_io import load_scenario
     from park_env.scenes import SCENES, make_scene
 
     path = Path(spec)
     if path.suffix.lower() in (".json", ".csv"):
         return load_scenario(path, validate=False)  # the planner reports bad input itself
-    if spec in SCENES:
-        return make_scene(spec)
+    name, _, seed = spec.partition(":")
+    if name in SCENES and (not seed or seed.isdigit()):
+        return make_scene(name, int(seed) if seed else None)
     raise ScenarioError("scenario", f"{spec!r} is neither a .json/.csv file nor a scene "
-                        f"({', '.join(SCENES)})")
+                        f"NAME or NAME:SEED ({', '.join(SCENES)})")
 
 
 def _expand(specs: list[str]) -> list[str]:
@@ -137,6 +139,14 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--quick", action="store_true", help="10 seeds per suite (CI smoke)")
     b.add_argument("--workers", type=int, default=0, help="processes (0 = all cores)")
     b.add_argument("--suites", nargs="*", help="only these suites")
+    b.add_argument("--fresh-seeds", type=int, default=20,
+                   help="seeds per scene timed in fresh processes (bay, parallel, "
+                   "paper_reverse); 0 skips them")
+    b.add_argument("--load", type=int, default=0,
+                   help="extra processes kept busy during the run (a loaded machine)")
+    b.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"),
+                   help="instead of running: list the cases whose status or path length "
+                   "differ between two bench.json files")
     b.set_defaults(func=lambda a: __import__("planner.bench", fromlist=["main"]).main(a))
 
     args = parser.parse_args(argv)

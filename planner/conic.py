@@ -12,6 +12,9 @@ and a cone row ``-E``, ``f``. No modelling layer, no compilation: the whole asse
 few vectorised numpy operations and one COO to CSC conversion, whatever the number of
 sections, nodes and path rows.
 
+Path rows that the trust region keeps from binding are left out (see
+:func:`binding_rows`): exact, and most rows near convergence, when the region is small.
+
 The variables ``z``: scaled states, controls, durations; the virtual control split as
 ``nu = nu_plus - nu_minus`` (both nonnegative, so ``|nu|`` is linear); the virtual buffer
 of each interval (only when there are path rows); one epigraph variable per interval for
@@ -124,6 +127,25 @@ class _Block:
         return matrix, -sign * const
 
 
+def binding_rows(sub: ConvexSubproblem) -> np.ndarray:
+    """Which path rows (Q, R) can bind inside the trust region.
+
+    A row ``g . [pose_a, pose_b] >= e`` whose slack at the reference exceeds the most the
+    trust region lets ``g . pose`` change cannot be violated by any feasible point: it is
+    redundant and leaves the program without changing its optimum. The l1 region moves
+    each node's scaled entries by at most ``radius`` in total, so ``g . pose`` changes by
+    at most ``radius * max|g|`` per node; the l-inf box by ``radius * sum|g|``.
+    """
+    ref = np.concatenate([sub.X_ref[sub.point_a, :3], sub.X_ref[sub.point_b, :3]], axis=1)
+    slack = np.einsum("qrc,qc->qr", sub.G, ref) - sub.e
+    g = np.abs(sub.G)
+    if sub.trust_norm == "l1":
+        reach = g[..., :3].max(axis=-1) + g[..., 3:].max(axis=-1)
+    else:
+        reach = g.sum(axis=-1)
+    return ~sub.prune | (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9)
+
+
 def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     """The cone program of ``sub`` and where its variables sit (see the module docstring)."""
     layout = sub.layout
@@ -183,35 +205,38 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
 
     # ---- nonnegative rows (expression >= 0)
     nonneg = _Block()
-    for var, lo, hi in ((X, sub.x_lo, sub.x_hi), (U, sub.u_lo, sub.u_hi),
-                        (sig, sub.sigma_lo, sub.sigma_hi)):
-        finite = np.isfinite(lo)
-        nonneg.add(var[finite], 1.0, -lo[finite])
-        finite = np.isfinite(hi)
-        nonneg.add(var[finite], -1.0, hi[finite])
+    # box bounds intersected with the trust region: a bound farther from the reference
+    # than the radius cannot bind (every entry moves by at most the radius in either
+    # norm), and for the l-inf region the bound and the box fold into one pair of rows
+    entries = [(X, sub.X_ref, sub.x_lo, sub.x_hi), (U, sub.U_ref, sub.u_lo, sub.u_hi),
+               (sig, sub.sigma_ref, sub.sigma_lo, sub.sigma_hi)]
+    for var, ref, lo, hi in entries:
+        if not l1:
+            lo, hi = np.maximum(lo, ref - sub.radius), np.minimum(hi, ref + sub.radius)
+        reach = np.inf if not sub.prune else sub.radius * (1 + 1e-9) + 1e-9
+        low = np.isfinite(lo) & (lo >= ref - reach)
+        nonneg.add(var[low], 1.0, -lo[low])
+        high = np.isfinite(hi) & (hi <= ref + reach)
+        nonneg.add(var[high], -1.0, hi[high])
     nonneg.add(np.concatenate([nu_p.ravel(), nu_m.ravel()]))
     if buf is not None:
         nonneg.add(buf)
-        # path rows: G . [pose_a, pose_b] + buffer - e >= 0
+        # path rows: G . [pose_a, pose_b] + buffer - e >= 0, except those the trust
+        # region keeps from binding (exact: they cannot be active anywhere feasible)
+        q, r = np.nonzero(binding_rows(sub))
         poses = np.concatenate([X[sub.point_a, :3], X[sub.point_b, :3]], axis=1)  # (Q, 6)
-        cols = np.concatenate([np.broadcast_to(poses[:, None, :], (Q, R, 6)),
-                               np.broadcast_to(buf[:, None, None], (Q, R, 1))], axis=2)
-        vals = np.concatenate([sub.G, np.ones((Q, R, 1))], axis=2)
-        nonneg.add(cols.reshape(Q * R, 7), vals.reshape(Q * R, 7), -sub.e.reshape(-1))
-    # trust region around the reference
-    entries = [(X, sub.X_ref), (U, sub.U_ref), (sig, sub.sigma_ref)]
+        cols = np.concatenate([poses[q], buf[q][:, None]], axis=1)
+        vals = np.concatenate([sub.G[q, r], np.ones((len(q), 1))], axis=1)
+        nonneg.add(cols, vals, -sub.e[q, r])
+    # the l1 trust region: |z - ref| <= t entrywise, and per node the sum of its t plus
+    # its section's at most the radius
     if l1:
-        # |z - ref| <= t entrywise, and per node the sum of its t plus its section's
-        for (var, ref), t in zip(entries, (t_x, t_u, t_s), strict=True):
+        for (var, ref, _, _), t in zip(entries, (t_x, t_u, t_s), strict=True):
             pair = np.stack([t.ravel(), var.ravel()], axis=1)
             nonneg.add(pair, np.array([1.0, -1.0]), ref.ravel())
             nonneg.add(pair, np.array([1.0, 1.0]), -ref.ravel())
         per_node = np.concatenate([t_x, t_u, t_s[sec_of_node][:, None]], axis=1)
         nonneg.add(per_node, -1.0, sub.radius)
-    else:
-        for var, ref in entries:
-            nonneg.add(var.ravel(), -1.0, sub.radius + ref.ravel())
-            nonneg.add(var.ravel(), 1.0, sub.radius - ref.ravel())
 
     # ---- second-order cones: [t; v] with t >= ||v||
     soc = _Block()

@@ -136,7 +136,7 @@ class Planner:
         setup = SubproblemSetup.for_guess(
             self.model, layout, vehicle, box, np.array(scenario.start), guess.goal,
             guess.directions, nominal, settings.max_duration_s, settings.weights,
-            settings.trust_norm, settings.steer_continuous)
+            settings.trust_norm, settings.steer_continuous, settings.prune_rows)
         X, U = setup.bounds.clip(guess.X, guess.U)
         solver = self._solver(settings)
         built = solver.build_s

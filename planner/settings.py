@@ -82,6 +82,8 @@ class PlannerSettings:
         solver: ``"clarabel"`` (default), ``"qoco"`` or ``"ecos"`` (the paper's solver).
         trust_norm: the hard trust region, ``"l1"`` per node over its state, control and
             section duration, or ``"inf"`` (a box on every scaled entry).
+        prune_rows: leave out of each subproblem the path rows and bounds that its trust
+            region keeps from binding (exact: the optimum is the same; fewer rows).
         obstacle_form: ``"keepout"`` (compound-trigger keep-out zones of any polygon) or
             ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only).
         weights: cost weights; trust_region: the radius schedule.
@@ -114,6 +116,7 @@ class PlannerSettings:
     backend: Backend = "direct"
     solver: Solver = "clarabel"
     trust_norm: TrustNorm = "l1"
+    prune_rows: bool = True
     obstacle_form: ObstacleForm = "keepout"
     weights: CostWeights = field(default_factory=CostWeights)
     trust_region: TrustRegion = field(default_factory=TrustRegion)

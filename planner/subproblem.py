@@ -57,6 +57,8 @@ class ConvexSubproblem:
             trust_norm: ``"l1"`` per node over state, control and the section's duration,
             or ``"inf"`` (a box on every entry).
         weights: cost weights, ``length`` per scaled length unit.
+        prune: leave out the rows the trust region keeps from binding (exact; see
+            :func:`planner.conic.binding_rows`).
     """
 
     layout: Layout
@@ -87,6 +89,7 @@ class ConvexSubproblem:
     radius: float
     trust_norm: TrustNorm
     weights: CostWeights
+    prune: bool = True
 
     @property
     def rows_per_interval(self) -> int:
@@ -147,6 +150,7 @@ class SubproblemSetup:
             duration (s).
         weights: cost weights; trust_norm: see :class:`ConvexSubproblem`.
         steer_continuous: steering also continuous at joins.
+        prune: see :class:`ConvexSubproblem`.
     """
 
     model: CarModel
@@ -159,19 +163,20 @@ class SubproblemSetup:
     weights: CostWeights
     trust_norm: TrustNorm = "l1"
     steer_continuous: bool = False
+    prune: bool = True
 
     @classmethod
     def for_guess(cls, model: CarModel, layout: Layout, vehicle: Vehicle,
                   box: tuple[float, float, float, float], start: np.ndarray, goal: np.ndarray,
                   directions: tuple[int, ...], nominal_duration: float,
                   max_duration_s: float, weights: CostWeights, trust_norm: TrustNorm = "l1",
-                  steer_continuous: bool = False) -> SubproblemSetup:
+                  steer_continuous: bool = False, prune: bool = True) -> SubproblemSetup:
         """The set-up of an attempt from a guess's gear pattern and the workspace box."""
         node_gear = np.repeat(np.array(directions, dtype=float), layout.nodes_per_section)
         return cls(model, layout, model.scaling(box, vehicle, nominal_duration),
                    np.asarray(start, dtype=float), np.asarray(goal, dtype=float),
                    model.bounds(vehicle, node_gear), (1e-3, max_duration_s), weights,
-                   trust_norm, steer_continuous)
+                   trust_norm, steer_continuous, prune)
 
     @property
     def point_a(self) -> np.ndarray:
@@ -216,6 +221,7 @@ class SubproblemSetup:
             radius=float(radius), trust_norm=self.trust_norm,
             weights=CostWeights(w.duration, w.virtual_control, w.jerk,
                                 w.length * float(Dx[0]), w.buffer),
+            prune=self.prune,
         )
 
     def unscaled(self, point: ScaledPoint, assembly_s: float) -> SubproblemSolution:

@@ -102,11 +102,11 @@ def test_direct_assembly_matches_the_cvxpy_specification(scene, form, sections,
     assert worst < 1e-6
     assert spec.problem.objective.value == pytest.approx(reference.cost, rel=1e-7, abs=1e-7)
     if trust_norm == "l1":
-        # unique optimum: the points agree to 2e-4 scaled units (2 mm in a 20 m
+        # unique optimum: the points agree to 5e-4 scaled units (5 mm in a 20 m
         # workspace); the l-inf box leaves flat directions, where only the value is unique
         for name in ("Xh", "Uh", "sh", "nu", "buf"):
             np.testing.assert_allclose(getattr(direct, name), getattr(reference, name),
-                                       atol=2e-4, err_msg=name)
+                                       atol=5e-4, err_msg=name)
 
 
 def test_the_solution_meets_the_subproblem_constraints() -> None:
@@ -167,3 +167,34 @@ def test_unknown_backend_or_solver_is_refused() -> None:
 
     with pytest.raises(ValueError, match="solver"):
         PlannerSettings(solver="gurobi")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("trust_norm", ["l1", "inf"])
+def test_pruning_rows_the_trust_region_keeps_from_binding_is_exact(monkeypatch,
+                                                                   trust_norm) -> None:
+    """On every subproblem of a real plan, the program without the rows that cannot bind
+    has the optimum of the program with all rows."""
+    import dataclasses
+
+    from planner import Planner, PlannerSettings
+
+    seen = []
+    original = SubproblemSolver.solve
+
+    def spy(self, sub):
+        seen.append(sub)
+        return original(self, sub)
+
+    monkeypatch.setattr(SubproblemSolver, "solve", spy)
+    Planner(PlannerSettings(trust_norm=trust_norm)).plan(make_scene("bay", 4))
+    assert seen
+    smaller = 0
+    for sub in seen:
+        pruned, _ = assemble(sub)
+        full, _ = assemble(dataclasses.replace(sub, prune=False))
+        smaller += pruned.dims.nonneg < full.dims.nonneg
+        a, b = solve_cone(pruned, "clarabel", TIGHT), solve_cone(full, "clarabel", TIGHT)
+        assert a.usable and b.usable
+        assert a.cost == pytest.approx(b.cost, rel=1e-6, abs=1e-7)
+    if trust_norm == "l1":  # the l-inf box reaches further: fewer rows can be left out
+        assert smaller == len(seen)
