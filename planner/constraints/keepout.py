@@ -139,8 +139,12 @@ class KeepOutZones:
         d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
         cand.append(d)
         axes = np.concatenate(cand, axis=2)  # (N, P, A, 2)
-        car_low = np.einsum("npax,ncx->npac", axes, pts).min(axis=-1)
-        piece_high = np.einsum("npax,pmx->npam", axes, V).max(axis=-1)
+        A = axes.shape[2]
+        # projections as batched matrix products (several times faster than einsum here)
+        car_low = (axes.reshape(N, P * A, 2) @ pts.transpose(0, 2, 1)).min(axis=-1)
+        car_low = car_low.reshape(N, P, A)
+        piece_high = (axes.transpose(1, 0, 2, 3).reshape(P, N * A, 2)
+                      @ V.transpose(0, 2, 1)).max(axis=-1).reshape(P, N, A).transpose(1, 0, 2)
         sep = car_low - piece_high  # (N, P, A)
         best = np.argmax(sep, axis=2)
         take = best[..., None]
