@@ -1,16 +1,17 @@
 """The subproblem assembled directly as a sparse cone program, in a millisecond.
 
-The form is the one Clarabel, QOCO and ECOS share:
+The form is Clarabel's (QOCO and ECOS take its two halves):
 
-    minimise c'z   subject to   A_eq z = b_eq,   h - G z in K,
+    minimise c'z   subject to   b - A z in K = {0}^p x R+^l x SOC(q_1) x ...,
 
-with K the nonnegative orthant (``dims.nonneg`` rows) followed by second-order cones
-(``dims.soc`` sizes). Every constraint of :class:`~planner.subproblem.ConvexSubproblem`
-is written as an affine expression ``E z + f`` whose terms are numpy arrays of column
-indices and coefficients, one row per constraint; an equality contributes ``E``, ``-f``
-and a cone row ``-E``, ``f``. No modelling layer, no compilation: the whole assembly is a
-few vectorised numpy operations and one COO to CSC conversion, whatever the number of
-sections, nodes and path rows.
+equalities first (``dims.zero`` rows), then the nonnegative orthant (``dims.nonneg``)
+and the second-order cones (``dims.soc`` sizes). Every constraint of
+:class:`~planner.subproblem.ConvexSubproblem` is written as an affine expression
+``E z + f`` whose terms are numpy arrays of column indices and coefficients, one row
+per constraint; an equality ``E z + f = 0`` contributes ``E``, ``-f`` and a cone row
+``E z + f in K`` contributes ``-E``, ``f``. No modelling layer, no compilation: the
+whole assembly is a few vectorised numpy operations and one COO to CSC conversion,
+whatever the number of sections, nodes and path rows.
 
 Path rows that the trust region keeps from binding are left out (see
 :func:`binding_rows`): exact, and most rows near convergence, when the region is small.
@@ -43,18 +44,27 @@ class ConeDims:
 
 @dataclass(frozen=True)
 class ConeProgram:
-    """``min c'z  s.t.  A_eq z = b_eq,  h - G z in K`` (CSC matrices)."""
+    """``min c'z  s.t.  b - A z in K``, K = {0}^zero x R+^nonneg x SOC(q) for q in soc:
+    Clarabel's form, rows in that order (A is CSC). :meth:`equalities` and
+    :meth:`cone_rows` split it into
+    the equalities and the cone rows (the form of QOCO and ECOS)."""
 
     c: np.ndarray
-    A_eq: sp.csc_matrix
-    b_eq: np.ndarray
-    G: sp.csc_matrix
-    h: np.ndarray
+    A: sp.csc_matrix
+    b: np.ndarray
     dims: ConeDims
 
     @property
     def variables(self) -> int:
         return self.c.size
+
+    def equalities(self) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``(A_eq, b_eq)`` of ``A_eq z = b_eq``."""
+        return self.A[: self.dims.zero], self.b[: self.dims.zero]
+
+    def cone_rows(self) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``(G, h)`` of ``h - G z in R+^nonneg x SOC(q) ...``."""
+        return self.A[self.dims.zero:], self.b[self.dims.zero:]
 
 
 @dataclass(frozen=True)
@@ -109,22 +119,19 @@ class _Block:
         self.parts.append((cols, vals, const))
         self.rows += cols.shape[0]
 
-    def matrix(self, n: int, sign: float) -> tuple[sp.csc_matrix, np.ndarray]:
-        """``(sign * E, -sign * f)``: with sign +1 an equality's ``A_eq, b_eq``, with -1 a
-        cone block's ``G, h``. Exact zeros are dropped."""
+    def triplets(self, sign: float, first_row: int) -> tuple[np.ndarray, ...]:
+        """Rows, columns and values of ``sign * E`` (its rows numbered from ``first_row``)
+        and ``-sign * f``: with sign +1 an equality's part of ``A, b``, with -1 a cone's."""
         if not self.parts:
-            return sp.csc_matrix((0, n)), np.zeros(0)
-        counts = [c.shape[0] for c, _, _ in self.parts]
-        rows = np.concatenate([np.repeat(np.arange(k), c.shape[1]) + start for k, (c, _, _), start
-                               in zip(counts, self.parts, np.cumsum([0, *counts[:-1]]),
-                                      strict=True)])
+            return np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros(0)
+        rows = np.concatenate([np.repeat(np.arange(c.shape[0]), c.shape[1])
+                               for c, _, _ in self.parts])
+        starts = np.repeat(np.cumsum([0] + [c.shape[0] for c, _, _ in self.parts[:-1]]),
+                           [c.size for c, _, _ in self.parts])
         cols = np.concatenate([c.ravel() for c, _, _ in self.parts])
         vals = np.concatenate([v.ravel() for _, v, _ in self.parts])
         const = np.concatenate([f for _, _, f in self.parts])
-        keep = vals != 0.0
-        matrix = sp.csc_matrix((sign * vals[keep], (rows[keep], cols[keep])), shape=(self.rows, n))
-        matrix.sort_indices()
-        return matrix, -sign * const
+        return rows + starts + first_row, cols, sign * vals, -sign * const
 
 
 def binding_rows(sub: ConvexSubproblem) -> np.ndarray:
@@ -261,11 +268,12 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     soc.add(cone.reshape(S * n_u * K, 2), coef.reshape(S * n_u * K, 2))
     sizes += [K] * (S * n_u)
 
-    A_eq, b_eq = eq.matrix(n, 1.0)
-    G_nonneg, h_nonneg = nonneg.matrix(n, -1.0)
-    G_soc, h_soc = soc.matrix(n, -1.0)
-    G = sp.vstack([G_nonneg, G_soc], format="csc")
-    G.sort_indices()
-    program = ConeProgram(c, A_eq, b_eq, G, np.concatenate([h_nonneg, h_soc]),
-                          ConeDims(eq.rows, nonneg.rows, tuple(sizes)))
+    parts = [eq.triplets(1.0, 0), nonneg.triplets(-1.0, eq.rows),
+             soc.triplets(-1.0, eq.rows + nonneg.rows)]
+    rows, cols, vals, b = (np.concatenate(x) for x in zip(*parts, strict=True))
+    keep = vals != 0.0  # exact zeros (e.g. a Jacobian's structural zeros) are dropped
+    A = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])),
+                      shape=(eq.rows + nonneg.rows + soc.rows, n))
+    A.sort_indices()
+    program = ConeProgram(c, A, b, ConeDims(eq.rows, nonneg.rows, tuple(sizes)))
     return program, Columns(X, U, sig, nu_p, nu_m, buf)

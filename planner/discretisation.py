@@ -85,39 +85,36 @@ def discretise(
     sig = sigma[layout.interval_section]
     u0, u1 = U[k0], U[k1]
     M = len(k0)
+    n_x, n_u = model.n_x, model.n_u
     dtau = 1.0 / (layout.nodes_per_section - 1)
+    # the sensitivities side by side, Psi = [Phi | Pm | Pp | Ps] (M, n_x, n_x + 2 n_u + 1):
+    # Psi' = A Psi + [0 | B (1 - lam) | B lam | S], one batched product per stage
+    m_, p_, s_ = n_x, n_x + n_u, n_x + 2 * n_u
 
-    def rates(lam: float, x, Phi, Pm, Pp, Ps):
+    def rates(lam: float, x: np.ndarray, Psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         u = (1.0 - lam) * u0 + lam * u1
         A, B, S = model.jacobians(x, u, sig)
-        dx = sig[:, None] * model.dynamics(x, u)
-        dPhi = A @ Phi
-        dPm = A @ Pm + B * (1.0 - lam)
-        dPp = A @ Pp + B * lam
-        dPs = np.einsum("mij,mj->mi", A, Ps) + S
-        return dx, dPhi, dPm, dPp, dPs
+        dPsi = A @ Psi
+        dPsi[:, :, m_:p_] += B * (1.0 - lam)
+        dPsi[:, :, p_:s_] += B * lam
+        dPsi[:, :, s_] += S
+        return sig[:, None] * model.dynamics(x, u), dPsi
 
-    n_x, n_u = model.n_x, model.n_u
-    state = [
-        X[k0].copy(),
-        np.broadcast_to(np.eye(n_x), (M, n_x, n_x)).copy(),
-        np.zeros((M, n_x, n_u)),
-        np.zeros((M, n_x, n_u)),
-        np.zeros((M, n_x)),
-    ]
+    x = X[k0].copy()
+    Psi = np.zeros((M, n_x, n_x + 2 * n_u + 1))
+    Psi[:, :, :n_x] = np.eye(n_x)
     h = dtau / substeps  # in tau; lam runs 0..1 over the interval
     dl = 1.0 / substeps
     for step in range(substeps):
         lam = step * dl
-        k_1 = rates(lam, *state)
-        k_2 = rates(lam + dl / 2, *[s + h / 2 * d for s, d in zip(state, k_1, strict=True)])
-        k_3 = rates(lam + dl / 2, *[s + h / 2 * d for s, d in zip(state, k_2, strict=True)])
-        k_4 = rates(lam + dl, *[s + h * d for s, d in zip(state, k_3, strict=True)])
-        state = [
-            s + h / 6 * (a + 2 * b + 2 * c + d)
-            for s, a, b, c, d in zip(state, k_1, k_2, k_3, k_4, strict=True)
-        ]
-    x_end, Phi, Pm, Pp, Ps = state
+        dx1, dP1 = rates(lam, x, Psi)
+        dx2, dP2 = rates(lam + dl / 2, x + h / 2 * dx1, Psi + h / 2 * dP1)
+        dx3, dP3 = rates(lam + dl / 2, x + h / 2 * dx2, Psi + h / 2 * dP2)
+        dx4, dP4 = rates(lam + dl, x + h * dx3, Psi + h * dP3)
+        x = x + h / 6 * (dx1 + 2 * dx2 + 2 * dx3 + dx4)
+        Psi = Psi + h / 6 * (dP1 + 2 * dP2 + 2 * dP3 + dP4)
+    x_end = x
+    Phi, Pm, Pp, Ps = Psi[:, :, :m_], Psi[:, :, m_:p_], Psi[:, :, p_:s_], Psi[:, :, s_]
     linear_part = (
         np.einsum("mij,mj->mi", Phi, X[k0])
         + np.einsum("mij,mj->mi", Pm, u0)

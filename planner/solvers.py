@@ -78,10 +78,8 @@ def _clarabel(program: ConeProgram, options: dict) -> tuple:
     cones = ([clarabel.ZeroConeT(dims.zero)] if dims.zero else []) + (
         [clarabel.NonnegativeConeT(dims.nonneg)] if dims.nonneg else []) + [
         clarabel.SecondOrderConeT(q) for q in dims.soc]
-    A = sp.vstack([program.A_eq, program.G], format="csc")
-    b = np.concatenate([program.b_eq, program.h])
     P = sp.csc_matrix((program.variables, program.variables))
-    result = clarabel.DefaultSolver(P, program.c, A, b, cones, settings).solve()
+    result = clarabel.DefaultSolver(P, program.c, program.A, program.b, cones, settings).solve()
     status = str(result.status)
     return (status, result.x, result.obj_val, result.iterations,
             status in ("Solved", "AlmostSolved"))
@@ -91,11 +89,11 @@ def _qoco(program: ConeProgram, options: dict) -> tuple:
     import qoco
 
     dims = program.dims
+    (A, b), (G, h) = program.equalities(), program.cone_rows()
     solver = qoco.QOCO()
-    solver.setup(program.variables, program.G.shape[0], dims.zero, None, program.c,
-                 program.A_eq if dims.zero else None, program.b_eq if dims.zero else None,
-                 program.G, program.h, dims.nonneg, len(dims.soc),
-                 np.array(dims.soc, dtype=np.int32), verbose=0, **options)
+    solver.setup(program.variables, G.shape[0], dims.zero, None, program.c,
+                 A if dims.zero else None, b if dims.zero else None, G, h, dims.nonneg,
+                 len(dims.soc), np.array(dims.soc, dtype=np.int32), verbose=0, **options)
     result = solver.solve()
     return (result.status, result.x, result.obj, result.iters,
             result.status in ("QOCO_SOLVED", "QOCO_SOLVED_INACCURATE"))
@@ -105,10 +103,10 @@ def _ecos(program: ConeProgram, options: dict) -> tuple:
     import ecos
 
     dims = program.dims
-    kwargs = {"A": program.A_eq, "b": program.b_eq} if dims.zero else {}
-    result = ecos.solve(program.c, program.G, program.h,
-                        {"l": dims.nonneg, "q": list(dims.soc), "e": 0}, verbose=False,
-                        **kwargs, **options)
+    (A, b), (G, h) = program.equalities(), program.cone_rows()
+    kwargs = {"A": A, "b": b} if dims.zero else {}
+    result = ecos.solve(program.c, G, h, {"l": dims.nonneg, "q": list(dims.soc), "e": 0},
+                        verbose=False, **kwargs, **options)
     info = result["info"]
     # exitFlag 0: optimal; 10: optimal to reduced accuracy
     return (info["infostring"], result["x"], info["pcost"], info["iter"],
