@@ -7,8 +7,9 @@ worker's ``Planner`` that has planned other scenes before), median and p95, each
 iteration split into assembly, solve, discretisation and the rest, iterations, cusps,
 and the path length against the Reeds-Shepp optimum (the obstacle-free lower bound).
 The cold and the warm plan of a scene must be the same plan bit for bit; the bench
-counts any that differ. Reference suites run the cvxpy backend and the other solvers on
-the first seeds of the same scenes, in the same run.
+counts any that differ. Reference suites run the cvxpy backend, the other solvers, the
+l-inf trust region and every row kept on the first seeds of the same scenes, each
+straight after its base suite's plan of the same seed (so both see the same load).
 
 A second table times ``python -m planner plan SCENE:SEED`` in fresh processes: the
 planning call (``solve_time_s``) and the whole process, imports included.
@@ -106,7 +107,9 @@ SUITES = (
           ("qoco", "QOCO on the direct assembly", {"solver": "qoco"}, 50),
           ("ecos", "ECOS on the direct assembly", {"solver": "ecos"}, 50),
           ("linf", "the l-inf trust region", {"trust_norm": "inf"}, 50),
-          ("allrows", "every row kept (no pruning)", {"prune_rows": False}, 50))),
+          ("allrows", "every row kept (no pruning)", {"prune_rows": False}, 50),
+          ("fewer_nodes", "fewer nodes (10 a section, whole car 0.75 m apart)",
+           {"nodes_per_section": 10, "node_spacing_m": 0.75}, 50))),
 )
 
 
@@ -130,24 +133,22 @@ def _plan_row(suite: Suite, seed: int, plan, scenario: Scenario) -> dict:
     }
 
 
-def _run_case(args: tuple[str, int]) -> dict:
-    """Plan one (suite, seed) in a worker, cold (a fresh Planner) then warm (the worker's
-    Planner for this suite, which has planned earlier scenes)."""
+def _plan_cold_and_warm(suite: Suite, seed: int) -> dict:
+    """Plan one scene cold (a fresh Planner) then warm (the worker's Planner for this
+    suite, which has planned earlier scenes), and check that the two plans are one."""
     from planner.planner import Planner
 
-    suite_name, seed = args
-    suite = next(s for s in SUITES if s.name == suite_name)
     settings = suite.planner_settings()
     planners = _run_case.__dict__.setdefault("planners", {})
-    if suite_name not in planners:
-        planners[suite_name] = Planner(settings)
-        planners[suite_name].plan(suite.make(None))  # the worker's first plan of this suite
+    if suite.name not in planners:
+        planners[suite.name] = Planner(settings)
+        planners[suite.name].plan(suite.make(None))  # the worker's first plan of this suite
     scenario = suite.make(seed)
     t0 = time.perf_counter()
     cold = Planner(settings).plan(scenario)
     cold_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    warm = planners[suite_name].plan(scenario)
+    warm = planners[suite.name].plan(scenario)
     warm_s = time.perf_counter() - t0
     row = _plan_row(suite, seed, warm, scenario)
     row.update(cold_s=cold_s, warm_s=warm_s, cold_build_s=cold.timings.build_s,
@@ -155,6 +156,14 @@ def _run_case(args: tuple[str, int]) -> dict:
                               and np.array_equal(cold.U, warm.U)
                               and np.array_equal(cold.sigma, warm.sigma)))
     return row
+
+
+def _run_case(args: tuple[str, int, tuple[str, ...]]) -> list[dict]:
+    """One seed of a suite in a worker, then the same seed in each of ``references``
+    straight after, so that a reference and its base see the same machine load."""
+    suite_name, seed, references = args
+    by_name = {s.name: s for s in SUITES}
+    return [_plan_cold_and_warm(by_name[name], seed) for name in (suite_name, *references)]
 
 
 def _init_worker() -> None:
@@ -239,8 +248,8 @@ def _table(summary: dict[str, dict]) -> str:
 
 def _reference_table(summary: dict[str, dict], rows: list[dict]) -> str:
     """Each reference suite against its base suite on the same seeds."""
-    head = ("| reference | seeds | success (base) | cold median ms (base) | speed-up cold | "
-            "warm median ms (base) | speed-up warm |\n|---|---|---|---|---|---|---|\n")
+    head = ("| reference | seeds | success (base) | cold median ms (base) | cold ref / base | "
+            "warm median ms (base) | warm ref / base |\n|---|---|---|---|---|---|---|\n")
     lines = []
     for suite in SUITES:
         if suite.reference_of is None or suite.name not in summary:
@@ -316,16 +325,21 @@ def run(seeds: int, suites: list[str] | None, workers: int, out: Path, load: int
     chosen = [s for s in SUITES if not suites or s.name in suites]
     if not chosen:
         raise SystemExit(f"no such suite; choose from {[s.name for s in SUITES]}")
-    cases = [(s.name, seed) for s in chosen for seed in range(min(seeds, s.max_seeds or seeds))]
+    names = {s.name for s in chosen}
+    # every base seed, with the references of that base whose cap admits the seed
+    cases = [(s.name, seed, tuple(r.name for r in chosen if r.reference_of == s.name
+                                  and seed < (r.max_seeds or seeds)))
+             for s in chosen if s.reference_of is None or s.reference_of not in names
+             for seed in range(min(seeds, s.max_seeds or seeds))]
     workers = workers or os.cpu_count() or 1
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
     t0 = time.perf_counter()
     with busy_processes(load):
         with get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
-            for row in tqdm(pool.imap(_run_case, cases, chunksize=2), total=len(cases),
-                            desc="bench", unit="scene"):
-                rows.append(row)
+            for found in tqdm(pool.imap(_run_case, cases), total=len(cases), desc="bench",
+                              unit="scene"):
+                rows.extend(found)
         fresh = fresh_process_times(("bay", "parallel", "paper_reverse"),
                                     fresh_seeds) if fresh_seeds else []
     meta = {"seeds": seeds, "workers": workers, "cpus": os.cpu_count(), "load": load,

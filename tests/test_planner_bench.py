@@ -1,0 +1,31 @@
+"""The planner bench: its tables, the cold/warm identity check and run comparison."""
+
+from __future__ import annotations
+
+import json
+
+from planner import bench
+
+
+def test_bench_reports_cold_and_warm_and_compares_runs(tmp_path) -> None:
+    out = tmp_path / "bench"
+    result = bench.run(2, ["reverse_rs", "bay_rs", "bay_rs_linf"], workers=1, out=out,
+                       fresh_seeds=1)
+    summary = result["summary"]
+    assert set(summary) == {"reverse_rs", "bay_rs", "bay_rs_linf"}
+    for s in summary.values():
+        assert s["cases"] == 2 and s["cold_differs_from_warm"] == 0
+        assert s["cold_median_ms"] > 0 and s["warm_median_ms"] > 0
+        assert s["iteration_ms"]["solve"] > 0
+    text = (out / "bench.md").read_text()
+    assert "bay_rs_linf" in text and "Fresh processes" in text
+    data = json.loads((out / "bench.json").read_text())
+    assert len(data["fresh_processes"]) == 3
+    assert all(r["exit"] == 0 for r in data["fresh_processes"])
+    path = out / "bench.json"
+    assert bench.compare(path, path)[-1] == "6 common cases, 0 differ"
+    changed = json.loads(path.read_text())
+    changed["cases"][0]["status"] = "iteration_limit"
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(changed))
+    assert bench.compare(path, other)[-1].endswith(" 1 differ")
