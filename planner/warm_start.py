@@ -163,20 +163,40 @@ class Route:
                      np.vstack([self.poses, P2]), tuple(groups))
 
 
+def _words(start, goal, turn_radius, max_groups: int, max_words: int) -> Iterator[Route]:
+    """The ``max_words`` shortest Reeds-Shepp words, shortest first, sampled as they are
+    asked for, without those that have more than ``max_groups`` gear groups."""
+    routes = (Route.from_rs(p) for p in reeds_shepp_candidates(start, goal, turn_radius)
+              [:max_words])
+    return (r for r in routes if len(r.groups) <= max_groups)
+
+
+def _is_clear(collides: Callable[[np.ndarray], np.ndarray], poses: np.ndarray) -> bool:
+    """No pose collides. Every 8th pose is checked first: most candidate routes hit an
+    obstacle, and a hit among those is a hit of the route."""
+    return not (np.any(collides(poses[::8])) or np.any(collides(poses)))
+
+
+def _first_clear_word(start, goal, turn_radius, collides, max_groups: int,
+                      max_words: int) -> Route | None:
+    """The shortest collision-free word of :func:`_words`, or None."""
+    return next((r for r in _words(start, goal, turn_radius, max_groups, max_words)
+                 if _is_clear(collides, r.poses)), None)
+
+
 def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: int):
     """(route, colliding samples) of the shortest collision-free word, else the least
     colliding one; ``(None, inf)`` when no word has at most ``max_groups`` gear groups."""
-    best, best_hits = None, math.inf
-    for path in reeds_shepp_candidates(start, goal, turn_radius)[:max_words]:
-        route = Route.from_rs(path)
-        if len(route.groups) > max_groups:
-            continue
-        hits = 0 if collides is None else int(np.count_nonzero(collides(route.poses)))
-        if hits < best_hits:
-            best, best_hits = route, hits
-        if hits == 0:
-            break
-    return best, best_hits
+    routes: list[Route] = []
+    for route in _words(start, goal, turn_radius, max_groups, max_words):
+        if collides is None or _is_clear(collides, route.poses):
+            return route, 0
+        routes.append(route)
+    if not routes:
+        return None, math.inf
+    hits = [int(np.count_nonzero(collides(r.poses))) for r in routes]
+    best = int(np.argmin(hits))
+    return routes[best], hits[best]
 
 
 def _start_side(start: np.ndarray, goal: np.ndarray) -> float:
@@ -258,11 +278,11 @@ def reeds_shepp_guesses(
         for via in vias:
             if collides(via[None])[0]:
                 continue
-            second, h2 = _best_word(via, goal, turn_radius, collides, max_sections, 6)
-            if second is None or h2 > 0:
+            second = _first_clear_word(via, goal, turn_radius, collides, max_sections, 6)
+            if second is None:
                 continue
-            first, h1 = _best_word(start, via, turn_radius, collides, max_sections, 6)
-            if first is None or h1 > 0:
+            first = _first_clear_word(start, via, turn_radius, collides, max_sections, 6)
+            if first is None:
                 continue
             joined = first.then(second)
             if len(joined.groups) <= max_sections:
@@ -290,8 +310,7 @@ def reeds_shepp_guesses(
     if car_length is not None:
         clear += detours(_angled_vias(start, goal, car_length))
     words = [Route.from_rs(p) for p in reeds_shepp_candidates(start, goal, turn_radius)[:max_words]]
-    clear += [w for w in words if len(w.groups) <= max_sections
-              and not np.any(collides(w.poses))]
+    clear += [w for w in words if len(w.groups) <= max_sections and _is_clear(collides, w.poses)]
     tried = {first.directions}
     for other in sorted(clear, key=lambda r: r.cost):
         candidate = guess(other)
