@@ -227,3 +227,116 @@ class KinematicCar:
 
     def curvature(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
         return controls[:, 1]
+
+
+def integrate_foh(model: CarModel, layout: Layout, start: np.ndarray, U: np.ndarray,
+                  sigma: np.ndarray, step_m: float, max_speed: float) -> Samples:
+    """Any model's FOH motion by RK4, every interval cut into substeps of at most
+    ``step_m`` of travel at ``max_speed`` (the general rollout; a model with a closed
+    form may do better)."""
+    k0 = layout.interval_start
+    dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)  # (M,) s
+    n = max(1, int(np.ceil(max_speed * float(dt.max()) / step_m)))  # substeps an interval
+    states = [np.asarray(start, dtype=float)]
+    x = states[0][None]
+    times, controls, sections = [0.0], [U[0]], [0]
+    t = 0.0
+    for m, k in enumerate(k0):
+        u0, u1 = U[k][None], U[k + 1][None]
+        h = dt[m] / n
+        for i in range(n):
+            def f(lam, x, u0=u0, u1=u1):
+                return model.dynamics(x, (1 - lam) * u0 + lam * u1)
+            a, b = i / n, (i + 1) / n
+            k1 = f(a, x)
+            k2 = f((a + b) / 2, x + h / 2 * k1)
+            k3 = f((a + b) / 2, x + h / 2 * k2)
+            k4 = f(b, x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t += h
+            states.append(x[0])
+            times.append(t)
+            controls.append(((1 - b) * u0 + b * u1)[0])
+            sections.append(int(layout.interval_section[m]))
+    return Samples(np.array(times), np.array(states), np.array(controls),
+                   np.array(sections, dtype=int))
+
+
+class RateLimitedCar:
+    """A car whose speed and steering change at bounded rates.
+
+    State ``[x, y, heading, v, steer]`` (m, m, rad, m/s, rad), control ``u = [a, omega]``:
+    acceleration (m/s^2) and steering rate (rad/s). ``heading' = v tan(steer) / L``. The
+    bounds are the vehicle's: speed (signed by the section's gear), steering angle,
+    acceleration and steering rate; with first-order-hold controls, bounds at the nodes
+    hold all along the trajectory. Speed is zero at both ends of the manoeuvre.
+    """
+
+    state_names = ("x", "y", "heading", "v", "steer")
+    control_names = ("a", "omega")
+    rest = (("x", 3),)
+    join_controls = ()  # speed and steering are states: continuous at joins already
+    steer_join_controls = ()
+    n_x = 5
+    n_u = 2
+
+    def __init__(self, wheelbase: float) -> None:
+        self.wheelbase = float(wheelbase)
+
+    def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        th, v, steer = x[:, 2], x[:, 3], x[:, 4]
+        return np.stack([v * np.cos(th), v * np.sin(th), v * np.tan(steer) / self.wheelbase,
+                         u[:, 0], u[:, 1]], axis=1)
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray,
+                  sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = x.shape[0]
+        th, v, steer = x[:, 2], x[:, 3], x[:, 4]
+        c, s, t = np.cos(th), np.sin(th), np.tan(steer)
+        L = self.wheelbase
+        A = np.zeros((n, 5, 5))
+        A[:, 0, 2], A[:, 0, 3] = -sigma * v * s, sigma * c
+        A[:, 1, 2], A[:, 1, 3] = sigma * v * c, sigma * s
+        A[:, 2, 3], A[:, 2, 4] = sigma * t / L, sigma * v * (1 + t * t) / L
+        B = np.zeros((n, 5, 2))
+        B[:, 3, 0] = sigma
+        B[:, 4, 1] = sigma
+        return A, B, self.dynamics(x, u)
+
+    def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
+        N = len(directions)
+        forward = np.asarray(directions) > 0
+        rate = vehicle.max_steer_rate if vehicle.max_steer_rate is not None else np.inf
+        x_lo = np.tile([-np.inf, -np.inf, -np.inf, 0.0, -vehicle.max_steer], (N, 1))
+        x_hi = np.tile([np.inf, np.inf, np.inf, 0.0, vehicle.max_steer], (N, 1))
+        x_lo[:, 3] = np.where(forward, 0.0, -vehicle.max_speed)
+        x_hi[:, 3] = np.where(forward, vehicle.max_speed, 0.0)
+        u_hi = np.tile([vehicle.max_acceleration, rate], (N, 1))
+        return NodeBounds(x_lo, x_hi, -u_hi, u_hi)
+
+    def scaling(self, box: tuple[float, float, float, float], vehicle: Vehicle,
+                nominal_duration: float) -> Scaling:
+        xmin, ymin, xmax, ymax = box
+        half = max(xmax - xmin, ymax - ymin) / 2.0
+        rate = vehicle.max_steer_rate or vehicle.max_steer
+        return Scaling(
+            Dx=np.array([half, half, np.pi, vehicle.max_speed, vehicle.max_steer]),
+            Cx=np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0, 0.0, 0.0, 0.0]),
+            Du=np.array([vehicle.max_acceleration, rate]),
+            Cu=np.zeros(2),
+            Ds=float(nominal_duration),
+        )
+
+    def rollout(self, layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray,
+                step_m: float) -> Samples:
+        # the speed bound is not known here: take the fastest the substeps could need
+        # from the start speed and the accelerations (m/s)
+        dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)
+        peak = abs(float(start[3])) + float(np.sum(np.abs(U[layout.interval_start, 0]) * dt))
+        return integrate_foh(self, layout, start, U, sigma, step_m, max(peak, 1e-3))
+
+    def speed(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        return states[:, 3]
+
+    def curvature(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        return np.tan(states[:, 4]) / self.wheelbase

@@ -1,0 +1,114 @@
+"""The car model seam: a second model (speed and steering as states, rate-limited) runs
+through the same discretisation, subproblem backends and SCvx loop as the paper's car."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from park_env.vehicle import TPCAP_CAR
+from planner.backend import SubproblemSolver
+from planner.discretisation import Layout, discretise
+from planner.model import KinematicCar, RateLimitedCar, integrate_foh
+from planner.scvx import evaluate, run_scvx
+from planner.settings import PlannerSettings
+from planner.warm_start import reeds_shepp_guess
+
+CAR = TPCAP_CAR  # 2.5 m/s, 1 m/s^2, 0.7 rad, 0.5 rad/s
+
+
+@pytest.mark.parametrize("model", [KinematicCar(), RateLimitedCar(CAR.wheelbase)],
+                         ids=["kinematic", "rate_limited"])
+def test_jacobians_match_finite_differences(model) -> None:
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-0.6, 0.6, (5, model.n_x))
+    u = rng.uniform(-0.5, 0.5, (5, model.n_u))
+    sigma = rng.uniform(1, 3, 5)
+    A, B, S = model.jacobians(x, u, sigma)
+    eps = 1e-6
+
+    def dilated(x, u, s):  # F = sigma * f
+        return s[:, None] * model.dynamics(x, u)
+
+    for j in range(model.n_x):
+        dx = np.zeros_like(x)
+        dx[:, j] = eps
+        central = (dilated(x + dx, u, sigma) - dilated(x - dx, u, sigma)) / (2 * eps)
+        np.testing.assert_allclose(A[:, :, j], central, atol=1e-6)
+    for j in range(model.n_u):
+        du = np.zeros_like(u)
+        du[:, j] = eps
+        central = (dilated(x, u + du, sigma) - dilated(x, u - du, sigma)) / (2 * eps)
+        np.testing.assert_allclose(B[:, :, j], central, atol=1e-6)
+    np.testing.assert_allclose(S, model.dynamics(x, u), atol=1e-12)
+
+
+def test_the_general_rollout_matches_the_kinematic_closed_form() -> None:
+    rng = np.random.default_rng(1)
+    layout = Layout(2, 6)
+    U = np.column_stack([rng.uniform(0, 1, 12), rng.uniform(-0.5, 0.5, 12)])
+    sigma = np.array([3.0, 2.0])
+    car = KinematicCar()
+    exact = car.rollout(layout, np.zeros(3), U, sigma, 0.01).states[-1]
+    general = integrate_foh(car, layout, np.zeros(3), U, sigma, 0.01, 1.0).states[-1]
+    np.testing.assert_allclose(general, exact, atol=1e-8)
+
+
+def rate_limited_problem():
+    """A free query for the TPCAP car: the kinematic Reeds-Shepp guess, lifted to the
+    rate-limited car's states (speed, steering) and controls (their rates), slowed down."""
+    from planner.subproblem import SubproblemSetup
+
+    start, goal = np.array([0.0, 0.0, 0.0]), np.array([6.0, 4.0, 1.0])
+    guess = reeds_shepp_guess(Layout(3, 16), start, goal, CAR.min_turning_radius,
+                              CAR.max_speed)
+    layout = Layout(len(guess.directions), 16)
+    model = RateLimitedCar(CAR.wheelbase)
+    sigma = 3 * guess.sigma
+    X = np.column_stack([guess.X, guess.U[:, 0] / 3, np.arctan(guess.U[:, 1] * CAR.wheelbase)])
+    dt = np.repeat(sigma / (layout.nodes_per_section - 1), layout.nodes_per_section)
+    U = np.diff(X[:, 3:], axis=0, append=X[-1:, 3:]) / dt[:, None]
+    settings = PlannerSettings(max_iterations=60)
+    setup = SubproblemSetup.for_guess(model, layout, CAR, (-5, -5, 12, 12), start, guess.goal,
+                                      guess.directions, float(np.mean(sigma)), 60.0,
+                                      settings.weights)
+    X, U = setup.bounds.clip(X, U)
+    return setup, settings, X, U, sigma
+
+
+def test_a_rate_limited_car_plans_within_its_limits() -> None:
+    setup, settings, X, U, sigma = rate_limited_problem()
+    result = run_scvx(setup, SubproblemSolver(), [], X, U, sigma, settings,
+                      time.perf_counter() + 60)
+    assert result.status == "converged", result.reason
+    # first-order hold: limits met at the nodes hold all along
+    assert np.abs(result.U[:, 0]).max() <= CAR.max_acceleration + 1e-6
+    assert np.abs(result.U[:, 1]).max() <= CAR.max_steer_rate + 1e-6
+    assert np.abs(result.X[:, 4]).max() <= CAR.max_steer + 1e-6
+    assert np.abs(result.X[:, 3]).max() <= CAR.max_speed + 1e-6
+    assert abs(result.X[0, 3]) < 1e-6 and abs(result.X[-1, 3]) < 1e-6  # at rest at both ends
+    dense = setup.model.rollout(setup.layout, result.X[0], result.U, result.sigma, 0.05)
+    np.testing.assert_allclose(dense.states[-1, :3], setup.goal, atol=settings.end_tolerance_m)
+
+
+def test_both_backends_agree_on_a_five_state_subproblem() -> None:
+    from planner.constraints.rows import stack_rows
+
+    setup, settings, X, U, sigma = rate_limited_problem()
+    ev = evaluate(setup, [], X, U, sigma)
+    assert ev.disc.A.shape[1:] == (5, 5)
+    rows = stack_rows([], len(setup.point_a))
+    sub = setup.linearised(X, U, sigma, ev.disc, rows, 0.5)
+    from planner.conic import assemble
+    from planner.solvers import solve_cone
+    from planner.subproblem_cvxpy import CvxpySubproblem
+
+    tight = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+    direct = solve_cone(assemble(sub)[0], "clarabel", tight)
+    reference = CvxpySubproblem(sub).solve(sub, "clarabel", tight)
+    assert direct.usable and not isinstance(reference, str)
+    assert direct.cost == pytest.approx(reference.cost, rel=1e-7)
+    assert discretise(setup.model, setup.layout, X, U, sigma).defects.shape == (
+        setup.layout.intervals, 5)
