@@ -266,7 +266,7 @@ def _reference_table(summary: dict[str, dict], rows: list[dict]) -> str:
             f"({b['cold_median_ms']:.0f}) | {s['cold_median_ms'] / b['cold_median_ms']:.1f}x | "
             f"{s['warm_median_ms']:.0f} ({b['warm_median_ms']:.0f}) | "
             f"{s['warm_median_ms'] / b['warm_median_ms']:.1f}x |")
-    return head + "\n".join(lines) + "\n"
+    return head + "".join(line + "\n" for line in lines)
 
 
 def _fresh_table(rows: list[dict]) -> str:
@@ -287,7 +287,7 @@ def markdown(summary: dict[str, dict], rows: list[dict], fresh: list[dict], meta
     text = _table({k: v for k, v in summary.items()
                    if next(s for s in SUITES if s.name == k).reference_of is None})
     refs = _reference_table(summary, rows)
-    if refs.count("\n") > 2:
+    if refs.count("\n") > 3:  # more than the header
         text += "\nReferences on the first seeds of the same scenes (base suite in brackets):\n\n"
         text += refs
     if fresh:

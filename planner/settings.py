@@ -87,8 +87,10 @@ class PlannerSettings:
         obstacle_form: ``"keepout"`` (compound-trigger keep-out zones of any polygon) or
             ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only).
         weights: cost weights; trust_region: the radius schedule.
-        max_iterations: SCvx iterations per attempt. Iterations, attempts and the
-            convergence tests decide the plan, never wall time.
+        max_iterations: SCvx iterations per attempt (no converged plan of the 200-seed
+            bench needed more than 21; an attempt still going at 30 is crawling in a
+            poor local minimum, and the next attempt does better). Iterations, attempts
+            and the convergence tests decide the plan, never wall time.
         time_budget_s: a safety net (s): if a call runs this long it stops with status
             ``"time_limit"`` and says so. Generous, so that it never fires on a healthy
             machine; a plan stopped by it depends on the machine's speed.
@@ -120,7 +122,7 @@ class PlannerSettings:
     obstacle_form: ObstacleForm = "keepout"
     weights: CostWeights = field(default_factory=CostWeights)
     trust_region: TrustRegion = field(default_factory=TrustRegion)
-    max_iterations: int = 40
+    max_iterations: int = 30
     time_budget_s: float = 60.0
     defect_tolerance: float = 2e-3
     end_tolerance_m: float = 3e-3
