@@ -287,7 +287,7 @@ def markdown(summary: dict[str, dict], rows: list[dict], fresh: list[dict], meta
     text = _table({k: v for k, v in summary.items()
                    if next(s for s in SUITES if s.name == k).reference_of is None})
     refs = _reference_table(summary, rows)
-    if refs.count("\n") > 3:  # more than the header
+    if refs.count("\n") > 2:  # more than the header
         text += "\nReferences on the first seeds of the same scenes (base suite in brackets):\n\n"
         text += refs
     if fresh:
