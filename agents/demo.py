@@ -14,6 +14,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from agents.evaluation import evaluate
+from planner import cli as planner_cli
+
 #: (name, env id, evaluate arguments) of the expert episodes the demo records.
 EPISODES = (
     ("paper_reverse", "ParkEnv/PaperReverse-v0", ["--config", '{"randomize": false}']),
@@ -27,9 +30,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("out", nargs="?", default="out/demo", help="output folder")
     args = parser.parse_args(argv)
     out = Path(args.out)
-
-    from agents import evaluate
-    from planner import cli as planner_cli
 
     print("== planner figures")
     status = planner_cli.main(["figures", str(out / "figures")])

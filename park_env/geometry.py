@@ -8,11 +8,15 @@ centre is checked.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import shapely
 
 from park_env.kinematics import footprint_corners
-from park_env.scenario import Scenario
+
+if TYPE_CHECKING:  # annotation only: park_env.scenario imports this module
+    from park_env.scenario import Scenario
 
 
 class CollisionChecker:

@@ -1,4 +1,4 @@
-"""Rear-axle single-track kinematics and body footprints.
+"""Rear-axle single-track kinematics, body points in the world, and gear changes (cusps).
 
 State ``[x, y, heading]`` of the rear-axle centre (m, m, rad); controls speed ``v`` (m/s)
 and steering angle ``delta`` (rad), or equivalently curvature ``kappa = tan(delta) / L``:
@@ -8,14 +8,67 @@ and steering angle ``delta`` (rad), or equivalently curvature ``kappa = tan(delt
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable
+
 import numpy as np
+import shapely
 
 from park_env.vehicle import Vehicle
 
+#: A stretch of travel in one gear shorter than this (m) is no manoeuvre: it does not
+#: separate two cusps (the centimetre creep that settles a car on its goal, an empty
+#: plan section). Used for planned and driven paths alike (:func:`count_cusps`).
+CUSP_MIN_TRAVEL_M = 0.05
+
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
-    """Wrap angles to [-pi, pi) (rad)."""
+    """Wrap angles to [-pi, pi) (rad); a Python float comes back as a float."""
+    if isinstance(angle, float | int):  # scalar math: fast in the env's step
+        return (angle + math.pi) % (2.0 * math.pi) - math.pi
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def count_cusps(gears: Iterable[int], travel: Iterable[float],
+                min_travel_m: float = CUSP_MIN_TRAVEL_M) -> int:
+    """Gear changes along a path: the cusps a driver makes.
+
+    Args:
+        gears: per interval of the path, its gear: +1 forward, -1 reverse, 0 standing
+            (a standing interval neither ends a run nor adds travel).
+        travel: per interval, the distance travelled (m).
+        min_travel_m: runs of one gear shorter than this do not count (they neither are a
+            manoeuvre nor separate two), see :data:`CUSP_MIN_TRAVEL_M`.
+
+    Returns:
+        The number of gear changes between the runs of at least ``min_travel_m``.
+    """
+    kept: list[int] = []
+    run_gear, run_travel = 0, 0.0
+    for gear, distance in zip(gears, travel, strict=True):
+        if gear == 0:
+            continue
+        if gear != run_gear:
+            if run_gear != 0 and run_travel >= min_travel_m:
+                kept.append(run_gear)
+            run_gear, run_travel = gear, 0.0
+        run_travel += distance
+    if run_gear != 0 and run_travel >= min_travel_m:
+        kept.append(run_gear)
+    return sum(a != b for a, b in zip(kept, kept[1:], strict=False))
+
+
+def body_to_world(poses: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """World positions (..., C, 2) of body-frame points ``body`` (C, 2) at poses (..., 3).
+
+    Body frame: x forward, y left, origin at the pose's point (m); poses (m, m, rad).
+    """
+    poses = np.asarray(poses, dtype=float)
+    body = np.asarray(body, dtype=float)
+    c, s = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
+    wx = poses[..., 0][..., None] + c * body[:, 0] - s * body[:, 1]
+    wy = poses[..., 1][..., None] + s * body[:, 0] + c * body[:, 1]
+    return np.stack([wx, wy], axis=-1)
 
 
 def arc_step(
@@ -50,23 +103,14 @@ def steer_from_curvature(curvature: np.ndarray | float, vehicle: Vehicle) -> np.
 
 def footprint_corners(vehicle: Vehicle, poses: np.ndarray) -> np.ndarray:
     """World coordinates of the body corners for poses (..., 3): shape (..., 4, 2), CCW."""
-    poses = np.asarray(poses, dtype=float)
-    body = vehicle.body_corners()  # (4, 2)
-    c, s = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
-    wx = poses[..., 0][..., None] + c * body[:, 0] - s * body[:, 1]
-    wy = poses[..., 1][..., None] + s * body[:, 0] + c * body[:, 1]
-    return np.stack([wx, wy], axis=-1)
+    return body_to_world(poses, vehicle.body_corners())
 
 
 def footprint(vehicle: Vehicle, pose: np.ndarray):
     """The body footprint of one pose as a shapely Polygon."""
-    import shapely
-
     return shapely.Polygon(footprint_corners(vehicle, np.asarray(pose, dtype=float)))
 
 
 def footprints(vehicle: Vehicle, poses: np.ndarray) -> np.ndarray:
     """Body footprints of poses (N, 3) as an array of shapely Polygons (vectorised)."""
-    import shapely
-
     return shapely.polygons(footprint_corners(vehicle, np.asarray(poses, dtype=float)))

@@ -14,7 +14,9 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
+import shapely
 
+from park_env.geometry import CollisionChecker
 from park_env.vehicle import Vehicle
 
 Pose = tuple[float, float, float]
@@ -55,8 +57,6 @@ def _polygon(value: Any, field_name: str) -> tuple[tuple[float, float], ...]:
         vertices = vertices[:-1]  # a closed ring repeats its first vertex
     if len(set(vertices)) < 3:
         raise ScenarioError(field_name, "degenerate polygon: fewer than 3 distinct vertices")
-    import shapely
-
     shape = shapely.Polygon(vertices)
     if shape.area < 1e-9:
         raise ScenarioError(field_name, "degenerate polygon: zero area")
@@ -120,8 +120,6 @@ class Scenario:
     # ------------------------------------------------------------------ checks
     def validate(self) -> Scenario:
         """Refuse a start or goal outside the bounds or in collision; return ``self``."""
-        from park_env.geometry import CollisionChecker
-
         checker = CollisionChecker(self)
         for label, pose in (("start", self.start), ("goal", self.goal)):
             if self.bounds is not None:

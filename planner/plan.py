@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from park_env.kinematics import steer_from_curvature
+from park_env.kinematics import CUSP_MIN_TRAVEL_M, steer_from_curvature
+from park_env.kinematics import count_cusps as kinematics_count_cusps
 from park_env.scenario import Scenario
 from planner.discretisation import Layout, rollout
 from planner.scvx import IterationRecord
@@ -124,21 +125,8 @@ def resimulate(
     )
 
 
-def count_cusps(trajectory: Trajectory, min_travel_m: float = 1e-3) -> int:
-    """Gear changes: sign flips of the direction between stretches of real motion."""
+def count_cusps(trajectory: Trajectory, min_travel_m: float = CUSP_MIN_TRAVEL_M) -> int:
+    """Gear changes between runs of real travel (see park_env.kinematics.count_cusps)."""
     ds = np.hypot(np.diff(trajectory.x), np.diff(trajectory.y))
-    v = 0.5 * (trajectory.v[1:] + trajectory.v[:-1])
-    signs = []
-    run_sign, run_len = 0, 0.0
-    for d, vel in zip(ds, v, strict=True):
-        s = int(np.sign(vel))
-        if s == 0:
-            continue
-        if s != run_sign:
-            if run_sign != 0 and run_len >= min_travel_m:
-                signs.append(run_sign)
-            run_sign, run_len = s, 0.0
-        run_len += d
-    if run_sign != 0 and run_len >= min_travel_m:
-        signs.append(run_sign)
-    return sum(a != b for a, b in zip(signs, signs[1:], strict=False))
+    gears = np.sign(0.5 * (trajectory.v[1:] + trajectory.v[:-1])).astype(int)
+    return kinematics_count_cusps(gears.tolist(), ds.tolist(), min_travel_m)

@@ -16,14 +16,15 @@ minari = pytest.importorskip("minari")
 pytest.importorskip("h5py")
 
 import park_env  # noqa: E402, F401  (registers the ids)
-from agents import collect as collect_mod  # noqa: E402
-from agents.collect import (  # noqa: E402
+from agents.learning import collect as collect_mod  # noqa: E402
+from agents.learning.collect import (  # noqa: E402
     CollectError,
     CollectSettings,
     DatasetExistsError,
     collect,
     main,
 )
+from agents.policies.contract import PolicyInfo  # noqa: E402
 
 ENV_ID = "ParkEnv/PaperReverse-v0"
 
@@ -71,9 +72,15 @@ class _StepPolicy:
     process (``mode="die"``)."""
 
     calls = 0
+    done = False
+    info = PolicyInfo()
+    planned_poses = None
 
     def __init__(self, mode: str) -> None:
         self.mode = mode
+
+    def reset(self) -> None:
+        pass
 
     def __call__(self, obs) -> np.ndarray:
         type(self).calls += 1
@@ -149,7 +156,7 @@ def test_same_seed_same_dataset_with_one_and_two_workers(root: Path) -> None:
 
 
 def test_expert_episodes_do_not_depend_on_earlier_ones() -> None:
-    """forget_solver_state: an episode after others equals the same episode first."""
+    """Independent episodes: an episode after others equals the same episode first."""
     settings = CollectSettings(ENV_ID, episodes=3, seed=0)
     shared = collect_mod.Worker(settings)
     after = [shared.run(i) for i in range(3)][2]

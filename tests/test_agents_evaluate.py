@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from agents.evaluate import EpisodeResult, main, summarise
+from agents.evaluation.evaluate import main
+from agents.evaluation.rollout import EpisodeResult, summarise
 
 REQUIRED = {"episodes", "success_rate", "crash_rate", "mean_path_length_m", "parked_rate",
             "mean_time_to_park_s", "mean_cusps", "mean_planning_time_s", "per_episode"}

@@ -11,15 +11,15 @@ import pytest
 import shapely
 
 import park_env  # noqa: F401  (registers the ids)
-from agents.adapters import (
+from agents.expert.adapters import (
     EnvReadError,
     HighwayEnvAdapter,
     ParkEnvAdapter,
     make_adapter,
     strict_parking,
 )
-from agents.expert import DEFAULT_FALLBACKS, ExpertPolicy, ExpertSettings
-from agents.tracking import VehicleState
+from agents.expert.policy import DEFAULT_FALLBACKS, ExpertPolicy, ExpertSettings
+from agents.expert.tracking import VehicleState
 from park_env.scenes import make_scene
 from park_env.vehicle import HIGHWAY_CAR
 from planner import Plan
@@ -41,7 +41,7 @@ def rollout(env: gym.Env, policy: ExpertPolicy, seed: int, max_steps: int = 500,
             break
     parked = info["is_parked"] if "is_parked" in info else policy.adapter.is_parked()
     return {"success": success, "crashed": crashed, "parked": parked, "info": info,
-            "policy": dict(policy.last_info)}
+            "policy": policy.info}
 
 
 # ---------------------------------------------------------------------------- park_env
@@ -52,8 +52,8 @@ def test_expert_parks_in_park_env(env_id: str, seed: int) -> None:
     out = rollout(env, policy, seed, max_steps=300)
     assert out["parked"] and out["success"] and not out["crashed"], out["policy"]
     assert out["info"]["position_error_m"] < 0.1
-    assert out["policy"]["plan_status"] == "converged"
-    assert out["policy"]["planning_time_total_s"] > 0
+    assert out["policy"].plans[-1].status == "converged"
+    assert out["policy"].planning_time_s > 0
 
 
 @pytest.mark.slow
@@ -79,8 +79,8 @@ def test_expert_replans_after_a_disturbance() -> None:
     env = gym.make("ParkEnv/PaperReverse-v0")
     policy = ExpertPolicy(env)
     out = rollout(env, policy, 0, max_steps=300, disturb=push)
-    assert out["policy"]["replans"] == 1
-    assert out["policy"]["planner_calls"] == 2
+    assert out["policy"].replans == 1
+    assert out["policy"].planner_calls == 2
     assert out["parked"] and not out["crashed"]
 
 
@@ -93,7 +93,7 @@ def test_new_episode_is_detected_without_reset() -> None:
     obs, _ = env.reset(seed=1)  # no policy.reset(): the env's scenario changed
     policy(obs)
     assert policy.plan is not first
-    assert policy.last_info["planner_calls"] == 1
+    assert policy.info.planner_calls == 1
     assert policy.plan.trajectory.poses[0] == pytest.approx(np.array(env.unwrapped.pose))
 
 
@@ -107,7 +107,7 @@ def test_predict_has_sb3_signature() -> None:
     batched = {k: v[None] for k, v in obs.items()}
     action, state = policy.predict(batched, state="s", episode_start=np.array([True]))
     assert action.shape == (1, 2) and state == "s"
-    assert policy.last_info["planner_calls"] == 1  # episode_start re-planned
+    assert policy.info.planner_calls == 1  # episode_start re-planned
 
 
 # ---------------------------------------------------------------------------- failures
@@ -129,9 +129,9 @@ def test_planner_failure_is_reported_and_the_car_stops(monkeypatch) -> None:
     assert {c.init for c in calls} == {"rs", "linear"}
     assert {c.sections for c in calls} >= {3, 4, 5}
     assert policy.done
-    info_p = policy.last_info
-    assert info_p["gave_up"] and info_p["plan_status"] == "infeasible"
-    assert "no way" in info_p["gave_up_reason"]
+    info_p = policy.info
+    assert info_p.gave_up and info_p.plans[-1].status == "infeasible"
+    assert "no way" in info_p.gave_up_reason
     assert info["speed"] == 0.0 and action[0] == 0.0
 
 
@@ -146,8 +146,8 @@ def test_planner_exception_does_not_crash_the_rollout(monkeypatch) -> None:
     obs, _ = env.reset(seed=0)
     action = policy(obs)
     assert env.action_space.contains(action)
-    assert policy.last_info["plan_status"] == "solver_error"
-    assert "solver exploded" in policy.last_info["plan_reason"]
+    assert policy.info.plans[-1].status == "solver_error"
+    assert "solver exploded" in policy.info.plans[-1].reason
 
 
 def test_fallback_is_used_when_the_first_plan_fails(monkeypatch) -> None:
@@ -162,7 +162,7 @@ def test_fallback_is_used_when_the_first_plan_fails(monkeypatch) -> None:
 
     monkeypatch.setattr(policy.planner, "plan", first_fails)
     out = rollout(env, policy, 1, max_steps=300)
-    assert out["policy"]["fallback"] == 1
+    assert out["policy"].plans[-1].fallback == 1
     assert out["parked"]
 
 
@@ -282,7 +282,7 @@ def test_expert_parks_among_parked_cars_and_reverse_in(seed: int) -> None:
         crashed |= info["crashed"]
         if crashed or truncated or (policy.done and abs(policy.adapter.state().speed) < 0.05):
             break
-    assert policy.adapter.is_parked() and not crashed, policy.last_info
+    assert policy.adapter.is_parked() and not crashed, policy.info
 
 
 def test_highway_adapter_lag_model_predicts_the_euler_step() -> None:

@@ -10,8 +10,8 @@ import pytest
 import rsplan
 
 import park_env  # noqa: F401  (registers the ids)
-from agents.adapters import ParkEnvAdapter
-from agents.tracking import (
+from agents.expert.adapters import ParkEnvAdapter
+from agents.expert.tracking import (
     LATERAL_LAWS,
     Reference,
     TrackerSettings,

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.evaluate import main
-from agents.video import (
+from agents.evaluation.evaluate import main
+from agents.evaluation.video import (
     PATH_COLOUR,
     FrameRecorder,
     VideoError,

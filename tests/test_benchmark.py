@@ -1,4 +1,4 @@
-"""Tests of the comparison benchmark (agents.benchmark) and its methods (agents.methods).
+"""Tests of the comparison benchmark (agents.benchmark) and its method registry.
 
 The quick-mode test runs every scene and method with the baselines kept in the repo
 (benchmarks/baselines); its numbers are not checked here (they come from the command).
@@ -13,9 +13,16 @@ from pathlib import Path
 
 import pytest
 
-import agents.benchmark as benchmark
-from agents.benchmark import SCENES, SUMMARY_COLUMNS, BenchmarkSettings, run_benchmark
-from agents.methods import LABELS, METHODS, ObstacleBlindPlanner, training_record
+import agents.benchmark.run as benchmark
+from agents.benchmark.methods import (
+    METHOD_NAMES,
+    METHODS,
+    ObstacleBlindPlanner,
+    method,
+    training_record,
+)
+from agents.benchmark.run import SUMMARY_COLUMNS, BenchmarkSettings, run_benchmark
+from agents.benchmark.scenes import SCENES
 from park_env.scenes import make_scene
 from planner import Planner, PlannerSettings
 
@@ -31,7 +38,7 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     rows = read_csv(out / "results.csv")
     assert list(rows[0]) == list(SUMMARY_COLUMNS)
     assert {(r["scene"], r["method"]) for r in rows} == {
-        (s.name, m) for s in SCENES for m in METHODS}
+        (s.name, m) for s in SCENES for m in METHOD_NAMES}
     skipped = {(s.name, m) for s in SCENES for m in s.skipped}
     assert skipped == {("parallel", "scvx_linear")}
     for r in rows:
@@ -50,12 +57,12 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     assert len(episodes) == (len(SCENES) * len(METHODS) - len(skipped)) * benchmark.QUICK_EPISODES
     table = (out / "results.md").read_text()
     assert "complete" in table and "INCOMPLETE" not in table
-    for label in LABELS.values():
-        assert label in table
+    for m in METHODS:
+        assert m.label in table
     for figure in ("success.png", "path_length.png", "trajectories.png", "rl_curve.png"):
         assert (out / figure).stat().st_size > 1000, figure
     traces = json.loads((out / "traces.json").read_text())
-    assert set(traces) == {f"{s.name}/{m}" for s in SCENES for m in METHODS
+    assert set(traces) == {f"{s.name}/{m}" for s in SCENES for m in METHOD_NAMES
                            if (s.name, m) not in skipped}
 
 
@@ -154,3 +161,11 @@ def test_summary_means_count_successful_episodes_only() -> None:
     assert (row["success_rate"], row["parked_rate"], row["crash_rate"]) == (0.5, 0.5, 0.5)
     assert row["path_length_m"] == 10.0 and row["time_to_park_s"] == 5.0
     assert row["policy_ms_per_step"] == pytest.approx(1.0)
+
+
+def test_method_registry_has_one_entry_per_method() -> None:
+    assert METHOD_NAMES == ("scvx_linear", "scvx_rs", "rs_blind", "sb3", "bc")
+    assert [m.name for m in METHODS if m.learned] == ["sb3", "bc"]
+    assert len({m.colour for m in METHODS}) == len(METHODS)
+    with pytest.raises(ValueError, match="teleport"):
+        method("teleport")

@@ -18,8 +18,7 @@ import numpy as np
 import pytest
 
 import park_env  # noqa: F401  (registers the ids)
-from agents.bc_policy import load_policy, load_sb3_model
-from agents.train_bc import (
+from agents.learning.train_bc import (
     BCSettings,
     DatasetEnvMismatchError,
     DatasetNotFoundError,
@@ -27,6 +26,7 @@ from agents.train_bc import (
     split_episodes,
     train_bc,
 )
+from agents.policies.sb3 import load_policy, load_sb3_model
 
 ENV = "ParkEnv/PaperReverse-v0"
 DATASET = "test/paper-reverse/scripted-v0"
@@ -176,8 +176,8 @@ def test_dataset_for_another_env_is_refused(datasets_path, tmp_path) -> None:
 def test_bc_policy_fine_tunes_with_her(datasets_path, tmp_path) -> None:
     from stable_baselines3 import SAC, HerReplayBuffer
 
-    from agents.evaluate import make_env
-    from agents.train_rl import HyperParams, RunSettings, train
+    from agents.common.envs import make_env
+    from agents.learning.train_rl import HyperParams, RunSettings, train
 
     bc = train_bc(_settings(tmp_path / "bc", epochs=2))
     env = make_env(ENV, {"max_episode_steps": 20})
@@ -201,8 +201,8 @@ def test_bc_policy_fine_tunes_with_her(datasets_path, tmp_path) -> None:
 def test_observations_are_standardised_inside_the_saved_policy(datasets_path, tmp_path) -> None:
     from stable_baselines3.common.torch_layers import CombinedExtractor
 
-    from agents.standardise import StandardisedExtractor
-    from agents.train_bc import load_minari_dataset, load_transitions
+    from agents.learning.train_bc import load_minari_dataset, load_transitions
+    from agents.policies.standardise import StandardisedExtractor
 
     result = train_bc(_settings(tmp_path / "std", epochs=1))
     extractor = load_sb3_model(result.policy_path).actor.features_extractor

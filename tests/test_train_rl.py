@@ -14,9 +14,8 @@ import numpy as np
 import pytest
 
 import park_env  # noqa: F401  (registers the ids)
-from agents.bc_policy import PolicyLoadError, load_policy, load_sb3_model
-from agents.evaluate import make_env
-from agents.train_rl import (
+from agents.common.envs import make_env
+from agents.learning.train_rl import (
     EVAL_COLUMNS,
     HyperParams,
     RunSettings,
@@ -25,6 +24,8 @@ from agents.train_rl import (
     resolve_learning_starts,
     train,
 )
+from agents.policies.contract import ParkingPolicy, PolicyInfo
+from agents.policies.sb3 import PolicyLoadError, load_policy, load_sb3_model
 
 ENV = "ParkEnv/PaperReverse-v0"
 SHORT = '{"max_episode_steps": 40}'  # 40-step episodes keep the smoke runs short
@@ -182,7 +183,7 @@ def test_policy_for_another_env_is_refused(tmp_path) -> None:
 
 
 def test_loaded_policy_runs_in_agents_evaluate(tmp_path) -> None:
-    from agents.evaluate import run_episode
+    from agents.evaluation.rollout import run_episode
 
     run = RunSettings(algo="sac", env_id=ENV, out=tmp_path, steps=5, eval_freq=0,
                       eval_episodes=1, config={"max_episode_steps": 5}, checkpoint_freq=0,
@@ -192,7 +193,7 @@ def test_loaded_policy_runs_in_agents_evaluate(tmp_path) -> None:
     policy = load_policy(tmp_path, env)
     result = run_episode(env, policy, seed=3)
     assert 1 <= result.steps <= 12 and result.seed == 3
-    assert policy.last_info["inference_steps"] == result.steps
-    assert result.planning_time_s == policy.last_info["inference_time_total_s"] > 0
-    policy.reset()
-    assert policy.last_info["inference_steps"] == 0
+    assert isinstance(policy, ParkingPolicy) and not policy.done
+    # a learned policy plans nothing: its compute time is the rollout's measured policy time
+    assert policy.info == PolicyInfo() and result.planning_time_s == 0.0
+    assert result.policy_time_s > 0 and result.planner_calls == 0

@@ -23,6 +23,8 @@ import shapely
 from gymnasium import spaces
 
 from park_env.geometry import CollisionChecker
+from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error, is_parked
+from park_env.kinematics import body_to_world, wrap_angle
 from park_env.scenario import Scenario, ScenarioError
 from park_env.vehicle import Vehicle
 
@@ -68,10 +70,16 @@ class ParkingEnvConfig:
     success_termination: SuccessTermination = "is_success"
     range_sensor_beams: int = 0
     range_sensor_max_range: float | None = None
-    parked_position_tolerance: float = 0.1
-    parked_heading_tolerance: float = math.radians(3.0)
-    parked_speed_tolerance: float = 0.05
+    parked_position_tolerance: float = STRICT_PARKING.position_m
+    parked_heading_tolerance: float = STRICT_PARKING.heading_rad
+    parked_speed_tolerance: float = STRICT_PARKING.speed
     steer_rate_limited: bool = False
+
+    @property
+    def parking_tolerance(self) -> ParkingTolerance:
+        """The ``is_parked`` tolerances as a :class:`~park_env.goal.ParkingTolerance`."""
+        return ParkingTolerance(self.parked_position_tolerance, self.parked_heading_tolerance,
+                                self.parked_speed_tolerance)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -364,7 +372,6 @@ class ParkingEnv(gym.Env):
         self._point_model = scenario.collision_model == "point"
         self._has_obstacles = not checker.obstacles.is_empty
         self._body = vehicle.body_corners()
-        self._body_list = [tuple(c) for c in self._body.tolist()]
         self._bounds = scenario.bounds
 
         gx, gy, gh = scenario.goal
@@ -385,7 +392,7 @@ class ParkingEnv(gym.Env):
         if self._renderer is not None and self._renderer.scenario is not scenario:
             self._renderer = None
         self._x, self._y = float(scenario.start[0]), float(scenario.start[1])
-        self._h = _wrap(float(scenario.start[2]))
+        self._h = wrap_angle(float(scenario.start[2]))
         self._v = 0.0
         self._steer = 0.0
         self._steps = 0
@@ -426,11 +433,7 @@ class ParkingEnv(gym.Env):
     # ------------------------------------------------------------------ geometry
     def _corners(self, poses: np.ndarray) -> np.ndarray:
         """Body corners (N, 4, 2) of poses (N, 3)."""
-        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-        bx, by = self._body[:, 0], self._body[:, 1]
-        return np.stack(
-            [poses[:, 0:1] + c * bx - s * by, poses[:, 1:2] + s * bx + c * by], axis=-1
-        )
+        return body_to_world(poses, self._body)
 
     def _collisions(self, poses: np.ndarray) -> np.ndarray:
         """Per pose (N, 3): in collision (same answer as ``CollisionChecker.collides``)."""
@@ -479,7 +482,8 @@ class ParkingEnv(gym.Env):
                     k = int(np.argmax(hits))
                     first = k if first is None else min(first, k)
             return first
-        corner_lists = [self._body_corners_at(x, y, h) for x, y, h in poses]
+        all_corners = self._corners(np.array(poses))
+        corner_lists = all_corners.tolist()
         self._last_corners = corner_lists[-1]
         first = None
         if bounds is not None:
@@ -488,18 +492,13 @@ class ParkingEnv(gym.Env):
                 if not all(x0 <= cx <= x1 and y0 <= cy <= y1 for cx, cy in corners):
                     first = k
                     break
-        self._last_shapes = shapely.polygons(np.array(corner_lists))
+        self._last_shapes = shapely.polygons(all_corners)
         if self._has_obstacles:
             hits = shapely.intersects(self._checker.obstacles, self._last_shapes)
             if hits.any():
                 k = int(np.argmax(hits))
                 first = k if first is None else min(first, k)
         return first
-
-    def _body_corners_at(self, x: float, y: float, h: float) -> list[tuple[float, float]]:
-        """Body corners in the world at pose (x, y, h), CCW from rear right (m)."""
-        c, s = math.cos(h), math.sin(h)
-        return [(x + c * bx - s * by, y + s * bx + c * by) for bx, by in self._body_list]
 
     def _clearance(self) -> float:
         """Clearance (m) of the current pose; call right after ``_collisions`` on it."""
@@ -608,7 +607,7 @@ class ParkingEnv(gym.Env):
         else:
             self._crashed = True  # the car stops at the first colliding substep
         self._x, self._y, h = poses[last]
-        self._h = _wrap(h)
+        self._h = wrap_angle(h)
         self._v = 0.0 if self._crashed else speeds[last]
         self._steer = steer
         self._steps += 1
@@ -658,22 +657,19 @@ class ParkingEnv(gym.Env):
     def _info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
         gx, gy, gh = self._goal
         position_error = math.hypot(self._x - gx, self._y - gy)
-        heading_error = abs(_wrap(self._h - gh))
+        heading_err = heading_error(self._h, gh)
         goal_reward = self._goal_reward = float(
             self.compute_reward(obs["achieved_goal"], obs["desired_goal"], None)
         )
         cfg = self.config
         return {
             "is_success": goal_reward > -cfg.success_goal_reward,
-            "is_parked": (
-                position_error <= cfg.parked_position_tolerance
-                and heading_error <= cfg.parked_heading_tolerance
-                and abs(self._v) <= cfg.parked_speed_tolerance
-            ),
+            "is_parked": is_parked((self._x, self._y, self._h), self._v, self._goal,
+                                   cfg.parking_tolerance),
             "crashed": self._crashed,
             "clearance": self._clearance(),
             "position_error_m": position_error,
-            "heading_error_rad": heading_error,
+            "heading_error_rad": heading_err,
             "speed": self._v,
             "steer": self._steer,
         }
@@ -718,7 +714,3 @@ def _arc(x: float, y: float, h: float, ds: float, kappa: float) -> tuple[float, 
     mid = h + half
     return x + chord * math.cos(mid), y + chord * math.sin(mid), h + dth
 
-
-def _wrap(angle: float) -> float:
-    """Wrap an angle to [-pi, pi) (rad)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

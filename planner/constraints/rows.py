@@ -7,6 +7,8 @@ from typing import Protocol
 
 import numpy as np
 
+from park_env.kinematics import body_to_world
+
 
 @dataclass(frozen=True)
 class Rows:
@@ -58,9 +60,7 @@ def stack_rows(parts: list[Rows], nodes: int, columns: int = 6) -> Rows:
 
 def world_points(X: np.ndarray, body: np.ndarray) -> np.ndarray:
     """World positions (N, C, 2) of body-frame points ``body`` (C, 2) at poses X (N, 3)."""
-    c, s = np.cos(X[:, 2])[:, None], np.sin(X[:, 2])[:, None]
-    return np.stack([X[:, 0:1] + c * body[:, 0] - s * body[:, 1],
-                     X[:, 1:2] + s * body[:, 0] + c * body[:, 1]], axis=-1)
+    return body_to_world(X, body)
 
 
 def corner_rows(

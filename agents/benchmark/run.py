@@ -5,15 +5,16 @@
     python -m agents.benchmark --episodes 100 --scenes parking,bay --methods scvx_rs,bc \\
         --out out/bench_small
 
-Scenes (:data:`SCENES`): highway-env's ``parking-v0`` with its walls, the same with 10
-parked cars, and park_env's paper reverse and parallel scenes and the realistic bay and
-kerb-side parallel gap. Methods (:mod:`agents.methods`): the SCvx expert from the
-straight-line and from the Reeds–Shepp initialisation, the Reeds–Shepp path tracked with
-obstacles ignored, the SB3 baseline (``--sb3``, trained on ``parking-v0`` and run as it is
-on every scene) and behaviour cloning (``--bc``: one run folder per scene).
+Scenes (:data:`agents.benchmark.scenes.SCENES`): highway-env's ``parking-v0`` with its
+walls, the same with 10 parked cars, and park_env's paper reverse and parallel scenes and
+the realistic bay and kerb-side parallel gap. Methods
+(:data:`agents.benchmark.methods.METHODS`): the SCvx expert from the straight-line and
+from the Reeds–Shepp initialisation, the Reeds–Shepp path tracked with obstacles ignored,
+the SB3 baseline (``--sb3``, trained on ``parking-v0`` and run as it is on every scene)
+and behaviour cloning (``--bc``: one run folder per scene).
 
 Episode ``i`` of every scene is ``env.reset(seed=S + i)`` for every method, and run by
-:func:`agents.evaluate.run_episode`: the experts drive until parked (strict test), learned
+:func:`agents.evaluation.rollout.run_episode`: the experts drive until parked (strict test), learned
 policies until the env's own success termination (they never say they are done), so
 strict parking is the expert's measure and success the env's. Per scene and method the
 table gives success (the env's ``is_success``), strict parking, crash rate, mean path
@@ -24,14 +25,13 @@ steps (and expert episodes) of training used.
 Writes into ``--out``: ``episodes.csv`` (one row per episode, appended as episodes
 finish), ``results.csv`` and ``results.md`` (rewritten as each scene-method pair
 finishes), ``traces.json`` (rear-axle paths of the first ``--traces`` episodes with their
-scenes) and, at the end, the plots of :mod:`agents.benchmark_plots`. Interrupted
+scenes) and, at the end, the plots of :mod:`agents.benchmark.plots`. Interrupted
 (Ctrl-C), it keeps every finished episode and writes the tables and plots of what is
 done; ``--resume`` continues a run, skipping the episodes already in ``episodes.csv``.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import logging
@@ -41,63 +41,36 @@ import sys
 import time
 from collections import defaultdict
 from collections.abc import Generator, Iterable, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
-from agents.evaluate import EpisodeResult
-from agents.methods import LABELS, LEARNED, METHODS, training_record
+from agents.benchmark.methods import (
+    METHOD_BY_NAME,
+    METHOD_NAMES,
+    ModelPaths,
+    training_record,
+)
+from agents.benchmark.scenes import SCENE_BY_NAME, SCENES, Scene
+from agents.common.cli import add_logging_flags, command_parser, setup_logging
+from agents.common.envs import make_env
+from agents.common.processes import results_as_completed
+from agents.evaluation.rollout import EpisodeResult, run_episode
+from agents.expert.adapters import make_adapter
+from agents.policies.sb3 import resolve_policy_path
 
 log = logging.getLogger(__name__)
 
-BASELINES = Path(__file__).resolve().parent.parent / "benchmarks" / "baselines"
+BASELINES = Path(__file__).resolve().parents[2] / "benchmarks" / "baselines"
 DEFAULT_SB3 = BASELINES / "tqc_parking-v0"
 DEFAULT_BC = BASELINES / "bc"
 DEFAULT_EPISODES = 50
 QUICK_EPISODES = 2
 CHUNK_EPISODES = 25  # episodes per worker task (one policy, planner build, model load each)
 
-
-@dataclass(frozen=True)
-class Scene:
-    """One benchmark scene: an env id with its config.
-
-    Attributes:
-        name: short name (table rows, file names, ``--scenes``).
-        label: what the table and plots call it.
-        env_id: Gymnasium id.
-        config: env config (highway-env ``config`` / park_env keywords).
-        bc_run: the folder under ``--bc`` whose policy runs on this scene.
-        skipped: methods not run on this scene unless ``--methods`` names them, with why.
-    """
-
-    name: str
-    label: str
-    env_id: str
-    config: dict[str, Any] = field(default_factory=dict)
-    bc_run: str = ""
-    skipped: dict[str, str] = field(default_factory=dict)
-
-    @property
-    def bc_folder(self) -> str:
-        return self.bc_run or self.name
-
-
-SCENES = (
-    Scene("parking", "parking-v0 (walls)", "parking-v0"),
-    Scene("parking_cars", "parking-v0, 10 parked cars", "parking-v0", {"vehicles_count": 10},
-          bc_run="parking"),
-    Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0"),
-    Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0"),
-    Scene("bay", "bay between cars", "ParkEnv/Bay-v0"),
-    Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0",
-          skipped={"scvx_linear": "not in the default run: from a straight line through the "
-                                  "parked cars the expert plans 1-33 s an episode (16 s mean "
-                                  "over 50 measured episodes)"}),
-)
-SCENE_BY_NAME = {s.name: s for s in SCENES}
 
 SUMMARY_COLUMNS = (
     "scene", "method", "episodes", "success_rate", "parked_rate", "crash_rate",
@@ -129,38 +102,24 @@ class TaskResult:
     traces: dict[int, dict[str, Any]]  # seed -> {"path": [[x, y, heading]...], "scenario"}
 
 
-def model_for(method: str, scene: Scene, sb3: Path, bc: Path) -> Path | None:
-    """The model a learned method runs on ``scene`` (``None`` for the experts)."""
-    if method == "sb3":
-        return sb3
-    if method == "bc":
-        return bc / scene.bc_folder
-    return None
-
-
 def run_task(task: Task) -> TaskResult:
     """Run a task's episodes (in a worker process or here)."""
-    from agents.adapters import make_adapter
-    from agents.evaluate import make_env, run_episode
-    from agents.methods import make_method_policy
-
+    method = METHOD_BY_NAME[task.method]
     env = make_env(task.scene.env_id, task.scene.config)
     try:
         env.reset(seed=task.seeds[0])  # highway-env builds its road on reset
-        policy = make_method_policy(task.method, env, task.model)
+        policy = method.make_policy(env, Path(task.model) if task.model else None)
         adapter = make_adapter(env)
         results: list[EpisodeResult] = []
         traces: dict[int, dict[str, Any]] = {}
         for seed in task.seeds:
-            if hasattr(policy, "forget_solver_state"):
-                policy.forget_solver_state()  # an episode depends on its seed only
             trace: list[tuple[float, float, float]] | None = None
             scenario = None
             if seed in task.traced:
                 env.reset(seed=seed)
                 scenario = adapter.scenario().to_dict()
                 trace = []
-            results.append(run_episode(env, policy, seed, stop_at_success=task.method in LEARNED,
+            results.append(run_episode(env, policy, seed, stop_at_success=method.learned,
                                        adapter=adapter, trace=trace))
             if trace is not None:
                 traces[seed] = {"path": [[round(v, 4) for v in p] for p in trace],
@@ -171,7 +130,7 @@ def run_task(task: Task) -> TaskResult:
 
 
 def _init_worker() -> None:
-    import torch
+    import torch  # the rl extra: learned policies run on torch
 
     torch.set_num_threads(1)  # one core per worker
 
@@ -238,11 +197,11 @@ MARKDOWN_COLUMNS = (  # (key, header, format)
 
 
 def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
-    """The results as Markdown: one table per scene, methods in :data:`METHODS` order."""
+    """The results as Markdown: one table per scene, methods in registry order."""
     parts: list[str] = []
     for scene in SCENES:
         mine = sorted((r for r in rows if r["scene"] == scene.name),
-                      key=lambda r: METHODS.index(r["method"]))
+                      key=lambda r: METHOD_NAMES.index(r["method"]))
         if not mine:
             continue
         parts.append(f"**{scene.label}** (`{scene.env_id}`"
@@ -250,7 +209,7 @@ def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
         parts.append("| " + " | ".join(h for _, h, _ in MARKDOWN_COLUMNS) + " |")
         parts.append("|" + "|".join("---" for _ in MARKDOWN_COLUMNS) + "|")
         for r in mine:
-            cells = [LABELS[r["method"]] if kind == "label" else _fmt(r[key], kind)
+            cells = [METHOD_BY_NAME[r["method"]].label if kind == "label" else _fmt(r[key], kind)
                      for key, _, kind in MARKDOWN_COLUMNS]
             parts.append("| " + " | ".join(cells) + " |")
         parts.append("")
@@ -337,7 +296,7 @@ class BenchmarkSettings:
     episodes: int = DEFAULT_EPISODES
     seed: int = 2000
     scenes: tuple[str, ...] = tuple(s.name for s in SCENES)
-    methods: tuple[str, ...] = METHODS
+    methods: tuple[str, ...] = METHOD_NAMES
     all_pairs: bool = False  # also the scene-method pairs a Scene skips by default
     sb3: Path = DEFAULT_SB3
     bc: Path = DEFAULT_BC
@@ -357,16 +316,19 @@ class BenchmarkSettings:
         if unknown:
             raise ValueError(f"unknown scene(s) {', '.join(unknown)}; choose from "
                              f"{', '.join(SCENE_BY_NAME)}")
-        unknown = [m for m in self.methods if m not in METHODS]
+        unknown = [m for m in self.methods if m not in METHOD_BY_NAME]
         if unknown:
             raise ValueError(f"unknown method(s) {', '.join(unknown)}; choose from "
-                             f"{', '.join(METHODS)}")
+                             f"{', '.join(METHOD_NAMES)}")
+
+    @property
+    def models(self) -> ModelPaths:
+        """Where the learned methods' models are."""
+        return ModelPaths(self.sb3, self.bc)
 
 
 def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
     """The tasks still to run, longest first (highway-env scenes, then the experts)."""
-    from agents.bc_policy import resolve_policy_path
-
     seeds = range(settings.seed, settings.seed + settings.episodes)
     traced = tuple(seeds[:settings.traces])
     tasks: list[Task] = []
@@ -375,7 +337,7 @@ def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
         for method in settings.methods:
             if method in scene.skipped and not settings.all_pairs:
                 continue
-            model = model_for(method, scene, settings.sb3, settings.bc)
+            model = METHOD_BY_NAME[method].model_for(scene, settings.models)
             if model is not None:
                 model = resolve_policy_path(model)  # FileNotFoundError names it
                 training_record(model)
@@ -384,8 +346,8 @@ def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
                 chunk = tuple(todo[i:i + CHUNK_EPISODES])
                 tasks.append(Task(scene, method, str(model) if model else None, chunk,
                                   tuple(s for s in chunk if s in traced)))
-    weight = {"scvx_linear": 3, "scvx_rs": 2, "rs_blind": 2, "sb3": 1, "bc": 1}
-    tasks.sort(key=lambda t: (not t.scene.env_id.startswith("parking"), -weight[t.method]))
+    tasks.sort(key=lambda t: (not t.scene.env_id.startswith("parking"),
+                              -METHOD_BY_NAME[t.method].weight))
     return tasks
 
 
@@ -400,7 +362,7 @@ def _rows(settings: BenchmarkSettings, output: Output) -> list[dict[str, Any]]:
         for method in settings.methods:
             mine = cells.get((name, method))
             if mine:
-                model = model_for(method, scene, settings.sb3, settings.bc)
+                model = METHOD_BY_NAME[method].model_for(scene, settings.models)
                 rows.append(summarise_cell(scene, method, mine, model))
                 if method in scene.skipped and not settings.all_pairs:
                     rows[-1]["note"] = f"{len(mine)} episodes from an earlier run; " \
@@ -430,8 +392,6 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
         FileNotFoundError: a learned method's model is missing (the message names it).
         KeyboardInterrupt: after writing what was finished.
     """
-    from tqdm import tqdm
-
     output = Output(settings.out, settings.resume, settings.overwrite)
     tasks = plan_tasks(settings, output)
     t0 = time.perf_counter()
@@ -453,7 +413,7 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
         rows = _rows(settings, output)
         output.write_tables(rows, _header(settings, time.perf_counter() - t0, complete))
         if settings.plots and rows:
-            from agents.benchmark_plots import write_plots
+            from agents.benchmark.plots import write_plots  # matplotlib: only for plots
 
             try:
                 write_plots(settings.out, rows, output.episodes, output.traces,
@@ -467,15 +427,11 @@ def _results(tasks: Sequence[Task], workers: int) -> Generator[TaskResult, None,
     """Task results as they finish: here (one worker) or in spawned processes."""
     if workers == 1 or len(tasks) <= 1:
         return (run_task(task) for task in tasks)
-    from agents.processes import results_as_completed
-
     return results_as_completed(run_task, tasks, workers, BenchmarkError, _init_worker)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m agents.benchmark", description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = command_parser("agents.benchmark", __doc__)
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--episodes", type=int,
                         help=f"episodes per scene and method (default {DEFAULT_EPISODES}; "
@@ -484,7 +440,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_EPISODES} episodes per scene and method (CI)")
     parser.add_argument("--scenes", help=f"comma-separated subset of {','.join(SCENE_BY_NAME)}")
-    parser.add_argument("--methods", help=f"comma-separated subset of {','.join(METHODS)} "
+    parser.add_argument("--methods", help=f"comma-separated subset of {','.join(METHOD_NAMES)} "
                         "(given, every named method runs on every scene)")
     parser.add_argument("--sb3", type=Path, default=DEFAULT_SB3,
                         help="SB3 baseline: model zip or agents.train_rl run folder")
@@ -499,15 +455,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--overwrite", action="store_true", help="replace the run in --out")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--log-level", default="ERROR")
+    add_logging_flags(parser, "ERROR")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    setup_logging(args)
     episodes = args.episodes or (QUICK_EPISODES if args.quick else DEFAULT_EPISODES)
     try:
         settings = BenchmarkSettings(
             out=args.out, episodes=episodes, seed=args.seed,
             scenes=tuple(args.scenes.split(",")) if args.scenes else BenchmarkSettings.scenes,
-            methods=tuple(args.methods.split(",")) if args.methods else METHODS,
+            methods=tuple(args.methods.split(",")) if args.methods else METHOD_NAMES,
             all_pairs=bool(args.methods),
             sb3=args.sb3, bc=args.bc, workers=args.workers, traces=args.traces,
             resume=args.resume, overwrite=args.overwrite, plots=not args.no_plots,
@@ -526,7 +482,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"wrote {args.out}/results.md, results.csv, episodes.csv and plots "
           f"in {time.perf_counter() - t0:.0f} s")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -29,20 +29,15 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import shapely
 
-from agents.tracking import VehicleState
-from park_env.kinematics import wrap_angle
+from agents.expert.tracking import VehicleState
+from park_env.goal import STRICT_PARKING, ParkingTolerance, is_parked
+from park_env.kinematics import body_to_world, wrap_angle
 from park_env.scenario import Pose, Scenario
 from park_env.vehicle import HIGHWAY_CAR, Vehicle
 
 log = logging.getLogger(__name__)
-
-#: The strict parking test used where the env has none (highway-env): within 0.1 m and
-#: 3 deg of the goal pose (rear axle), speed at most 0.05 m/s (park_env's defaults).
-PARKED_POSITION_TOLERANCE_M = 0.1
-PARKED_HEADING_TOLERANCE_RAD = math.radians(3.0)
-PARKED_SPEED_TOLERANCE = 0.05
-
 
 class EnvReadError(TypeError):
     """The env's internals cannot be read; the message names what is missing."""
@@ -71,21 +66,16 @@ def _unwrapped(env: Any) -> Any:
 def _rectangle(x: float, y: float, heading: float, length: float, width: float
                ) -> tuple[tuple[float, float], ...]:
     """Corners (CCW) of a ``length`` x ``width`` rectangle centred at (x, y) (m, rad)."""
-    c, s = math.cos(heading), math.sin(heading)
     hl, hw = 0.5 * length, 0.5 * width
-    corners = ((-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw))
-    return tuple((x + c * a - s * b, y + s * a + c * b) for a, b in corners)
+    corners = body_to_world(np.array([x, y, heading]),
+                            np.array([(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)]))
+    return tuple((float(cx), float(cy)) for cx, cy in corners)
 
 
 def strict_parking(state: VehicleState, goal: Pose,
-                   position_tolerance: float = PARKED_POSITION_TOLERANCE_M,
-                   heading_tolerance: float = PARKED_HEADING_TOLERANCE_RAD,
-                   speed_tolerance: float = PARKED_SPEED_TOLERANCE) -> bool:
-    """park_env's ``is_parked`` test on a rear-axle state and goal (m, rad, m/s)."""
-    position_error = math.hypot(state.x - goal[0], state.y - goal[1])
-    heading_error = abs(float(wrap_angle(state.heading - goal[2])))
-    return (position_error <= position_tolerance and heading_error <= heading_tolerance
-            and abs(state.speed) <= speed_tolerance)
+                   tolerance: ParkingTolerance = STRICT_PARKING) -> bool:
+    """The strict parking test (:func:`park_env.goal.is_parked`) on a rear-axle state."""
+    return is_parked((state.x, state.y, state.heading), state.speed, goal, tolerance)
 
 
 class EnvAdapter(ABC):
@@ -135,7 +125,7 @@ class EnvAdapter(ABC):
     @property
     def lead_time_s(self) -> float:
         """Feedforward lead (s) that compensates the env's integration delay (see
-        :class:`~agents.tracking.TrackingController`); 0 for exact integration."""
+        :class:`~agents.expert.tracking.TrackingController`); 0 for exact integration."""
         return 0.0
 
     def is_parked(self) -> bool:
@@ -192,9 +182,7 @@ class ParkEnvAdapter(EnvAdapter):
         return tuple(float(v) for v in self.unwrapped.scenario.goal)  # type: ignore[return-value]
 
     def is_parked(self) -> bool:
-        cfg = self.unwrapped.config
-        return strict_parking(self.state(), self.goal(), cfg.parked_position_tolerance,
-                              cfg.parked_heading_tolerance, cfg.parked_speed_tolerance)
+        return strict_parking(self.state(), self.goal(), self.unwrapped.config.parking_tolerance)
 
     def show_path(self, xy: np.ndarray | None) -> None:
         self.unwrapped.set_path_overlay(xy)
@@ -216,11 +204,8 @@ class HighwayEnvAdapter(EnvAdapter):
     heading* ``h - v kappa tau`` (``tau`` = half a substep) the continuous model is within
     1 mm (``tests/test_agents_expert.py::test_highway_adapter_lag_model_predicts_the_euler_step``).
     With ``compensate_discretisation`` (default) :attr:`lead_time_s` is that ``tau`` and
-    the tracker models the delay (see :class:`~agents.tracking.TrackingController`).
-    Without it the final position error on 20 seeded parking-v0 episodes is 0.058 m mean,
-    0.099 m max (3 of 20 need a corrective plan); with it 0.020 m mean, 0.031 m max
-    (``python -m agents.evaluate --env parking-v0 --episodes 20 --seed 0
-    [--expert '{"compensate_discretisation": false}']``).
+    the tracker models the delay (see :class:`~agents.expert.tracking.TrackingController`;
+    the README's Agents section gives the measured effect).
 
     Speed: the reported speed is the rear axle's ``speed * cos(beta)``; commanded
     accelerations are divided by ``cos(beta)`` of the new steering on the way back.
@@ -298,10 +283,6 @@ class HighwayEnvAdapter(EnvAdapter):
         if not self.compensate_discretisation:
             return 0.0
         return 0.5 / float(self.unwrapped.config.get("simulation_frequency", 15))
-
-    @property
-    def _dt_sim(self) -> float:
-        return 1.0 / float(self.unwrapped.config.get("simulation_frequency", 15))
 
     def _beta(self) -> float:
         """Slip angle (rad) of the steering applied now (0 before the first action)."""
@@ -390,8 +371,6 @@ def _bounds_inside(walls: list, point: tuple[float, float]
     """
     if not walls:
         return None
-    import shapely
-
     union = shapely.union_all([shapely.Polygon(w) for w in walls])
     free = shapely.box(*union.bounds).difference(union)
     here = shapely.Point(point)

@@ -1,10 +1,11 @@
-"""Trained policies as SB3 models: build, load and run them.
+"""Learned policies (the SB3 RL baseline and behaviour cloning) as SB3 models: build, load
+and run them.
 
 Both learned baselines are stored as ordinary Stable-Baselines3 model zips, so one loader
 serves both and SB3 itself can restore or fine-tune either:
 
-* :mod:`agents.train_rl` writes ``DIR/model.zip`` (``SAC`` or sb3-contrib's ``TQC``).
-* :mod:`agents.train_bc` writes ``DIR/policy.zip``: a ``SAC`` (or ``TQC``) model whose
+* :mod:`agents.learning.train_rl` writes ``DIR/model.zip`` (``SAC`` or sb3-contrib's ``TQC``).
+* :mod:`agents.learning.train_bc` writes ``DIR/policy.zip``: a ``SAC`` (or ``TQC``) model whose
   actor was trained by behaviour cloning and whose critics are untrained. It loads with
   ``SAC.load(path)``; to fine-tune it with HER, load it with the env and a replay buffer::
 
@@ -13,11 +14,11 @@ serves both and SB3 itself can restore or fine-tune either:
                        learning_starts=501)
       model.learn(10_000)
 
-  or start :mod:`agents.train_rl` from its actor with ``--init out/bc/policy.zip``.
+  or start :mod:`agents.learning.train_rl` from its actor with ``--init out/bc/policy.zip``.
 
 :func:`load_policy` returns a :class:`SB3Policy`: SB3's
-``predict(obs, deterministic=True) -> (action, state)`` plus ``policy(obs) -> action``,
-``reset()`` and ``done`` as :mod:`agents.evaluate` drives its policies.
+``predict(obs, deterministic=True) -> (action, state)`` and the
+:class:`~agents.policies.contract.ParkingPolicy` contract the rollout drives.
 
 torch and stable-baselines3 (and sb3-contrib for TQC) come with the ``rl`` extra; they are
 imported when a function needs them, so importing this module stays light.
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,6 +36,8 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+
+from agents.policies.contract import PolicyInfo
 
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -169,46 +171,35 @@ def check_spaces(what: str, observation_space: gym.Space, action_space: gym.Spac
 
 
 class SB3Policy:
-    """A loaded SB3 model with the interface :mod:`agents.evaluate` uses.
+    """A loaded SB3 model as a :class:`~agents.policies.contract.ParkingPolicy`.
 
     Attributes:
         model: the SB3 model (SAC or TQC).
         path: the zip it was loaded from.
         algo: ``"sac"`` or ``"tqc"``.
-        done: always ``False`` (a learned policy never declares itself finished).
-        last_info: this episode's inference time: ``inference_time_total_s`` (s, summed
-            over ``predict`` calls since :meth:`reset`), ``inference_steps`` and, under the
-            key the expert uses for its planning time, ``planning_time_total_s`` (the same
-            number), so evaluation reports compute time per episode for every policy.
+
+    A learned policy never declares itself finished (``done`` is always ``False``), plans
+    nothing (``info`` is an empty :class:`~agents.policies.contract.PolicyInfo`, its
+    compute time is measured by the rollout) and draws no path.
     """
 
     done = False
+    info = PolicyInfo()
+    planned_poses = None
 
     def __init__(self, model: OffPolicyAlgorithm, path: Path, algo: str) -> None:
         self.model = model
         self.path = path
         self.algo = algo
-        self.last_info: dict[str, Any] = {}
-        self.reset()
 
     def reset(self) -> None:
-        """Start of an episode: zero the inference-time counters (the policy is memoryless)."""
-        self._time_s = 0.0
-        self._steps = 0
-        self.last_info = {"inference_time_total_s": 0.0, "inference_steps": 0,
-                          "planning_time_total_s": 0.0}
+        """Start of an episode: nothing to do (the policy is memoryless)."""
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """SB3's ``predict``: ``(action, state)``; deterministic (the mean action) by default."""
-        t0 = time.perf_counter()
-        result = self.model.predict(observation, state=state, episode_start=episode_start,
-                                    deterministic=deterministic)
-        self._time_s += time.perf_counter() - t0
-        self._steps += 1
-        self.last_info.update(inference_time_total_s=self._time_s, inference_steps=self._steps,
-                              planning_time_total_s=self._time_s)
-        return result
+        return self.model.predict(observation, state=state, episode_start=episode_start,
+                                  deterministic=deterministic)
 
     def __call__(self, observation: Any) -> np.ndarray:
         """The deterministic action for one observation."""
@@ -220,7 +211,7 @@ class SB3Policy:
 
 
 def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu") -> SB3Policy:
-    """Load a policy saved by :mod:`agents.train_rl` or :mod:`agents.train_bc`.
+    """Load a policy saved by :mod:`agents.learning.train_rl` or :mod:`agents.learning.train_bc`.
 
     Args:
         path: the model zip, or a run directory holding ``model.zip`` or ``policy.zip``.

@@ -1,6 +1,6 @@
 """Run a function over items in spawned worker processes, yielding results as they finish.
 
-Shared by :mod:`agents.collect` and :mod:`agents.benchmark`. Workers are *spawned* (not
+Shared by :mod:`agents.learning.collect` and :mod:`agents.benchmark.run`. Workers are *spawned* (not
 forked: torch and the solvers hold threads), ignore Ctrl-C (the parent handles it), and
 are terminated at once when the consumer stops early or a task fails, so an interrupted
 run never waits for the tasks still running.

@@ -10,8 +10,8 @@
 On the first call of each episode (a reset is detected from the env's step counter and
 episode objects, from SB3's ``episode_start``, or signalled by :meth:`ExpertPolicy.reset`)
 the policy reads the true start, goal, walls and parked cars through an adapter
-(:mod:`agents.adapters`), plans with :class:`planner.Planner` (footprint model, as the
-scenario says) and tracks the plan with :class:`~agents.tracking.TrackingController`.
+(:mod:`agents.expert.adapters`), plans with :class:`planner.Planner` (footprint model, as the
+scenario says) and tracks the plan with :class:`~agents.expert.tracking.TrackingController`.
 
 * A plan that does not converge is retried with the fallbacks of
   :attr:`ExpertSettings.fallbacks` (linear warm start, more sections, a larger time
@@ -23,7 +23,8 @@ scenario says) and tracks the plan with :class:`~agents.tracking.TrackingControl
 * After giving up the car brakes and stays stopped.
 
 Nothing here raises into the rollout loop: planner errors become statuses, reported in
-:attr:`ExpertPolicy.last_info` together with planning times and tracking errors.
+:attr:`ExpertPolicy.info` (:class:`~agents.policies.contract.PolicyInfo`) together with
+the planning times; :attr:`ExpertPolicy.tracking_error` gives the tracking errors.
 """
 
 from __future__ import annotations
@@ -38,8 +39,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.adapters import EnvAdapter, EnvReadError, make_adapter
-from agents.tracking import TrackerSettings, TrackingController, VehicleState
+from agents.expert.adapters import EnvAdapter, EnvReadError, make_adapter
+from agents.expert.tracking import TrackerSettings, TrackingController, TrackingError, VehicleState
+from agents.policies.contract import PlanRecord, PolicyInfo
 from park_env.scenario import Scenario
 from planner import Plan, Planner, PlannerSettings
 
@@ -83,7 +85,7 @@ class ExpertSettings:
             the first entry is normally ``{}`` (the settings as given).
         stop_speed: speed below which the car counts as stopped before replanning (m/s).
         compensate_discretisation: let the highway-env adapter model that env's Euler
-            substeps (see :class:`agents.adapters.HighwayEnvAdapter`).
+            substeps (see :class:`agents.expert.adapters.HighwayEnvAdapter`).
         accept_unconverged: use a non-converged plan that is collision-free and ends
             within ``unconverged_goal_error_m`` of the goal when every fallback failed.
         unconverged_goal_error_m: see ``accept_unconverged`` (m).
@@ -131,7 +133,7 @@ class _Episode:
     planning_time_s: float = 0.0
     pending: str = ""  # why the car is braking: "replan" | "correct"
     gave_up_reason: str | None = None
-    plans: list[dict[str, Any]] = field(default_factory=list)
+    plans: list[PlanRecord] = field(default_factory=list)
 
 
 class ExpertPolicy:
@@ -143,9 +145,11 @@ class ExpertPolicy:
         replan_error_m: shortcut for ``settings.replan_error_m`` (m).
         tracker_settings: settings of the tracking controller.
         settings: the policy's own settings (:class:`ExpertSettings`).
-        adapter: a ready adapter (default: :func:`agents.adapters.make_adapter`).
+        adapter: a ready adapter (default: :func:`agents.expert.adapters.make_adapter`).
         planner: the planner to call (default: a ``Planner(planner_settings)``), e.g.
-            :class:`agents.methods.ObstacleBlindPlanner`.
+            :class:`agents.benchmark.methods.ObstacleBlindPlanner`.
+        forget_solver_state_on_reset: make each episode depend on its seed only (see
+            :meth:`reset`).
 
     Raises:
         EnvReadError: the env's internals cannot be read (raised here, at construction,
@@ -161,6 +165,7 @@ class ExpertPolicy:
         settings: ExpertSettings | None = None,
         adapter: EnvAdapter | None = None,
         planner: Planner | None = None,
+        forget_solver_state_on_reset: bool = False,
     ) -> None:
         self.env = env
         self.settings = settings or ExpertSettings()
@@ -174,7 +179,7 @@ class ExpertPolicy:
         if adapter is None and _ready(env):
             self._adapter = make_adapter(env, self.settings.compensate_discretisation)
         self._episode = _Episode()
-        self.last_info: dict[str, Any] = {}
+        self._forget_solver_state_on_reset = forget_solver_state_on_reset
 
     # ------------------------------------------------------------------ policy API
     def predict(
@@ -198,10 +203,16 @@ class ExpertPolicy:
         return self.predict(observation)[0]
 
     def reset(self) -> None:
-        """Forget the current episode: the next call reads the env and plans afresh."""
-        self._episode = _Episode()
+        """Forget the current episode: the next call reads the env and plans afresh.
 
-    def forget_solver_state(self) -> None:
+        With ``forget_solver_state_on_reset`` the next plans are also made independent of
+        the plans made before (see :meth:`_forget_solver_state`).
+        """
+        self._episode = _Episode()
+        if self._forget_solver_state_on_reset:
+            self._forget_solver_state()
+
+    def _forget_solver_state(self) -> None:
         """Make the next plans independent of the plans made before.
 
         The planner keeps each built subproblem, and cvxpy keeps its Clarabel solver
@@ -210,9 +221,11 @@ class ExpertPolicy:
         was solved before: on ParkEnv/PaperReverse-v0 seed 2, the actions after seeds 0
         and 1 differ from a fresh policy's by up to 4e-4. Dropping the kept solvers at
         each episode start (the built subproblems stay) makes an episode depend only on
-        its seed, so :mod:`agents.collect` gives the same dataset with any number of
-        workers.
+        its seed, so :mod:`agents.learning.collect` gives the same dataset with any number
+        of workers, and the benchmark the same rows.
         """
+        # PLANNER INTERNALS: the one call into the planner beyond Planner.plan; it follows
+        # the planner's API if that changes.
         self.planner.forget_solver_state()
 
     @property
@@ -231,6 +244,33 @@ class ExpertPolicy:
         """The policy has finished the episode (parked or given up) and holds still."""
         return self._episode.phase in ("done", "gave_up")
 
+    @property
+    def planned_poses(self) -> np.ndarray | None:
+        """Rear-axle poses (N, 3) of the plan being tracked, or ``None``."""
+        plan = self._episode.plan
+        return plan.trajectory.poses if plan is not None and plan.trajectory is not None \
+            else None
+
+    @property
+    def phase(self) -> str:
+        """``"new"``, ``"tracking"``, ``"braking"``, ``"done"`` or ``"gave_up"``."""
+        return self._episode.phase
+
+    @property
+    def tracking_error(self) -> TrackingError | None:
+        """The tracking errors at the last command (``None`` before the first plan)."""
+        tracker = self._episode.tracker
+        return tracker.error if tracker is not None else None
+
+    @property
+    def info(self) -> PolicyInfo:
+        """What the policy did this episode: planning calls and time, replans, giving up."""
+        ep = self._episode
+        return PolicyInfo(
+            planning_time_s=ep.planning_time_s, planner_calls=ep.planner_calls,
+            replans=ep.replans, corrections=ep.corrections, gave_up=ep.phase == "gave_up",
+            gave_up_reason=ep.gave_up_reason or "", plans=tuple(ep.plans))
+
     # ------------------------------------------------------------------ internals
     def _act(self) -> np.ndarray:
         adapter = self.adapter
@@ -244,7 +284,6 @@ class ExpertPolicy:
         ep.steps = steps
         state = adapter.state()
         accel, steer = self._control(adapter, state)
-        self._update_info(state)
         return adapter.action(accel, steer)
 
     def _start(self, adapter: EnvAdapter) -> None:
@@ -310,7 +349,7 @@ class ExpertPolicy:
         plan = self._plan_with_fallbacks(scenario, why)
         if plan is None:
             if why != "correct":
-                self._give_up(ep.plans[-1]["reason"] if ep.plans else "no plan")
+                self._give_up(ep.plans[-1].reason if ep.plans else "no plan")
             return False
         try:
             ep.tracker = TrackingController.from_plan(plan, adapter.vehicle, adapter.dt,
@@ -350,12 +389,8 @@ class ExpertPolicy:
             elapsed = time.perf_counter() - t0
             ep.planner_calls += 1
             ep.planning_time_s += elapsed
-            record = {
-                "why": why, "fallback": index, "changes": dict(changes),
-                "status": plan.status, "reason": plan.reason, "time_s": elapsed,
-                "path_length_m": plan.path_length_m, "cusps": plan.cusps,
-            }
-            ep.plans.append(record)
+            ep.plans.append(PlanRecord(why, index, dict(changes), plan.status, plan.reason,
+                                       elapsed, plan.path_length_m, plan.cusps))
             log.info("plan (%s, fallback %d %s): %s — %s in %.2f s", why, index, changes,
                      plan.status, plan.reason, elapsed)
             if plan.converged and plan.trajectory is not None:
@@ -378,31 +413,6 @@ class ExpertPolicy:
         ep.phase = "gave_up"
         ep.plan = None
         ep.gave_up_reason = reason
-
-    def _update_info(self, state: VehicleState) -> None:
-        ep = self._episode
-        last = ep.plans[-1] if ep.plans else {}
-        err = ep.tracker.error if ep.tracker is not None else None
-        self.last_info = {
-            "phase": ep.phase,
-            "plan_status": last.get("status"),
-            "plan_reason": last.get("reason"),
-            "planning_time_s": last.get("time_s", 0.0),
-            "planning_time_total_s": ep.planning_time_s,
-            "planner_calls": ep.planner_calls,
-            "replans": ep.replans,
-            "corrections": ep.corrections,
-            "fallback": last.get("fallback"),
-            "plan_path_length_m": ep.plan.path_length_m if ep.plan is not None else math.nan,
-            "plan_cusps": ep.plan.cusps if ep.plan is not None else 0,
-            "tracking_lateral_error_m": err.lateral_m if err is not None else math.nan,
-            "tracking_heading_error_rad": err.heading_rad if err is not None else math.nan,
-            "segment": err.segment if err is not None else 0,
-            "speed": state.speed,
-            "gave_up": ep.phase == "gave_up",
-            "gave_up_reason": ep.gave_up_reason,
-            "plans": list(ep.plans),
-        }
 
 
 def _with_curvature_margin(scenario: Scenario, margin: float) -> Scenario:

@@ -33,7 +33,7 @@ def package_versions(names: Iterable[str] = TRAINING_PACKAGES) -> dict[str, str 
 
 def git_commit() -> dict[str, Any] | None:
     """The repository's HEAD commit and whether the tree has changes, if it is a git tree."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
                               text=True, timeout=10, check=True).stdout.strip()

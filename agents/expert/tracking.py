@@ -37,7 +37,7 @@ segment is tracked by path (nearest point), not by time:
   the default for its step-length-aware gain and its prediction.
 
 The controller works in physical units (m/s^2 and rad); an adapter of
-:mod:`agents.adapters` maps them to an env's normalised actions.
+:mod:`agents.expert.adapters` maps them to an env's normalised actions.
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
 from park_env.kinematics import arc_step, wrap_angle
 from park_env.vehicle import Vehicle
@@ -398,8 +399,6 @@ def _lqr_gain(h: float, q_e: float, q_theta: float, r: float) -> tuple[float, fl
     ``B = [h^2 / 2, h]'``, ``Q = diag(q_e, q_theta) h``, ``R = r h``; the LQR gain is this
     row times ``A``. Applied to the predicted next error it gives the same law.
     """
-    from scipy.linalg import solve_discrete_are
-
     A = np.array([[1.0, h], [0.0, 1.0]])
     B = np.array([[0.5 * h * h], [h]])
     Q = np.diag([q_e, q_theta]) * h

@@ -25,7 +25,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import imageio.v2 as imageio
 import numpy as np
+import pygame
+from PIL import Image
 
 log = logging.getLogger(__name__)
 
@@ -95,10 +98,6 @@ def check_video_path(path: str | os.PathLike[str]) -> Path:
     if suffix not in VIDEO_SUFFIXES:
         raise VideoError(f"--video {path}: unknown video format {suffix or '(no suffix)'!r}; "
                          f"use {' or '.join(VIDEO_SUFFIXES)}")
-    try:
-        import imageio  # noqa: F401
-    except ImportError:  # pragma: no cover - imageio is a dependency
-        raise VideoError("writing a video needs imageio: pip install imageio") from None
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg
@@ -133,8 +132,6 @@ def _resize(frame: np.ndarray, max_width: int) -> np.ndarray:
     height, width = frame.shape[:2]
     if width <= max_width:
         return frame
-    from PIL import Image
-
     new_height = max(1, round(height * max_width / width))
     image = Image.fromarray(frame).resize((max_width, new_height), Image.Resampling.LANCZOS)
     return np.asarray(image)
@@ -193,16 +190,15 @@ def _draw_highway_path(env: Any, frame: np.ndarray, path_xy: np.ndarray) -> np.n
     surface = getattr(viewer, "sim_surface", None)
     if surface is None or not hasattr(surface, "pos2pix") or len(path_xy) < 2:
         return frame
-    import pygame
-
     pixels = [surface.pos2pix(float(x), float(y)) for x, y in path_xy[:, :2]]
     canvas = pygame.surfarray.make_surface(np.ascontiguousarray(np.swapaxes(frame, 0, 1)))
     pygame.draw.lines(canvas, PATH_COLOUR, False, pixels, width=2)
     return np.moveaxis(pygame.surfarray.array3d(canvas), 0, 1)
 
 
-def render_frame(env: Any, policy: Any = None) -> np.ndarray:
-    """One ``rgb_array`` frame of ``env``, with the policy's planned path on highway-env.
+def render_frame(env: Any, planned_poses: np.ndarray | None = None) -> np.ndarray:
+    """One ``rgb_array`` frame of ``env``, with the planned path (rear-axle poses (N, 3))
+    drawn on highway-env's.
 
     park_env draws the path itself (the expert sets ``set_path_overlay``). highway-env
     is drawn by its viewer; the path of the car's centre is then drawn on the frame.
@@ -221,13 +217,10 @@ def render_frame(env: Any, policy: Any = None) -> np.ndarray:
     u = getattr(env, "unwrapped", env)
     if hasattr(u, "enable_auto_render"):
         u.enable_auto_render = False
-    if hasattr(u, "road") and policy is not None:  # highway-env
-        plan = getattr(policy, "plan", None)
-        trajectory = getattr(plan, "trajectory", None)
-        poses = getattr(trajectory, "poses", None)
+    if hasattr(u, "road") and planned_poses is not None:  # highway-env
         ego = getattr(u, "vehicle", None)
-        if poses is not None and ego is not None and hasattr(ego, "LENGTH"):
-            poses = np.asarray(poses, dtype=float)
+        if ego is not None and hasattr(ego, "LENGTH"):
+            poses = np.asarray(planned_poses, dtype=float)
             half = 0.5 * float(ego.LENGTH)  # rear axle -> centre (the drawn car's reference)
             centre = poses[:, :2] + half * np.column_stack([np.cos(poses[:, 2]),
                                                             np.sin(poses[:, 2])])
@@ -252,8 +245,6 @@ def write_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str],
     if any(f.shape != shape for f in frames):
         raise VideoError(f"frames of different sizes cannot go into one video ({path})")
     path.parent.mkdir(parents=True, exist_ok=True)
-    import imageio.v2 as imageio
-
     if path.suffix.lower() == ".gif":
         imageio.mimsave(path, [np.asarray(f, dtype=np.uint8) for f in frames],
                         duration=1000.0 / fps, loop=0)

@@ -24,30 +24,34 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from agents.methods import LABELS, METHODS  # noqa: E402
+from agents.benchmark.methods import METHOD_BY_NAME, METHOD_NAMES  # noqa: E402
+from agents.benchmark.scenes import SCENE_BY_NAME, SCENES  # noqa: E402
+from park_env.scenario import Scenario  # noqa: E402
+from planner.plotting import draw_scenario  # noqa: E402
 
 log = logging.getLogger(__name__)
 
-COLOURS = {"scvx_linear": "tab:blue", "scvx_rs": "tab:green", "rs_blind": "tab:orange",
-           "sb3": "tab:red", "bc": "tab:purple"}
+
+def _colour(method: str) -> str:
+    return METHOD_BY_NAME[method].colour
+
+
+def _method_label(method: str) -> str:
+    return METHOD_BY_NAME[method].label
 
 
 def _scenes(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    from agents.benchmark import SCENES
-
     present = {r["scene"] for r in rows}
     return [s.name for s in SCENES if s.name in present]
 
 
 def _label(scene: str) -> str:
-    from agents.benchmark import SCENE_BY_NAME
-
     return SCENE_BY_NAME[scene].label
 
 
 def success_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     scenes = _scenes(rows)
-    methods = [m for m in METHODS if any(r["method"] == m for r in rows)]
+    methods = [m for m in METHOD_NAMES if any(r["method"] == m for r in rows)]
     width = 0.8 / max(len(methods), 1)
     fig, ax = plt.subplots(figsize=(max(7.0, 1.6 * len(scenes)), 3.8))
     x = np.arange(len(scenes))
@@ -56,8 +60,8 @@ def success_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
         success = [100 * by_scene[s]["success_rate"] if s in by_scene else np.nan for s in scenes]
         parked = [100 * by_scene[s]["parked_rate"] if s in by_scene else np.nan for s in scenes]
         pos = x - 0.4 + width * (k + 0.5)
-        ax.bar(pos, success, width, color=COLOURS[method], alpha=0.45, label=LABELS[method])
-        ax.bar(pos, parked, width, color="none", edgecolor=COLOURS[method], hatch="///", lw=0)
+        ax.bar(pos, success, width, color=_colour(method), alpha=0.45, label=_method_label(method))
+        ax.bar(pos, parked, width, color="none", edgecolor=_colour(method), hatch="///", lw=0)
     ax.set_xticks(x, [_label(s) for s in scenes], rotation=15, ha="right", fontsize=8)
     ax.set_ylabel("episodes [%]")
     ax.set_ylim(0, 105)
@@ -73,13 +77,13 @@ def path_length_figure(episodes: Sequence[Mapping[str, Any]], path: Path) -> Non
     fig, axes = plt.subplots(1, len(scenes), figsize=(2.6 * len(scenes), 3.6), squeeze=False)
     for ax, scene in zip(axes[0], scenes, strict=True):
         data, names, colours = [], [], []
-        for method in METHODS:
+        for method in METHOD_NAMES:
             lengths = [float(e["path_length_m"]) for e in episodes
                        if e["scene"] == scene and e["method"] == method and e["success"]]
             if lengths:
                 data.append(lengths)
                 names.append(method)
-                colours.append(COLOURS[method])
+                colours.append(_colour(method))
         if data:
             parts = ax.boxplot(data, patch_artist=True, widths=0.6)
             for patch, colour in zip(parts["boxes"], colours, strict=True):
@@ -94,9 +98,6 @@ def path_length_figure(episodes: Sequence[Mapping[str, Any]], path: Path) -> Non
 
 
 def trajectories_figure(traces: Mapping[str, Mapping[str, Any]], path: Path) -> None:
-    from park_env.scenario import Scenario
-    from planner.plotting import draw_scenario
-
     scenes = _scenes([{"scene": key.split("/")[0]} for key in traces])
     seeds = sorted({int(s) for t in traces.values() for s in t})
     if not scenes or not seeds:
@@ -108,7 +109,7 @@ def trajectories_figure(traces: Mapping[str, Mapping[str, Any]], path: Path) -> 
             ax = axes[i][j]
             drawn = False
             extent: list[np.ndarray] = []
-            for method in METHODS:
+            for method in METHOD_NAMES:
                 episode = traces.get(f"{scene}/{method}", {}).get(str(seed))
                 if episode is None:
                     continue
@@ -119,8 +120,8 @@ def trajectories_figure(traces: Mapping[str, Mapping[str, Any]], path: Path) -> 
                     drawn = True
                 xy = np.array(episode["path"])
                 extent.append(xy[:, :2])
-                ax.plot(xy[:, 0], xy[:, 1], color=COLOURS[method], lw=1.2,
-                        label=LABELS[method] if (i, j) == (0, 0) else None)
+                ax.plot(xy[:, 0], xy[:, 1], color=_colour(method), lw=1.2,
+                        label=_method_label(method) if (i, j) == (0, 0) else None)
             if extent:  # zoom on the manoeuvre (highway-env's lot is 70 m wide)
                 pts = np.vstack(extent)
                 lo, hi = pts.min(axis=0) - 5.0, pts.max(axis=0) + 5.0
@@ -131,7 +132,8 @@ def trajectories_figure(traces: Mapping[str, Mapping[str, Any]], path: Path) -> 
             ax.set_xlabel("")
             ax.set_ylabel("")
     handles, labels = axes[0][0].get_legend_handles_labels()
-    keep = [(h, lab) for h, lab in zip(handles, labels, strict=True) if lab in LABELS.values()]
+    method_labels = {m.label for m in METHOD_BY_NAME.values()}
+    keep = [(h, lab) for h, lab in zip(handles, labels, strict=True) if lab in method_labels]
     if keep:
         fig.legend(*zip(*keep, strict=True), loc="upper center", ncol=len(keep), fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
@@ -149,12 +151,12 @@ def rl_curve_figure(sb3_run: Path, rows: Sequence[Mapping[str, Any]], path: Path
         curve = [(int(r["env_steps"]), 100 * float(r["success_rate"])) for r in csv.DictReader(f)]
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     steps, success = zip(*curve, strict=True)
-    ax.plot(steps, success, "o-", color=COLOURS["sb3"], label="SB3 baseline (evaluation)")
+    ax.plot(steps, success, "o-", color=_colour("sb3"), label="SB3 baseline (evaluation)")
     for method in ("scvx_rs", "scvx_linear", "bc"):
         row = next((r for r in rows if r["scene"] == "parking" and r["method"] == method), None)
         if row is not None:
-            ax.axhline(100 * row["success_rate"], color=COLOURS[method], ls="--", lw=1,
-                       label=f"{LABELS[method]} (0 env steps)")
+            ax.axhline(100 * row["success_rate"], color=_colour(method), ls="--", lw=1,
+                       label=f"{_method_label(method)} (0 env steps)")
     ax.set_xlabel("env steps of training")
     ax.set_ylabel("success on parking-v0 [%]")
     ax.set_ylim(-3, 103)

@@ -1,0 +1,217 @@
+"""One seeded episode of a policy in an env, and the summary of many.
+
+Episode ``i`` is ``env.reset(seed=S + i)``. Per episode :class:`EpisodeResult` holds:
+
+* ``success`` — the env's own ``info["is_success"]`` was true at some step before any
+  crash (highway-env's loose test; in highway-env it ends the episode).
+* ``parked`` — the strict test (:mod:`park_env.goal`): within 0.1 m and 3 deg of the
+  goal (rear axle) and stopped (|v| <= 0.05 m/s): park_env's ``info["is_parked"]``, the
+  same test computed from the car's state in highway-env.
+* ``crashed`` — ``info["crashed"]`` at any step.
+* driven path length of the rear axle (m), cusps driven (gear changes between
+  stretches of at least :data:`~park_env.kinematics.CUSP_MIN_TRAVEL_M`, the definition
+  the planner's ``Plan.cusps`` uses too), time to park (s), the first plan's length and
+  cusps, planning time (s) and planner calls, and the failure class: ``"planner"`` (the
+  policy gave up: no plan), ``"tracking"`` (stopped off the goal), ``"timeout"``
+  (truncated while driving), ``"crash"``, or ``""`` when parked (or, with
+  ``stop_at_success``, when the episode ended at the env's success).
+
+So that the strict test can be measured, an episode does not end at the env's success
+termination: it runs until the car is parked and the policy is done, a crash, the time
+limit, or the policy stops for good. ``stop_at_success`` ends episodes at the env's own
+termination instead (then ``parked`` is usually false in highway-env, whose success
+fires metres before the goal).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.evaluation.video import FrameRecorder, render_frame
+from agents.expert.adapters import EnvAdapter, make_adapter
+from agents.policies.contract import ParkingPolicy
+from park_env.goal import STRICT_PARKING, heading_error
+from park_env.kinematics import count_cusps
+
+#: Moves shorter than this in one step (m) are standing still (no gear, no length).
+STANDING_STEP_M = 1e-4
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One evaluated episode (lengths in m, times in s, angles in deg)."""
+
+    seed: int
+    success: bool
+    parked: bool
+    crashed: bool
+    steps: int
+    time_to_park_s: float
+    time_to_success_s: float
+    path_length_m: float
+    cusps: int
+    final_position_error_m: float
+    final_heading_error_deg: float
+    plan_status: str
+    plan_path_length_m: float
+    plan_cusps: int
+    planning_time_s: float
+    first_planning_time_s: float
+    planner_calls: int
+    policy_time_s: float
+    replans: int
+    corrections: int
+    gave_up: bool
+    failure: str
+    reason: str
+
+
+def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success: bool = False,
+                adapter: EnvAdapter | None = None,
+                recorder: FrameRecorder | None = None,
+                trace: list[tuple[float, float, float]] | None = None) -> EpisodeResult:
+    """Roll out one seeded episode (see the module doc for when it ends).
+
+    ``adapter`` reads the car's state (default: :func:`~agents.expert.adapters.make_adapter`
+    of ``env``). With a ``recorder`` (the env made with ``render_mode="rgb_array"``) the
+    frames it wants are rendered after the reset and after each action, and the last one
+    always. With a ``trace`` list, the rear-axle pose ``(x, y, heading)`` (m, m, rad)
+    after the reset and after every step is appended to it.
+    """
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    adapter = adapter or make_adapter(env)
+    if recorder is not None:
+        adapter.show_path(None)  # park_env keeps the last episode's path over a reset
+        recorder.add(0, render_frame(env, policy.planned_poses))
+    dt = adapter.dt
+    state = adapter.state()
+    if trace is not None:
+        trace.append((state.x, state.y, state.heading))
+    success = crashed = parked = False
+    t_park = t_success = math.nan
+    length = 0.0
+    gears: list[int] = []  # per step: +1 forward, -1 reverse, 0 standing
+    travel: list[float] = []  # per step: distance moved (m)
+    steps = 0
+    policy_time = 0.0
+    while True:
+        t_call = time.perf_counter()
+        action = policy(obs)
+        policy_time += time.perf_counter() - t_call
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        new = adapter.state()
+        if trace is not None:
+            trace.append((new.x, new.y, new.heading))
+        dx, dy = new.x - state.x, new.y - state.y
+        moved = math.hypot(dx, dy)
+        if moved > STANDING_STEP_M:
+            length += moved
+            gears.append(1 if dx * math.cos(state.heading) + dy * math.sin(state.heading) >= 0
+                         else -1)
+            travel.append(moved)
+        state = new
+        if recorder is not None and recorder.wants(steps):
+            recorder.add(steps, render_frame(env, policy.planned_poses))
+        crashed = crashed or bool(info.get("crashed", False))
+        if not crashed and bool(info.get("is_success", False)) and not success:
+            success, t_success = True, steps * dt
+        parked_now = bool(info["is_parked"]) if "is_parked" in info else adapter.is_parked()
+        parked_now = parked_now and not crashed
+        if parked_now and math.isnan(t_park):
+            t_park = steps * dt
+        parked = parked_now
+        if crashed or truncated:
+            break
+        if terminated and stop_at_success:
+            break
+        if policy.done and abs(state.speed) <= STRICT_PARKING.speed:
+            break  # parked and holding, or given up and stopped: nothing more happens
+    if recorder is not None:
+        recorder.finish(steps, render_frame(env, policy.planned_poses))
+    if not parked:
+        t_park = math.nan
+    report = policy.info
+    first = report.first_plan
+    goal = adapter.goal()
+    if parked:
+        failure = ""
+    elif crashed:
+        failure = "crash"
+    elif stop_at_success and success:
+        failure = ""  # ended at the env's own success, as asked
+    elif report.gave_up:
+        failure = "planner"
+    elif truncated and not policy.done:
+        failure = "timeout"
+    else:
+        failure = "tracking"
+    reason = report.gave_up_reason
+    if failure == "planner" and not reason and report.plans:
+        reason = report.plans[-1].reason
+    return EpisodeResult(
+        seed=seed, success=success, parked=parked, crashed=crashed, steps=steps,
+        time_to_park_s=t_park, time_to_success_s=t_success,
+        path_length_m=length, cusps=count_cusps(gears, travel),
+        final_position_error_m=math.hypot(state.x - goal[0], state.y - goal[1]),
+        final_heading_error_deg=math.degrees(heading_error(state.heading, goal[2])),
+        plan_status=first.status if first else "",
+        plan_path_length_m=float(first.path_length_m) if first else math.nan,
+        plan_cusps=first.cusps if first else 0,
+        planning_time_s=report.planning_time_s,
+        first_planning_time_s=first.time_s if first else 0.0,
+        planner_calls=report.planner_calls,
+        policy_time_s=policy_time,
+        replans=report.replans,
+        corrections=report.corrections,
+        gave_up=report.gave_up, failure=failure, reason=reason,
+    )
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(finite)) if finite else None
+
+
+def summarise(results: Sequence[EpisodeResult]) -> dict[str, Any]:
+    """Rates and means over episodes (means of times over the episodes that have them)."""
+    n = len(results)
+    if n == 0:
+        raise ValueError("no episodes to summarise")
+    planning = [r.planning_time_s for r in results]
+    first = [r.first_planning_time_s for r in results if r.planner_calls]
+    parked = [r for r in results if r.parked]
+    return {
+        "episodes": n,
+        "success_rate": sum(r.success for r in results) / n,
+        "parked_rate": len(parked) / n,
+        "crash_rate": sum(r.crashed for r in results) / n,
+        "mean_path_length_m": _mean([r.path_length_m for r in results]),
+        "mean_plan_path_length_m": _mean([r.plan_path_length_m for r in results]),
+        "mean_time_to_park_s": _mean([r.time_to_park_s for r in parked]),
+        "mean_time_to_success_s": _mean([r.time_to_success_s for r in results]),
+        "mean_cusps": _mean([float(r.cusps) for r in results]),
+        "mean_plan_cusps": _mean([float(r.plan_cusps) for r in results]),
+        "mean_planning_time_s": _mean(planning),
+        "max_planning_time_s": float(max(planning)),
+        "mean_first_planning_time_s": _mean(first),
+        "mean_final_position_error_m": _mean([r.final_position_error_m for r in results]),
+        "max_final_position_error_m": float(max(r.final_position_error_m for r in results)),
+        "mean_final_heading_error_deg": _mean([r.final_heading_error_deg for r in results]),
+        "max_final_heading_error_deg": float(max(r.final_heading_error_deg for r in results)),
+        "planner_failure_rate": sum(r.failure == "planner" for r in results) / n,
+        "replan_rate": sum(r.replans > 0 for r in results) / n,
+        "correction_rate": sum(r.corrections > 0 for r in results) / n,
+        "failures": dict(Counter(r.failure for r in results if r.failure)),
+    }
+
+

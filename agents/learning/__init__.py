@@ -1,0 +1,9 @@
+"""Learning from the expert and from reward.
+
+* :mod:`agents.learning.collect` — ``python -m agents.collect``: expert rollouts as a
+  Minari dataset.
+* :mod:`agents.learning.train_rl` — ``python -m agents.train_rl``: the SB3 SAC / TQC + HER
+  baseline.
+* :mod:`agents.learning.train_bc` — ``python -m agents.train_bc``: behaviour cloning from
+  a Minari dataset into an SB3 policy.
+"""

@@ -1,0 +1,484 @@
+"""Behaviour cloning from a Minari expert dataset into an SB3 policy.
+
+    python -m agents.train_bc --dataset parking/expert-v0 --env parking-v0 --out out/bc/parking
+    python -m agents.train_bc --dataset parking/expert-v0 --episodes 200 --epochs 50 \\
+        --out out/bc/parking_200
+
+The dataset is read with ``minari.load_dataset(DATASET_ID)`` from the folder named by the
+``MINARI_DATASETS_PATH`` environment variable (default ``~/.minari/datasets``). The policy
+is the actor of an SB3 ``SAC`` (or sb3-contrib ``TQC``, ``--algo``) ``MultiInputPolicy``
+built for the dataset's spaces; its deterministic action ``tanh(mu(obs))`` is fitted to the
+expert's actions (scaled to [-1, 1]) by mean squared error with Adam, on minibatches of
+(observation dict, action) pairs. No env is stepped during training.
+
+``--episodes N`` uses only the first N episodes (in the dataset's order; for success
+against the amount of expert data). A validation loss is computed on the last
+``--val-fraction`` of the dataset's episodes, never on training episodes (fewer when the
+first N reach into them; none for tiny datasets).
+
+``--env ENV_ID [--config JSON]`` names the env the policy is for: the dataset must have
+been recorded on that id (its Minari ``env_spec``) and with observation and action spaces
+of the same keys and shapes, or :class:`DatasetEnvMismatchError` names both.
+
+Writes into ``--out``:
+
+* ``policy.zip`` — an SB3 model zip: ``SAC.load(path)`` restores it (critics untrained),
+  :func:`agents.policies.sb3.load_policy` runs it, ``agents.train_rl --init`` fine-tunes it.
+* ``bc_loss.csv`` — per epoch: training and validation MSE (per action component, in
+  the squared units of the [-1, 1] actions) and the wall time (s).
+* ``run.json`` — the command, dataset, episodes and transitions used, settings, losses,
+  wall time, versions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import math
+import os
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from tqdm import tqdm
+
+from agents.common.cli import (
+    add_logging_flags,
+    command_parser,
+    json_object,
+    parse_net,
+    setup_logging,
+)
+from agents.common.envs import EnvIdError, make_env
+from agents.common.provenance import git_commit, machine_info, package_versions, write_json
+from agents.policies.sb3 import ALGOS, PolicyLoadError, make_offline_model, space_signature
+
+if TYPE_CHECKING:
+    from minari import MinariDataset
+
+log = logging.getLogger(__name__)
+
+LOSS_COLUMNS = ("epoch", "train_loss", "val_loss", "wall_time_s")
+
+
+class DatasetNotFoundError(FileNotFoundError):
+    """No Minari dataset with that id in the datasets folder."""
+
+
+class DatasetEnvMismatchError(ValueError):
+    """A dataset recorded on another env than the one the policy is for."""
+
+
+@dataclass(frozen=True)
+class BCSettings:
+    """Behaviour-cloning settings.
+
+    Attributes:
+        dataset_id: Minari dataset id.
+        out: output directory.
+        epochs: passes over the training transitions.
+        episodes: use only the first N episodes (``None``: all but the validation ones).
+        env_id: the env the policy is for (checked against the dataset); ``None``: the
+            dataset's own env, unchecked.
+        config: env config for ``env_id`` (highway-env ``config`` / park_env keywords).
+        algo: SB3 class of the saved model (``"sac"`` or ``"tqc"``).
+        net_arch: hidden layer widths of the actor (and of the untrained critics).
+        batch_size: transitions per gradient step.
+        learning_rate: Adam step size.
+        weight_decay: Adam L2 penalty.
+        val_fraction: fraction of the dataset's episodes (its last ones) held out.
+        standardise: standardise each observation input with the training data's mean
+            and standard deviation inside the policy
+            (:class:`agents.policies.standardise.StandardisedExtractor`; Dict observations only).
+        seed: seed of torch, NumPy (shuffling) and the model.
+        device: torch device.
+        threads: torch CPU threads (``None``: torch's default).
+        progress: show a progress bar over epochs.
+        overwrite: allow an ``out`` that already holds a run.
+    """
+
+    dataset_id: str
+    out: Path
+    epochs: int = 50
+    episodes: int | None = None
+    env_id: str | None = None
+    config: dict[str, Any] = field(default_factory=dict)
+    algo: str = "sac"
+    net_arch: tuple[int, ...] = (256, 256)
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    weight_decay: float = 0.0
+    val_fraction: float = 0.1
+    standardise: bool = True
+    seed: int = 0
+    device: str = "cpu"
+    threads: int | None = None
+    progress: bool = True
+    overwrite: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
+        if not self.net_arch or any(n < 1 for n in self.net_arch):
+            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
+        for name in ("epochs", "batch_size"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if self.episodes is not None and not (isinstance(self.episodes, int)
+                                              and self.episodes >= 1):
+            raise ValueError(f"episodes must be None or an int >= 1, got {self.episodes!r}")
+        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
+            raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
+        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
+            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
+        if self.threads is not None and self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads}")
+
+
+@dataclass(frozen=True)
+class BCResult:
+    """What :func:`train_bc` produced (losses are MSE; wall time in s)."""
+
+    policy_path: Path
+    loss_csv: Path
+    run_json: Path
+    train_episodes: int
+    val_episodes: int
+    transitions: int
+    train_losses: tuple[float, ...]
+    val_losses: tuple[float, ...]
+    wall_time_s: float
+
+
+def load_minari_dataset(dataset_id: str) -> MinariDataset:
+    """``minari.load_dataset(dataset_id)`` with an error that names the id and the folder.
+
+    Raises:
+        DatasetNotFoundError: no such dataset in ``MINARI_DATASETS_PATH``.
+    """
+    try:
+        import minari
+    except ImportError as error:  # pragma: no cover - minari is in the data extra
+        raise ImportError("behaviour cloning needs minari: pip install -e '.[data]'") from error
+    from minari.storage import get_dataset_path
+
+    try:
+        return minari.load_dataset(dataset_id)
+    except (FileNotFoundError, ValueError) as error:
+        root = get_dataset_path()
+        try:
+            known = sorted(minari.list_local_datasets())
+        except Exception:  # noqa: BLE001 - listing is only a hint
+            known = []
+        hint = f"; local datasets: {', '.join(known)}" if known else "; it holds no datasets"
+        source = "MINARI_DATASETS_PATH" if os.environ.get("MINARI_DATASETS_PATH") else "default"
+        raise DatasetNotFoundError(
+            f"Minari dataset {dataset_id!r} not found in {root} ({source} folder){hint}"
+        ) from error
+
+
+def dataset_env_id(dataset: MinariDataset) -> str | None:
+    """The id of the env the dataset was recorded on (``None`` if it has no env spec)."""
+    spec = dataset.env_spec
+    return spec.id if spec is not None else None
+
+
+def check_dataset_env(dataset: MinariDataset, env_id: str, env: gym.Env) -> None:
+    """Raise :class:`DatasetEnvMismatchError` unless ``dataset`` fits ``env_id`` / ``env``.
+
+    The recorded env id must equal ``env_id`` and the observation and action spaces must
+    have the same keys and shapes; differing env keyword arguments only log a warning.
+    """
+    recorded = dataset_env_id(dataset)
+    if recorded is not None and recorded != env_id:
+        raise DatasetEnvMismatchError(
+            f"dataset {dataset.id!r} was recorded on env {recorded!r}, not {env_id!r}"
+        )
+    for kind, ours, theirs in (("observation", dataset.observation_space,
+                                env.observation_space),
+                               ("action", dataset.action_space, env.action_space)):
+        if space_signature(ours) != space_signature(theirs):
+            raise DatasetEnvMismatchError(
+                f"dataset {dataset.id!r} (env {recorded or 'unknown'}) has the {kind} space "
+                f"{space_signature(ours)} but env {env_id!r} has {space_signature(theirs)}"
+            )
+    if recorded is not None and env.spec is not None:
+        ours_kw, theirs_kw = dict(dataset.env_spec.kwargs), dict(env.spec.kwargs)
+        if ours_kw != theirs_kw:
+            log.warning("dataset %s was recorded with env kwargs %s, the target env has %s",
+                        dataset.id, ours_kw, theirs_kw)
+
+
+def split_episodes(total: int, episodes: int | None,
+                   val_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of the training episodes (the first N) and validation episodes (the last).
+
+    Raises:
+        ValueError: more episodes asked for than the dataset holds.
+    """
+    if total < 1:
+        raise ValueError("the dataset holds no episodes")
+    n_val = round(val_fraction * total)
+    if episodes is None:
+        n_train = max(total - n_val, 1)
+    else:
+        if episodes > total:
+            raise ValueError(f"--episodes {episodes} but the dataset holds {total} episodes")
+        n_train = episodes
+    if n_train + n_val > total:
+        log.warning("validation uses %d episodes instead of %d (the first %d train)",
+                    total - n_train, n_val, n_train)
+    n_val = min(n_val, total - n_train)
+    return np.arange(n_train), np.arange(total - n_val, total)
+
+
+def load_transitions(dataset: MinariDataset,
+                     positions: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """(observations, actions) of the episodes at ``positions`` of ``dataset``.
+
+    Observations are the ones the actions were taken in (the final observation of each
+    episode is dropped), as float32; a Box observation space gives the key ``"obs"``.
+
+    Raises:
+        ValueError: non-finite actions or observations, or an unsupported space.
+    """
+    if len(positions) == 0:
+        return {}, np.zeros((0,) + dataset.action_space.shape, dtype=np.float32)
+    space = dataset.observation_space
+    if isinstance(space, spaces.Dict):
+        keys = list(space.spaces)
+        if not all(isinstance(s, spaces.Box) for s in space.spaces.values()):
+            raise ValueError(f"only Dict observations of Boxes are supported, got {space}")
+    elif isinstance(space, spaces.Box):
+        keys = ["obs"]
+    else:
+        raise ValueError(f"unsupported observation space {space}")
+    if not isinstance(dataset.action_space, spaces.Box):
+        raise ValueError(f"behaviour cloning needs a Box action space, got {dataset.action_space}")
+    indices = dataset.episode_indices[positions]
+    obs_parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    act_parts: list[np.ndarray] = []
+    for episode in dataset.iterate_episodes(indices):
+        n = len(episode.actions)
+        observations = episode.observations if isinstance(space, spaces.Dict) \
+            else {"obs": episode.observations}
+        for k in keys:
+            obs_parts[k].append(np.asarray(observations[k][:n], dtype=np.float32))
+        act_parts.append(np.asarray(episode.actions, dtype=np.float32).reshape(n, -1))
+    obs = {k: np.concatenate(v) for k, v in obs_parts.items()}
+    actions = np.concatenate(act_parts)
+    for name, arr in [("actions", actions), *obs.items()]:
+        if not np.isfinite(arr).all():
+            raise ValueError(f"dataset {dataset.id!r}: non-finite values in {name}")
+    return obs, actions
+
+
+def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
+    """Behaviour-clone ``settings.dataset_id`` (see the module doc for the outputs).
+
+    Raises:
+        DatasetNotFoundError: unknown dataset id.
+        DatasetEnvMismatchError: the dataset was recorded for another env than
+            ``settings.env_id``.
+        FileExistsError: ``settings.out`` holds a run and ``overwrite`` is false.
+        ValueError: bad settings or data.
+    """
+    import torch
+
+    out = settings.out
+    if (out / "run.json").exists() and not settings.overwrite:
+        raise FileExistsError(f"{out} already holds a run (run.json); pass --overwrite "
+                              "or choose another --out")
+    dataset = load_minari_dataset(settings.dataset_id)
+    recorded_env = dataset_env_id(dataset)
+    if settings.env_id is not None:
+        env = make_env(settings.env_id, settings.config)
+        try:
+            check_dataset_env(dataset, settings.env_id, env)
+        finally:
+            env.close()
+    train_pos, val_pos = split_episodes(dataset.total_episodes, settings.episodes,
+                                        settings.val_fraction)
+    train_obs, train_act = load_transitions(dataset, train_pos)
+    val_obs, val_act = load_transitions(dataset, val_pos)
+    n = len(train_act)
+    if n == 0:
+        raise ValueError(f"dataset {settings.dataset_id!r}: the training episodes hold no steps")
+    log.info("BC on %d transitions of %d episodes (%d validation episodes)", n,
+             len(train_pos), len(val_pos))
+
+    if settings.threads is not None:
+        torch.set_num_threads(settings.threads)
+    torch.manual_seed(settings.seed)
+    extractor = None
+    if settings.standardise and isinstance(dataset.observation_space, spaces.Dict):
+        from agents.policies.standardise import StandardisedExtractor, statistics  # torch
+
+        extractor = {"features_extractor_class": StandardisedExtractor,
+                     "features_extractor_kwargs": statistics(train_obs)}
+    model = make_offline_model(dataset.observation_space, dataset.action_space,
+                               settings.algo, settings.net_arch, settings.seed,
+                               settings.device, extractor)
+    if not isinstance(dataset.observation_space, spaces.Dict):
+        train_obs, val_obs = train_obs.get("obs"), val_obs.get("obs")  # type: ignore[assignment]
+    policy, actor = model.policy, model.actor
+    device = model.device
+
+    def tensors(obs: Any, act: np.ndarray) -> tuple[Any, torch.Tensor]:
+        if isinstance(obs, dict):
+            t_obs = {k: torch.as_tensor(v, device=device) for k, v in obs.items()}
+        else:
+            t_obs = torch.as_tensor(obs, device=device)
+        target = np.clip(policy.scale_action(act), -1.0, 1.0).astype(np.float32)
+        return t_obs, torch.as_tensor(target, device=device)
+
+    t_train_obs, t_train_act = tensors(train_obs, train_act)
+    has_val = len(val_act) > 0
+    t_val_obs, t_val_act = tensors(val_obs, val_act) if has_val else (None, None)
+
+    def take(obs: Any, idx: torch.Tensor) -> Any:
+        return {k: v[idx] for k, v in obs.items()} if isinstance(obs, dict) else obs[idx]
+
+    def mse(obs: Any, target: torch.Tensor) -> torch.Tensor:
+        return torch.mean((actor(obs, deterministic=True) - target) ** 2)
+
+    out.mkdir(parents=True, exist_ok=True)
+    loss_csv, run_json, policy_path = out / "bc_loss.csv", out / "run.json", out / "policy.zip"
+    policy_path.unlink(missing_ok=True)
+    with loss_csv.open("w", newline="") as f:
+        csv.writer(f).writerow(LOSS_COLUMNS)
+    info: dict[str, Any] = {
+        "command": command or shlex.join([Path(sys.executable).name, *sys.argv]),
+        "status": "running",
+        "dataset": settings.dataset_id, "dataset_path": str(dataset.storage.data_path),
+        "dataset_episodes": dataset.total_episodes, "dataset_steps": dataset.total_steps,
+        "env": settings.env_id or recorded_env, "dataset_env": recorded_env,
+        "config": settings.config,
+        "train_episodes": len(train_pos), "val_episodes": len(val_pos),
+        "train_episode_positions": [int(train_pos[0]), int(train_pos[-1])],
+        "transitions": n, "val_transitions": len(val_act),
+        "settings": {k: v for k, v in asdict(settings).items() if k not in ("out",)},
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "versions": package_versions(), "git": git_commit(), "machine": machine_info(),
+    }
+    write_json(run_json, info)
+
+    optimizer = torch.optim.Adam(actor.parameters(), lr=settings.learning_rate,
+                                 weight_decay=settings.weight_decay)
+    generator = torch.Generator().manual_seed(settings.seed)
+    train_losses: list[float] = []
+    val_losses: list[float] = []
+    t0 = time.perf_counter()
+    bar = tqdm(range(1, settings.epochs + 1), desc=f"BC {settings.dataset_id}", unit="epoch",
+               disable=not settings.progress, file=sys.stderr)
+    for epoch in bar:
+        actor.set_training_mode(True)
+        order = torch.randperm(n, generator=generator)
+        total = 0.0
+        for start in range(0, n, settings.batch_size):
+            idx = order[start:start + settings.batch_size]
+            loss = mse(take(t_train_obs, idx), t_train_act[idx])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            total += float(loss.detach()) * len(idx)
+        train_losses.append(total / n)
+        actor.set_training_mode(False)
+        val = math.nan
+        if has_val:
+            with torch.no_grad():
+                val = float(mse(t_val_obs, t_val_act))
+        val_losses.append(val)
+        with loss_csv.open("a", newline="") as f:
+            csv.writer(f).writerow([epoch, train_losses[-1], "" if math.isnan(val) else val,
+                                    time.perf_counter() - t0])
+        postfix = {"loss": f"{train_losses[-1]:.4g}"}
+        if has_val:
+            postfix["val"] = f"{val:.4g}"
+        bar.set_postfix(postfix)
+    wall = time.perf_counter() - t0
+    model.save(policy_path)
+    info.update({
+        "status": "finished", "wall_time_s": wall, "epochs": settings.epochs,
+        "final_train_loss": train_losses[-1], "final_val_loss": val_losses[-1],
+        "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+        "files": {"policy": "policy.zip", "loss": "bc_loss.csv"},
+    })
+    write_json(run_json, info)
+    return BCResult(policy_path=policy_path, loss_csv=loss_csv, run_json=run_json,
+                    train_episodes=len(train_pos), val_episodes=len(val_pos), transitions=n,
+                    train_losses=tuple(train_losses), val_losses=tuple(val_losses),
+                    wall_time_s=wall)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface (see the module doc)."""
+    d = BCSettings(dataset_id="", out=Path("."))
+    p = command_parser("agents.train_bc", __doc__)
+    p.add_argument("--dataset", required=True, help="Minari dataset id (in MINARI_DATASETS_PATH)")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--epochs", type=int, default=d.epochs)
+    p.add_argument("--episodes", type=int, help="use only the first N episodes")
+    p.add_argument("--env", help="env id the policy is for (checked against the dataset)")
+    p.add_argument("--config", help="JSON object: env config for --env")
+    p.add_argument("--algo", choices=ALGOS, default=d.algo, help="SB3 class of the saved model")
+    p.add_argument("--net", type=parse_net, default=d.net_arch, help="hidden widths (256,256)")
+    p.add_argument("--batch", type=int, default=d.batch_size)
+    p.add_argument("--lr", type=float, default=d.learning_rate)
+    p.add_argument("--weight-decay", type=float, default=d.weight_decay)
+    p.add_argument("--val-fraction", type=float, default=d.val_fraction)
+    p.add_argument("--no-standardise", action="store_true",
+                   help="feed the raw observations (default: standardised in the policy)")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--threads", type=int, help="torch CPU threads")
+    p.add_argument("--device", default=d.device)
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
+    add_logging_flags(p, "INFO")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    setup_logging(args)
+    try:
+        settings = BCSettings(
+            dataset_id=args.dataset, out=args.out, epochs=args.epochs, episodes=args.episodes,
+            env_id=args.env, config=json_object(args.config, "config"), algo=args.algo,
+            net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
+            weight_decay=args.weight_decay, val_fraction=args.val_fraction,
+            standardise=not args.no_standardise, seed=args.seed,
+            device=args.device, threads=args.threads, progress=not args.no_progress,
+            overwrite=args.overwrite,
+        )
+    except ValueError as error:
+        parser.error(str(error))
+    argv_list = list(sys.argv[1:] if argv is None else argv)
+    command = shlex.join(["python", "-m", "agents.train_bc", *argv_list])
+    try:
+        result = train_bc(settings, command=command)
+    except (DatasetNotFoundError, DatasetEnvMismatchError, EnvIdError, FileExistsError,
+            PolicyLoadError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    val = result.val_losses[-1]
+    print(f"BC on {result.transitions} transitions ({result.train_episodes} episodes) in "
+          f"{result.wall_time_s:.0f} s: loss {result.train_losses[0]:.4g} -> "
+          f"{result.train_losses[-1]:.4g}" + ("" if math.isnan(val) else f", val {val:.4g}"))
+    print(f"wrote {result.policy_path}, {result.loss_csv}, {result.run_json}")
+    return 0

@@ -1,0 +1,637 @@
+"""Train the RL baseline: SB3 SAC or TQC with hindsight experience replay (HER).
+
+    python -m agents.train_rl --algo tqc --env parking-v0 --steps 100000 --seed 0 \\
+        --out out/rl/tqc_parking
+    python -m agents.train_rl --algo sac --env parking-v0 --steps 20000 --seed 0 \\
+        --net 256,256 --batch 256 --out out/rl/sac_parking
+    python -m agents.train_rl --algo sac --env ParkEnv/Bay-v0 \\
+        --config '{"max_episode_steps": 200}' --steps 50000 --seed 1 --out out/rl/sac_bay
+
+Envs: highway-env's ``parking-v0`` family (``--config`` is its ``config`` dict) and the
+``ParkEnv/...`` ids (``--config`` holds keyword arguments of ``gymnasium.make``), made by
+:func:`agents.common.envs.make_env`. Both have Dict observations (``observation``,
+``achieved_goal``, ``desired_goal``) and a batched ``compute_reward``, which
+``HerReplayBuffer`` relabels with.
+
+Defaults are the ``parking-v0`` entry of rl-baselines3-zoo's ``hyperparams/her.yml``
+(TQC + HER), a file the zoo itself marks as no longer used; the zoo's live entry, in
+``hyperparams/tqc.yml``, differs (batch 512, gamma 0.98, learning rate 1.5e-3, tau 0.005,
+HER strategy ``episode``). The defaults here, unchanged, are: ``MultiInputPolicy``,
+``net_arch=[512, 512, 512]``, ``n_critics=2``, ``batch_size=1024``,
+``buffer_size=1e6``, ``learning_rate=1e-3``, ``gamma=0.95``, ``tau=0.05``, HER with
+``goal_selection_strategy="future"`` and ``n_sampled_goal=4``, ``train_freq=1``,
+``gradient_steps=1``, ``ent_coef="auto"``, 1e5 steps; TQC keeps sb3-contrib's
+``n_quantiles=25`` and ``top_quantiles_to_drop_per_net=2``. SAC uses the same values.
+``learning_starts`` defaults to the episode length + 1 (HER samples only finished
+episodes; SB3's 100 fails on 500-step episodes): the length is ``env.spec.max_episode_steps``
+or highway-env's ``duration * policy_frequency`` (500 steps for ``parking-v0``). The
+buffer is capped at ``--steps`` transitions (it never fills, so learning is unchanged).
+
+Writes into ``--out``:
+
+* ``model.zip`` — the final model (``SAC.load`` / ``TQC.load``;
+  :func:`agents.policies.sb3.load_policy`; ``agents.evaluate --policy`` once wired).
+* ``eval.csv`` — success, strict-parking and crash rates, mean return and episode length
+  of ``--eval-episodes`` deterministic episodes (seeds ``--eval-seed + i``, the same every
+  time) at 0 steps, every ``--eval-freq`` env steps and at the end; ``eval.png`` plots
+  the rates against env steps.
+* ``tb/`` — TensorBoard logs (SB3's ``rollout/`` and ``train/`` plus ``eval/``).
+* ``checkpoints/model_<steps>_steps.zip`` — every ``--checkpoint-freq`` env steps.
+* ``run.json`` — the command, seed, steps, hyperparameters, wall time (s; with and
+  without the evaluations), env steps per second, final evaluation, package versions
+  and git commit; written at the start (``status: "running"``) and rewritten at the end
+  (``"finished"``, or ``"interrupted"`` after Ctrl-C, when the model so far is saved too).
+
+Training is deterministic given ``--seed`` (SB3's ``seed=``: Python, NumPy, torch and the
+env) on the same machine, torch build and thread count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import math
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.common.cli import (
+    add_logging_flags,
+    command_parser,
+    json_object,
+    parse_net,
+    setup_logging,
+)
+from agents.common.envs import EnvIdError, make_env
+from agents.common.provenance import git_commit, machine_info, package_versions, write_json
+from agents.policies.sb3 import (
+    ALGOS,
+    algo_class,
+    check_spaces,
+    copy_actor,
+    extractor_kwargs,
+    load_sb3_model,
+)
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+log = logging.getLogger(__name__)
+
+EVAL_COLUMNS = ("env_steps", "wall_time_s", "episodes", "success_rate", "parked_rate",
+                "crash_rate", "mean_return", "mean_episode_steps")
+
+
+@dataclass(frozen=True)
+class HyperParams:
+    """Algorithm settings; the defaults are the ``parking-v0`` entry of the RL Zoo's
+    retired ``her.yml`` (see the module doc).
+
+    Attributes:
+        net_arch: hidden layer widths of the actor and of each critic.
+        batch_size: transitions per gradient step.
+        buffer_size: replay capacity (transitions; capped at the training steps).
+        learning_rate: Adam step size of actor, critics and entropy coefficient.
+        gamma: discount per env step.
+        tau: soft target update rate.
+        n_critics: critic networks.
+        n_sampled_goal: HER relabelled goals per real one (``future`` strategy).
+        goal_selection_strategy: HER strategy (``future``, ``final`` or ``episode``).
+        learning_starts: env steps of random actions before learning; ``None`` = the
+            episode length + 1 (must exceed the episode length).
+        train_freq: env steps between updates.
+        gradient_steps: gradient steps per update.
+        ent_coef: entropy coefficient (``"auto"``: learned).
+        n_quantiles: TQC quantiles per critic (TQC only).
+        top_quantiles_to_drop_per_net: TQC truncation (TQC only).
+    """
+
+    net_arch: tuple[int, ...] = (512, 512, 512)
+    batch_size: int = 1024
+    buffer_size: int = 1_000_000
+    learning_rate: float = 1e-3
+    gamma: float = 0.95
+    tau: float = 0.05
+    n_critics: int = 2
+    n_sampled_goal: int = 4
+    goal_selection_strategy: str = "future"
+    learning_starts: int | None = None
+    train_freq: int = 1
+    gradient_steps: int = 1
+    ent_coef: str | float = "auto"
+    n_quantiles: int = 25
+    top_quantiles_to_drop_per_net: int = 2
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        if not self.net_arch or any(n < 1 for n in self.net_arch):
+            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
+        for name in ("batch_size", "buffer_size", "n_critics", "train_freq", "gradient_steps",
+                     "n_quantiles"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if self.n_sampled_goal < 0 or self.top_quantiles_to_drop_per_net < 0:
+            raise ValueError("n_sampled_goal and top_quantiles_to_drop_per_net must be >= 0")
+        if self.goal_selection_strategy not in ("future", "final", "episode"):
+            raise ValueError(
+                f"goal_selection_strategy must be future, final or episode, "
+                f"got {self.goal_selection_strategy!r}"
+            )
+        for name in ("learning_rate", "tau"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
+        if self.learning_starts is not None and self.learning_starts < 0:
+            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """What to train on and what to write.
+
+    Attributes:
+        algo: ``"sac"`` or ``"tqc"``.
+        env_id: a Gymnasium id (``parking-v0``, ``ParkEnv/Bay-v0``, ...).
+        out: output directory.
+        steps: env steps of training.
+        seed: seed of SB3 (Python, NumPy, torch, the training env).
+        config: env config (highway-env ``config`` / park_env keywords).
+        eval_freq: env steps between evaluations (0: only at the start and the end).
+        eval_episodes: episodes per evaluation.
+        eval_seed: evaluation episode ``i`` is ``reset(seed=eval_seed + i)``.
+        checkpoint_freq: env steps between checkpoints (0: none).
+        init: an SB3 zip (e.g. the BC policy) whose actor weights start the training.
+        progress: show a progress bar.
+        tensorboard: write TensorBoard logs to ``out/tb``.
+        device: torch device.
+        threads: torch CPU threads (``None``: torch's default).
+        overwrite: allow an ``out`` that already holds a run.
+        verbose: SB3 verbosity (0, 1, 2).
+    """
+
+    algo: str
+    env_id: str
+    out: Path
+    steps: int
+    seed: int = 0
+    config: dict[str, Any] = field(default_factory=dict)
+    eval_freq: int = 10_000
+    eval_episodes: int = 20
+    eval_seed: int = 10_000
+    checkpoint_freq: int = 25_000
+    init: Path | None = None
+    progress: bool = True
+    tensorboard: bool = True
+    device: str = "cpu"
+    threads: int | None = None
+    overwrite: bool = False
+    verbose: int = 0
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
+        object.__setattr__(self, "out", Path(self.out))
+        if self.init is not None:
+            object.__setattr__(self, "init", Path(self.init))
+        if not (isinstance(self.steps, int) and self.steps >= 1):
+            raise ValueError(f"steps must be an int >= 1, got {self.steps!r}")
+        for name in ("eval_freq", "checkpoint_freq"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.eval_episodes < 1:
+            raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
+        if self.threads is not None and self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads}")
+
+
+@dataclass(frozen=True)
+class EvalSummary:
+    """One evaluation (rates in [0, 1]; ``parked_rate`` is NaN when the env has no
+    ``is_parked``)."""
+
+    env_steps: int
+    wall_time_s: float
+    episodes: int
+    success_rate: float
+    parked_rate: float
+    crash_rate: float
+    mean_return: float
+    mean_episode_steps: float
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What :func:`train` produced (paths, wall time in s, the last evaluation)."""
+
+    model_path: Path
+    eval_csv: Path
+    run_json: Path
+    steps_done: int
+    wall_time_s: float
+    final_eval: EvalSummary | None
+    status: str
+
+
+def episode_length(env: gym.Env) -> int | None:
+    """Steps in a full episode of ``env`` (its time limit), or ``None`` when unknown.
+
+    ``env.spec.max_episode_steps`` first, then highway-env's
+    ``config["duration"] * config["policy_frequency"]`` (duration in s, frequency in Hz),
+    then park_env's own ``config.max_episode_steps``.
+    """
+    if env.spec is not None and env.spec.max_episode_steps:
+        return int(env.spec.max_episode_steps)
+    config = getattr(env.unwrapped, "config", None)
+    if isinstance(config, dict) and "duration" in config and "policy_frequency" in config:
+        return math.ceil(float(config["duration"]) * float(config["policy_frequency"]) - 1e-9)
+    limit = getattr(config, "max_episode_steps", None)
+    return int(limit) if limit else None
+
+
+def resolve_learning_starts(hyper: HyperParams, env: gym.Env, env_id: str) -> tuple[int, int]:
+    """``(learning_starts, episode_length)``: the default is the episode length + 1.
+
+    Raises:
+        ValueError: the episode length is unknown and no ``learning_starts`` was given, or
+            the given one does not exceed the episode length (HER could not sample).
+    """
+    length = episode_length(env)
+    if length is None:
+        if hyper.learning_starts is None:
+            raise ValueError(
+                f"env {env_id} has no time limit to take learning_starts from; "
+                "pass --learning-starts above its longest episode"
+            )
+        return hyper.learning_starts, -1
+    if hyper.learning_starts is None:
+        return length + 1, length
+    if hyper.learning_starts <= length:
+        raise ValueError(
+            f"learning_starts={hyper.learning_starts} must exceed the episode length "
+            f"{length} of {env_id}: HER samples only finished episodes"
+        )
+    return hyper.learning_starts, length
+
+
+def make_model(algo: str, env: gym.Env, hyper: HyperParams, learning_starts: int, seed: int,
+               buffer_size: int, tensorboard_log: str | None = None, device: str = "cpu",
+               verbose: int = 0, extractor: dict[str, Any] | None = None) -> OffPolicyAlgorithm:
+    """An SB3 SAC / TQC model with ``MultiInputPolicy`` and ``HerReplayBuffer`` on ``env``
+    (``extractor``: the features-extractor policy kwargs of an ``--init`` model)."""
+    from stable_baselines3 import HerReplayBuffer
+
+
+    policy_kwargs: dict[str, Any] = {"net_arch": list(hyper.net_arch),
+                                     "n_critics": hyper.n_critics, **(extractor or {})}
+    extra: dict[str, Any] = {}
+    if algo == "tqc":
+        policy_kwargs["n_quantiles"] = hyper.n_quantiles
+        extra["top_quantiles_to_drop_per_net"] = hyper.top_quantiles_to_drop_per_net
+    return algo_class(algo)(
+        "MultiInputPolicy", env,
+        learning_rate=hyper.learning_rate, buffer_size=buffer_size,
+        learning_starts=learning_starts, batch_size=hyper.batch_size, tau=hyper.tau,
+        gamma=hyper.gamma, train_freq=hyper.train_freq, gradient_steps=hyper.gradient_steps,
+        ent_coef=hyper.ent_coef,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": hyper.n_sampled_goal,
+                              "goal_selection_strategy": hyper.goal_selection_strategy},
+        policy_kwargs=policy_kwargs, tensorboard_log=tensorboard_log, seed=seed,
+        device=device, verbose=verbose, **extra,
+    )
+
+
+def evaluate_model(model: Any, env: gym.Env, episodes: int, seed: int,
+                   env_steps: int = 0, wall_time_s: float = 0.0) -> EvalSummary:
+    """Run ``episodes`` deterministic episodes (``reset(seed=seed + i)``) to their end.
+
+    ``success``: ``info["is_success"]`` at some step before any crash; ``parked``: the
+    last step's ``info["is_parked"]`` (park_env) without a crash; ``crashed``:
+    ``info["crashed"]`` at any step.
+    """
+    successes = crashes = 0
+    parked: list[bool] = []
+    returns: list[float] = []
+    lengths: list[int] = []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed + i)
+        done = success = crashed = False
+        total, steps = 0.0, 0
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            steps += 1
+            crashed = crashed or bool(info.get("crashed", False))
+            success = success or (bool(info.get("is_success", False)) and not crashed)
+            done = terminated or truncated
+        successes += success
+        crashes += crashed
+        if "is_parked" in info:
+            parked.append(bool(info["is_parked"]) and not crashed)
+        returns.append(total)
+        lengths.append(steps)
+    return EvalSummary(
+        env_steps=env_steps, wall_time_s=wall_time_s, episodes=episodes,
+        success_rate=successes / episodes,
+        parked_rate=float(np.mean(parked)) if parked else math.nan,
+        crash_rate=crashes / episodes, mean_return=float(np.mean(returns)),
+        mean_episode_steps=float(np.mean(lengths)),
+    )
+
+
+def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: Path,
+                   t0: float) -> Any:
+    """An SB3 callback evaluating at the start, every ``freq`` steps and at the end."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SeededEvalCallback(BaseCallback):
+        """Evaluate on the same seeded episodes; write ``eval.csv`` and ``eval/`` scalars."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.last: EvalSummary | None = None
+            self.eval_time_s = 0.0  # wall time spent evaluating (s)
+            self._last_step = -1
+
+        def _evaluate(self) -> None:
+            if self.num_timesteps == self._last_step:
+                return
+            self._last_step = self.num_timesteps
+            start = time.perf_counter()
+            summary = evaluate_model(self.model, env, episodes, seed, self.num_timesteps,
+                                     start - t0)
+            self.eval_time_s += time.perf_counter() - start
+            self.last = summary
+            with csv_path.open("a", newline="") as f:
+                csv.writer(f).writerow(_csv_row(summary))
+            for key in ("success_rate", "parked_rate", "crash_rate", "mean_return",
+                        "mean_episode_steps"):
+                value = getattr(summary, key)
+                if math.isfinite(value):
+                    self.logger.record(f"eval/{key}", value)
+            self.logger.dump(self.num_timesteps)
+            log.info("eval at %d steps: success %.0f%%, crashes %.0f%%, return %.1f",
+                     summary.env_steps, 100 * summary.success_rate, 100 * summary.crash_rate,
+                     summary.mean_return)
+
+        def _on_training_start(self) -> None:
+            self._evaluate()
+
+        def _on_step(self) -> bool:
+            if freq > 0 and self.num_timesteps % freq == 0:
+                self._evaluate()
+            return True
+
+        def _on_training_end(self) -> None:
+            self._evaluate()
+
+    return SeededEvalCallback()
+
+
+def _csv_row(summary: EvalSummary) -> list[Any]:
+    row = []
+    for key in EVAL_COLUMNS:
+        value = getattr(summary, key)
+        row.append("" if isinstance(value, float) and not math.isfinite(value) else value)
+    return row
+
+
+def plot_learning_curve(eval_csv: Path, png: Path, title: str = "") -> Path:
+    """Plot success, strict-parking and crash rates against env steps from ``eval.csv``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with eval_csv.open() as f:
+        rows = list(csv.DictReader(f))
+    steps = [int(r["env_steps"]) for r in rows]
+    fig, ax = plt.subplots(figsize=(6.0, 3.6), dpi=110)
+    for key, label in (("success_rate", "success (env)"), ("parked_rate", "strict parked"),
+                       ("crash_rate", "crashed")):
+        values = [float(r[key]) if r[key] != "" else math.nan for r in rows]
+        if any(math.isfinite(v) for v in values):
+            ax.plot(steps, values, marker="o", markersize=3, label=label)
+    ax.set_xlabel("env steps of training")
+    ax.set_ylabel(f"rate over {rows[0]['episodes'] if rows else '?'} eval episodes")
+    ax.set_ylim(-0.03, 1.03)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+    return png
+
+
+def train(run: RunSettings, hyper: HyperParams | None = None,
+          command: str | None = None) -> TrainResult:
+    """Train ``run.algo`` with HER on ``run.env_id``; see the module doc for the outputs.
+
+    Args:
+        run: what to train and where to write.
+        hyper: algorithm settings (default: the RL Zoo's ``parking-v0`` entry).
+        command: the command line recorded in run.json (default: this process's).
+
+    Raises:
+        EnvIdError: unknown env id.
+        FileExistsError: ``run.out`` already holds a run and ``overwrite`` is false.
+        FileNotFoundError / PolicyLoadError: a bad ``run.init``.
+        ValueError: bad settings (e.g. ``learning_starts`` not above the episode length).
+    """
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    hyper = hyper or HyperParams()
+    out = run.out
+    if (out / "run.json").exists() and not run.overwrite:
+        raise FileExistsError(f"{out} already holds a run (run.json); pass --overwrite "
+                              "or choose another --out")
+    if run.threads is not None:
+        torch.set_num_threads(run.threads)
+    env = make_env(run.env_id, run.config)
+    eval_env = make_env(run.env_id, run.config)
+    try:
+        learning_starts, length = resolve_learning_starts(hyper, env, run.env_id)
+        if learning_starts >= run.steps:
+            log.warning("learning_starts=%d >= steps=%d: no gradient step will be taken",
+                        learning_starts, run.steps)
+        buffer_size = min(hyper.buffer_size, run.steps)
+        source = None
+        if run.init is not None:
+
+            source = load_sb3_model(run.init, device=run.device)
+            check_spaces(f"--init {run.init}", source.observation_space, source.action_space,
+                         env, run.env_id)
+        model = make_model(run.algo, env, hyper, learning_starts, run.seed, buffer_size,
+                           str(out / "tb") if run.tensorboard else None, run.device,
+                           run.verbose, extractor_kwargs(source) if source else None)
+        if source is not None:
+            copy_actor(source, model, str(run.init))
+            log.info("actor initialised from %s", run.init)
+        out.mkdir(parents=True, exist_ok=True)
+        for stale in ("eval.csv", "model.zip"):
+            (out / stale).unlink(missing_ok=True)
+        eval_csv, run_json, model_path = out / "eval.csv", out / "run.json", out / "model.zip"
+        with eval_csv.open("w", newline="") as f:
+            csv.writer(f).writerow(EVAL_COLUMNS)
+        info: dict[str, Any] = {
+            "command": command or _this_command(),
+            "status": "running",
+            "algo": run.algo, "env": run.env_id, "config": run.config, "seed": run.seed,
+            "steps": run.steps, "init": run.init,
+            "hyperparameters": {**asdict(hyper), "learning_starts": learning_starts,
+                                "buffer_size": buffer_size},
+            "episode_length": length,
+            "eval": {"freq": run.eval_freq, "episodes": run.eval_episodes,
+                     "seeds": [run.eval_seed, run.eval_seed + run.eval_episodes - 1]},
+            "checkpoint_freq": run.checkpoint_freq,
+            "started": datetime.now(UTC).isoformat(timespec="seconds"),
+            "versions": package_versions(), "git": git_commit(), "machine": machine_info(),
+        }
+        write_json(run_json, info)
+
+        t0 = time.perf_counter()
+        eval_cb = _eval_callback(eval_env, run.eval_freq, run.eval_episodes, run.eval_seed,
+                                 eval_csv, t0)
+        callbacks: list[Any] = [eval_cb]
+        if run.checkpoint_freq > 0:
+            callbacks.append(CheckpointCallback(save_freq=run.checkpoint_freq,
+                                                save_path=str(out / "checkpoints"),
+                                                name_prefix="model"))
+        status = "finished"
+        try:
+            model.learn(total_timesteps=run.steps, callback=CallbackList(callbacks),
+                        tb_log_name=run.algo, progress_bar=run.progress and _has_rich())
+        except KeyboardInterrupt:
+            status = "interrupted"
+            log.warning("interrupted at %d steps; saving the model so far", model.num_timesteps)
+        wall = time.perf_counter() - t0
+        model.save(model_path)
+        final = eval_cb.last
+        try:
+            plot_learning_curve(eval_csv, out / "eval.png",
+                                f"{run.algo.upper()} + HER on {run.env_id}, seed {run.seed}")
+        except Exception as error:  # noqa: BLE001 - the plot is a convenience
+            log.warning("could not plot %s: %s", eval_csv, error)
+        info.update({
+            "status": status, "steps_done": int(model.num_timesteps),
+            "wall_time_s": wall, "eval_time_s": eval_cb.eval_time_s,
+            "steps_per_s": model.num_timesteps / max(wall, 1e-9),
+            "train_steps_per_s": model.num_timesteps / max(wall - eval_cb.eval_time_s, 1e-9),
+            "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+            "final_eval": asdict(final) if final is not None else None,
+            "files": {"model": "model.zip", "eval": "eval.csv", "plot": "eval.png",
+                      "tensorboard": "tb" if run.tensorboard else None,
+                      "checkpoints": "checkpoints" if run.checkpoint_freq else None},
+        })
+        write_json(run_json, info)
+    finally:
+        env.close()
+        eval_env.close()
+    return TrainResult(model_path=model_path, eval_csv=eval_csv, run_json=run_json,
+                       steps_done=int(model.num_timesteps), wall_time_s=wall,
+                       final_eval=final, status=status)
+
+
+def _has_rich() -> bool:
+    try:
+        import rich  # noqa: F401
+        import tqdm  # noqa: F401
+    except ImportError:
+        log.warning("no progress bar: it needs rich and tqdm (pip install -e '.[rl]')")
+        return False
+    return True
+
+
+def _this_command() -> str:
+    return shlex.join([Path(sys.executable).name, *sys.argv])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface (see the module doc)."""
+    d = HyperParams()
+    p = command_parser("agents.train_rl", __doc__)
+    p.add_argument("--algo", required=True, choices=ALGOS)
+    p.add_argument("--env", required=True, help="env id, e.g. parking-v0 or ParkEnv/Bay-v0")
+    p.add_argument("--config", help="JSON object: env config (park_env: gym.make keywords)")
+    p.add_argument("--steps", type=int, required=True, help="env steps of training")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--net", type=parse_net, default=d.net_arch,
+                   help="hidden widths, e.g. 256,256 (default 512,512,512)")
+    p.add_argument("--batch", type=int, default=d.batch_size, help="batch size (default 1024)")
+    p.add_argument("--buffer-size", type=int, default=d.buffer_size)
+    p.add_argument("--lr", type=float, default=d.learning_rate, help="learning rate")
+    p.add_argument("--gamma", type=float, default=d.gamma)
+    p.add_argument("--tau", type=float, default=d.tau)
+    p.add_argument("--n-sampled-goal", type=int, default=d.n_sampled_goal)
+    p.add_argument("--learning-starts", type=int,
+                   help="random steps before learning (default: episode length + 1)")
+    p.add_argument("--eval-freq", type=int, default=10_000,
+                   help="env steps between evaluations (0: start and end only)")
+    p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--eval-seed", type=int, default=10_000,
+                   help="evaluation episode i uses seed EVAL_SEED + i")
+    p.add_argument("--checkpoint-freq", type=int, default=25_000,
+                   help="env steps between checkpoints (0: none)")
+    p.add_argument("--init", type=Path, help="SB3 zip (e.g. a BC policy.zip) to start the "
+                                             "actor from; same --net")
+    p.add_argument("--threads", type=int, help="torch CPU threads")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
+    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity 0-2")
+    add_logging_flags(p, "INFO")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    setup_logging(args)
+    config = json_object(args.config, "config")
+    try:
+        hyper = HyperParams(net_arch=args.net, batch_size=args.batch,
+                            buffer_size=args.buffer_size, learning_rate=args.lr,
+                            gamma=args.gamma, tau=args.tau, n_sampled_goal=args.n_sampled_goal,
+                            learning_starts=args.learning_starts)
+        run = RunSettings(algo=args.algo, env_id=args.env, out=args.out, steps=args.steps,
+                          seed=args.seed, config=config, eval_freq=args.eval_freq,
+                          eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
+                          checkpoint_freq=args.checkpoint_freq, init=args.init,
+                          progress=not args.no_progress, tensorboard=not args.no_tensorboard,
+                          device=args.device, threads=args.threads, overwrite=args.overwrite,
+                          verbose=args.verbose)
+    except ValueError as error:
+        parser.error(str(error))
+    argv_list = list(sys.argv[1:] if argv is None else argv)
+    command = shlex.join(["python", "-m", "agents.train_rl", *argv_list])
+    try:
+        result = train(run, hyper, command=command)
+    except (EnvIdError, FileExistsError, FileNotFoundError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    final = result.final_eval
+    print(f"{result.status}: {result.steps_done} steps in {result.wall_time_s:.0f} s "
+          f"({result.steps_done / max(result.wall_time_s, 1e-9):.1f} steps/s)")
+    if final is not None:
+        print(f"final eval ({final.episodes} episodes): success {final.success_rate:.0%}, "
+              f"crashes {final.crash_rate:.0%}, mean return {final.mean_return:.1f}")
+    print(f"wrote {result.model_path}, {result.eval_csv}, {result.run_json}")
+    return 130 if result.status == "interrupted" else 0

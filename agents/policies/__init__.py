@@ -1,0 +1,10 @@
+"""Policies and the one contract they meet.
+
+* :mod:`agents.policies.contract` — :class:`~agents.policies.contract.ParkingPolicy` and
+  :class:`~agents.policies.contract.PolicyInfo`: what the rollout relies on.
+* :mod:`agents.policies.factory` — :func:`~agents.policies.factory.make_policy`: the
+  expert or a learned model by name.
+* :mod:`agents.policies.sb3` — learned policies (RL and BC) as SB3 models: build, load,
+  run.
+* :mod:`agents.policies.standardise` — observation standardisation inside an SB3 policy.
+"""

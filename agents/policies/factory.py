@@ -1,0 +1,43 @@
+"""A policy by name: ``"expert"`` (the planner-based expert) or a learned model's path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from agents.expert.policy import ExpertPolicy, ExpertSettings
+from agents.expert.tracking import TrackerSettings
+from agents.policies.contract import ParkingPolicy
+from planner import PlannerSettings
+
+#: The name :func:`make_policy` gives the planner-based expert.
+EXPERT = "expert"
+
+
+def make_policy(name: str | Path, env: gym.Env, planner: dict[str, Any] | None = None,
+                tracker: dict[str, Any] | None = None, expert: dict[str, Any] | None = None,
+                independent_episodes: bool = False) -> ParkingPolicy:
+    """``"expert"`` (its settings as plain dicts), or the path of a model zip or run folder
+    written by ``agents.train_rl`` / ``agents.train_bc`` (loaded with SB3, the ``rl``
+    extra).
+
+    ``independent_episodes`` makes each of the expert's episodes depend on its seed only
+    (see :meth:`~agents.expert.policy.ExpertPolicy.reset`); learned policies are so
+    already.
+
+    Raises:
+        FileNotFoundError / agents.policies.sb3.PolicyLoadError: the model cannot be loaded.
+    """
+    if str(name) != EXPERT:
+        from agents.policies.sb3 import load_policy  # SB3 and torch: the rl extra
+
+        return load_policy(name, env)
+    return ExpertPolicy(
+        env,
+        planner_settings=PlannerSettings(**(planner or {})),
+        tracker_settings=TrackerSettings(**(tracker or {})),
+        settings=ExpertSettings(**(expert or {})),
+        forget_solver_state_on_reset=independent_episodes,
+    )
