@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from park_env.checks import check_non_negative, check_positive
+
 
 @dataclass(frozen=True)
 class Vehicle:
@@ -37,14 +39,9 @@ class Vehicle:
     max_steer_rate: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("wheelbase", "width", "max_steer", "max_speed", "max_acceleration"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ValueError(f"vehicle.{name} must be a finite positive number, got {value!r}")
-        for name in ("front_overhang", "rear_overhang"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"vehicle.{name} must be a finite number >= 0, got {value!r}")
+        check_positive(self, ("wheelbase", "width", "max_steer", "max_speed",
+                              "max_acceleration"), prefix="vehicle.")
+        check_non_negative(self, ("front_overhang", "rear_overhang"), prefix="vehicle.")
         rate = self.max_steer_rate
         if rate is not None and not (
             isinstance(rate, int | float) and math.isfinite(rate) and rate > 0

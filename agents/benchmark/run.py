@@ -55,7 +55,7 @@ from agents.benchmark.methods import (
     training_record,
 )
 from agents.benchmark.scenes import SCENE_BY_NAME, SCENES, Scene
-from agents.common.cli import add_logging_flags, command_parser, setup_logging
+from agents.common.cli import add_logging_flags, command_parser, parse_command_line
 from agents.common.envs import make_env
 from agents.common.processes import results_as_completed
 from agents.evaluation.rollout import EpisodeResult, run_episode
@@ -454,10 +454,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="continue the run in --out (skip finished episodes)")
     parser.add_argument("--overwrite", action="store_true", help="replace the run in --out")
     parser.add_argument("--no-plots", action="store_true")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_logging_flags(parser, "ERROR")
-    args = parser.parse_args(argv)
-    setup_logging(args)
+    args = parse_command_line(parser, argv)
     episodes = args.episodes or (QUICK_EPISODES if args.quick else DEFAULT_EPISODES)
     try:
         settings = BenchmarkSettings(

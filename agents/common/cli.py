@@ -6,6 +6,9 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shlex
+import sys
+from collections.abc import Sequence
 from typing import Any
 
 #: The format of every command's log lines.
@@ -20,14 +23,50 @@ def command_parser(prog: str, doc: str | None) -> argparse.ArgumentParser:
 
 
 def add_logging_flags(parser: argparse.ArgumentParser, default_level: str = "WARNING") -> None:
-    """``--log-level LEVEL`` (a :mod:`logging` level name, default ``default_level``)."""
+    """``--log-level LEVEL`` (a :mod:`logging` level name, default ``default_level``) and
+    ``--quiet`` (also spelled ``--no-progress``): no progress bar."""
     parser.add_argument("--log-level", default=default_level,
                         help=f"logging level (default {default_level})")
+    parser.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
+                        help="no progress bar")
 
 
 def setup_logging(args: argparse.Namespace) -> None:
     """Configure the root logger from the parsed ``--log-level``."""
     logging.basicConfig(level=args.log_level.upper(), format=LOG_FORMAT)
+
+
+def parse_command_line(parser: argparse.ArgumentParser,
+                       argv: Sequence[str] | None) -> argparse.Namespace:
+    """Parse ``argv`` (default: ``sys.argv[1:]``) and set up logging from it."""
+    args = parser.parse_args(argv)
+    setup_logging(args)
+    return args
+
+
+def command_line(prog: str, argv: Sequence[str] | None) -> str:
+    """The command as typed: ``python -m prog ARGS`` (for run records)."""
+    return shlex.join(["python", "-m", prog, *(sys.argv[1:] if argv is None else argv)])
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an int >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def add_episode_flags(parser: argparse.ArgumentParser, episodes: int | None = None) -> None:
+    """``--env`` (required), ``--episodes`` (>= 1; required without a default) and
+    ``--seed`` (episode i uses seed S + i)."""
+    parser.add_argument("--env", required=True, help="env id, e.g. ParkEnv/Bay-v0 or parking-v0")
+    parser.add_argument("--episodes", type=positive_int, default=episodes,
+                        required=episodes is None)
+    parser.add_argument("--seed", type=int, default=0, help="episode i uses seed S + i")
 
 
 def json_object(text: str | None, name: str) -> dict[str, Any]:

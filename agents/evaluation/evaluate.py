@@ -36,22 +36,17 @@ import numpy as np
 from tqdm import tqdm
 
 from agents.common.cli import (
+    add_episode_flags,
     add_logging_flags,
     add_settings_flags,
     command_parser,
     json_object,
-    setup_logging,
+    parse_command_line,
 )
 from agents.common.envs import EnvIdError, make_env
+from agents.evaluation import video as video_files
 from agents.evaluation.rollout import EpisodeResult, run_episode, summarise
-from agents.evaluation.video import (
-    FrameRecorder,
-    VideoError,
-    VideoSettings,
-    check_video_path,
-    prepare_headless,
-    write_video,
-)
+from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
 from agents.policies.factory import EXPERT, make_policy
 from agents.policies.sb3 import PolicyLoadError
 
@@ -80,12 +75,12 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
 
-    video_path = check_video_path(video) if video is not None else None
+    video_path = video_files.check_video_path(video) if video is not None else None
     vs = video_settings or VideoSettings()
     recorded = vs.recorded_episodes(episodes) if video_path is not None else 0
     frames: list[np.ndarray] = []
     if video_path is not None:
-        prepare_headless()
+        video_files.prepare_headless()
         env = make_env(env_id, config, render_mode="rgb_array")
     else:
         env = make_env(env_id, config)
@@ -106,7 +101,7 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
                 frames += episode_frames + [episode_frames[-1]] * vs.hold_frames()
                 if i + 1 == recorded:
                     assert video_path is not None
-                    write_video(frames, video_path, vs.fps)
+                    video_files.write_video(frames, video_path, vs.fps)
             if on_episode is not None:
                 on_episode(result)
             k = len(results)
@@ -173,9 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--policy", default="expert",
                         help="expert, or PATH: a model zip or run folder written by "
                              "agents.train_rl / agents.train_bc")
-    parser.add_argument("--env", required=True, help="env id, e.g. ParkEnv/Bay-v0 or parking-v0")
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--seed", type=int, default=0, help="episode i uses seed S + i")
+    add_episode_flags(parser, episodes=20)
     parser.add_argument("--json", type=Path, help="write the report here")
     add_settings_flags(parser)
     parser.add_argument("--stop-at-success", action="store_true",
@@ -190,16 +183,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="most frames in the video file (default 150)")
     parser.add_argument("--video-fps", type=float, default=10.0,
                         help="playback frames per second (default 10)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_logging_flags(parser)
-    args = parser.parse_args(argv)
-    setup_logging(args)
-    if args.episodes < 1:
-        parser.error("--episodes must be >= 1")
+    args = parse_command_line(parser, argv)
     video_settings = None
     if args.video is not None:
         try:
-            check_video_path(args.video)
+            video_files.check_video_path(args.video)
             video_settings = VideoSettings(episodes=args.video_episodes,
                                            max_frames=args.video_max_frames,
                                            fps=args.video_fps)

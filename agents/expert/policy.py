@@ -42,6 +42,7 @@ import numpy as np
 from agents.expert.adapters import EnvAdapter, EnvReadError, make_adapter
 from agents.expert.tracking import TrackerSettings, TrackingController, TrackingError, VehicleState
 from agents.policies.contract import PlanRecord, PolicyInfo
+from park_env.checks import check_positive
 from park_env.scenario import Scenario
 from planner import Plan, Planner, PlannerSettings
 
@@ -68,11 +69,8 @@ class ExpertSettings:
         curvature_margin: fraction of the car's largest curvature withheld from the
             planner (it plans with ``(1 - margin) * max_curvature``), so the tracker
             keeps steering authority to correct errors on full-lock arcs. A fallback
-            entry may override it (``{"curvature_margin": 0.0}``). On 20 seeded
-            parking-v0 episodes, margin 0.08 vs 0: final error 0.020 vs 0.031 m mean,
-            0.43 vs 1.62 deg max, corrective plans 0 vs 15 % of episodes
-            (``python -m agents.evaluate --env parking-v0 --episodes 20 --seed 0
-            --expert '{"curvature_margin": 0.0}'``).
+            entry may override it (``{"curvature_margin": 0.0}``). The README's Agents
+            section gives its measured effect.
         max_planning_time_s: wall time (s) after which no further fallback is tried
             for the same planning event (the call running then finishes within its own
             ``time_budget_s``).
@@ -104,11 +102,8 @@ class ExpertSettings:
     unconverged_goal_error_m: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("replan_error_m", "replan_heading_rad", "stop_speed",
-                     "unconverged_goal_error_m", "max_planning_time_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+        check_positive(self, ("replan_error_m", "replan_heading_rad", "stop_speed",
+                              "unconverged_goal_error_m", "max_planning_time_s"))
         if not (0.0 <= self.curvature_margin < 1.0):
             raise ValueError(f"curvature_margin must be in [0, 1), got {self.curvature_margin!r}")
         if self.max_replans < 0 or self.goal_corrections < 0:

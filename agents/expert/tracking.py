@@ -28,13 +28,9 @@ segment is tracked by path (nearest point), not by time:
     when reversing), look-ahead ``lookahead_min_m + lookahead_gain * |v|``; no
     feedforward.
 
-  Measured with ``python -m agents.evaluate --env ENV --episodes 20 --seed 0 --tracker
-  '{"lateral_law": LAW}'``: ``lqr`` and ``rear_feedback`` park every episode of
-  ParkEnv/PaperReverse-v0, ParkEnv/Bay-v0 and highway-env parking-v0 with final errors
-  of 2-3 mm (park_env) and about 2 cm (highway-env); ``pure_pursuit`` cuts corners on
-  arcs (2-4 deg final heading error; strict parking 40 %, 60 %, 25 %; 25 % crashes in
-  the bay). The two feedback laws share the linearisation and differ little; ``lqr`` is
-  the default for its step-length-aware gain and its prediction.
+  The two feedback laws share the linearisation; ``lqr`` is the default for its
+  step-length-aware gain and its prediction (the README's Agents section compares the
+  three laws, measured).
 
 The controller works in physical units (m/s^2 and rad); an adapter of
 :mod:`agents.expert.adapters` maps them to an env's normalised actions.
@@ -51,6 +47,7 @@ from typing import Literal
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from park_env.checks import check_non_negative, check_positive
 from park_env.kinematics import arc_step, wrap_angle
 from park_env.vehicle import Vehicle
 
@@ -128,16 +125,10 @@ class TrackerSettings:
             raise ValueError(
                 f"lateral_law must be one of {LATERAL_LAWS}, got {self.lateral_law!r}"
             )
-        for name in ("bandwidth", "speed_fraction", "accel_fraction", "lookahead_min_m",
-                     "cusp_tolerance_m", "goal_tolerance_m", "stop_speed",
-                     "search_back_m", "search_ahead_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
-        for name in ("damping", "lookahead_gain", "min_speed_fraction"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        check_positive(self, ("bandwidth", "speed_fraction", "accel_fraction",
+                              "lookahead_min_m", "cusp_tolerance_m", "goal_tolerance_m",
+                              "stop_speed", "search_back_m", "search_ahead_m"))
+        check_non_negative(self, ("damping", "lookahead_gain", "min_speed_fraction"))
         if self.lateral_law == "lqr" and self.damping < 1 / math.sqrt(2):
             raise ValueError(f"the LQR weights need damping >= 0.71, got {self.damping!r}")
         if self.speed_fraction > 1 or self.accel_fraction > 1 or self.min_speed_fraction > 1:

@@ -68,11 +68,12 @@ import numpy as np
 from tqdm import tqdm
 
 from agents.common.cli import (
+    add_episode_flags,
     add_logging_flags,
     add_settings_flags,
     command_parser,
     json_object,
-    setup_logging,
+    parse_command_line,
 )
 from agents.common.envs import make_env
 from agents.common.processes import results_as_completed
@@ -629,9 +630,7 @@ def format_report(report: dict[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = command_parser("agents.collect", __doc__)
-    parser.add_argument("--env", required=True, help="env id, e.g. ParkEnv/Bay-v0 or parking-v0")
-    parser.add_argument("--episodes", type=int, required=True)
-    parser.add_argument("--seed", type=int, default=0, help="episode i uses seed S + i")
+    add_episode_flags(parser)
     parser.add_argument("--out", required=True, metavar="DATASET_ID",
                         help="Minari dataset id, (namespace/)name-vN, written under "
                              "MINARI_DATASETS_PATH (default ~/.minari/datasets)")
@@ -651,12 +650,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--code-permalink")
     parser.add_argument("--description", help="text before the settings JSON")
     parser.add_argument("--report", type=Path, help="write the run's report (JSON) here")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_logging_flags(parser)
-    args = parser.parse_args(argv)
-    setup_logging(args)
-    if args.episodes < 1:
-        parser.error("--episodes must be >= 1")
+    args = parse_command_line(parser, argv)
     if args.workers is not None and args.workers < 1:
         parser.error("--workers must be >= 1")
     settings = CollectSettings(

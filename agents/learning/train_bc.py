@@ -53,14 +53,16 @@ from tqdm import tqdm
 
 from agents.common.cli import (
     add_logging_flags,
+    command_line,
     command_parser,
     json_object,
+    parse_command_line,
     parse_net,
-    setup_logging,
 )
 from agents.common.envs import EnvIdError, make_env
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.policies.sb3 import ALGOS, PolicyLoadError, make_offline_model, space_signature
+from park_env.checks import check_count
 
 if TYPE_CHECKING:
     from minari import MinariDataset
@@ -132,10 +134,7 @@ class BCSettings:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
         if not self.net_arch or any(n < 1 for n in self.net_arch):
             raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
-        for name in ("epochs", "batch_size"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        check_count(self, ("epochs", "batch_size"))
         if self.episodes is not None and not (isinstance(self.episodes, int)
                                               and self.episodes >= 1):
             raise ValueError(f"episodes must be None or an int >= 1, got {self.episodes!r}")
@@ -446,7 +445,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--device", default=d.device)
-    p.add_argument("--no-progress", action="store_true")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     add_logging_flags(p, "INFO")
     return p
@@ -454,8 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    setup_logging(args)
+    args = parse_command_line(parser, argv)
     try:
         settings = BCSettings(
             dataset_id=args.dataset, out=args.out, epochs=args.epochs, episodes=args.episodes,
@@ -463,13 +460,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
             weight_decay=args.weight_decay, val_fraction=args.val_fraction,
             standardise=not args.no_standardise, seed=args.seed,
-            device=args.device, threads=args.threads, progress=not args.no_progress,
+            device=args.device, threads=args.threads, progress=not args.quiet,
             overwrite=args.overwrite,
         )
     except ValueError as error:
         parser.error(str(error))
-    argv_list = list(sys.argv[1:] if argv is None else argv)
-    command = shlex.join(["python", "-m", "agents.train_bc", *argv_list])
+    command = command_line("agents.train_bc", argv)
     try:
         result = train_bc(settings, command=command)
     except (DatasetNotFoundError, DatasetEnvMismatchError, EnvIdError, FileExistsError,

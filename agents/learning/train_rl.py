@@ -66,10 +66,11 @@ import numpy as np
 
 from agents.common.cli import (
     add_logging_flags,
+    command_line,
     command_parser,
     json_object,
+    parse_command_line,
     parse_net,
-    setup_logging,
 )
 from agents.common.envs import EnvIdError, make_env
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
@@ -81,6 +82,7 @@ from agents.policies.sb3 import (
     extractor_kwargs,
     load_sb3_model,
 )
+from park_env.checks import check_count, check_positive
 
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -135,11 +137,8 @@ class HyperParams:
         object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
         if not self.net_arch or any(n < 1 for n in self.net_arch):
             raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
-        for name in ("batch_size", "buffer_size", "n_critics", "train_freq", "gradient_steps",
-                     "n_quantiles"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        check_count(self, ("batch_size", "buffer_size", "n_critics", "train_freq",
+                           "gradient_steps", "n_quantiles"))
         if self.n_sampled_goal < 0 or self.top_quantiles_to_drop_per_net < 0:
             raise ValueError("n_sampled_goal and top_quantiles_to_drop_per_net must be >= 0")
         if self.goal_selection_strategy not in ("future", "final", "episode"):
@@ -147,10 +146,7 @@ class HyperParams:
                 f"goal_selection_strategy must be future, final or episode, "
                 f"got {self.goal_selection_strategy!r}"
             )
-        for name in ("learning_rate", "tau"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+        check_positive(self, ("learning_rate", "tau"))
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if self.learning_starts is not None and self.learning_starts < 0:
@@ -205,8 +201,7 @@ class RunSettings:
         object.__setattr__(self, "out", Path(self.out))
         if self.init is not None:
             object.__setattr__(self, "init", Path(self.init))
-        if not (isinstance(self.steps, int) and self.steps >= 1):
-            raise ValueError(f"steps must be an int >= 1, got {self.steps!r}")
+        check_count(self, ("steps",))
         for name in ("eval_freq", "checkpoint_freq"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
@@ -593,7 +588,6 @@ def build_parser() -> argparse.ArgumentParser:
                                              "actor from; same --net")
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-tensorboard", action="store_true")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity 0-2")
@@ -603,8 +597,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    setup_logging(args)
+    args = parse_command_line(parser, argv)
     config = json_object(args.config, "config")
     try:
         hyper = HyperParams(net_arch=args.net, batch_size=args.batch,
@@ -615,13 +608,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                           seed=args.seed, config=config, eval_freq=args.eval_freq,
                           eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
                           checkpoint_freq=args.checkpoint_freq, init=args.init,
-                          progress=not args.no_progress, tensorboard=not args.no_tensorboard,
+                          progress=not args.quiet, tensorboard=not args.no_tensorboard,
                           device=args.device, threads=args.threads, overwrite=args.overwrite,
                           verbose=args.verbose)
     except ValueError as error:
         parser.error(str(error))
-    argv_list = list(sys.argv[1:] if argv is None else argv)
-    command = shlex.join(["python", "-m", "agents.train_rl", *argv_list])
+    command = command_line("agents.train_rl", argv)
     try:
         result = train(run, hyper, command=command)
     except (EnvIdError, FileExistsError, FileNotFoundError, ValueError) as error:

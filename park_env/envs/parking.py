@@ -22,6 +22,7 @@ import numpy as np
 import shapely
 from gymnasium import spaces
 
+from park_env.checks import check_positive
 from park_env.geometry import CollisionChecker
 from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error, is_parked
 from park_env.kinematics import body_to_world, wrap_angle
@@ -89,7 +90,7 @@ class ParkingEnvConfig:
             raise ValueError(f"observation_scales must be positive, got {self.observation_scales}")
         if any(w < 0 for w in self.reward_weights):
             raise ValueError(f"reward_weights must be >= 0, got {self.reward_weights}")
-        _positive(self.policy_dt, "policy_dt")
+        check_positive(self, ("policy_dt",))
         if not (isinstance(self.simulation_substeps, int) and self.simulation_substeps >= 1):
             raise ValueError(
                 f"simulation_substeps must be an int >= 1, got {self.simulation_substeps!r}"
@@ -105,15 +106,14 @@ class ParkingEnvConfig:
                 f"range_sensor_beams must be an int >= 0, got {self.range_sensor_beams!r}"
             )
         if self.range_sensor_max_range is not None:
-            _positive(self.range_sensor_max_range, "range_sensor_max_range")
+            check_positive(self, ("range_sensor_max_range",))
         if self.success_termination not in _TERMINATIONS:
             raise ValueError(
                 f"success_termination must be one of {_TERMINATIONS}, "
                 f"got {self.success_termination!r}"
             )
-        for name in ("success_goal_reward", "parked_position_tolerance",
-                     "parked_heading_tolerance", "parked_speed_tolerance"):
-            _positive(getattr(self, name), name)
+        check_positive(self, ("success_goal_reward", "parked_position_tolerance",
+                              "parked_heading_tolerance", "parked_speed_tolerance"))
         if not math.isfinite(self.collision_reward):
             raise ValueError(f"collision_reward must be finite, got {self.collision_reward!r}")
 
@@ -123,11 +123,6 @@ def _float_tuple(values: Sequence[float], name: str) -> tuple[float, ...]:
     if len(out) != 6 or not all(math.isfinite(v) for v in out):
         raise ValueError(f"{name} must be 6 finite numbers, got {values!r}")
     return out
-
-
-def _positive(value: float, name: str) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
 
 
 def _distance_and_speed(v0: float, accel: float, vmax: float, dt: float) -> tuple[float, float]:
