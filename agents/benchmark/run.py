@@ -40,12 +40,11 @@ import multiprocessing as mp
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Generator, Iterable, Sequence
+from collections.abc import Generator, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from tqdm import tqdm
 
 from agents.benchmark.methods import (
@@ -58,7 +57,7 @@ from agents.benchmark.scenes import SCENE_BY_NAME, SCENES, Scene
 from agents.common.cli import add_logging_flags, command_parser, parse_command_line
 from agents.common.envs import make_env
 from agents.common.processes import results_as_completed
-from agents.evaluation.rollout import EpisodeResult, run_episode
+from agents.evaluation.rollout import EpisodeResult, finite_mean, run_episode
 from agents.expert.adapters import make_adapter
 from agents.policies.sb3 import resolve_policy_path
 
@@ -136,11 +135,6 @@ def _init_worker() -> None:
 
 
 # --------------------------------------------------------------------------- tables
-def _finite_mean(values: Iterable[float]) -> float:
-    finite = [v for v in values if v is not None and math.isfinite(v)]
-    return float(np.mean(finite)) if finite else math.nan
-
-
 def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]],
                    model: Path | None) -> dict[str, Any]:
     """One table row from the episode rows of a scene and method."""
@@ -153,10 +147,10 @@ def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]]
         "success_rate": sum(bool(e["success"]) for e in episodes) / n,
         "parked_rate": len(parked) / n,
         "crash_rate": sum(bool(e["crashed"]) for e in episodes) / n,
-        "path_length_m": _finite_mean(float(e["path_length_m"]) for e in ok),
-        "cusps": _finite_mean(float(e["cusps"]) for e in ok),
-        "time_to_success_s": _finite_mean(float(e["time_to_success_s"]) for e in ok),
-        "time_to_park_s": _finite_mean(float(e["time_to_park_s"]) for e in parked),
+        "path_length_m": finite_mean(float(e["path_length_m"]) for e in ok),
+        "cusps": finite_mean(float(e["cusps"]) for e in ok),
+        "time_to_success_s": finite_mean(float(e["time_to_success_s"]) for e in ok),
+        "time_to_park_s": finite_mean(float(e["time_to_park_s"]) for e in parked),
         "policy_ms_per_step": 1e3 * sum(float(e["policy_time_s"]) for e in episodes)
         / max(steps, 1),
         "train_env_steps": 0, "expert_episodes": 0, "note": "",
@@ -436,7 +430,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int,
                         help=f"episodes per scene and method (default {DEFAULT_EPISODES}; "
                              f"--quick: {QUICK_EPISODES})")
-    parser.add_argument("--seed", type=int, default=2000, help="episode i uses seed S + i")
+    parser.add_argument("--seed", type=int, default=BenchmarkSettings.seed,
+                        help="episode i uses seed S + i")
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_EPISODES} episodes per scene and method (CI)")
     parser.add_argument("--scenes", help=f"comma-separated subset of {','.join(SCENE_BY_NAME)}")
@@ -447,8 +442,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--bc", type=Path, default=DEFAULT_BC,
                         help="folder of agents.train_bc runs, one per scene name "
                              "(parking serves both parking-v0 scenes)")
-    parser.add_argument("--workers", type=int, default=min(2, mp.cpu_count()))
-    parser.add_argument("--traces", type=int, default=3,
+    parser.add_argument("--workers", type=int,
+                        default=min(BenchmarkSettings.workers, mp.cpu_count()))
+    parser.add_argument("--traces", type=int, default=BenchmarkSettings.traces,
                         help="episodes per scene whose paths are plotted")
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in --out (skip finished episodes)")

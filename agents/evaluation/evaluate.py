@@ -165,7 +165,7 @@ def format_report(report: dict[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = command_parser("agents.evaluate", __doc__)
-    parser.add_argument("--policy", default="expert",
+    parser.add_argument("--policy", default=EXPERT,
                         help="expert, or PATH: a model zip or run folder written by "
                              "agents.train_rl / agents.train_bc")
     add_episode_flags(parser, episodes=20)
@@ -176,13 +176,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--video", type=Path, metavar="OUT.gif|OUT.mp4",
                         help="record the first episode(s) into this file (MP4 needs "
                              "imageio-ffmpeg: the 'video' extra)")
-    parser.add_argument("--video-episodes", type=int, default=1, metavar="K",
-                        help="episodes recorded into the video, one after another "
-                             "(0: all; default 1)")
-    parser.add_argument("--video-max-frames", type=int, default=150,
-                        help="most frames in the video file (default 150)")
-    parser.add_argument("--video-fps", type=float, default=10.0,
-                        help="playback frames per second (default 10)")
+    parser.add_argument("--video-episodes", type=int, default=VideoSettings.episodes,
+                        metavar="K", help="episodes recorded into the video, one after "
+                        f"another (0: all; default {VideoSettings.episodes})")
+    parser.add_argument("--video-max-frames", type=int, default=VideoSettings.max_frames,
+                        help=f"most frames in the video file (default {VideoSettings.max_frames})")
+    parser.add_argument("--video-fps", type=float, default=VideoSettings.fps,
+                        help=f"playback frames per second (default {VideoSettings.fps:g})")
     add_logging_flags(parser)
     args = parse_command_line(parser, argv)
     video_settings = None

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -177,9 +177,16 @@ def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success:
     )
 
 
-def _mean(values: Sequence[float]) -> float | None:
+def finite_mean(values: Iterable[float | None]) -> float:
+    """The mean of the finite values (NaN when there are none)."""
     finite = [v for v in values if v is not None and math.isfinite(v)]
-    return float(np.mean(finite)) if finite else None
+    return float(np.mean(finite)) if finite else math.nan
+
+
+def _mean(values: Iterable[float | None]) -> float | None:
+    """:func:`finite_mean`, ``None`` instead of NaN (for JSON reports)."""
+    mean = finite_mean(values)
+    return None if math.isnan(mean) else mean
 
 
 def summarise(results: Sequence[EpisodeResult]) -> dict[str, Any]:

@@ -67,14 +67,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from agents.common.cli import (
-    add_episode_flags,
-    add_logging_flags,
-    add_settings_flags,
-    command_parser,
-    json_object,
-    parse_command_line,
-)
+from agents.common import cli
 from agents.common.envs import make_env
 from agents.common.processes import results_as_completed
 from agents.common.provenance import git_commit, package_versions
@@ -629,12 +622,12 @@ def format_report(report: dict[str, Any]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = command_parser("agents.collect", __doc__)
-    add_episode_flags(parser)
+    parser = cli.command_parser("agents.collect", __doc__)
+    cli.add_episode_flags(parser)
     parser.add_argument("--out", required=True, metavar="DATASET_ID",
                         help="Minari dataset id, (namespace/)name-vN, written under "
                              "MINARI_DATASETS_PATH (default ~/.minari/datasets)")
-    add_settings_flags(parser)
+    cli.add_settings_flags(parser)
     parser.add_argument("--policy-factory", metavar="MODULE:CALLABLE",
                         help="record this policy instead of the expert: CALLABLE(env) -> "
                              "policy, called as policy(obs)")
@@ -650,14 +643,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--code-permalink")
     parser.add_argument("--description", help="text before the settings JSON")
     parser.add_argument("--report", type=Path, help="write the run's report (JSON) here")
-    add_logging_flags(parser)
-    args = parse_command_line(parser, argv)
+    cli.add_logging_flags(parser)
+    args = cli.parse_command_line(parser, argv)
     if args.workers is not None and args.workers < 1:
         parser.error("--workers must be >= 1")
     settings = CollectSettings(
-        args.env, args.episodes, args.seed, json_object(args.config, "config"),
-        json_object(args.planner, "planner"), json_object(args.tracker, "tracker"),
-        json_object(args.expert, "expert"), args.policy_factory,
+        args.env, args.episodes, args.seed, cli.json_object(args.config, "config"),
+        cli.json_object(args.planner, "planner"), cli.json_object(args.tracker, "tracker"),
+        cli.json_object(args.expert, "expert"), args.policy_factory,
     )
     try:
         report = collect(settings, args.out, args.workers, args.ray, args.overwrite,

@@ -51,14 +51,7 @@ import numpy as np
 from gymnasium import spaces
 from tqdm import tqdm
 
-from agents.common.cli import (
-    add_logging_flags,
-    command_line,
-    command_parser,
-    json_object,
-    parse_command_line,
-    parse_net,
-)
+from agents.common import cli
 from agents.common.envs import EnvIdError, make_env
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.policies.sb3 import ALGOS, PolicyLoadError, make_offline_model, space_signature
@@ -427,7 +420,7 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
     d = BCSettings(dataset_id="", out=Path("."))
-    p = command_parser("agents.train_bc", __doc__)
+    p = cli.command_parser("agents.train_bc", __doc__)
     p.add_argument("--dataset", required=True, help="Minari dataset id (in MINARI_DATASETS_PATH)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--epochs", type=int, default=d.epochs)
@@ -435,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", help="env id the policy is for (checked against the dataset)")
     p.add_argument("--config", help="JSON object: env config for --env")
     p.add_argument("--algo", choices=ALGOS, default=d.algo, help="SB3 class of the saved model")
-    p.add_argument("--net", type=parse_net, default=d.net_arch, help="hidden widths (256,256)")
+    p.add_argument("--net", type=cli.parse_net, default=d.net_arch, help="hidden widths (256,256)")
     p.add_argument("--batch", type=int, default=d.batch_size)
     p.add_argument("--lr", type=float, default=d.learning_rate)
     p.add_argument("--weight-decay", type=float, default=d.weight_decay)
@@ -446,17 +439,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--device", default=d.device)
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
-    add_logging_flags(p, "INFO")
+    cli.add_logging_flags(p, "INFO")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parse_command_line(parser, argv)
+    args = cli.parse_command_line(parser, argv)
     try:
         settings = BCSettings(
             dataset_id=args.dataset, out=args.out, epochs=args.epochs, episodes=args.episodes,
-            env_id=args.env, config=json_object(args.config, "config"), algo=args.algo,
+            env_id=args.env, config=cli.json_object(args.config, "config"), algo=args.algo,
             net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
             weight_decay=args.weight_decay, val_fraction=args.val_fraction,
             standardise=not args.no_standardise, seed=args.seed,
@@ -465,7 +458,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except ValueError as error:
         parser.error(str(error))
-    command = command_line("agents.train_bc", argv)
+    command = cli.command_line("agents.train_bc", argv)
     try:
         result = train_bc(settings, command=command)
     except (DatasetNotFoundError, DatasetEnvMismatchError, EnvIdError, FileExistsError,

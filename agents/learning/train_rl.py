@@ -565,11 +565,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", required=True, help="env id, e.g. parking-v0 or ParkEnv/Bay-v0")
     p.add_argument("--config", help="JSON object: env config (park_env: gym.make keywords)")
     p.add_argument("--steps", type=int, required=True, help="env steps of training")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=RunSettings.seed)
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--net", type=parse_net, default=d.net_arch,
-                   help="hidden widths, e.g. 256,256 (default 512,512,512)")
-    p.add_argument("--batch", type=int, default=d.batch_size, help="batch size (default 1024)")
+                   help=f"hidden widths, e.g. 256,256 (default {','.join(map(str, d.net_arch))})")
+    p.add_argument("--batch", type=int, default=d.batch_size,
+                   help=f"batch size (default {d.batch_size})")
     p.add_argument("--buffer-size", type=int, default=d.buffer_size)
     p.add_argument("--lr", type=float, default=d.learning_rate, help="learning rate")
     p.add_argument("--gamma", type=float, default=d.gamma)
@@ -577,20 +578,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-sampled-goal", type=int, default=d.n_sampled_goal)
     p.add_argument("--learning-starts", type=int,
                    help="random steps before learning (default: episode length + 1)")
-    p.add_argument("--eval-freq", type=int, default=10_000,
+    p.add_argument("--eval-freq", type=int, default=RunSettings.eval_freq,
                    help="env steps between evaluations (0: start and end only)")
-    p.add_argument("--eval-episodes", type=int, default=20)
-    p.add_argument("--eval-seed", type=int, default=10_000,
+    p.add_argument("--eval-episodes", type=int, default=RunSettings.eval_episodes)
+    p.add_argument("--eval-seed", type=int, default=RunSettings.eval_seed,
                    help="evaluation episode i uses seed EVAL_SEED + i")
-    p.add_argument("--checkpoint-freq", type=int, default=25_000,
+    p.add_argument("--checkpoint-freq", type=int, default=RunSettings.checkpoint_freq,
                    help="env steps between checkpoints (0: none)")
     p.add_argument("--init", type=Path, help="SB3 zip (e.g. a BC policy.zip) to start the "
                                              "actor from; same --net")
     p.add_argument("--threads", type=int, help="torch CPU threads")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", default=RunSettings.device)
     p.add_argument("--no-tensorboard", action="store_true")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
-    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity 0-2")
+    p.add_argument("--verbose", type=int, default=RunSettings.verbose, help="SB3 verbosity 0-2")
     add_logging_flags(p, "INFO")
     return p
 

@@ -10,6 +10,7 @@ import gymnasium as gym
 from agents.expert.policy import ExpertPolicy, ExpertSettings
 from agents.expert.tracking import TrackerSettings
 from agents.policies.contract import ParkingPolicy
+from agents.policies.sb3 import load_policy
 from planner import PlannerSettings
 
 #: The name :func:`make_policy` gives the planner-based expert.
@@ -31,8 +32,6 @@ def make_policy(name: str | Path, env: gym.Env, planner: dict[str, Any] | None =
         FileNotFoundError / agents.policies.sb3.PolicyLoadError: the model cannot be loaded.
     """
     if str(name) != EXPERT:
-        from agents.policies.sb3 import load_policy  # SB3 and torch: the rl extra
-
         return load_policy(name, env)
     return ExpertPolicy(
         env,

@@ -1,7 +1,7 @@
 """Gymnasium environments of park_env and their registration.
 
 Importing this package (``import park_env`` does) registers the ids in :data:`ENV_IDS`
-with Gymnasium; the environment module itself is imported only when an env is made::
+with Gymnasium::
 
     import gymnasium as gym
     import park_env  # noqa: F401  (registers the ids)
@@ -22,6 +22,8 @@ from types import MappingProxyType
 from typing import Any
 
 import gymnasium
+
+from park_env.envs.parking import ParkingEnv, ParkingEnvConfig
 
 #: Default time limit of the registered ids (actions; 60 s at 5 Hz).
 MAX_EPISODE_STEPS = 300
@@ -58,15 +60,6 @@ def register_envs() -> None:
             max_episode_steps=MAX_EPISODE_STEPS,
             kwargs=kwargs,
         )
-
-
-def __getattr__(name: str) -> Any:
-    """Import the env module lazily (keeps ``import park_env`` light)."""
-    if name in ("ParkingEnv", "ParkingEnvConfig"):
-        from park_env.envs import parking
-
-        return getattr(parking, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 register_envs()

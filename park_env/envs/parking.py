@@ -9,7 +9,6 @@ rear-axle centre.
 
 from __future__ import annotations
 
-import logging
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -27,9 +26,9 @@ from park_env.geometry import CollisionChecker
 from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error, is_parked
 from park_env.kinematics import body_to_world, wrap_angle
 from park_env.scenario import Scenario, ScenarioError
+from park_env.scenario_io import load_scenario
+from park_env.scenes import SCENES
 from park_env.vehicle import Vehicle
-
-logger = logging.getLogger(__name__)
 
 SuccessTermination = Literal["is_success", "is_parked", "none"]
 _TERMINATIONS = ("is_success", "is_parked", "none")
@@ -254,8 +253,6 @@ class ParkingEnv(gym.Env):
         self.scene = scene
         self.randomize = bool(randomize) and scene is not None
         if scene is not None:
-            from park_env.scenes import SCENES
-
             if scene not in SCENES:
                 raise ValueError(f"unknown scene {scene!r}; known scenes: {', '.join(SCENES)}")
             self._make_scene = SCENES[scene].make
@@ -263,8 +260,6 @@ class ParkingEnv(gym.Env):
             self._default_instance = default = self._make_scene(None)
         else:
             if not isinstance(scenario, Scenario):
-                from park_env.scenario_io import load_scenario
-
                 scenario = load_scenario(scenario)
             self._fixed_scenario = scenario
             default = scenario
@@ -675,7 +670,7 @@ class ParkingEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to the env")
             return None
-        from park_env.envs.rendering import HumanWindow, ScenarioRenderer
+        from park_env.envs.rendering import HumanWindow, ScenarioRenderer  # pygame: on render
 
         if self._renderer is None:
             self._renderer = ScenarioRenderer(self._scenario, size=self.render_size)
