@@ -24,7 +24,7 @@ CUSP_MIN_TRAVEL_M = 0.05
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     """Wrap angles to [-pi, pi) (rad); a Python float comes back as a float."""
-    if isinstance(angle, float | int):  # scalar math: fast in the env's step
+    if isinstance(angle, float):  # scalar math: fast in the env's step
         return (angle + math.pi) % (2.0 * math.pi) - math.pi
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
@@ -65,10 +65,13 @@ def body_to_world(poses: np.ndarray, body: np.ndarray) -> np.ndarray:
     """
     poses = np.asarray(poses, dtype=float)
     body = np.asarray(body, dtype=float)
-    c, s = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
-    wx = poses[..., 0][..., None] + c * body[:, 0] - s * body[:, 1]
-    wy = poses[..., 1][..., None] + s * body[:, 0] + c * body[:, 1]
-    return np.stack([wx, wy], axis=-1)
+    heading = poses[..., 2:3]
+    c, s = np.cos(heading), np.sin(heading)
+    bx, by = body[:, 0], body[:, 1]
+    world = np.empty(poses.shape[:-1] + body.shape)  # filled in place: the env calls this
+    world[..., 0] = poses[..., 0:1] + c * bx - s * by  # every step
+    world[..., 1] = poses[..., 1:2] + s * bx + c * by
+    return world
 
 
 def arc_step(
@@ -99,6 +102,14 @@ def curvature_from_steer(steer: np.ndarray | float, vehicle: Vehicle) -> np.ndar
 def steer_from_curvature(curvature: np.ndarray | float, vehicle: Vehicle) -> np.ndarray | float:
     """Front-wheel steering angle (rad) that gives a path curvature (1/m)."""
     return np.arctan(np.asarray(curvature) * vehicle.wheelbase)
+
+
+def body_to_world_at(x: float, y: float, heading: float,
+                     body: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """:func:`body_to_world` of one pose in scalar math (the same numbers, faster for the
+    few points of one pose: the env's step calls it for every substep)."""
+    c, s = math.cos(heading), math.sin(heading)
+    return [(x + c * bx - s * by, y + s * bx + c * by) for bx, by in body]
 
 
 def footprint_corners(vehicle: Vehicle, poses: np.ndarray) -> np.ndarray:

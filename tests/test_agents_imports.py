@@ -6,6 +6,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("agents", "park_env")
 
@@ -99,3 +101,42 @@ def test_no_import_cycles() -> None:
     # a package's __init__ importing its own submodules is no cycle of concern, but none
     # of ours do: every edge counts
     assert cycles(import_graph()) == []
+
+
+def test_policies_are_used_through_the_contract_only() -> None:
+    """No ``getattr`` / ``hasattr`` probes of a policy anywhere in agents/."""
+    probes = []
+    for path in (ROOT / "agents").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                    and node.func.id in ("getattr", "hasattr") and node.args
+                    and isinstance(node.args[0], ast.Name) and "policy" in node.args[0].id):
+                probes.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert probes == []
+
+
+def test_every_policy_meets_the_contract() -> None:
+    import gymnasium as gym
+
+    import park_env  # noqa: F401  (registers the ids)
+    from agents.expert.policy import ExpertPolicy
+    from agents.policies.contract import ParkingPolicy, PolicyInfo
+    from agents.policies.sb3 import SB3Policy
+
+    policy = ExpertPolicy(gym.make("ParkEnv/PaperReverse-v0"))
+    assert isinstance(policy, ParkingPolicy)
+    assert policy.info == PolicyInfo() and not policy.done and policy.planned_poses is None
+    assert SB3Policy.info == PolicyInfo() and SB3Policy.done is False
+
+
+def test_one_dispatcher_runs_every_command(capsys) -> None:
+    from agents.__main__ import COMMANDS, main
+
+    assert main(["--help"]) == 0
+    listed = capsys.readouterr().out
+    assert all(command in listed for command in COMMANDS)
+    assert main(["teleport"]) == 2
+    for command in COMMANDS:
+        with pytest.raises(SystemExit) as exit_:
+            main([command, "--help"])
+        assert exit_.value.code == 0

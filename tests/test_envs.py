@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -374,3 +375,34 @@ def test_range_sensor_point_model_sees_wall() -> None:
     xmin, ymin, xmax, ymax = env.scenario.bounds
     assert obs["ranges"][0] == pytest.approx((xmax - x) / 50.0, rel=1e-6)  # straight ahead
     assert obs["ranges"][2] == pytest.approx((ymax - y) / 50.0, rel=1e-6)  # to the left
+
+
+def test_strict_parking_test_is_one_definition() -> None:
+    from park_env.envs.parking import ParkingEnvConfig
+    from park_env.goal import STRICT_PARKING, ParkingTolerance, is_parked
+
+    assert ParkingEnvConfig().parking_tolerance == STRICT_PARKING
+    goal = (0.0, 0.0, 0.0)
+    assert is_parked((0.09, 0.0, math.radians(2.9)), 0.04, goal)
+    assert not is_parked((0.11, 0.0, 0.0), 0.0, goal)
+    assert not is_parked((0.0, 0.0, math.radians(3.1)), 0.0, goal)
+    assert not is_parked((0.0, 0.0, 0.0), 0.06, goal)
+    assert is_parked((0.0, 0.0, 2 * math.pi), 0.0, goal)  # headings wrap
+    assert is_parked((0.5, 0.0, 0.0), 0.0, goal, ParkingTolerance(position_m=1.0))
+
+
+def test_settings_checks_name_the_field() -> None:
+    from park_env.checks import check_count, check_non_negative, check_positive
+    from park_env.vehicle import PAPER_CAR
+
+    with pytest.raises(ValueError, match="vehicle.wheelbase must be a finite positive"):
+        replace(PAPER_CAR, wheelbase=0.0)
+
+    class Owner:
+        a, b, n = 1.0, -1.0, True
+
+    check_positive(Owner(), ("a",))
+    with pytest.raises(ValueError, match="b must be a finite number >= 0"):
+        check_non_negative(Owner(), ("a", "b"))
+    with pytest.raises(ValueError, match="n must be an int >= 1"):
+        check_count(Owner(), ("n",))  # a bool is no count

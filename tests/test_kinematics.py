@@ -8,8 +8,13 @@ import numpy as np
 import pytest
 
 from park_env.kinematics import (
+    CUSP_MIN_TRAVEL_M,
     arc_step,
+    body_to_world,
+    body_to_world_at,
+    count_cusps,
     curvature_from_steer,
+    footprint_corners,
     steer_from_curvature,
     wrap_angle,
 )
@@ -123,3 +128,41 @@ def test_steer_curvature_round_trip(vehicle) -> None:
 def test_preset_turning_radii() -> None:
     assert PAPER_CAR.min_turning_radius == pytest.approx(1.0)
     assert TPCAP_CAR.min_turning_radius == pytest.approx(2.8 / math.tan(0.7))
+
+
+def test_wrap_angle_of_a_float_is_a_float_equal_to_the_array_result() -> None:
+    for angle in (0.0, 3.5, -7.2, 100.0, math.pi):
+        wrapped = wrap_angle(angle)
+        assert isinstance(wrapped, float)
+        assert wrapped == float(wrap_angle(np.array([angle]))[0])
+
+
+def test_count_cusps_ignores_short_runs_and_standing() -> None:
+    # forward 1 m, reverse 2 cm (creep: no manoeuvre), forward 1 m: no cusp
+    assert count_cusps([1, -1, 1], [1.0, 0.02, 1.0]) == 0
+    # forward, reverse, forward, each a real run: two cusps
+    assert count_cusps([1, -1, 1], [1.0, 0.5, 1.0]) == 2
+    # standing intervals neither end a run nor add travel
+    assert count_cusps([1, 0, 1, -1], [0.03, 5.0, 0.03, 1.0]) == 1
+    # an empty forward section before the reverse manoeuvre is no cusp
+    assert count_cusps([1, -1], [0.0, 2.0]) == 0
+    assert count_cusps([], []) == 0
+    assert CUSP_MIN_TRAVEL_M == 0.05
+
+
+def test_body_to_world_rotates_and_translates() -> None:
+    body = np.array([[1.0, 0.0], [0.0, 2.0]])
+    out = body_to_world(np.array([[1.0, 2.0, math.pi / 2]]), body)
+    assert out.shape == (1, 2, 2)
+    np.testing.assert_allclose(out[0], [[1.0, 3.0], [-1.0, 2.0]], atol=1e-12)
+    single = body_to_world(np.array([1.0, 2.0, math.pi / 2]), body)
+    np.testing.assert_array_equal(single, out[0])
+    np.testing.assert_array_equal(footprint_corners(PAPER_CAR, np.zeros((2, 3))),
+                                  body_to_world(np.zeros((2, 3)), PAPER_CAR.body_corners()))
+
+
+def test_body_to_world_at_is_the_scalar_form_of_body_to_world() -> None:
+    body = TPCAP_CAR.body_corners()
+    for pose in ((1.0, 2.0, 0.3), (-4.0, 0.5, -2.9), (0.0, 0.0, 0.0)):
+        scalar = body_to_world_at(*pose, [tuple(c) for c in body.tolist()])
+        assert np.array_equal(np.array(scalar), body_to_world(np.array(pose), body))

@@ -48,7 +48,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from park_env.checks import check_non_negative, check_positive
-from park_env.kinematics import arc_step, wrap_angle
+from park_env.kinematics import arc_step, count_cusps, wrap_angle
 from park_env.vehicle import Vehicle
 
 LateralLaw = Literal["lqr", "rear_feedback", "pure_pursuit"]
@@ -185,8 +185,9 @@ class Reference:
 
     @property
     def cusps(self) -> int:
-        """Number of gear changes."""
-        return len(self.segments) - 1
+        """Gear changes, counted as everywhere (:func:`park_env.kinematics.count_cusps`)."""
+        return count_cusps([seg.direction for seg in self.segments],
+                           [seg.length for seg in self.segments])
 
     @property
     def length(self) -> float:
@@ -218,7 +219,8 @@ class Reference:
                 gear comes from the displacement along the heading.
             curvature: path curvature at each sample (1/m); derived from the headings
                 when ``None``.
-            min_travel_m: stretches shorter than this merge into their neighbours.
+            min_travel_m: stretches shorter than this merge into their neighbours (the
+                segments to track; :attr:`cusps` counts gear changes as everywhere).
 
         Raises:
             ValueError: fewer than two samples, non-finite values, or no motion.

@@ -20,11 +20,12 @@ Parallelism: episodes run in ``--workers`` worker processes (default: all cores;
 runs in this process), or as Ray actors with ``--ray ADDRESS`` (``local`` starts a
 local Ray instance, ``auto`` joins the cluster this machine belongs to; cluster nodes
 need this package installed). Each worker builds one env and one expert and returns
-whole episodes; before each episode the expert drops its solvers' warm data
-(:meth:`~agents.expert.policy.ExpertPolicy.forget_solver_state`), so an episode depends only
-on its seed, and the parent writes the episodes in seed order: the same seed gives the
-same dataset whatever the number of workers (unless a planning call hits its wall-clock
-``time_budget_s``, which a loaded machine can change).
+whole episodes; at each episode's reset the expert drops its solvers' warm data
+(:meth:`~agents.expert.policy.ExpertPolicy.reset`, made with
+``forget_solver_state_on_reset``), so an episode depends only on its seed, and the
+parent writes the episodes in seed order: the same seed gives the same dataset whatever
+the number of workers (unless a planning call hits its wall-clock ``time_budget_s``,
+which a loaded machine can change).
 
 Nothing half-written is left behind: episodes are kept in memory until all are done,
 then written into a staging directory under the Minari datasets root
@@ -630,7 +631,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cli.add_settings_flags(parser)
     parser.add_argument("--policy-factory", metavar="MODULE:CALLABLE",
                         help="record this policy instead of the expert: CALLABLE(env) -> "
-                             "policy, called as policy(obs)")
+                             "agents.policies.contract.ParkingPolicy")
     parser.add_argument("--workers", type=int,
                         help="worker processes (default: all cores; 1: no subprocess); "
                              "with --ray: Ray actors (default: the cluster's CPUs)")

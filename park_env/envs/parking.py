@@ -24,7 +24,7 @@ from gymnasium import spaces
 from park_env.checks import check_positive
 from park_env.geometry import CollisionChecker
 from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error, is_parked
-from park_env.kinematics import body_to_world, wrap_angle
+from park_env.kinematics import body_to_world, body_to_world_at, wrap_angle
 from park_env.scenario import Scenario, ScenarioError
 from park_env.scenario_io import load_scenario
 from park_env.scenes import SCENES
@@ -240,6 +240,7 @@ class ParkingEnv(gym.Env):
     ) -> None:
         super().__init__()
         self.config = ParkingEnvConfig(**config)
+        self._parking_tolerance = self.config.parking_tolerance
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "
@@ -362,6 +363,7 @@ class ParkingEnv(gym.Env):
         self._point_model = scenario.collision_model == "point"
         self._has_obstacles = not checker.obstacles.is_empty
         self._body = vehicle.body_corners()
+        self._body_list = [tuple(c) for c in self._body.tolist()]
         self._bounds = scenario.bounds
 
         gx, gy, gh = scenario.goal
@@ -472,8 +474,7 @@ class ParkingEnv(gym.Env):
                     k = int(np.argmax(hits))
                     first = k if first is None else min(first, k)
             return first
-        all_corners = self._corners(np.array(poses))
-        corner_lists = all_corners.tolist()
+        corner_lists = [body_to_world_at(x, y, h, self._body_list) for x, y, h in poses]
         self._last_corners = corner_lists[-1]
         first = None
         if bounds is not None:
@@ -482,7 +483,7 @@ class ParkingEnv(gym.Env):
                 if not all(x0 <= cx <= x1 and y0 <= cy <= y1 for cx, cy in corners):
                     first = k
                     break
-        self._last_shapes = shapely.polygons(all_corners)
+        self._last_shapes = shapely.polygons(np.array(corner_lists))
         if self._has_obstacles:
             hits = shapely.intersects(self._checker.obstacles, self._last_shapes)
             if hits.any():
@@ -655,7 +656,7 @@ class ParkingEnv(gym.Env):
         return {
             "is_success": goal_reward > -cfg.success_goal_reward,
             "is_parked": is_parked((self._x, self._y, self._h), self._v, self._goal,
-                                   cfg.parking_tolerance),
+                                   self._parking_tolerance),
             "crashed": self._crashed,
             "clearance": self._clearance(),
             "position_error_m": position_error,
