@@ -107,21 +107,29 @@ def _generator(
 
 
 # ---------------------------------------------------------------------------- paper scenes
+def _paper_gap(name: str, start: Pose, goal: Pose, half_gap: float, half_width: float,
+               height: float) -> Scenario:
+    """A paper scene: PAPER_CAR, point model, bounds (-w, 0, w, height) and a 2 m deep
+    gap at x in [-half_gap, half_gap] between the blocks [-w, -half_gap] x [0, 2] and
+    [half_gap, w] x [0, 2] (``w = half_width``, m)."""
+    return Scenario(
+        start=start,
+        goal=goal,
+        vehicle=PAPER_CAR,
+        obstacles=(_box(-half_width, 0.0, -half_gap, 2.0), _box(half_gap, 0.0, half_width, 2.0)),
+        bounds=(-half_width, 0.0, half_width, height),
+        collision_model="point",
+        name=name,
+    )
+
+
 def _paper_reverse(start: Pose) -> Scenario:
     """The paper's reverse parking: a 2 m wide, 2 m deep gap (b = 1 m) at x in [-1, 1].
 
     PAPER_CAR, point model, bounds (-8, 0, 8, 5); blocks [-8, -1] x [0, 2] and
     [1, 8] x [0, 2]; goal (0, 1, pi/2), reversed in with the nose out.
     """
-    return Scenario(
-        start=start,
-        goal=(0.0, 1.0, math.pi / 2),
-        vehicle=PAPER_CAR,
-        obstacles=(_box(-8.0, 0.0, -1.0, 2.0), _box(1.0, 0.0, 8.0, 2.0)),
-        bounds=(-8.0, 0.0, 8.0, 5.0),
-        collision_model="point",
-        name="paper_reverse",
-    )
+    return _paper_gap("paper_reverse", start, (0.0, 1.0, math.pi / 2), 1.0, 8.0, 5.0)
 
 
 def _paper_reverse_random(rng: np.random.Generator) -> Scenario:
@@ -139,15 +147,7 @@ def _paper_parallel(start: Pose) -> Scenario:
     PAPER_CAR, point model, bounds (-10, 0, 10, 6); blocks [-10, -2.5] x [0, 2] and
     [2.5, 10] x [0, 2]; goal (-1, 1, 0).
     """
-    return Scenario(
-        start=start,
-        goal=(-1.0, 1.0, 0.0),
-        vehicle=PAPER_CAR,
-        obstacles=(_box(-10.0, 0.0, -2.5, 2.0), _box(2.5, 0.0, 10.0, 2.0)),
-        bounds=(-10.0, 0.0, 10.0, 6.0),
-        collision_model="point",
-        name="paper_parallel",
-    )
+    return _paper_gap("paper_parallel", start, (-1.0, 1.0, 0.0), 2.5, 10.0, 6.0)
 
 
 def _paper_parallel_random(rng: np.random.Generator) -> Scenario:

@@ -30,6 +30,8 @@ import numpy as np
 import pygame
 from PIL import Image
 
+from park_env.checks import check_count, check_non_negative, check_positive
+
 log = logging.getLogger(__name__)
 
 #: File suffixes :func:`write_video` can write.
@@ -63,14 +65,10 @@ class VideoSettings:
     hold_s: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.max_frames < 2:
-            raise ValueError(f"max_frames must be >= 2, got {self.max_frames}")
-        if self.max_width < 16:
-            raise ValueError(f"max_width must be >= 16 px, got {self.max_width}")
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise ValueError(f"fps must be a positive number, got {self.fps!r}")
-        if not (np.isfinite(self.hold_s) and self.hold_s >= 0):
-            raise ValueError(f"hold_s must be >= 0, got {self.hold_s!r}")
+        check_count(self, ("max_frames",), minimum=2)
+        check_count(self, ("max_width",), minimum=16)  # px
+        check_positive(self, ("fps",))
+        check_non_negative(self, ("hold_s",))
 
     def recorded_episodes(self, total: int) -> int:
         """How many of ``total`` episodes go into the file."""
