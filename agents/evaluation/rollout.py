@@ -47,7 +47,12 @@ STANDING_STEP_M = 1e-4
 
 @dataclass(frozen=True)
 class EpisodeResult:
-    """One evaluated episode (lengths in m, times in s, angles in deg)."""
+    """One evaluated episode (lengths in m, times in s, angles in deg; see the module doc).
+
+    ``planning_time_s`` is the planning time the policy reports (``PolicyInfo``; 0 for
+    learned policies); ``policy_time_s`` is the wall time of every ``policy(obs)`` call,
+    measured here for every policy.
+    """
 
     seed: int
     success: bool

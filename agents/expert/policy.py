@@ -247,11 +247,6 @@ class ExpertPolicy:
             else None
 
     @property
-    def phase(self) -> str:
-        """``"new"``, ``"tracking"``, ``"braking"``, ``"done"`` or ``"gave_up"``."""
-        return self._episode.phase
-
-    @property
     def tracking_error(self) -> TrackingError | None:
         """The tracking errors at the last command (``None`` before the first plan)."""
         tracker = self._episode.tracker
