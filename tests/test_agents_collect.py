@@ -16,14 +16,15 @@ minari = pytest.importorskip("minari")
 pytest.importorskip("h5py")
 
 import park_env  # noqa: E402, F401  (registers the ids)
-from agents import collect as collect_mod  # noqa: E402
-from agents.collect import (  # noqa: E402
+from agents.learning import collect as collect_mod  # noqa: E402
+from agents.learning.collect import (  # noqa: E402
     CollectError,
     CollectSettings,
     DatasetExistsError,
     collect,
     main,
 )
+from agents.policies.contract import PolicyInfo  # noqa: E402
 
 ENV_ID = "ParkEnv/PaperReverse-v0"
 
@@ -71,9 +72,15 @@ class _StepPolicy:
     process (``mode="die"``)."""
 
     calls = 0
+    done = False
+    info = PolicyInfo()
+    planned_poses = None
 
     def __init__(self, mode: str) -> None:
         self.mode = mode
+
+    def reset(self) -> None:
+        pass
 
     def __call__(self, obs) -> np.ndarray:
         type(self).calls += 1

@@ -9,7 +9,6 @@ rear-axle centre.
 
 from __future__ import annotations
 
-import logging
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -22,11 +21,14 @@ import numpy as np
 import shapely
 from gymnasium import spaces
 
+from park_env.checks import check_positive
 from park_env.geometry import CollisionChecker
+from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error, is_parked
+from park_env.kinematics import body_to_world, body_to_world_at, wrap_angle
 from park_env.scenario import Scenario, ScenarioError
+from park_env.scenario_io import load_scenario
+from park_env.scenes import SCENES
 from park_env.vehicle import Vehicle
-
-logger = logging.getLogger(__name__)
 
 SuccessTermination = Literal["is_success", "is_parked", "none"]
 _TERMINATIONS = ("is_success", "is_parked", "none")
@@ -68,10 +70,16 @@ class ParkingEnvConfig:
     success_termination: SuccessTermination = "is_success"
     range_sensor_beams: int = 0
     range_sensor_max_range: float | None = None
-    parked_position_tolerance: float = 0.1
-    parked_heading_tolerance: float = math.radians(3.0)
-    parked_speed_tolerance: float = 0.05
+    parked_position_tolerance: float = STRICT_PARKING.position_m
+    parked_heading_tolerance: float = STRICT_PARKING.heading_rad
+    parked_speed_tolerance: float = STRICT_PARKING.speed
     steer_rate_limited: bool = False
+
+    @property
+    def parking_tolerance(self) -> ParkingTolerance:
+        """The ``is_parked`` tolerances as a :class:`~park_env.goal.ParkingTolerance`."""
+        return ParkingTolerance(self.parked_position_tolerance, self.parked_heading_tolerance,
+                                self.parked_speed_tolerance)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -81,7 +89,7 @@ class ParkingEnvConfig:
             raise ValueError(f"observation_scales must be positive, got {self.observation_scales}")
         if any(w < 0 for w in self.reward_weights):
             raise ValueError(f"reward_weights must be >= 0, got {self.reward_weights}")
-        _positive(self.policy_dt, "policy_dt")
+        check_positive(self, ("policy_dt",))
         if not (isinstance(self.simulation_substeps, int) and self.simulation_substeps >= 1):
             raise ValueError(
                 f"simulation_substeps must be an int >= 1, got {self.simulation_substeps!r}"
@@ -97,15 +105,14 @@ class ParkingEnvConfig:
                 f"range_sensor_beams must be an int >= 0, got {self.range_sensor_beams!r}"
             )
         if self.range_sensor_max_range is not None:
-            _positive(self.range_sensor_max_range, "range_sensor_max_range")
+            check_positive(self, ("range_sensor_max_range",))
         if self.success_termination not in _TERMINATIONS:
             raise ValueError(
                 f"success_termination must be one of {_TERMINATIONS}, "
                 f"got {self.success_termination!r}"
             )
-        for name in ("success_goal_reward", "parked_position_tolerance",
-                     "parked_heading_tolerance", "parked_speed_tolerance"):
-            _positive(getattr(self, name), name)
+        check_positive(self, ("success_goal_reward", "parked_position_tolerance",
+                              "parked_heading_tolerance", "parked_speed_tolerance"))
         if not math.isfinite(self.collision_reward):
             raise ValueError(f"collision_reward must be finite, got {self.collision_reward!r}")
 
@@ -115,11 +122,6 @@ def _float_tuple(values: Sequence[float], name: str) -> tuple[float, ...]:
     if len(out) != 6 or not all(math.isfinite(v) for v in out):
         raise ValueError(f"{name} must be 6 finite numbers, got {values!r}")
     return out
-
-
-def _positive(value: float, name: str) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
 
 
 def _distance_and_speed(v0: float, accel: float, vmax: float, dt: float) -> tuple[float, float]:
@@ -238,6 +240,7 @@ class ParkingEnv(gym.Env):
     ) -> None:
         super().__init__()
         self.config = ParkingEnvConfig(**config)
+        self._parking_tolerance = self.config.parking_tolerance
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "
@@ -251,8 +254,6 @@ class ParkingEnv(gym.Env):
         self.scene = scene
         self.randomize = bool(randomize) and scene is not None
         if scene is not None:
-            from park_env.scenes import SCENES
-
             if scene not in SCENES:
                 raise ValueError(f"unknown scene {scene!r}; known scenes: {', '.join(SCENES)}")
             self._make_scene = SCENES[scene].make
@@ -260,8 +261,6 @@ class ParkingEnv(gym.Env):
             self._default_instance = default = self._make_scene(None)
         else:
             if not isinstance(scenario, Scenario):
-                from park_env.scenario_io import load_scenario
-
                 scenario = load_scenario(scenario)
             self._fixed_scenario = scenario
             default = scenario
@@ -385,7 +384,7 @@ class ParkingEnv(gym.Env):
         if self._renderer is not None and self._renderer.scenario is not scenario:
             self._renderer = None
         self._x, self._y = float(scenario.start[0]), float(scenario.start[1])
-        self._h = _wrap(float(scenario.start[2]))
+        self._h = wrap_angle(float(scenario.start[2]))
         self._v = 0.0
         self._steer = 0.0
         self._steps = 0
@@ -426,11 +425,7 @@ class ParkingEnv(gym.Env):
     # ------------------------------------------------------------------ geometry
     def _corners(self, poses: np.ndarray) -> np.ndarray:
         """Body corners (N, 4, 2) of poses (N, 3)."""
-        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-        bx, by = self._body[:, 0], self._body[:, 1]
-        return np.stack(
-            [poses[:, 0:1] + c * bx - s * by, poses[:, 1:2] + s * bx + c * by], axis=-1
-        )
+        return body_to_world(poses, self._body)
 
     def _collisions(self, poses: np.ndarray) -> np.ndarray:
         """Per pose (N, 3): in collision (same answer as ``CollisionChecker.collides``)."""
@@ -479,7 +474,7 @@ class ParkingEnv(gym.Env):
                     k = int(np.argmax(hits))
                     first = k if first is None else min(first, k)
             return first
-        corner_lists = [self._body_corners_at(x, y, h) for x, y, h in poses]
+        corner_lists = [body_to_world_at(x, y, h, self._body_list) for x, y, h in poses]
         self._last_corners = corner_lists[-1]
         first = None
         if bounds is not None:
@@ -495,11 +490,6 @@ class ParkingEnv(gym.Env):
                 k = int(np.argmax(hits))
                 first = k if first is None else min(first, k)
         return first
-
-    def _body_corners_at(self, x: float, y: float, h: float) -> list[tuple[float, float]]:
-        """Body corners in the world at pose (x, y, h), CCW from rear right (m)."""
-        c, s = math.cos(h), math.sin(h)
-        return [(x + c * bx - s * by, y + s * bx + c * by) for bx, by in self._body_list]
 
     def _clearance(self) -> float:
         """Clearance (m) of the current pose; call right after ``_collisions`` on it."""
@@ -608,7 +598,7 @@ class ParkingEnv(gym.Env):
         else:
             self._crashed = True  # the car stops at the first colliding substep
         self._x, self._y, h = poses[last]
-        self._h = _wrap(h)
+        self._h = wrap_angle(h)
         self._v = 0.0 if self._crashed else speeds[last]
         self._steer = steer
         self._steps += 1
@@ -658,22 +648,19 @@ class ParkingEnv(gym.Env):
     def _info(self, obs: dict[str, np.ndarray]) -> dict[str, Any]:
         gx, gy, gh = self._goal
         position_error = math.hypot(self._x - gx, self._y - gy)
-        heading_error = abs(_wrap(self._h - gh))
+        heading_err = heading_error(self._h, gh)
         goal_reward = self._goal_reward = float(
             self.compute_reward(obs["achieved_goal"], obs["desired_goal"], None)
         )
         cfg = self.config
         return {
             "is_success": goal_reward > -cfg.success_goal_reward,
-            "is_parked": (
-                position_error <= cfg.parked_position_tolerance
-                and heading_error <= cfg.parked_heading_tolerance
-                and abs(self._v) <= cfg.parked_speed_tolerance
-            ),
+            "is_parked": is_parked((self._x, self._y, self._h), self._v, self._goal,
+                                   self._parking_tolerance),
             "crashed": self._crashed,
             "clearance": self._clearance(),
             "position_error_m": position_error,
-            "heading_error_rad": heading_error,
+            "heading_error_rad": heading_err,
             "speed": self._v,
             "steer": self._steer,
         }
@@ -684,7 +671,7 @@ class ParkingEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to the env")
             return None
-        from park_env.envs.rendering import HumanWindow, ScenarioRenderer
+        from park_env.envs.rendering import HumanWindow, ScenarioRenderer  # pygame: on render
 
         if self._renderer is None:
             self._renderer = ScenarioRenderer(self._scenario, size=self.render_size)
@@ -718,7 +705,3 @@ def _arc(x: float, y: float, h: float, ds: float, kappa: float) -> tuple[float, 
     mid = h + half
     return x + chord * math.cos(mid), y + chord * math.sin(mid), h + dth
 
-
-def _wrap(angle: float) -> float:
-    """Wrap an angle to [-pi, pi) (rad)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

@@ -10,8 +10,8 @@
 On the first call of each episode (a reset is detected from the env's step counter and
 episode objects, from SB3's ``episode_start``, or signalled by :meth:`ExpertPolicy.reset`)
 the policy reads the true start, goal, walls and parked cars through an adapter
-(:mod:`agents.adapters`), plans with :class:`planner.Planner` (footprint model, as the
-scenario says) and tracks the plan with :class:`~agents.tracking.TrackingController`.
+(:mod:`agents.expert.adapters`), plans with :class:`planner.Planner` (footprint model, as the
+scenario says) and tracks the plan with :class:`~agents.expert.tracking.TrackingController`.
 
 * A plan that does not converge is retried with the fallbacks of
   :attr:`ExpertSettings.fallbacks` (linear warm start, more sections, a larger time
@@ -23,7 +23,8 @@ scenario says) and tracks the plan with :class:`~agents.tracking.TrackingControl
 * After giving up the car brakes and stays stopped.
 
 Nothing here raises into the rollout loop: planner errors become statuses, reported in
-:attr:`ExpertPolicy.last_info` together with planning times and tracking errors.
+:attr:`ExpertPolicy.info` (:class:`~agents.policies.contract.PolicyInfo`) together with
+the planning times; :attr:`ExpertPolicy.tracking_error` gives the tracking errors.
 """
 
 from __future__ import annotations
@@ -38,8 +39,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.adapters import EnvAdapter, EnvReadError, make_adapter
-from agents.tracking import TrackerSettings, TrackingController, VehicleState
+from agents.expert.adapters import EnvAdapter, EnvReadError, make_adapter
+from agents.expert.tracking import TrackerSettings, TrackingController, TrackingError, VehicleState
+from agents.policies.contract import PlanRecord, PolicyInfo
+from park_env.checks import check_positive
 from park_env.scenario import Scenario
 from planner import Plan, Planner, PlannerSettings
 
@@ -66,11 +69,8 @@ class ExpertSettings:
         curvature_margin: fraction of the car's largest curvature withheld from the
             planner (it plans with ``(1 - margin) * max_curvature``), so the tracker
             keeps steering authority to correct errors on full-lock arcs. A fallback
-            entry may override it (``{"curvature_margin": 0.0}``). On 20 seeded
-            parking-v0 episodes, margin 0.08 vs 0: final error 0.020 vs 0.031 m mean,
-            0.43 vs 1.62 deg max, corrective plans 0 vs 15 % of episodes
-            (``python -m agents.evaluate --env parking-v0 --episodes 20 --seed 0
-            --expert '{"curvature_margin": 0.0}'``).
+            entry may override it (``{"curvature_margin": 0.0}``). The README's Agents
+            section gives its measured effect.
         max_planning_time_s: a safety net: wall time (s) after which no further
             fallback is tried for the same planning event (the plans themselves never
             depend on wall time; this fires only on a machine far slower than usual).
@@ -83,7 +83,7 @@ class ExpertSettings:
             the first entry is normally ``{}`` (the settings as given).
         stop_speed: speed below which the car counts as stopped before replanning (m/s).
         compensate_discretisation: let the highway-env adapter model that env's Euler
-            substeps (see :class:`agents.adapters.HighwayEnvAdapter`).
+            substeps (see :class:`agents.expert.adapters.HighwayEnvAdapter`).
         accept_unconverged: use a non-converged plan that is collision-free and ends
             within ``unconverged_goal_error_m`` of the goal when every fallback failed.
         unconverged_goal_error_m: see ``accept_unconverged`` (m).
@@ -102,11 +102,8 @@ class ExpertSettings:
     unconverged_goal_error_m: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("replan_error_m", "replan_heading_rad", "stop_speed",
-                     "unconverged_goal_error_m", "max_planning_time_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+        check_positive(self, ("replan_error_m", "replan_heading_rad", "stop_speed",
+                              "unconverged_goal_error_m", "max_planning_time_s"))
         if not (0.0 <= self.curvature_margin < 1.0):
             raise ValueError(f"curvature_margin must be in [0, 1), got {self.curvature_margin!r}")
         if self.max_replans < 0 or self.goal_corrections < 0:
@@ -131,7 +128,7 @@ class _Episode:
     planning_time_s: float = 0.0
     pending: str = ""  # why the car is braking: "replan" | "correct"
     gave_up_reason: str | None = None
-    plans: list[dict[str, Any]] = field(default_factory=list)
+    plans: list[PlanRecord] = field(default_factory=list)
 
 
 class ExpertPolicy:
@@ -143,9 +140,9 @@ class ExpertPolicy:
         replan_error_m: shortcut for ``settings.replan_error_m`` (m).
         tracker_settings: settings of the tracking controller.
         settings: the policy's own settings (:class:`ExpertSettings`).
-        adapter: a ready adapter (default: :func:`agents.adapters.make_adapter`).
+        adapter: a ready adapter (default: :func:`agents.expert.adapters.make_adapter`).
         planner: the planner to call (default: a ``Planner(planner_settings)``), e.g.
-            :class:`agents.methods.ObstacleBlindPlanner`.
+            :class:`agents.benchmark.methods.ObstacleBlindPlanner`.
 
     Raises:
         EnvReadError: the env's internals cannot be read (raised here, at construction,
@@ -168,13 +165,11 @@ class ExpertPolicy:
             self.settings = replace(self.settings, replan_error_m=float(replan_error_m))
         self.planner_settings = planner_settings or PlannerSettings()
         self.tracker_settings = tracker_settings or TrackerSettings()
-        # one per policy: it caches the built subproblems
         self.planner = planner or Planner(self.planner_settings)
         self._adapter = adapter
         if adapter is None and _ready(env):
             self._adapter = make_adapter(env, self.settings.compensate_discretisation)
         self._episode = _Episode()
-        self.last_info: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ policy API
     def predict(
@@ -217,6 +212,28 @@ class ExpertPolicy:
         """The policy has finished the episode (parked or given up) and holds still."""
         return self._episode.phase in ("done", "gave_up")
 
+    @property
+    def planned_poses(self) -> np.ndarray | None:
+        """Rear-axle poses (N, 3) of the plan being tracked, or ``None``."""
+        plan = self._episode.plan
+        return plan.trajectory.poses if plan is not None and plan.trajectory is not None \
+            else None
+
+    @property
+    def tracking_error(self) -> TrackingError | None:
+        """The tracking errors at the last command (``None`` before the first plan)."""
+        tracker = self._episode.tracker
+        return tracker.error if tracker is not None else None
+
+    @property
+    def info(self) -> PolicyInfo:
+        """What the policy did this episode: planning calls and time, replans, giving up."""
+        ep = self._episode
+        return PolicyInfo(
+            planning_time_s=ep.planning_time_s, planner_calls=ep.planner_calls,
+            replans=ep.replans, corrections=ep.corrections, gave_up=ep.phase == "gave_up",
+            gave_up_reason=ep.gave_up_reason or "", plans=tuple(ep.plans))
+
     # ------------------------------------------------------------------ internals
     def _act(self) -> np.ndarray:
         adapter = self.adapter
@@ -230,7 +247,6 @@ class ExpertPolicy:
         ep.steps = steps
         state = adapter.state()
         accel, steer = self._control(adapter, state)
-        self._update_info(state)
         return adapter.action(accel, steer)
 
     def _start(self, adapter: EnvAdapter) -> None:
@@ -296,7 +312,7 @@ class ExpertPolicy:
         plan = self._plan_with_fallbacks(scenario, why)
         if plan is None:
             if why != "correct":
-                self._give_up(ep.plans[-1]["reason"] if ep.plans else "no plan")
+                self._give_up(ep.plans[-1].reason if ep.plans else "no plan")
             return False
         try:
             ep.tracker = TrackingController.from_plan(plan, adapter.vehicle, adapter.dt,
@@ -336,12 +352,8 @@ class ExpertPolicy:
             elapsed = time.perf_counter() - t0
             ep.planner_calls += 1
             ep.planning_time_s += elapsed
-            record = {
-                "why": why, "fallback": index, "changes": dict(changes),
-                "status": plan.status, "reason": plan.reason, "time_s": elapsed,
-                "path_length_m": plan.path_length_m, "cusps": plan.cusps,
-            }
-            ep.plans.append(record)
+            ep.plans.append(PlanRecord(why, index, dict(changes), plan.status, plan.reason,
+                                       elapsed, plan.path_length_m, plan.cusps))
             log.info("plan (%s, fallback %d %s): %s — %s in %.2f s", why, index, changes,
                      plan.status, plan.reason, elapsed)
             if plan.converged and plan.trajectory is not None:
@@ -364,31 +376,6 @@ class ExpertPolicy:
         ep.phase = "gave_up"
         ep.plan = None
         ep.gave_up_reason = reason
-
-    def _update_info(self, state: VehicleState) -> None:
-        ep = self._episode
-        last = ep.plans[-1] if ep.plans else {}
-        err = ep.tracker.error if ep.tracker is not None else None
-        self.last_info = {
-            "phase": ep.phase,
-            "plan_status": last.get("status"),
-            "plan_reason": last.get("reason"),
-            "planning_time_s": last.get("time_s", 0.0),
-            "planning_time_total_s": ep.planning_time_s,
-            "planner_calls": ep.planner_calls,
-            "replans": ep.replans,
-            "corrections": ep.corrections,
-            "fallback": last.get("fallback"),
-            "plan_path_length_m": ep.plan.path_length_m if ep.plan is not None else math.nan,
-            "plan_cusps": ep.plan.cusps if ep.plan is not None else 0,
-            "tracking_lateral_error_m": err.lateral_m if err is not None else math.nan,
-            "tracking_heading_error_rad": err.heading_rad if err is not None else math.nan,
-            "segment": err.segment if err is not None else 0,
-            "speed": state.speed,
-            "gave_up": ep.phase == "gave_up",
-            "gave_up_reason": ep.gave_up_reason,
-            "plans": list(ep.plans),
-        }
 
 
 def _with_curvature_margin(scenario: Scenario, margin: float) -> Scenario:

@@ -28,16 +28,12 @@ segment is tracked by path (nearest point), not by time:
     when reversing), look-ahead ``lookahead_min_m + lookahead_gain * |v|``; no
     feedforward.
 
-  Measured with ``python -m agents.evaluate --env ENV --episodes 20 --seed 0 --tracker
-  '{"lateral_law": LAW}'``: ``lqr`` and ``rear_feedback`` park every episode of
-  ParkEnv/PaperReverse-v0, ParkEnv/Bay-v0 and highway-env parking-v0 with final errors
-  of 2-3 mm (park_env) and about 2 cm (highway-env); ``pure_pursuit`` cuts corners on
-  arcs (2-4 deg final heading error; strict parking 40 %, 60 %, 25 %; 25 % crashes in
-  the bay). The two feedback laws share the linearisation and differ little; ``lqr`` is
-  the default for its step-length-aware gain and its prediction.
+  The two feedback laws share the linearisation; ``lqr`` is the default for its
+  step-length-aware gain and its prediction (the README's Agents section compares the
+  three laws, measured).
 
 The controller works in physical units (m/s^2 and rad); an adapter of
-:mod:`agents.adapters` maps them to an env's normalised actions.
+:mod:`agents.expert.adapters` maps them to an env's normalised actions.
 """
 
 from __future__ import annotations
@@ -49,8 +45,10 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
-from park_env.kinematics import arc_step, wrap_angle
+from park_env.checks import check_non_negative, check_positive
+from park_env.kinematics import arc_step, count_cusps, wrap_angle
 from park_env.vehicle import Vehicle
 
 LateralLaw = Literal["lqr", "rear_feedback", "pure_pursuit"]
@@ -127,16 +125,10 @@ class TrackerSettings:
             raise ValueError(
                 f"lateral_law must be one of {LATERAL_LAWS}, got {self.lateral_law!r}"
             )
-        for name in ("bandwidth", "speed_fraction", "accel_fraction", "lookahead_min_m",
-                     "cusp_tolerance_m", "goal_tolerance_m", "stop_speed",
-                     "search_back_m", "search_ahead_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
-        for name in ("damping", "lookahead_gain", "min_speed_fraction"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        check_positive(self, ("bandwidth", "speed_fraction", "accel_fraction",
+                              "lookahead_min_m", "cusp_tolerance_m", "goal_tolerance_m",
+                              "stop_speed", "search_back_m", "search_ahead_m"))
+        check_non_negative(self, ("damping", "lookahead_gain", "min_speed_fraction"))
         if self.lateral_law == "lqr" and self.damping < 1 / math.sqrt(2):
             raise ValueError(f"the LQR weights need damping >= 0.71, got {self.damping!r}")
         if self.speed_fraction > 1 or self.accel_fraction > 1 or self.min_speed_fraction > 1:
@@ -193,8 +185,9 @@ class Reference:
 
     @property
     def cusps(self) -> int:
-        """Number of gear changes."""
-        return len(self.segments) - 1
+        """Gear changes, counted as everywhere (:func:`park_env.kinematics.count_cusps`)."""
+        return count_cusps([seg.direction for seg in self.segments],
+                           [seg.length for seg in self.segments])
 
     @property
     def length(self) -> float:
@@ -226,7 +219,8 @@ class Reference:
                 gear comes from the displacement along the heading.
             curvature: path curvature at each sample (1/m); derived from the headings
                 when ``None``.
-            min_travel_m: stretches shorter than this merge into their neighbours.
+            min_travel_m: stretches shorter than this merge into their neighbours (the
+                segments to track; :attr:`cusps` counts gear changes as everywhere).
 
         Raises:
             ValueError: fewer than two samples, non-finite values, or no motion.
@@ -398,8 +392,6 @@ def _lqr_gain(h: float, q_e: float, q_theta: float, r: float) -> tuple[float, fl
     ``B = [h^2 / 2, h]'``, ``Q = diag(q_e, q_theta) h``, ``R = r h``; the LQR gain is this
     row times ``A``. Applied to the predicted next error it gives the same law.
     """
-    from scipy.linalg import solve_discrete_are
-
     A = np.array([[1.0, h], [0.0, 1.0]])
     B = np.array([[0.5 * h * h], [h]])
     Q = np.diag([q_e, q_theta]) * h
