@@ -66,9 +66,6 @@ class CollisionChecker:
         distance[self._collides(shapes)] = 0.0
         return distance
 
-    def trajectory_collides(self, poses: np.ndarray) -> bool:
-        """True when any pose of a dense trajectory (N, 3) is in collision."""
-        return bool(np.any(self.collides(poses)))
 
 
 def convex_parts(polygon: np.ndarray | list) -> list[np.ndarray]:

@@ -94,11 +94,6 @@ def arc_step(
     return np.stack([x + chord * np.cos(mid), y + chord * np.sin(mid), th + dth], axis=-1)
 
 
-def curvature_from_steer(steer: np.ndarray | float, vehicle: Vehicle) -> np.ndarray | float:
-    """Path curvature (1/m) of a front-wheel steering angle (rad)."""
-    return np.tan(steer) / vehicle.wheelbase
-
-
 def steer_from_curvature(curvature: np.ndarray | float, vehicle: Vehicle) -> np.ndarray | float:
     """Front-wheel steering angle (rad) that gives a path curvature (1/m)."""
     return np.arctan(np.asarray(curvature) * vehicle.wheelbase)

@@ -4,8 +4,8 @@
     >>> result = plan(scenario, PlannerSettings(init="rs"))
 """
 
-from planner.plan import Plan, Timings, Trajectory
 from planner.planner import Planner, plan
+from planner.result import Plan, Timings, Trajectory
 from planner.settings import CostWeights, PlannerSettings, TrustRegion
 
 __all__ = ["CostWeights", "Plan", "Planner", "PlannerSettings", "Timings", "Trajectory",

@@ -76,7 +76,7 @@ class SubproblemSolver:
         wall = time.perf_counter() - t0
         # cvxpy's own work (parameters, canonicalisation, unpacking) counts as assembly,
         # and as building on the first solve of a shape, which compiles the problem
-        own = wall - (0.0 if isinstance(found, str) else found.solve_time_s)
+        own = wall - (0.0 if isinstance(found, str) else found.solve_s)
         if new:
             self.build_s += own
             own = 0.0

@@ -8,18 +8,19 @@ import logging
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
 from park_env.scenario import Scenario, ScenarioError
-from planner.plan import Plan
+from park_env.scenario_io import load_scenario
+from park_env.scenes import SCENES, make_scene
 from planner.planner import Planner
+from planner.result import Plan
 from planner.settings import PlannerSettings
 
 
 def load_any(spec: str) -> Scenario:
     """A scenario from a JSON file, a TPCAP CSV file, or a built-in scene: ``NAME`` (its
     default instance) or ``NAME:SEED`` (a seeded draw)."""
-    from park_env.scenario_io import load_scenario
-    from park_env.scenes import SCENES, make_scene
-
     path = Path(spec)
     if path.suffix.lower() in (".json", ".csv"):
         return load_scenario(path, validate=False)  # the planner reports bad input itself
@@ -87,8 +88,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
               f"{plan.cusps} cusps -> {out}")
         return 0 if plan.converged else 1
 
-    from tqdm import tqdm
-
     out.mkdir(parents=True, exist_ok=True)
     summary = []
     for spec in tqdm(specs, desc="planning", unit="scene"):
@@ -97,7 +96,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         plot = out / f"{name}.png" if args.plot else None
         _write_plan(plan, scenario, out / f"{name}.json", plot)
         summary.append({"name": name, "status": plan.status, "reason": plan.reason,
-                        "iterations": len(plan.iterations), "solve_time_s": plan.timings.total_s,
+                        "iterations": len(plan.iterations), "planning_time_s": plan.timings.total_s,
                         "path_length_m": plan.to_dict()["path_length_m"], "cusps": plan.cusps})
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     ok = sum(s["status"] == "converged" for s in summary)
@@ -147,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"),
                    help="instead of running: list the cases whose status or path length "
                    "differ between two bench.json files")
-    b.set_defaults(func=lambda a: __import__("planner.bench", fromlist=["main"]).main(a))
+    b.set_defaults(func=lambda a: __import__("planner.planner_bench", fromlist=["main"]).main(a))
 
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,

@@ -78,12 +78,12 @@ class Columns:
     nu_minus: np.ndarray
     buf: np.ndarray | None
 
-    def point(self, z: np.ndarray, cost: float, solve_time_s: float,
+    def point(self, z: np.ndarray, cost: float, solve_s: float,
               iterations: int) -> ScaledPoint:
         """The subproblem's variables read out of a solution vector."""
         buf = np.zeros(self.nu_plus.shape[0]) if self.buf is None else z[self.buf]
         return ScaledPoint(z[self.X], z[self.U], z[self.sigma],
-                           z[self.nu_plus] - z[self.nu_minus], buf, cost, solve_time_s,
+                           z[self.nu_plus] - z[self.nu_minus], buf, cost, solve_s,
                            iterations)
 
 

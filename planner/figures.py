@@ -85,11 +85,12 @@ def main(args) -> int:
         report[f"{name}_whole_car"] = plan.to_dict()
     plt.close("all")
 
-    summary = {k: {f: v[f] for f in ("status", "iterations", "solve_time_s", "path_length_m",
+    summary = {k: {f: v[f] for f in ("status", "iterations", "planning_time_s", "path_length_m",
                                       "cusps", "min_clearance_m")} for k, v in report.items()}
     (out / "figures.json").write_text(json.dumps(summary, indent=2))
     for name, s in summary.items():
         print(f"{name:14s} {s['status']:10s} {s['iterations']:3d} it  "
-              f"{s['solve_time_s'] * 1e3:6.0f} ms  {s['path_length_m']:.2f} m  {s['cusps']} cusps")
+              f"{s['planning_time_s'] * 1e3:6.0f} ms  {s['path_length_m']:.2f} m  "
+              f"{s['cusps']} cusps")
     print(f"figures -> {out}")
     return 0 if all(s["status"] == "converged" for s in summary.values()) else 1

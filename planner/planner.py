@@ -26,7 +26,7 @@ from planner.constraints import KeepOutZones, PaperReverseTrigger, WorkspaceBoun
 from planner.constraints.rows import RowProvider
 from planner.discretisation import Layout
 from planner.model import KinematicCar
-from planner.plan import Plan, Timings, count_cusps, resimulate
+from planner.result import Plan, Timings, count_cusps, resimulate
 from planner.scvx import ScvxResult, run_scvx, safety_net_reason
 from planner.settings import PlannerSettings
 from planner.subproblem import SubproblemSetup
@@ -186,9 +186,9 @@ class Planner:
                     break
                 # Repair: the path is clear at nodes but not between them. Widen the
                 # margin first (cheap), then also add nodes; warm-start from this result.
-                margin = 2 * margin + 0.03
+                margin = settings.repair_margin_growth * margin + settings.repair_margin_step_m
                 if repair >= 1:
-                    nodes = current.nodes_per_section * 3 // 2
+                    nodes = int(current.nodes_per_section * settings.repair_node_growth)
                     current = current.with_(nodes_per_section=next(
                         (k for k in NODE_COUNTS if k >= nodes), nodes))
                 guess = _refine(result.X, result.U, result.sigma, guess,

@@ -13,7 +13,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from park_env.kinematics import footprint_corners  # noqa: E402
 from park_env.scenario import Scenario  # noqa: E402
-from planner.plan import Plan  # noqa: E402
+from planner.result import Plan  # noqa: E402
 
 SECTION_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 

@@ -116,6 +116,7 @@ def run_scvx(
         tr = replace(tr, maximum=min(tr.maximum, tr.maximum_cold))
     records: list[IterationRecord] = []
     status, reason = "iteration_limit", f"not converged in {settings.max_iterations} iterations"
+    log.debug("%s", TABLE_HEADER)
     for it in range(1, settings.max_iterations + 1):
         t_iteration = time.perf_counter()
         if t_iteration > deadline:
@@ -145,26 +146,21 @@ def run_scvx(
         if decision.accepted:
             X, U, sigma, current = sol.X, sol.U, sol.sigma, candidate
             t0 = time.perf_counter()
-            verdict = _judge(setup, settings, current, X, U, sigma, step, predicted, scale,
-                             smooth_gain)
+            verdict = stopping_test(setup, settings, current, X, U, sigma, step, predicted,
+                                    scale, smooth_gain)
             discretise_s += time.perf_counter() - t0
         records.append(IterationRecord(
             it, candidate.merit, float(predicted), float(actual), float(ratio),
             float(candidate.defect.max()), float(candidate.violation.max()), float(radius),
-            step, decision.accepted, point.iterations, assembly_s, point.solve_time_s,
+            step, decision.accepted, point.iterations, assembly_s, point.solve_s,
             discretise_s, time.perf_counter() - t_iteration,
         ))
-        log.debug("it %2d merit %.4g pred %.3g ratio %.3f defect %.2e viol %.2e radius %.3g %s",
-                  it, candidate.merit, predicted, ratio, candidate.defect.max(),
-                  candidate.violation.max(), radius,
-                  "accept" if decision.accepted else "reject")
+        log.debug("%s", _table_row(records[-1]))
         if verdict is not None:
             status, reason = verdict[0], verdict[1].format(it=it)
             break
         radius = decision.radius
-        floor = tr.minimum
-        if (len(records) >= 2 and not records[-1].accepted and not records[-2].accepted
-                and records[-2].trust_radius <= floor and radius <= floor):
+        if trust_region_collapsed(records, radius, tr.minimum):
             status, reason = "infeasible", "trust region collapsed: no step improves the merit"
             break
     return ScvxResult(X, U, sigma, status, reason, tuple(records))
@@ -182,27 +178,61 @@ def _dynamically_feasible(setup: SubproblemSetup, settings: PlannerSettings, X: 
                 and np.all(np.abs(end[2:] - X[-1, 2:]) <= settings.end_tolerance_m))
 
 
-def _judge(setup: SubproblemSetup, settings: PlannerSettings, current: Evaluation,
-           X: np.ndarray, U: np.ndarray, sigma: np.ndarray, step: float, predicted: float,
-           scale: float, smooth_gain: float) -> tuple[str, str] | None:
-    """The stopping test after an accepted step: ``(status, reason)`` or None to go on."""
+def little_to_gain(settings: PlannerSettings, current: Evaluation, step: float,
+                   predicted: float, scale: float, smooth_gain: float) -> bool:
+    """A small step, or a small predicted decrease of the merit or of its smooth part."""
+    return (step <= settings.step_tolerance
+            or predicted <= settings.cost_tolerance * scale
+            or abs(smooth_gain) <= settings.cost_tolerance * max(abs(current.smooth), 1e-9))
+
+
+def stationary(settings: PlannerSettings, predicted: float, scale: float) -> bool:
+    """The subproblem predicts (almost) no decrease of the merit: SCvx has stopped."""
+    return predicted <= settings.stationary_tolerance * scale
+
+
+def trust_region_collapsed(records: list[IterationRecord], radius: float,
+                           floor: float) -> bool:
+    """The last two steps were rejected at the smallest radius, and it stays there."""
+    return (len(records) >= 2 and not records[-1].accepted and not records[-2].accepted
+            and records[-2].trust_radius <= floor and radius <= floor)
+
+
+def stopping_test(setup: SubproblemSetup, settings: PlannerSettings, current: Evaluation,
+                  X: np.ndarray, U: np.ndarray, sigma: np.ndarray, step: float,
+                  predicted: float, scale: float, smooth_gain: float) -> tuple[str, str] | None:
+    """After an accepted step: ``(status, reason)`` to stop with, or None to go on.
+
+    Converged when little is left to gain and the path is feasible (clear at the nodes
+    and dynamically feasible); converged too when stationary with every defect within
+    tolerance (the re-simulated end may then miss ``end_tolerance_m``); stalled when
+    stationary otherwise.
+    """
     Dx = setup.scaling.Dx
-    small = (step <= settings.step_tolerance
-             or predicted <= settings.cost_tolerance * scale
-             or abs(smooth_gain) <= settings.cost_tolerance * max(abs(current.smooth), 1e-9))
     clear = current.violation.max() <= settings.violation_tolerance
-    if small and clear and _dynamically_feasible(setup, settings, X, U, sigma, current.defect):
+    if (little_to_gain(settings, current, step, predicted, scale, smooth_gain) and clear
+            and _dynamically_feasible(setup, settings, X, U, sigma, current.defect)):
         return "converged", "converged in {it} iterations"
-    stationary = predicted <= 1e-4 * scale
-    if stationary and clear and (
-            np.max(current.defect * Dx[None, :]) <= settings.defect_tolerance):
+    if not stationary(settings, predicted, scale):
+        return None
+    if clear and np.max(current.defect * Dx[None, :]) <= settings.defect_tolerance:
         return "converged", ("converged in {it} iterations (stationary; re-simulated end "
                              "error above end_tolerance_m)")
-    if stationary:
-        return "infeasible", (f"stalled with dynamics defect "
-                              f"{np.max(current.defect * Dx):.2e} and constraint violation "
-                              f"{current.violation.max():.2e} m: the goal may be unreachable")
-    return None
+    return "infeasible", (f"stalled with dynamics defect {np.max(current.defect * Dx):.2e} "
+                          f"and constraint violation {current.violation.max():.2e} m: the "
+                          "goal may be unreachable")
+
+
+#: The iteration table logged at DEBUG (``python -m planner -v plan ...``).
+TABLE_HEADER = (" it      merit  predicted     actual  ratio   defect violation  radius"
+                "    step  acc  ipm  solve ms")
+
+
+def _table_row(r: IterationRecord) -> str:
+    return (f"{r.iteration:3d} {r.merit:10.4g} {r.predicted:10.3g} {r.actual:10.3g} "
+            f"{r.ratio:6.3f} {r.defect:8.1e} {r.violation:9.1e} {r.trust_radius:7.3g} "
+            f"{r.step:7.3g} {'yes' if r.accepted else ' no'} {r.solver_iterations:4d} "
+            f"{r.solve_s * 1e3:9.2f}")
 
 
 def safety_net_reason(settings: PlannerSettings) -> str:

@@ -100,6 +100,9 @@ class PlannerSettings:
         violation_tolerance: largest allowed obstacle / bound violation at nodes (m).
         step_tolerance: converged when the largest scaled node step is below it.
         cost_tolerance: ... or when the predicted merit decrease is below this fraction.
+        stationary_tolerance: a step whose predicted merit decrease is below this
+            fraction of the merit is stationary: the loop stops there, converged when the
+            path is feasible at the nodes, stalled otherwise.
         margin: clearance kept from obstacles at nodes (m), on top of exact geometry.
         obstacle_slots: convex obstacle pieces (walls included) considered per node,
             nearest first.
@@ -107,6 +110,10 @@ class PlannerSettings:
         max_duration_s: upper bound on each section's duration (s).
         dense_step_m: spacing of the dense re-simulated trajectory (m of travel).
         repair_attempts: re-solves with more margin / nodes when the dense check fails.
+        repair_margin_growth, repair_margin_step_m: each repair keeps
+            ``growth * margin + step`` (m) from obstacles at the nodes.
+        repair_node_growth: from the second repair on, sections also get this many times
+            the nodes (rounded down, then up to the next of the planner's node counts).
     """
 
     sections: int = 3
@@ -129,12 +136,16 @@ class PlannerSettings:
     violation_tolerance: float = 1e-3
     step_tolerance: float = 1e-2
     cost_tolerance: float = 5e-2
+    stationary_tolerance: float = 1e-4
     margin: float = 0.02
     obstacle_slots: int = 3
     steer_continuous: bool = False
     max_duration_s: float = 60.0
     dense_step_m: float = 0.05
     repair_attempts: int = 2
+    repair_margin_growth: float = 2.0
+    repair_margin_step_m: float = 0.03
+    repair_node_growth: float = 1.5
 
     def __post_init__(self) -> None:
         if self.sections < 1:

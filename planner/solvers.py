@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
+import clarabel
 import numpy as np
 import scipy.sparse as sp
 
@@ -68,8 +69,6 @@ def solve_cone(program: ConeProgram, solver: str, options: dict | None = None) -
 
 
 def _clarabel(program: ConeProgram, options: dict) -> tuple:
-    import clarabel
-
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     for name, value in options.items():
@@ -86,7 +85,7 @@ def _clarabel(program: ConeProgram, options: dict) -> tuple:
 
 
 def _qoco(program: ConeProgram, options: dict) -> tuple:
-    import qoco
+    import qoco  # imported only when chosen
 
     dims = program.dims
     (A, b), (G, h) = program.equalities(), program.cone_rows()
@@ -100,7 +99,7 @@ def _qoco(program: ConeProgram, options: dict) -> tuple:
 
 
 def _ecos(program: ConeProgram, options: dict) -> tuple:
-    import ecos
+    import ecos  # imported only when chosen
 
     dims = program.dims
     (A, b), (G, h) = program.equalities(), program.cone_rows()

@@ -107,7 +107,7 @@ class ScaledPoint:
     nu: np.ndarray
     buf: np.ndarray
     cost: float
-    solve_time_s: float
+    solve_s: float
     iterations: int
 
 
@@ -117,7 +117,7 @@ class SubproblemSolution:
 
     ``cost`` is the subproblem's objective; ``virtual_control_penalty`` and
     ``buffer_penalty`` are its parts that relax the dynamics and the path rows.
-    ``solve_time_s`` is the wall time of the solver call (set-up included) and
+    ``solve_s`` is the wall time of the solver call (set-up included) and
     ``assembly_s`` that of building the solver's data.
     """
 
@@ -129,7 +129,7 @@ class SubproblemSolution:
     buffer: float
     virtual_control_penalty: float
     buffer_penalty: float
-    solve_time_s: float
+    solve_s: float
     assembly_s: float
     solver_iterations: int
 
@@ -232,7 +232,7 @@ class SubproblemSetup:
             X=point.Xh * sc.Dx + sc.Cx, U=point.Uh * sc.Du + sc.Cu, sigma=point.sh * sc.Ds,
             cost=point.cost, virtual_control=vc, buffer=bc,
             virtual_control_penalty=w.virtual_control * vc, buffer_penalty=w.buffer * bc,
-            solve_time_s=point.solve_time_s, assembly_s=assembly_s,
+            solve_s=point.solve_s, assembly_s=assembly_s,
             solver_iterations=point.iterations,
         )
 

@@ -243,33 +243,24 @@ def _angled_vias(start: np.ndarray, goal: np.ndarray, car_length: float) -> list
     return vias
 
 
-def reeds_shepp_guess(
-    layout: Layout, start: np.ndarray, goal: np.ndarray, turn_radius: float, max_speed: float,
-    collides: Callable[[np.ndarray], np.ndarray] | None = None, max_words: int = 24,
-    max_sections: int | None = None, car_length: float | None = None,
-) -> Guess | None:
-    """Warm start on a Reeds-Shepp route; ``None`` if no route fits ``max_sections``.
-
-    Without ``collides`` the shortest word is used. With it (a function of poses (n, 3)
-    returning a boolean per pose), the shortest collision-free word is used; if every
-    word collides, two words through an intermediate pose on the start's or the goal's
-    heading line are tried (a driver pulls forward or backs up before turning in), and
-    failing that the least colliding word. The obstacle-blind optimum often drives
-    through a parked car; a clear detour converges much faster. A route with more gear
-    groups than ``layout.sections`` gets more sections, up to ``max_sections``.
-    """
-    return next(reeds_shepp_guesses(layout, start, goal, turn_radius, max_speed, collides,
-                                    max_words, max_sections, car_length, alternatives=0), None)
-
-
 def reeds_shepp_guesses(
     layout: Layout, start: np.ndarray, goal: np.ndarray, turn_radius: float, max_speed: float,
     collides: Callable[[np.ndarray], np.ndarray] | None = None, max_words: int = 24,
     max_sections: int | None = None, car_length: float | None = None, alternatives: int = 2,
 ) -> Iterator[Guess]:
-    """Warm starts on Reeds-Shepp routes, best first: :func:`reeds_shepp_guess`'s, then
-    (computed only when asked for, i.e. when planning from the first one failed) up to
-    ``alternatives`` collision-free routes with other gear patterns, cheapest first. A
+    """Warm starts on Reeds-Shepp routes, best first; none if no route fits
+    ``max_sections``.
+
+    The first: without ``collides`` the shortest word. With it (a function of poses
+    (n, 3) returning a boolean per pose), the shortest collision-free word; if every word
+    collides, two words through an intermediate pose on the start's or the goal's heading
+    line (a driver pulls forward or backs up before turning in), and failing that the
+    least colliding word. The obstacle-blind optimum often drives through a parked car;
+    a clear detour converges much faster. A route with more gear groups than
+    ``layout.sections`` gets more sections, up to ``max_sections``.
+
+    Then (computed only when asked for, i.e. when planning from the first one failed) up
+    to ``alternatives`` collision-free routes with other gear patterns, cheapest first. A
     tight kerb-side gap, for one, may need a back-forth-back the shortest word lacks."""
     max_sections = max(max_sections or layout.sections, layout.sections)
     scales = (2 * turn_radius,) if car_length is None else (car_length, 2 * turn_radius)

@@ -1,4 +1,4 @@
-"""The import graph of agents/ and park_env/: no cycles, counting every import statement
+"""The import graph of agents/, park_env/ and planner/: no cycles, counting every import statement
 (inside functions too; only ``if TYPE_CHECKING:`` blocks, which never run, are left out)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("agents", "park_env")
+PACKAGES = ("agents", "park_env", "planner")
 
 
 def _module_name(path: Path) -> str:
@@ -52,7 +52,7 @@ def _imports(tree: ast.AST, module: str, is_package: bool) -> set[str]:
 
 
 def import_graph() -> dict[str, set[str]]:
-    """Module -> the modules of agents/ and park_env/ it imports."""
+    """Module -> the modules of agents/, park_env/ and planner/ it imports."""
     files = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
     graph: dict[str, set[str]] = {}
     for name, path in files.items():

@@ -124,13 +124,13 @@ def test_clearance_is_vectorised() -> None:
 
 
 @pytest.mark.parametrize("model", ["footprint", "point"])
-def test_trajectory_collides(model: str) -> None:
+def test_collides_along_a_trajectory(model: str) -> None:
     checker = CollisionChecker(wall_scenario(model))
     xs = np.linspace(-5.0, 5.0, 101)
     through = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
     beside = np.column_stack([xs, np.full_like(xs, 3.0), np.zeros_like(xs)])
-    assert checker.trajectory_collides(through)
-    assert not checker.trajectory_collides(beside)
+    assert checker.collides(through).any()
+    assert not checker.collides(beside).any()
 
 
 def test_concave_obstacle_notch_is_free() -> None:

@@ -13,7 +13,6 @@ from park_env.kinematics import (
     body_to_world,
     body_to_world_at,
     count_cusps,
-    curvature_from_steer,
     footprint_corners,
     steer_from_curvature,
     wrap_angle,
@@ -120,7 +119,7 @@ def test_wrap_angle_range_and_values() -> None:
 @pytest.mark.parametrize("vehicle", list(PRESETS.values()), ids=list(PRESETS))
 def test_steer_curvature_round_trip(vehicle) -> None:
     steer = np.linspace(-vehicle.max_steer, vehicle.max_steer, 11)
-    kappa = curvature_from_steer(steer, vehicle)
+    kappa = np.tan(steer) / vehicle.wheelbase
     np.testing.assert_allclose(steer_from_curvature(kappa, vehicle), steer, atol=1e-12)
     assert np.max(np.abs(kappa)) == pytest.approx(vehicle.max_curvature)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from planner import bench
+from planner import planner_bench as bench
 
 
 def test_bench_reports_cold_and_warm_and_compares_runs(tmp_path) -> None:

@@ -23,7 +23,7 @@ def test_plan_one_scene_writes_plan_json_and_picture(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     plan = json.loads(out.read_text())
     assert plan["status"] == "converged"
-    assert plan["iterations"] >= 1 and plan["solve_time_s"] > 0
+    assert plan["iterations"] >= 1 and plan["planning_time_s"] > 0
     assert plan["path_length_m"] > 0 and plan["cusps"] >= 0
     traj = plan["trajectory"]
     lengths = {len(traj[k]) for k in ("t", "x", "y", "heading", "v", "steer")}

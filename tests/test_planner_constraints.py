@@ -145,7 +145,7 @@ def test_rows_at_the_reference_reproduce_separation_minus_margin(model, vehicle,
     poses = random_poses(np.random.default_rng(4), 150)
     rows = zones.rows(poses)
     C = len(body_points(sc))
-    assert rows.count == zones.rows_per_node == 3 * C
+    assert rows.e.shape[1] == zones.rows_per_node == 3 * C
     value = (np.einsum("nri,ni->nr", rows.G, poses) - rows.e).reshape(len(poses), 3, C)
     sep, _, _ = zones.separation(poses)
     nearest = np.sort(sep, axis=1)[:, :3]  # the three most critical pieces, walls included
@@ -361,7 +361,7 @@ def test_linearised_trigger_rows_equal_h_at_the_reference() -> None:
     trig = PaperReverseTrigger()
     X = paper_states(np.random.default_rng(11), 300)
     rows = trig.rows(X)
-    assert rows.count == trig.rows_per_node == 1
+    assert rows.e.shape[1] == trig.rows_per_node == 1
     value = np.einsum("nri,ni->nr", rows.G, X)[:, 0] - rows.e[:, 0]  # G X >= e  <=>  -h <= 0
     np.testing.assert_allclose(-value, trig.h(X), atol=1e-12)
 
@@ -387,7 +387,7 @@ def test_stack_rows_concatenates_providers() -> None:
     parts = [WorkspaceBounds(sc.bounds, body_points(sc), 0.0).rows(X),
              PaperReverseTrigger().rows(X)]
     rows = stack_rows(parts, len(X))
-    assert rows.count == 4 + 1
+    assert rows.e.shape[1] == 4 + 1
     np.testing.assert_array_equal(rows.G[:, 4], parts[1].G[:, 0])
     assert stack_rows([], 7, columns=3).G.shape == (7, 0, 3)
     assert stack_rows([], 7).G.shape == (7, 0, 6)  # interval rows span both end poses

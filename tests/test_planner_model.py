@@ -14,7 +14,12 @@ from planner.discretisation import Layout, discretise
 from planner.model import KinematicCar, RateLimitedCar, integrate_foh
 from planner.scvx import evaluate, run_scvx
 from planner.settings import PlannerSettings
-from planner.warm_start import reeds_shepp_guess
+from planner.warm_start import reeds_shepp_guesses
+
+
+def reeds_shepp_guess(*args, **kwargs):
+    """The first Reeds-Shepp warm start, or None."""
+    return next(reeds_shepp_guesses(*args, alternatives=0, **kwargs), None)
 
 CAR = TPCAP_CAR  # 2.5 m/s, 1 m/s^2, 0.7 rad, 0.5 rad/s
 

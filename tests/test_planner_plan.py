@@ -203,7 +203,8 @@ def test_plan_to_dict_is_the_plan_json(plans) -> None:
     data = json.loads(json.dumps(plan.to_dict(), allow_nan=False))
     assert data["status"] == "converged"
     assert data["iterations"] == len(plan.iterations) >= 1
-    assert data["solve_time_s"] == pytest.approx(plan.timings.total_s) and data["solve_time_s"] > 0
+    assert data["planning_time_s"] == pytest.approx(plan.timings.total_s)
+    assert data["planning_time_s"] > 0
     assert data["path_length_m"] == pytest.approx(plan.path_length_m) and data["path_length_m"] > 0
     assert data["cusps"] == plan.cusps >= 1
     traj = data["trajectory"]

@@ -18,11 +18,15 @@ from planner.warm_start import (
     direction_candidates,
     linear_guess,
     reeds_shepp_candidates,
-    reeds_shepp_guess,
     reeds_shepp_guesses,
     reeds_shepp_length,
     reeds_shepp_path,
 )
+
+
+def reeds_shepp_guess(*args, **kwargs):
+    """The first Reeds-Shepp warm start, or None."""
+    return next(reeds_shepp_guesses(*args, alternatives=0, **kwargs), None)
 
 
 def random_queries(seed: int, n: int):

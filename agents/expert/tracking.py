@@ -1,6 +1,6 @@
 """Tracking controller: turns a planned trajectory into acceleration and steering commands.
 
-The reference (a planner :class:`~planner.plan.Trajectory`, or any sampled path of the
+The reference (a planner :class:`~planner.result.Trajectory`, or any sampled path of the
 rear-axle centre) is split at its cusps into segments of one driving direction. Each
 segment is tracked by path (nearest point), not by time:
 
@@ -304,7 +304,7 @@ class Reference:
 
     @classmethod
     def from_trajectory(cls, trajectory) -> Reference:
-        """Build from a planner :class:`~planner.plan.Trajectory` (dense, rear-axle)."""
+        """Build from a planner :class:`~planner.result.Trajectory` (dense, rear-axle)."""
         return cls.from_samples(trajectory.x, trajectory.y, trajectory.heading, trajectory.v,
                                 trajectory.curvature)
 
@@ -450,7 +450,7 @@ class TrackingController:
     def from_plan(cls, plan, vehicle: Vehicle, dt: float,
                   settings: TrackerSettings | None = None,
                   lead_time_s: float = 0.0) -> TrackingController:
-        """A controller for a :class:`~planner.plan.Plan` (its dense trajectory)."""
+        """A controller for a :class:`~planner.result.Plan` (its dense trajectory)."""
         if plan.trajectory is None:
             raise ValueError(f"plan has no trajectory (status {plan.status!r}: {plan.reason})")
         return cls(Reference.from_trajectory(plan.trajectory), vehicle, dt, settings,

@@ -18,23 +18,17 @@ class Rows:
     G: np.ndarray
     e: np.ndarray
 
-    @property
-    def count(self) -> int:
-        return self.e.shape[1]
-
 
 class RowProvider(Protocol):
     """A family of path constraints (see the package docstring).
 
-    ``rows(X)`` gives rows per pose; ``pair_rows(Xa, Xb)`` gives ``2 * rows_per_node``
-    rows per interval over the stacked state ``[X_a, X_b]`` (G has 6 columns), which
-    is what the subproblem uses; ``violation(Xa, Xb)`` is the true violation (m) of the
-    interval (the worse of its two ends, or of the swept body).
+    ``pair_rows(Xa, Xb)`` gives ``2 * rows_per_node`` rows per interval over the stacked
+    poses ``[X_a, X_b]`` (G has 6 columns), which is what the subproblem uses;
+    ``violation(Xa, Xb)`` is the true violation (m) of the interval (the worse of its
+    two ends, or of the swept body).
     """
 
     rows_per_node: int
-
-    def rows(self, X: np.ndarray) -> Rows: ...
 
     def pair_rows(self, Xa: np.ndarray, Xb: np.ndarray) -> Rows: ...
 

@@ -13,6 +13,7 @@ Compound triggers combine conditions: OR as ``min(g1, g2)``, AND as ``max(g1, g2
 from __future__ import annotations
 
 import numpy as np
+import shapely
 
 from planner.constraints.rows import Rows, pair_of
 
@@ -42,8 +43,6 @@ class PaperReverseTrigger:
     def describes(self, scenario) -> bool:
         """True if the scenario is the paper's layout this trigger encodes: point model,
         bounds, and exactly the two blocks beside the gap ``|x| <= b``, ``y <= depth``."""
-        import shapely
-
         if scenario.collision_model != "point" or scenario.bounds is None:
             return False
         xmin, ymin, xmax, _ = scenario.bounds

@@ -12,7 +12,7 @@ l-inf trust region and every row kept on the first seeds of the same scenes, eac
 straight after its base suite's plan of the same seed (so both see the same load).
 
 A second table times ``python -m planner plan SCENE:SEED`` in fresh processes: the
-planning call (``solve_time_s``) and the whole process, imports included.
+planning call (``planning_time_s``) and the whole process, imports included.
 
 ``--load N`` keeps N extra processes spinning for the whole run (a busy machine), and
 ``--compare A B`` lists the cases whose status or path length differ between two runs.
@@ -30,13 +30,19 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from park_env.scenario import Scenario
+from park_env.scenes import make_scene
 from park_env.vehicle import TPCAP_CAR
+from planner.planner import Planner
+from planner.settings import PlannerSettings
+from planner.warm_start import reeds_shepp_length
 
 GOAL_TOLERANCE_M = 0.01
 
@@ -72,13 +78,9 @@ class Suite:
     def make(self, seed: int | None) -> Scenario:
         if self.scene == "free":
             return free_query(seed)
-        from park_env.scenes import make_scene
-
         return make_scene(self.scene, seed)
 
-    def planner_settings(self):
-        from planner.settings import PlannerSettings
-
+    def planner_settings(self) -> PlannerSettings:
         return PlannerSettings(**self.settings)
 
 
@@ -114,8 +116,6 @@ SUITES = (
 
 
 def _plan_row(suite: Suite, seed: int, plan, scenario: Scenario) -> dict:
-    from planner.warm_start import reeds_shepp_length
-
     rs = reeds_shepp_length(np.array(scenario.start), np.array(scenario.goal),
                             scenario.vehicle.min_turning_radius)
     success = plan.converged and plan.collision_free and plan.goal_error_m <= GOAL_TOLERANCE_M
@@ -136,8 +136,6 @@ def _plan_row(suite: Suite, seed: int, plan, scenario: Scenario) -> dict:
 def _plan_cold_and_warm(suite: Suite, seed: int) -> dict:
     """Plan one scene cold (a fresh Planner) then warm (the worker's Planner for this
     suite, which has planned earlier scenes), and check that the two plans are one."""
-    from planner.planner import Planner
-
     settings = suite.planner_settings()
     planners = _run_case.__dict__.setdefault("planners", {})
     if suite.name not in planners:
@@ -207,9 +205,7 @@ def summarise(rows: list[dict]) -> dict:
 
 def fresh_process_times(scenes: tuple[str, ...], seeds: int) -> list[dict]:
     """``python -m planner plan SCENE:SEED`` in a new interpreter per case: the planning
-    call's ``solve_time_s`` and the wall time of the whole process (s)."""
-    from tqdm import tqdm
-
+    call's ``planning_time_s`` and the wall time of the whole process (s)."""
     rows = []
     env = os.environ | {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     cases = [(scene, seed) for scene in scenes for seed in range(seeds)]
@@ -224,7 +220,7 @@ def fresh_process_times(scenes: tuple[str, ...], seeds: int) -> list[dict]:
             plan = json.loads(out.read_text()) if out.exists() else {}
             rows.append({"scene": scene, "seed": seed, "exit": done.returncode,
                          "status": plan.get("status", "no output"),
-                         "solve_time_s": plan.get("solve_time_s", math.nan),
+                         "planning_time_s": plan.get("planning_time_s", math.nan),
                          "process_s": wall})
     return rows
 
@@ -270,12 +266,12 @@ def _reference_table(summary: dict[str, dict], rows: list[dict]) -> str:
 
 
 def _fresh_table(rows: list[dict]) -> str:
-    head = ("| scene | processes | converged | solve_time_s median / max ms | "
+    head = ("| scene | processes | converged | planning_time_s median / max ms | "
             "process wall median s |\n|---|---|---|---|---|\n")
     lines = []
     for scene in dict.fromkeys(r["scene"] for r in rows):
         mine = [r for r in rows if r["scene"] == scene]
-        t = [r["solve_time_s"] for r in mine]
+        t = [r["planning_time_s"] for r in mine]
         lines.append(f"| {scene} | {len(mine)} | "
                      f"{sum(r['status'] == 'converged' for r in mine)} | "
                      f"{np.median(t) * 1e3:.0f} / {np.max(t) * 1e3:.0f} | "
@@ -318,10 +314,6 @@ def busy_processes(count: int) -> Iterator[None]:
 
 def run(seeds: int, suites: list[str] | None, workers: int, out: Path, load: int = 0,
         fresh_seeds: int = 0) -> dict:
-    from multiprocessing import get_context
-
-    from tqdm import tqdm
-
     chosen = [s for s in SUITES if not suites or s.name in suites]
     if not chosen:
         raise SystemExit(f"no such suite; choose from {[s.name for s in SUITES]}")

@@ -84,6 +84,10 @@ class Plan:
     goal_error_m: float = math.nan
     goal_heading_error_rad: float = math.nan
 
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+
     @property
     def converged(self) -> bool:
         return self.status == "converged"
@@ -100,7 +104,7 @@ class Plan:
             "iterations": len(self.iterations),
             "attempts": self.attempts,
             "init": self.init,
-            "solve_time_s": self.timings.total_s,
+            "planning_time_s": self.timings.total_s,
             "timings": vars(self.timings),
             "path_length_m": num(self.path_length_m),
             "cusps": self.cusps,

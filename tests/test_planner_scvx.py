@@ -1,0 +1,109 @@
+"""Every exit of the SCvx loop, on the paper's reverse scene with the real pieces."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import pytest
+
+import planner.scvx as scvx
+from park_env.scenes import make_scene
+from planner.backend import SubproblemSolver
+from planner.constraints import KeepOutZones
+from planner.discretisation import Layout
+from planner.model import KinematicCar
+from planner.settings import PlannerSettings
+from planner.subproblem import SubproblemError, SubproblemSetup
+from planner.warm_start import linear_guess, reeds_shepp_guesses
+
+SCENE = make_scene("paper_reverse")
+
+
+def run(settings: PlannerSettings | None = None, init: str = "rs",
+        solver: SubproblemSolver | None = None, deadline: float = math.inf):
+    settings = settings or PlannerSettings()
+    layout = Layout(3, settings.nodes_per_section)
+    start, goal = np.array(SCENE.start), np.array(SCENE.goal)
+    if init == "rs":
+        guess = next(reeds_shepp_guesses(layout, start, goal, 1.0, 1.0, alternatives=0))
+    else:
+        guess = linear_guess(layout, start, goal, (-1, 1, -1), 1.0)
+    layout = Layout(len(guess.directions), settings.nodes_per_section)
+    setup = SubproblemSetup.for_guess(KinematicCar(), layout, SCENE.vehicle, SCENE.bounds,
+                                      start, guess.goal, guess.directions,
+                                      max(float(np.mean(guess.sigma)), 0.5),
+                                      settings.max_duration_s, settings.weights)
+    X, U = setup.bounds.clip(guess.X, guess.U)
+    return scvx.run_scvx(setup, solver or SubproblemSolver(),
+                         [KeepOutZones(SCENE, settings.margin, settings.obstacle_slots)],
+                         X, U, guess.sigma, settings, deadline, cold_start=init == "linear")
+
+
+def test_converged() -> None:
+    result = run()
+    assert result.status == "converged" and result.reason.startswith("converged in")
+    assert result.iterations[-1].accepted
+
+
+def test_converged_when_stationary_but_the_end_check_misses(monkeypatch) -> None:
+    """Every step counts as stationary (tolerance 1): the first accepted one stops the
+    loop, converged because every defect is within tolerance."""
+    monkeypatch.setattr(scvx, "_dynamically_feasible", lambda *args: False)
+    result = run(PlannerSettings(stationary_tolerance=1.0))
+    assert result.status == "converged" and "stationary" in result.reason
+
+
+def test_stalled_when_stationary_and_infeasible(monkeypatch) -> None:
+    monkeypatch.setattr(scvx, "_dynamically_feasible", lambda *args: False)
+    result = run(PlannerSettings(stationary_tolerance=1.0, defect_tolerance=0.0))
+    assert result.status == "infeasible" and result.reason.startswith("stalled")
+
+
+def test_trust_region_collapse() -> None:
+    """A solver whose every step makes the merit worse: rejected until the radius is at
+    its floor twice."""
+    class Worse(SubproblemSolver):
+        def solve(self, sub):
+            point, assembly_s = super().solve(sub)
+            return dataclasses.replace(point, Xh=point.Xh + 0.05, cost=point.cost - 1.0), \
+                assembly_s
+
+    result = run(solver=Worse())
+    assert result.status == "infeasible" and "trust region collapsed" in result.reason
+    assert not any(r.accepted for r in result.iterations)
+    assert result.iterations[-1].trust_radius == PlannerSettings().trust_region.minimum
+
+
+def test_iteration_limit() -> None:
+    result = run(PlannerSettings(max_iterations=2), init="linear")
+    assert result.status == "iteration_limit" and len(result.iterations) == 2
+
+
+def test_solver_error_keeps_the_iterations_so_far() -> None:
+    class FailsSecond(SubproblemSolver):
+        calls = 0
+
+        def solve(self, sub):
+            self.calls += 1
+            if self.calls == 2:
+                raise SubproblemError("clarabel failed: injected")
+            return super().solve(sub)
+
+    result = run(init="linear", solver=FailsSecond())
+    assert result.status == "solver_error" and "injected" in result.reason
+    assert len(result.iterations) == 1
+
+
+def test_safety_net() -> None:
+    result = run(deadline=time.perf_counter() - 1.0)
+    assert result.status == "time_limit" and "safety net" in result.reason
+    assert result.iterations == ()
+
+
+@pytest.mark.parametrize("tolerance", [1e-4, 1.0])
+def test_stationary_tolerance_is_a_setting(tolerance) -> None:
+    assert scvx.stationary(PlannerSettings(stationary_tolerance=tolerance), 0.5, 1.0) == (
+        tolerance >= 0.5)
