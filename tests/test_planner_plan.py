@@ -173,19 +173,24 @@ def test_plan_never_exceeds_max_iterations(planner, max_iterations) -> None:
     assert not plan.converged
 
 
-def test_plan_returns_within_its_time_budget(planner, linear_plan) -> None:
-    # the straight-line guess needs ~15 iterations of ~15 ms; its subproblem is built
-    # and compiled already (linear_plan), so the budget is checked between iterations
-    budget = 0.05
-    t0 = time.perf_counter()
+def test_the_safety_net_stops_between_iterations(planner, linear_plan, monkeypatch) -> None:
+    """With a clock that advances 10 ms at every reading, a 0.1 s budget fires after a
+    few iterations of the straight-line plan (which needs more): deterministic, whatever
+    the machine's speed."""
+    import types
+
+    import planner.planner as planner_module
+    import planner.scvx as scvx_module
+
+    readings = iter(range(10**6))
+    clock = types.SimpleNamespace(perf_counter=lambda: 0.01 * next(readings))
+    monkeypatch.setattr(planner_module, "time", clock)
+    monkeypatch.setattr(scvx_module, "time", clock)
     plan = planner.plan(make_scene("paper_reverse"),
-                        PlannerSettings(init="linear", time_budget_s=budget))
-    elapsed = time.perf_counter() - t0
+                        PlannerSettings(init="linear", time_budget_s=0.1))
     assert plan.status == "time_limit", plan.reason
-    assert "budget" in plan.reason
-    assert elapsed <= budget + 0.3  # slack: one subproblem solve and the dense check
-    assert plan.timings.total_s <= elapsed
-    assert len(plan.iterations) < len(linear_plan.iterations)
+    assert "safety net" in plan.reason
+    assert 1 <= len(plan.iterations) < len(linear_plan.iterations)
 
 
 def test_tiny_time_budget(planner) -> None:
