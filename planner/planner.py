@@ -258,8 +258,8 @@ def _refine(X: np.ndarray, U: np.ndarray, sigma: np.ndarray, guess: Guess,
     Xs, Us = [], []
     for s in range(S):
         rows = slice(s * K0, (s + 1) * K0)
-        Xs.append(np.stack([np.interp(t1, t0, X[rows, i]) for i in range(3)], 1))
-        Us.append(np.stack([np.interp(t1, t0, U[rows, i]) for i in range(2)], 1))
+        Xs.append(np.stack([np.interp(t1, t0, x) for x in X[rows].T], 1))
+        Us.append(np.stack([np.interp(t1, t0, u) for u in U[rows].T], 1))
     return Guess(np.concatenate(Xs), np.concatenate(Us), sigma.copy(), guess.directions,
                  guess.goal)
 
@@ -283,5 +283,6 @@ def _nodes_for(guess: Guess, settings: PlannerSettings) -> int:
 
 
 def plan(scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:
-    """Plan one manoeuvre (builds the subproblem; reuse a ``Planner`` for many calls)."""
+    """Plan one manoeuvre with a fresh ``Planner`` (as fast as a kept one, unless the
+    cvxpy backend is chosen, whose compiled problems a kept ``Planner`` reuses)."""
     return Planner(settings).plan(scenario)
