@@ -9,6 +9,7 @@ collision model: ``"footprint"`` (the whole car must stay clear, the default) or
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -22,6 +23,17 @@ from park_env.vehicle import Vehicle
 Pose = tuple[float, float, float]
 CollisionModel = Literal["footprint", "point"]
 COLLISION_MODELS = ("footprint", "point")
+
+
+#: Largest coordinate magnitude (m) of a pose, vertex or bound: room for files in a global
+#: frame (some TPCAP cases sit near 1e9 m; planning re-centres them, where float64 keeps
+#: sub-micrometre resolution), while refusing numbers no map holds, such as 1e300.
+MAX_COORDINATE_M = 1.0e10
+#: Largest heading magnitude (rad) of a start or goal pose (about 160 turns).
+MAX_HEADING_RAD = 1.0e3
+#: Most obstacles, and most vertices over all obstacles, a scenario may have.
+MAX_OBSTACLES = 2_000
+MAX_VERTICES = 100_000
 
 
 class ScenarioError(ValueError):
@@ -38,13 +50,30 @@ def _finite_vector(value: Any, length: int, field_name: str) -> tuple[float, ...
         raise ScenarioError(field_name, f"expected a list of {length} numbers, got {value!r}")
     if len(value) != length:
         raise ScenarioError(field_name, f"expected {length} numbers, got {len(value)}")
+    bad = next((v for v in value if isinstance(v, bool) or not isinstance(v, numbers.Real)),
+               None)
+    if bad is not None:
+        raise ScenarioError(field_name, f"not a number: {bad!r}")
     try:
-        numbers = tuple(float(v) for v in value)
-    except (TypeError, ValueError) as error:
-        raise ScenarioError(field_name, f"not a number ({error})") from None
-    if not all(math.isfinite(v) for v in numbers):
-        raise ScenarioError(field_name, f"must be finite, got {list(numbers)}")
-    return numbers
+        values = tuple(float(v) for v in value)
+    except (TypeError, ValueError, OverflowError) as error:
+        raise ScenarioError(field_name, f"not a representable number ({error})") from None
+    if not all(math.isfinite(v) for v in values):
+        raise ScenarioError(field_name, f"must be finite, got {list(values)}")
+    return values
+
+
+def _within(values: tuple[float, ...], limit: float, field_name: str, what: str) -> None:
+    if any(abs(v) > limit for v in values):
+        raise ScenarioError(field_name, f"{what} beyond the limit of {limit:g}: "
+                            f"{list(values)}")
+
+
+def _pose(value: Any, field_name: str) -> tuple[float, ...]:
+    pose = _finite_vector(value, 3, field_name)
+    _within(pose[:2], MAX_COORDINATE_M, field_name, "coordinates (m)")
+    _within(pose[2:], MAX_HEADING_RAD, field_name, "heading (rad)")
+    return pose
 
 
 def _polygon(value: Any, field_name: str) -> tuple[tuple[float, float], ...]:
@@ -53,6 +82,8 @@ def _polygon(value: Any, field_name: str) -> tuple[tuple[float, float], ...]:
     vertices = tuple(
         _finite_vector(v, 2, f"{field_name}[{i}]") for i, v in enumerate(value)
     )
+    for i, v in enumerate(vertices):
+        _within(v, MAX_COORDINATE_M, f"{field_name}[{i}]", "coordinates (m)")
     if len(vertices) >= 2 and vertices[0] == vertices[-1]:
         vertices = vertices[:-1]  # a closed ring repeats its first vertex
     if len(set(vertices)) < 3:
@@ -96,13 +127,24 @@ class Scenario:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: normalise the inputs once here
-        set_(self, "start", _finite_vector(self.start, 3, "start"))
-        set_(self, "goal", _finite_vector(self.goal, 3, "goal"))
+        set_(self, "start", _pose(self.start, "start"))
+        set_(self, "goal", _pose(self.goal, "goal"))
+        if not isinstance(self.obstacles, Sequence) or isinstance(self.obstacles, str):
+            raise ScenarioError("obstacles", "expected a list of polygons")
+        if len(self.obstacles) > MAX_OBSTACLES:
+            raise ScenarioError("obstacles", f"{len(self.obstacles)} polygons, more than the "
+                                f"limit of {MAX_OBSTACLES}")
+        vertices = sum(len(p) if isinstance(p, Sequence | np.ndarray) else 0
+                       for p in self.obstacles)
+        if vertices > MAX_VERTICES:
+            raise ScenarioError("obstacles", f"{vertices} vertices, more than the limit of "
+                                f"{MAX_VERTICES}")
         set_(self, "obstacles", tuple(
             _polygon(p, f"obstacles[{i}]") for i, p in enumerate(self.obstacles)
         ))
         if self.bounds is not None:
             bounds = _finite_vector(self.bounds, 4, "bounds")
+            _within(bounds, MAX_COORDINATE_M, "bounds", "coordinates (m)")
             if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
                 raise ScenarioError(
                     "bounds", f"need xmin < xmax and ymin < ymax, got {list(bounds)}"

@@ -29,6 +29,10 @@ FAR_COORDINATE = 1.0e4
 #: the scenario bounds.
 TPCAP_MARGIN = 8.0
 
+#: Largest scenario file read (bytes): far above any real lot, far below what would
+#: exhaust memory while parsing.
+MAX_FILE_BYTES = 20 * 1024 * 1024
+
 PathLike = str | os.PathLike[str]
 
 
@@ -78,20 +82,34 @@ def save_scenario(scenario: Scenario, path: PathLike) -> None:
 
 
 def _read_text(path: Path) -> str:
+    """The file's text; refuses what is not a regular file (a FIFO or a device would block
+    or never end) and files over :data:`MAX_FILE_BYTES`."""
     try:
+        if not path.is_file():
+            what = "does not exist" if not path.exists() else "is not a regular file"
+            raise ScenarioError("file", f"{path}: {what}")
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError("file", f"{path}: {size} bytes, more than the limit of "
+                                f"{MAX_FILE_BYTES}")
         return path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as error:
         raise ScenarioError("file", f"{path}: cannot read ({error})") from None
 
 
 def _read_json(path: Path) -> Scenario:
+    text = _read_text(path)
     try:
-        data = json.loads(_read_text(path))
+        data = json.loads(text)
     except json.JSONDecodeError as error:
         raise ScenarioError(
             "file", f"{path}: invalid JSON at line {error.lineno}, column {error.colno} "
             f"({error.msg})"
         ) from None
+    except (ValueError, RecursionError) as error:  # e.g. an integer of 5000 digits, or
+        # arrays nested 100,000 deep
+        raise ScenarioError("file", f"{path}: JSON that cannot be read "
+                            f"({type(error).__name__}: {str(error)[:80]})") from None
     return Scenario.from_dict(data)
 
 

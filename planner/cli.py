@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 from tqdm import tqdm
@@ -47,12 +50,26 @@ def _name(spec: str) -> str:
     return path.stem if path.suffix else spec
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a
+    rename, so that a reader never sees half a file and a failed write loses nothing."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
 def _write_plan(plan: Plan, scenario: Scenario | None, out: Path, plot: Path | None) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     data = plan.to_dict()
     if scenario is not None and scenario.origin != (0.0, 0.0):
         data["origin"] = list(scenario.origin)  # add to x, y for the file's own frame
-    out.write_text(json.dumps(data))
+    _write_atomic(out, json.dumps(data))
     if plot is not None and scenario is not None:
         from planner.plotting import plan_figure
 
@@ -61,10 +78,28 @@ def _write_plan(plan: Plan, scenario: Scenario | None, out: Path, plot: Path | N
         fig.savefig(plot, dpi=120)
 
 
+def _unique_names(specs: list[str]) -> list[str]:
+    """Output names from the specs' file names; a name seen before gets ``-2``, ``-3`` ...
+    so that no output overwrites another."""
+    names: list[str] = []
+    for spec in specs:
+        base = _name(spec)
+        name, k = base, 1
+        while name in names:
+            k += 1
+            name = f"{base}-{k}"
+        names.append(name)
+    return names
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
-    settings = PlannerSettings(init=args.init, backend=args.backend, solver=args.solver,
-                               sections=args.sections, nodes_per_section=args.nodes,
-                               time_budget_s=args.time_budget)
+    try:
+        settings = PlannerSettings(init=args.init, backend=args.backend, solver=args.solver,
+                                   sections=args.sections, nodes_per_section=args.nodes,
+                                   time_budget_s=args.time_budget)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     planner = Planner(settings)
     specs = _expand(args.scenario)
     if not specs:
@@ -72,53 +107,99 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return 2
     many = len(specs) > 1 or Path(args.scenario[0]).is_dir()
     out = Path(args.out)
+    if many and out.exists() and not out.is_dir():
+        print(f"error: --out {out} is a file; several scenarios need a folder", file=sys.stderr)
+        return 2
+    if not many and out.is_dir():
+        print(f"error: --out {out} is a folder; one scenario needs a PLAN.json path",
+              file=sys.stderr)
+        return 2
 
     def run(spec: str) -> tuple[Plan, Scenario | None]:
         try:
             scenario = load_any(spec)
         except (ScenarioError, OSError) as error:
             return Plan("bad_input", str(error), _name(spec)), None
+        except Exception as error:  # a batch goes on past any one bad file
+            return Plan("bad_input", f"{type(error).__name__}: {error}", _name(spec)), None
         return planner.plan(scenario), scenario
+
+    def write(plan: Plan, scenario: Scenario | None, path: Path, plot: Path | None) -> str:
+        try:
+            _write_plan(plan, scenario, path, plot)
+        except OSError as error:
+            return f"cannot write {path}: {error.strerror or error}"
+        return ""
 
     if not many:
         plan, scenario = run(specs[0])
-        _write_plan(plan, scenario, out, Path(args.plot) if args.plot else None)
+        failed = write(plan, scenario, out, Path(args.plot) if args.plot else None)
+        if failed:
+            print(f"error: {failed}", file=sys.stderr)
+            return 2
         print(f"{plan.scenario_name}: {plan.status} ({plan.reason}); {len(plan.iterations)} "
               f"iterations, {plan.timings.total_s * 1e3:.0f} ms, {plan.path_length_m:.2f} m, "
               f"{plan.cusps} cusps -> {out}")
         return 0 if plan.converged else 1
 
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        print(f"error: cannot make {out}: {error.strerror or error}", file=sys.stderr)
+        return 2
     summary = []
-    for spec in tqdm(specs, desc="planning", unit="scene"):
+    for spec, name in zip(tqdm(specs, desc="planning", unit="scene"), _unique_names(specs),
+                          strict=True):
         plan, scenario = run(spec)
-        name = _name(spec)
         plot = out / f"{name}.png" if args.plot else None
-        _write_plan(plan, scenario, out / f"{name}.json", plot)
-        summary.append({"name": name, "status": plan.status, "reason": plan.reason,
-                        "iterations": len(plan.iterations), "planning_time_s": plan.timings.total_s,
+        failed = write(plan, scenario, out / f"{name}.json", plot)
+        summary.append({"name": name, "file": spec, "status": plan.status,
+                        "reason": plan.reason + (f"; {failed}" if failed else ""),
+                        "iterations": len(plan.iterations),
+                        "planning_time_s": plan.timings.total_s,
                         "path_length_m": plan.to_dict()["path_length_m"], "cusps": plan.cusps})
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    failed = write_summary(out / "summary.json", summary)
     ok = sum(s["status"] == "converged" for s in summary)
     print(f"{ok}/{len(summary)} converged -> {out}")
+    if failed:
+        print(f"error: {failed}", file=sys.stderr)
+        return 2
     return 0 if ok == len(summary) else 1
+
+
+def write_summary(path: Path, summary: list[dict]) -> str:
+    """Write the batch summary atomically; what went wrong, or ``""``."""
+    try:
+        _write_atomic(path, json.dumps(summary, indent=2))
+    except OSError as error:
+        return f"cannot write {path}: {error.strerror or error}"
+    return ""
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m planner", description=__doc__)
-    parser.add_argument("-v", "--verbose", action="store_true", help="log every SCvx iteration")
+    verbose = argparse.ArgumentParser(add_help=False)
+    verbose.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                         help="log the iteration table of every SCvx run")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="log the iteration table of every SCvx run")
     sub = parser.add_subparsers(dest="command", required=True)
+    formatter = argparse.ArgumentDefaultsHelpFormatter
 
-    p = sub.add_parser("plan", help="plan one or more scenarios")
+    p = sub.add_parser("plan", help="plan one or more scenarios", parents=[verbose],
+                       formatter_class=formatter)
     p.add_argument("scenario", nargs="+", help="scenario JSON, TPCAP CSV, scene name, or folder")
     p.add_argument("--out", required=True, help="PLAN.json (one scenario) or a folder (several)")
-    p.add_argument("--init", choices=("linear", "rs"), default="rs")
+    p.add_argument("--init", choices=("linear", "rs"), default="rs",
+                   help="first guess: straight lines (the paper) or Reeds-Shepp")
     defaults = PlannerSettings()
     p.add_argument("--backend", choices=("direct", "cvxpy"), default=defaults.backend,
                    help="direct: the subproblem assembled with numpy, no compilation; "
                    "cvxpy: the cvxpy specification (compiles per problem shape)")
-    p.add_argument("--solver", choices=("clarabel", "qoco", "ecos"), default=defaults.solver)
-    p.add_argument("--sections", type=int, default=defaults.sections)
+    p.add_argument("--solver", choices=("clarabel", "qoco", "ecos"), default=defaults.solver,
+                   help="conic solver of the subproblems")
+    p.add_argument("--sections", type=int, default=defaults.sections,
+                   help="curve sections (cusps happen where they join)")
     p.add_argument("--nodes", type=int, default=defaults.nodes_per_section,
                    help="nodes per section")
     p.add_argument("--time-budget", type=float, default=defaults.time_budget_s,
@@ -128,16 +209,18 @@ def main(argv: list[str] | None = None) -> int:
                    "value writes NAME.png beside each NAME.json)")
     p.set_defaults(func=cmd_plan)
 
-    f = sub.add_parser("figures", help="the paper's figures from real runs")
-    f.add_argument("outdir")
+    f = sub.add_parser("figures", help="the paper's figures from real runs",
+                       formatter_class=formatter)
+    f.add_argument("outdir", help="folder for the PNG figures")
     f.set_defaults(func=lambda a: __import__("planner.figures", fromlist=["main"]).main(a))
 
-    b = sub.add_parser("bench", help="timing and quality table over seeded scenes")
+    b = sub.add_parser("bench", help="timing and quality table over seeded scenes",
+                       formatter_class=formatter)
     b.add_argument("--seeds", type=int, default=200, help="seeded scenes per suite")
-    b.add_argument("--out", default="out/bench")
+    b.add_argument("--out", default="out/bench", help="folder for bench.md and bench.json")
     b.add_argument("--quick", action="store_true", help="10 seeds per suite (CI smoke)")
     b.add_argument("--workers", type=int, default=0, help="processes (0 = all cores)")
-    b.add_argument("--suites", nargs="*", help="only these suites")
+    b.add_argument("--suites", nargs="*", help="only these suites (default: all)")
     b.add_argument("--fresh-seeds", type=int, default=20,
                    help="seeds per scene timed in fresh processes (bay, parallel, "
                    "paper_reverse); 0 skips them")

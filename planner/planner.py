@@ -28,7 +28,7 @@ from planner.discretisation import Layout
 from planner.model import KinematicCar
 from planner.result import Plan, Timings, count_cusps, resimulate
 from planner.scvx import ScvxResult, run_scvx, safety_net_reason
-from planner.settings import PlannerSettings
+from planner.settings import MAX_NODES_PER_SECTION, PlannerSettings
 from planner.subproblem import SubproblemSetup
 from planner.warm_start import (
     Guess,
@@ -47,8 +47,10 @@ def _unreachable_reason(scenario: Scenario) -> str | None:
     obstacles = shapely.union_all([shapely.Polygon(p) for p in scenario.obstacles])
     if scenario.bounds is not None:
         region = shapely.box(*scenario.bounds)
-    else:
-        region = shapely.box(*obstacles.buffer(10.0).bounds)
+    else:  # a box 10 m around the obstacles, the start and the goal
+        xs = [obstacles.bounds[0], obstacles.bounds[2], scenario.start[0], scenario.goal[0]]
+        ys = [obstacles.bounds[1], obstacles.bounds[3], scenario.start[1], scenario.goal[1]]
+        region = shapely.box(min(xs) - 10.0, min(ys) - 10.0, max(xs) + 10.0, max(ys) + 10.0)
     free = region.difference(obstacles)
     start, goal = shapely.Point(scenario.start[:2]), shapely.Point(scenario.goal[:2])
     for part in shapely.get_parts(free):
@@ -189,8 +191,8 @@ class Planner:
                 margin = settings.repair_margin_growth * margin + settings.repair_margin_step_m
                 if repair >= 1:
                     nodes = int(current.nodes_per_section * settings.repair_node_growth)
-                    current = current.with_(nodes_per_section=next(
-                        (k for k in NODE_COUNTS if k >= nodes), nodes))
+                    current = current.with_(nodes_per_section=min(next(
+                        (k for k in NODE_COUNTS if k >= nodes), nodes), MAX_NODES_PER_SECTION))
                 guess = _refine(result.X, result.U, result.sigma, guess,
                                 current.nodes_per_section)
             if plan is None:
@@ -279,7 +281,8 @@ def _nodes_for(guess: Guess, settings: PlannerSettings) -> int:
     steps = np.hypot(*np.diff(guess.X[:, :2].reshape(S, K, 2), axis=1).transpose(2, 0, 1))
     needed = math.ceil(steps.sum(axis=1).max() / settings.node_spacing_m) + 1
     needed = max(needed, settings.nodes_per_section)
-    return next((k for k in NODE_COUNTS if k >= needed), max(NODE_COUNTS[-1], needed))
+    return min(next((k for k in NODE_COUNTS if k >= needed), max(NODE_COUNTS[-1], needed)),
+               MAX_NODES_PER_SECTION)
 
 
 def plan(scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:

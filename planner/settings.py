@@ -12,6 +12,13 @@ TrustNorm = Literal["l1", "inf"]
 ObstacleForm = Literal["keepout", "paper_trigger"]
 
 
+#: Most sections and nodes per section a plan may have: far beyond any manoeuvre (a
+#: section per gear change, nodes every few decimetres), and a bound on the memory a
+#: subproblem takes.
+MAX_SECTIONS = 12
+MAX_NODES_PER_SECTION = 200
+
+
 @dataclass(frozen=True)
 class CostWeights:
     """Weights of the paper's cost terms (eq. 'parking_cost'), on scaled variables.
@@ -148,10 +155,15 @@ class PlannerSettings:
     repair_node_growth: float = 1.5
 
     def __post_init__(self) -> None:
-        if self.sections < 1:
-            raise ValueError(f"sections must be >= 1, got {self.sections}")
-        if self.nodes_per_section < 3:
-            raise ValueError(f"nodes_per_section must be >= 3, got {self.nodes_per_section}")
+        for name, low, high in (("sections", 1, MAX_SECTIONS),
+                                ("max_sections", 1, MAX_SECTIONS),
+                                ("nodes_per_section", 3, MAX_NODES_PER_SECTION),
+                                ("max_iterations", 1, 10_000)):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool)
+                    and low <= value <= high):
+                raise ValueError(f"{name} must be a whole number in [{low}, {high}], "
+                                 f"got {value!r}")
         if self.init not in ("linear", "rs"):
             raise ValueError(f"init must be 'linear' or 'rs', got {self.init!r}")
         for name, allowed in (("backend", ("direct", "cvxpy")),

@@ -245,7 +245,7 @@ def test_malformed_dataset_id(root: Path, capsys) -> None:
 def test_bad_expert_settings_are_refused_before_collecting(root: Path, capsys) -> None:
     assert main(["--env", ENV_ID, "--episodes", "1", "--out", "bad-v0", "--quiet",
                  "--planner", '{"sections": 0}']) == 2
-    assert "sections must be >= 1" in capsys.readouterr().err
+    assert "sections must be a whole number in [1, 12]" in capsys.readouterr().err
     with pytest.raises(TypeError, match="bogus"):
         collect(CollectSettings(ENV_ID, episodes=1, expert={"bogus": 1}), "bad-v0",
                 workers=2, progress=False)
