@@ -30,6 +30,9 @@ if TYPE_CHECKING:
 
 #: The pose states every model starts with: x, y (m) and heading (rad).
 POSE = slice(0, 3)
+#: Largest heading change between two samples of a dense rollout (rad). With a curvature
+#: of at most 1/m, as every preset car has, ``step_m`` of travel decides alone.
+MAX_TURN_PER_SAMPLE = 0.05
 
 
 @dataclass(frozen=True)
@@ -176,11 +179,13 @@ class KinematicCar:
                 step_m: float) -> Samples:
         """Integrate the FOH controls from ``start``, all substeps at once.
 
-        Each interval is cut into substeps of at most ``step_m`` of travel. With speed and
-        curvature linear in time the heading rate ``v * kappa`` is a quadratic, so the
-        heading is an exact cubic of time; x and y integrate ``v cos(heading)``,
-        ``v sin(heading)`` by Simpson's rule on each substep (error O(h^5) per substep, like
-        RK4), and a cumulative sum joins the substeps. No Python loop.
+        Each interval is cut into substeps of at most ``step_m`` of travel and at most
+        ``MAX_TURN_PER_SAMPLE`` of heading (a car steering nearly 90 degrees turns fast on
+        a short path). With speed and curvature linear in time the heading rate
+        ``v * kappa`` is a quadratic, so the heading is an exact cubic of time; x and y
+        integrate ``v cos(heading)``, ``v sin(heading)`` by Simpson's rule on each substep
+        (error O(h^5) per substep, like RK4), and a cumulative sum joins the substeps. No
+        Python loop.
         """
         k0 = layout.interval_start
         dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)  # (M,) s
@@ -196,7 +201,9 @@ class KinematicCar:
         heading0 = start[2] + np.concatenate(
             [[0.0], np.cumsum(turned(np.ones(len(k0)), dt, v0, kappa0, dv, dkappa))])
         fastest = np.maximum(np.abs(v0), np.abs(v0 + dv))
-        n = np.maximum(1, np.ceil(fastest * dt / step_m)).astype(int)  # substeps an interval
+        sharpest = np.maximum(np.abs(kappa0), np.abs(kappa0 + dkappa))
+        n = np.maximum(1, np.ceil(np.maximum(fastest * dt / step_m, fastest * sharpest * dt
+                                             / MAX_TURN_PER_SAMPLE))).astype(int)
         j = np.repeat(np.arange(len(k0)), n)  # the interval of each substep
         dt_j, v0_j, kappa0_j, dv_j, dkappa_j = dt[j], v0[j], kappa0[j], dv[j], dkappa[j]
         n_j, heading0_j = n[j], heading0[j]

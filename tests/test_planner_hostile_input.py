@@ -167,3 +167,22 @@ def test_verbose_flag_works_after_the_command(tmp_path: Path, caplog) -> None:
     caplog.set_level(logging.DEBUG, logger="planner.scvx")
     assert main(["plan", "paper_reverse", "-v", "--out", str(tmp_path / "p.json")]) == 0
     assert any("merit" in r.getMessage() for r in caplog.records)
+
+
+def test_a_car_steering_nearly_90_degrees_moves_along_its_heading() -> None:
+    """With max_steer 1.5707 rad a car turns through radians in millimetres; the dense
+    rollout samples by heading too, so the re-simulated path never slides sideways."""
+    import dataclasses
+
+    import numpy as np
+
+    car = dataclasses.replace(PAPER_CAR, max_steer=1.5707)
+    for goal in ((3.0, 1.0, 2.0), (-2.0, 2.5, -1.0)):
+        plan = Planner().plan(Scenario(start=(0.0, 0.0, 0.0), goal=goal, vehicle=car))
+        assert plan.converged, plan.reason
+        traj = plan.trajectory
+        mid = 0.5 * (traj.heading[1:] + traj.heading[:-1])
+        dx, dy = np.diff(traj.x), np.diff(traj.y)
+        sideways = np.abs(-np.sin(mid) * dx + np.cos(mid) * dy)
+        assert sideways.max() < 1e-4
+        assert np.abs(np.diff(traj.heading)).max() <= 0.05 + 1e-9
