@@ -158,6 +158,11 @@ class Scenario:
         if not isinstance(self.vehicle, Vehicle):
             raise ScenarioError("vehicle", f"expected a Vehicle, got {type(self.vehicle).__name__}")
         set_(self, "origin", _finite_vector(self.origin, 2, "origin"))
+        if not (isinstance(self.name, str) and 0 < len(self.name) <= 200
+                and self.name not in (".", "..")
+                and not any(c in self.name for c in "/\\\0") and self.name.isprintable()):
+            raise ScenarioError("name", "must be 1-200 printable characters without '/', "
+                                f"'\\' or a NUL (it names files), got {self.name!r}")
 
     # ------------------------------------------------------------------ checks
     def validate(self) -> Scenario:

@@ -186,3 +186,9 @@ def test_a_car_steering_nearly_90_degrees_moves_along_its_heading() -> None:
         sideways = np.abs(-np.sin(mid) * dx + np.cos(mid) * dy)
         assert sideways.max() < 1e-4
         assert np.abs(np.diff(traj.heading)).max() <= 0.05 + 1e-9
+
+
+@pytest.mark.parametrize("name", ["../../evil", "a/b", "", "nul\0"])
+def test_a_scenario_name_that_is_not_a_file_name_is_refused(name) -> None:
+    with pytest.raises(ScenarioError, match="name"):
+        Scenario(start=(0, 0, 0), goal=(1, 1, 0), vehicle=PAPER_CAR, name=name)
