@@ -242,6 +242,24 @@ def test_highway_adapter_state_is_the_rear_axle() -> None:
     assert action == pytest.approx([0.5 / math.cos(beta), -0.5], abs=1e-6)
 
 
+@pytest.mark.parametrize("env_id", ["ParkEnv/Bay-v0", "parking-v0"])
+@pytest.mark.parametrize("acceleration, steer, name", [
+    (0.0, math.inf, "steer"), (0.0, -math.inf, "steer"), (0.0, math.nan, "steer"),
+    (math.inf, 0.0, "acceleration"), (math.nan, 0.0, "acceleration"),
+    ("1", 0.0, "acceleration"), (0.0, True, "steer"), (1j, 0.0, "acceleration"),
+    (0.0, None, "steer"),
+])
+def test_adapter_refuses_commands_that_are_not_finite_reals(env_id: str, acceleration,
+                                                            steer, name: str) -> None:
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    adapter = make_adapter(env)
+    with pytest.raises(ValueError, match=f"{name} must be a finite real number, got "):
+        adapter.action(acceleration, steer)
+    # numpy and Python reals are fine, and map as floats do
+    assert adapter.action(np.float32(1.0), np.int64(0)) == pytest.approx(adapter.action(1.0, 0))
+
+
 def test_strict_parking_test() -> None:
     goal = (1.0, 2.0, 0.5)
     assert strict_parking(VehicleState(1.05, 2.0, 0.5 + math.radians(2.0), 0.01), goal)

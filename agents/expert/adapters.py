@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import replace
 from typing import Any
@@ -78,6 +79,18 @@ def strict_parking(state: VehicleState, goal: Pose,
     return is_parked((state.x, state.y, state.heading), state.speed, goal, tolerance)
 
 
+def _check_command(acceleration: Any, steer: Any) -> tuple[float, float]:
+    """``(acceleration, steer)`` as floats; ValueError naming the first that is not a
+    finite real number (m/s^2, rad)."""
+    out = []
+    for name, value in (("acceleration", acceleration), ("steer", steer)):
+        real = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+        if not (real and math.isfinite(value)):
+            raise ValueError(f"{name} must be a finite real number, got {value!r}")
+        out.append(float(value))
+    return out[0], out[1]
+
+
 class EnvAdapter(ABC):
     """What the expert needs from an env (see the module doc)."""
 
@@ -112,7 +125,11 @@ class EnvAdapter(ABC):
 
     @abstractmethod
     def action(self, acceleration: float, steer: float) -> np.ndarray:
-        """The env action for ``acceleration`` (m/s^2) and front-wheel angle ``steer`` (rad)."""
+        """The env action for ``acceleration`` (m/s^2) and front-wheel angle ``steer`` (rad).
+
+        Raises:
+            ValueError: ``acceleration`` or ``steer`` is not a finite real number.
+        """
 
     @abstractmethod
     def crashed(self) -> bool:
@@ -170,6 +187,7 @@ class ParkEnvAdapter(EnvAdapter):
         return self.unwrapped.scenario, float(self.unwrapped.elapsed_steps)
 
     def action(self, acceleration: float, steer: float) -> np.ndarray:
+        acceleration, steer = _check_command(acceleration, steer)
         v = self.vehicle
         return np.clip(
             np.array([acceleration / v.max_acceleration, steer / v.max_steer]), -1.0, 1.0
@@ -307,6 +325,7 @@ class HighwayEnvAdapter(EnvAdapter):
         return u.road, float(getattr(u, "time", getattr(u, "steps", 0)))
 
     def action(self, acceleration: float, steer: float) -> np.ndarray:
+        acceleration, steer = _check_command(acceleration, steer)
         at = self.unwrapped.action_type
         a_lo, a_hi = (float(v) for v in at.acceleration_range)
         s_lo, s_hi = (float(v) for v in at.steering_range)
