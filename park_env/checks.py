@@ -32,9 +32,28 @@ def check_non_negative(owner: Any, names: Iterable[str], prefix: str = "") -> No
             raise ValueError(f"{prefix}{name} must be a finite number >= 0, got {value!r}")
 
 
-def check_count(owner: Any, names: Iterable[str], minimum: int = 1) -> None:
-    """Every field in ``names`` of ``owner`` is an int >= ``minimum``."""
+def check_in_range(owner: Any, names: Iterable[str], low: float, high: float,
+                   unit: str = "", prefix: str = "") -> None:
+    """Every field in ``names`` of ``owner`` is a finite number in ``[low, high]``.
+
+    ``unit`` (e.g. ``" s"``) is appended to the bounds in the message.
+    """
+    for name in names:
+        value = getattr(owner, name)
+        if not (_number(value) and low <= value <= high):
+            raise ValueError(
+                f"{prefix}{name} must be a finite number in [{low:g}, {high:g}]{unit}, "
+                f"got {value!r}"
+            )
+
+
+def check_count(owner: Any, names: Iterable[str], minimum: int = 1,
+                maximum: int | None = None) -> None:
+    """Every field in ``names`` of ``owner`` is an int >= ``minimum`` (and <= ``maximum``)."""
     for name in names:
         value = getattr(owner, name)
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
-            raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+            bound = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+            raise ValueError(f"{name} must be an int {bound}, got {value!r}")
+        if maximum is not None and value > maximum:
+            raise ValueError(f"{name} must be an int in [{minimum}, {maximum}], got {value!r}")

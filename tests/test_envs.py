@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 
 import park_env  # noqa: F401  (registers the ids)
 from park_env.envs import ENV_IDS, MAX_EPISODE_STEPS
-from park_env.envs.parking import ParkingEnv, _arc
+from park_env.envs.parking import ParkingEnv, ParkingEnvConfig, _arc
 from park_env.kinematics import arc_step
 from park_env.scenario import Scenario
 from park_env.scenes import SCENES, make_scene
@@ -110,6 +110,42 @@ def test_reset_options_scenario_overrides_one_episode() -> None:
     assert env.scenario == SCENES["bay"].make(None)
 
 
+@pytest.mark.parametrize("options", ["str", 5, ["scenario"], ("scenario", None)])
+def test_reset_options_must_be_a_dict(options: object) -> None:
+    env = ParkingEnv(scene="bay")
+    with pytest.raises(TypeError, match="options must be a dict or None"):
+        env.reset(options=options)
+
+
+def test_reset_unknown_option_is_refused_listing_the_known_ones() -> None:
+    env = ParkingEnv(scene="bay")
+    with pytest.raises(ValueError, match="unknown reset option.*'goal'.*known options: 'scenario'"):
+        env.reset(options={"goal": (0.0, 0.0, 0.0)})
+
+
+def test_reset_scenario_option_must_be_a_scenario() -> None:
+    env = ParkingEnv(scene="bay")
+    with pytest.raises(TypeError, match=r"options\['scenario'\] must be a Scenario.*got str"):
+        env.reset(options={"scenario": "box.json"})
+
+
+def test_refused_reset_changes_nothing() -> None:
+    env = ParkingEnv(scene="bay")
+    env.reset(seed=3)
+    env.step(np.array([1.0, 0.5]))
+    pose, scenario, steps = env.pose, env.scenario, env.elapsed_steps
+    state = env.np_random.bit_generator.state
+    for bad in ("str", {"nope": 1}):
+        with pytest.raises((TypeError, ValueError)):
+            env.reset(seed=99, options=bad)
+    np.testing.assert_array_equal(env.pose, pose)
+    assert env.scenario is scenario and env.elapsed_steps == steps
+    assert env.np_random.bit_generator.state == state  # not reseeded either
+    env.step(np.zeros(2))  # the episode goes on
+    env.reset(options={})  # empty options are fine
+    env.reset(options={"scenario": None})
+
+
 def test_scenario_from_json_path(tmp_path) -> None:
     from park_env.scenario_io import save_scenario
 
@@ -134,6 +170,42 @@ def test_constructor_errors() -> None:
         ParkingEnv(scene="bay", policy_dt=0.0)
     with pytest.raises(TypeError):
         ParkingEnv(scene="bay", no_such_option=1)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("observation_scales", (1e-30,) * 6, r"observation_scales\[0\] must be in \[0.001, 1e\+06\]"),
+    ("observation_scales", (100.0, 100.0, 5.0, 5.0, 1.0, 1e7),
+     r"observation_scales\[5\] must be in \[0.001, 1e\+06\]"),
+    ("observation_scales", (100.0, 100.0, 5.0, 5.0, 1.0, 0.0), r"observation_scales\[5\]"),
+    ("observation_scales", 1e-30, "observation_scales must be 6 finite numbers"),
+    ("observation_scales", ("1",) * 6, "observation_scales must be 6 finite numbers"),
+    ("policy_dt", 1e6, r"policy_dt must be a finite number in \[0.01, 2\] s"),
+    ("policy_dt", 0.001, r"policy_dt must be a finite number in \[0.01, 2\] s"),
+    ("policy_dt", math.inf, "policy_dt"),
+    ("policy_dt", True, "policy_dt"),
+    ("simulation_substeps", 101, r"simulation_substeps must be an int in \[1, 100\]"),
+    ("simulation_substeps", 0, r"simulation_substeps must be an int in \[1, 100\]"),
+    ("range_sensor_beams", 100_000, r"range_sensor_beams must be an int in \[0, 1024\]"),
+    ("range_sensor_beams", -1, r"range_sensor_beams must be an int in \[0, 1024\]"),
+    ("collision_reward", "x", "collision_reward must be finite"),
+    ("max_episode_steps", True, "max_episode_steps must be None or an int >= 1"),
+])
+def test_config_out_of_range_is_refused_naming_the_field(field: str, value: object,
+                                                         message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        ParkingEnvConfig(**{field: value})
+    with pytest.raises(ValueError, match=field):
+        ParkingEnv(scene="bay", **{field: value})  # and the env names it too
+
+
+def test_config_range_ends_are_accepted() -> None:
+    for changes in ({"observation_scales": (1e-3,) * 6}, {"observation_scales": (1e6,) * 6},
+                    {"policy_dt": 0.01}, {"policy_dt": 2.0, "simulation_substeps": 100},
+                    {"range_sensor_beams": 1024}, {"observation_scales": np.full(6, 2.0)}):
+        env = ParkingEnv(scenario=open_box(), **changes)
+        obs, _ = env.reset(seed=0)
+        obs, *_ = env.step(np.array([1.0, 0.5]))
+        assert env.observation_space.contains(obs), changes
 
 
 def test_start_in_collision_is_refused() -> None:
@@ -239,6 +311,44 @@ def test_wrong_action_shape_is_refused() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(3))
+
+
+@pytest.mark.parametrize("bad, what", [
+    ("ab", "strings"),
+    (["1", "0"], "strings"),
+    (b"\x00\x01", "bytes"),
+    ([True, False], "booleans"),
+    ([True, 0.5], "booleans"),  # numpy would silently make this [1.0, 0.5]
+    (np.array([True, False]), "booleans"),
+    ([1 + 0j, 0.0], "complex numbers"),
+    (np.array([0.5j, 0.0]), "complex numbers"),
+    ([None, 0.0], "objects"),
+    ({"acceleration": 1.0}, "objects"),
+])
+def test_non_real_action_is_refused(bad: object, what: str) -> None:
+    env = ParkingEnv(scene="bay")
+    env.reset(seed=0)
+    pose = env.pose
+    with pytest.raises(TypeError, match=f"action must hold real numbers.*got {what}"):
+        env.step(bad)
+    np.testing.assert_array_equal(env.pose, pose)  # nothing moved
+    assert env.elapsed_steps == 0
+
+
+@pytest.mark.parametrize("action", [
+    [1, 0], (1, 0), np.array([1, 0], dtype=np.int64), np.array([1, 0], dtype=np.uint8),
+    np.array([1.0, 0.0], dtype=np.float16), np.array([1.0, 0.0], dtype=np.float32),
+    [np.float32(1.0), np.int32(0)],
+])
+def test_real_actions_of_any_numeric_type_step_alike(action: object) -> None:
+    reference = ParkingEnv(scene="bay", randomize=False)
+    env = ParkingEnv(scene="bay", randomize=False)
+    reference.reset(seed=0)
+    env.reset(seed=0)
+    expected = reference.step(np.array([1.0, 0.0]))
+    got = env.step(action)
+    np.testing.assert_array_equal(got[0]["observation"], expected[0]["observation"])
+    assert got[1:4] == expected[1:4]
 
 
 # ---------------------------------------------------------------------------- rewards

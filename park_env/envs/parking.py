@@ -10,8 +10,9 @@ rear-axle centre.
 from __future__ import annotations
 
 import math
+import numbers
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, SupportsFloat
@@ -21,7 +22,7 @@ import numpy as np
 import shapely
 from gymnasium import spaces
 
-from park_env.checks import check_positive
+from park_env.checks import check_count, check_in_range, check_positive
 from park_env.geometry import CollisionChecker
 from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error, is_parked
 from park_env.kinematics import body_to_world, body_to_world_at, wrap_angle
@@ -34,24 +35,38 @@ SuccessTermination = Literal["is_success", "is_parked", "none"]
 _TERMINATIONS = ("is_success", "is_parked", "none")
 _TRACE_LENGTH = 10_000  # most recent rear-axle positions kept for drawing
 _FEATURE_LIMIT = 1.0e6  # observation-space limit of the scaled x, y, vx, vy
+# Ranges of ParkingEnvConfig's fields (documented in its docstring).
+_SCALE_RANGE = (1.0e-3, 1.0e6)  # each observation scale
+_POLICY_DT_RANGE = (0.01, 2.0)  # s: 100 Hz to 0.5 Hz
+_MAX_SUBSTEPS = 100
+_MAX_BEAMS = 1024
+_RESET_OPTIONS = ("scenario",)  # the keys reset(options=...) reads
 
 
 @dataclass(frozen=True)
 class ParkingEnvConfig:
     """Settings of a :class:`ParkingEnv` (all times in s, distances in m, angles in rad).
 
+    The numbers are checked on construction: one outside its range (below) raises
+    ``ValueError`` naming the field, the range and the value given.
+
     Attributes:
-        policy_dt: time between two actions (s); 0.2 s is highway-env's 5 Hz.
-        simulation_substeps: integration substeps per action (3 gives 15 Hz); collisions
-            are checked at the end of every substep.
-        max_episode_steps: time limit in actions (truncation); ``None`` for none.
-        observation_scales: divisors of ``[x, y, vx, vy, cos_h, sin_h]``.
+        policy_dt: time between two actions (s), in [0.01, 2] (100 Hz to 0.5 Hz);
+            0.2 s is highway-env's 5 Hz.
+        simulation_substeps: integration substeps per action, an int in [1, 100] (3 gives
+            15 Hz); collisions are checked at the end of every substep.
+        max_episode_steps: time limit in actions (truncation), an int >= 1; ``None`` for
+            none.
+        observation_scales: divisors of ``[x, y, vx, vy, cos_h, sin_h]`` (m, m, m/s, m/s,
+            1, 1), each in [1e-3, 1e6] (smaller ones push the scaled features past the
+            observation space's limits or float32's range).
         reward_weights: weights of the absolute scaled goal error in the reward.
         success_goal_reward: ``is_success`` when the goal reward exceeds ``-this``.
         collision_reward: added to the step reward on a crash.
         success_termination: which flag ends the episode: ``"is_success"`` (highway-env),
             ``"is_parked"`` (the strict test) or ``"none"`` (only crashes and the limit).
-        range_sensor_beams: number of range beams (0 = no ``"ranges"`` observation).
+        range_sensor_beams: number of range beams, an int in [0, 1024] (0 = no
+            ``"ranges"`` observation).
         range_sensor_max_range: beam range (m); ``None`` = 4 x the vehicle length.
         parked_position_tolerance: ``is_parked`` rear-axle distance to the goal (m).
         parked_heading_tolerance: ``is_parked`` heading error (rad).
@@ -85,25 +100,25 @@ class ParkingEnvConfig:
         set_ = object.__setattr__
         for name in ("observation_scales", "reward_weights"):
             set_(self, name, _float_tuple(getattr(self, name), name))
-        if any(s <= 0 for s in self.observation_scales):
-            raise ValueError(f"observation_scales must be positive, got {self.observation_scales}")
+        low, high = _SCALE_RANGE
+        for i, scale in enumerate(self.observation_scales):
+            if not low <= scale <= high:
+                raise ValueError(
+                    f"observation_scales[{i}] must be in [{low:g}, {high:g}], got {scale!r} "
+                    f"(observation_scales={self.observation_scales})"
+                )
         if any(w < 0 for w in self.reward_weights):
             raise ValueError(f"reward_weights must be >= 0, got {self.reward_weights}")
-        check_positive(self, ("policy_dt",))
-        if not (isinstance(self.simulation_substeps, int) and self.simulation_substeps >= 1):
-            raise ValueError(
-                f"simulation_substeps must be an int >= 1, got {self.simulation_substeps!r}"
-            )
+        check_in_range(self, ("policy_dt",), *_POLICY_DT_RANGE, unit=" s")
+        check_count(self, ("simulation_substeps",), minimum=1, maximum=_MAX_SUBSTEPS)
         if self.max_episode_steps is not None and not (
-            isinstance(self.max_episode_steps, int) and self.max_episode_steps >= 1
+            isinstance(self.max_episode_steps, int) and not isinstance(self.max_episode_steps, bool)
+            and self.max_episode_steps >= 1
         ):
             raise ValueError(
                 f"max_episode_steps must be None or an int >= 1, got {self.max_episode_steps!r}"
             )
-        if not (isinstance(self.range_sensor_beams, int) and self.range_sensor_beams >= 0):
-            raise ValueError(
-                f"range_sensor_beams must be an int >= 0, got {self.range_sensor_beams!r}"
-            )
+        check_count(self, ("range_sensor_beams",), minimum=0, maximum=_MAX_BEAMS)
         if self.range_sensor_max_range is not None:
             check_positive(self, ("range_sensor_max_range",))
         if self.success_termination not in _TERMINATIONS:
@@ -113,15 +128,70 @@ class ParkingEnvConfig:
             )
         check_positive(self, ("success_goal_reward", "parked_position_tolerance",
                               "parked_heading_tolerance", "parked_speed_tolerance"))
-        if not math.isfinite(self.collision_reward):
+        if not (_is_real(self.collision_reward) and math.isfinite(self.collision_reward)):
             raise ValueError(f"collision_reward must be finite, got {self.collision_reward!r}")
 
 
 def _float_tuple(values: Sequence[float], name: str) -> tuple[float, ...]:
-    out = tuple(float(v) for v in values)
-    if len(out) != 6 or not all(math.isfinite(v) for v in out):
+    """``values`` as 6 floats; anything but a sequence of 6 finite reals raises ValueError."""
+    items = list(values) if isinstance(values, Sequence | np.ndarray) \
+        and not isinstance(values, str | bytes) else None
+    if items is None or len(items) != 6 or not all(_is_real(v) for v in items):
+        raise ValueError(f"{name} must be 6 finite numbers, got {values!r}")
+    out = tuple(float(v) for v in items)
+    if not all(math.isfinite(v) for v in out):
         raise ValueError(f"{name} must be 6 finite numbers, got {values!r}")
     return out
+
+
+def _is_real(value: Any) -> bool:
+    """A real number (Python or numpy int or float, not a bool)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def _scenario_option(options: Any) -> Scenario | None:
+    """The ``"scenario"`` of ``reset(options=...)`` (None if absent), after checking it."""
+    if options is None:
+        return None
+    if not isinstance(options, Mapping):
+        raise TypeError(
+            f"options must be a dict or None, got {type(options).__name__} {options!r}"
+        )
+    unknown = [key for key in options if key not in _RESET_OPTIONS]
+    if unknown:
+        raise ValueError(
+            f"unknown reset option(s) {', '.join(repr(k) for k in unknown)} in options; "
+            f"known options: {', '.join(repr(k) for k in _RESET_OPTIONS)}"
+        )
+    scenario = options.get("scenario")
+    if scenario is not None and not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"options['scenario'] must be a Scenario (load a file with "
+            f"park_env.scenario_io.load_scenario), got {type(scenario).__name__}"
+        )
+    return scenario
+
+
+def _real_action(action: Any) -> Any:
+    """``action`` unchanged if it holds only real numbers; TypeError naming it otherwise.
+
+    Booleans are refused even inside a list of floats (numpy would turn them into 0 / 1),
+    as are strings, bytes, complex numbers and other objects.
+    """
+    if isinstance(action, list | tuple) and any(
+        isinstance(v, bool | np.bool_) for v in action
+    ):
+        raise TypeError(
+            f"action must hold real numbers [acceleration, steering], got booleans in {action!r}"
+        )
+    kind = np.asarray(action).dtype.kind
+    if kind not in "iuf":
+        what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}
+        raise TypeError(
+            f"action must hold real numbers [acceleration, steering], got "
+            f"{what.get(kind, 'objects')} in {action!r}"
+        )
+    return action
 
 
 def _distance_and_speed(v0: float, accel: float, vmax: float, dt: float) -> tuple[float, float]:
@@ -159,7 +229,9 @@ class ParkingEnv(gym.Env):
     ``Box(-1, 1, (2,), float32)``: ``[acceleration, steering]``, scaled to
     ``a * vehicle.max_acceleration`` (m/s^2) and ``s * vehicle.max_steer`` (rad; positive
     turns left). Finite values outside [-1, 1] are clipped; NaN or inf raises
-    ``ValueError``. The speed is clipped to ``+-vehicle.max_speed`` (m/s). The steering
+    ``ValueError``, and so does any shape but (2,); strings, booleans, complex numbers
+    and other objects raise ``TypeError`` (any int or float dtype, or a list of Python
+    / numpy reals, is accepted). The speed is clipped to ``+-vehicle.max_speed`` (m/s). The steering
     angle is applied at once (as in highway-env) unless ``steer_rate_limited``.
 
     ## Observation Space
@@ -191,7 +263,9 @@ class ParkingEnv(gym.Env):
     ``randomize=True`` every reset draws a new scenario from
     ``SCENES[scene].make(self.np_random)``; otherwise the scene's default instance
     (or the given ``scenario``) is used each time. ``reset(options={"scenario": s})``
-    runs one episode on ``s``. The same seed gives the same episode.
+    runs one episode on ``s``. The same seed gives the same episode. ``options`` must be a
+    dict or None (else ``TypeError``) whose only key is ``"scenario"`` (else
+    ``ValueError`` listing it); a refused reset changes nothing.
 
     ## Episode End
 
@@ -537,9 +611,16 @@ class ParkingEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        """Start an episode; ``options={"scenario": Scenario}`` overrides the scenario once."""
+        """Start an episode; ``options={"scenario": Scenario}`` overrides the scenario once.
+
+        Raises:
+            TypeError: ``options`` is neither a dict (a mapping) nor None, or
+                ``options["scenario"]`` is not a :class:`Scenario`.
+            ValueError: ``options`` has a key other than ``"scenario"``.
+        """
+        # Checked before anything changes: a refused reset leaves the env as it was.
+        scenario = _scenario_option(options)
         super().reset(seed=seed)
-        scenario = (options or {}).get("scenario")
         if scenario is None:
             if self._fixed_scenario is not None:
                 scenario = self._fixed_scenario
@@ -559,8 +640,14 @@ class ParkingEnv(gym.Env):
     def step(
         self, action: np.ndarray
     ) -> tuple[dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
-        """Apply ``[acceleration, steering]`` in [-1, 1] for ``policy_dt`` seconds."""
-        act = np.asarray(action, dtype=np.float64)
+        """Apply ``[acceleration, steering]`` in [-1, 1] for ``policy_dt`` seconds.
+
+        Raises:
+            TypeError: the action holds anything but real numbers (strings, booleans,
+                complex numbers, objects).
+            ValueError: the action's shape is not (2,), or it holds NaN or inf.
+        """
+        act = np.asarray(_real_action(action), dtype=np.float64)
         if act.shape != (2,):
             raise ValueError(
                 f"action must have shape (2,) [acceleration, steering], got {act.shape}"
