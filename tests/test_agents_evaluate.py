@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import json
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
+import park_env  # noqa: F401  (registers the ids)
+from agents.common.envs import rollout_config
 from agents.evaluation.evaluate import main
-from agents.evaluation.rollout import EpisodeResult, summarise
+from agents.evaluation.rollout import EpisodeResult, run_episode, summarise
+from park_env.scenario import Scenario
+from park_env.vehicle import TPCAP_CAR
 
 REQUIRED = {"episodes", "success_rate", "crash_rate", "mean_path_length_m", "parked_rate",
             "mean_time_to_park_s", "mean_cusps", "mean_planning_time_s", "per_episode"}
@@ -56,3 +62,52 @@ def test_summarise_counts_failures() -> None:
     assert report["planner_failure_rate"] == 0.5
     assert report["failures"] == {"planner": 1}
     assert report["mean_time_to_park_s"] == 2.0
+
+
+# ---------------------------------------------------------------------------- episode end
+class _Coast:
+    """A ParkingPolicy that coasts forward and never says it is done."""
+
+    done = False
+    planned_poses = None
+
+    def __init__(self) -> None:
+        from agents.policies.contract import PolicyInfo
+
+        self.info = PolicyInfo()
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, observation) -> np.ndarray:
+        return np.array([0.2, 0.0], dtype=np.float32)
+
+
+def _near_goal(**config) -> gym.Env:
+    """park_env with the goal 0.3 m ahead: the loose success fires on the first step."""
+    scenario = Scenario(start=(0.0, 0.0, 0.0), goal=(0.3, 0.0, 0.0), vehicle=TPCAP_CAR,
+                        bounds=(-10.0, -10.0, 10.0, 10.0), name="near_goal")
+    return gym.make("ParkEnv/Scenario-v0", scenario=scenario, max_episode_steps=20, **config)
+
+
+def test_run_episode_ends_at_park_env_termination_and_never_steps_past_it() -> None:
+    result = run_episode(_near_goal(), _Coast(), seed=0)  # no ResetNeeded
+    assert result.steps == 1 and result.success and not result.crashed
+    assert result.failure == ""  # ended at the env's own success
+
+
+def test_run_episode_drives_on_past_success_with_success_termination_none() -> None:
+    env = _near_goal(**rollout_config("ParkEnv/Scenario-v0", None, stop_at_success=False))
+    result = run_episode(env, _Coast(), seed=0)
+    assert result.steps == 20 and result.success  # ran to the time limit
+    assert result.failure == "timeout"
+
+
+def test_rollout_config_turns_success_termination_off_only_when_driving_on() -> None:
+    assert rollout_config("ParkEnv/Bay-v0", None, False) == {"success_termination": "none"}
+    assert rollout_config("ParkEnv/Bay-v0", {"range_sensor_beams": 4}, False) == {
+        "range_sensor_beams": 4, "success_termination": "none"}
+    kept = {"success_termination": "is_parked"}
+    assert rollout_config("ParkEnv/Bay-v0", kept, False) == kept  # the user's choice stays
+    assert rollout_config("ParkEnv/Bay-v0", None, True) == {}  # stop_at_success: unchanged
+    assert rollout_config("parking-v0", {"vehicles_count": 2}, False) == {"vehicles_count": 2}

@@ -25,6 +25,12 @@ from park_env.vehicle import HIGHWAY_CAR
 from planner import Plan
 
 
+def make_driving_on(env_id: str) -> gym.Env:
+    """A park_env env whose episode does not end at the loose success (park_env refuses
+    ``step()`` after termination; :func:`rollout` drives on to the strict test)."""
+    return gym.make(env_id, success_termination="none")
+
+
 def rollout(env: gym.Env, policy: ExpertPolicy, seed: int, max_steps: int = 500,
             disturb=None) -> dict:
     """One episode; runs past the env's loose success until the expert is done."""
@@ -47,7 +53,7 @@ def rollout(env: gym.Env, policy: ExpertPolicy, seed: int, max_steps: int = 500,
 # ---------------------------------------------------------------------------- park_env
 @pytest.mark.parametrize("env_id, seed", [("ParkEnv/PaperReverse-v0", 3), ("ParkEnv/Bay-v0", 1)])
 def test_expert_parks_in_park_env(env_id: str, seed: int) -> None:
-    env = gym.make(env_id)
+    env = make_driving_on(env_id)
     policy = ExpertPolicy(env)
     out = rollout(env, policy, seed, max_steps=300)
     assert out["parked"] and out["success"] and not out["crashed"], out["policy"]
@@ -60,7 +66,7 @@ def test_expert_parks_in_park_env(env_id: str, seed: int) -> None:
 @pytest.mark.parametrize("env_id", ["ParkEnv/PaperParallel-v0", "ParkEnv/Parallel-v0",
                                     "ParkEnv/HighwayLot-v0", "ParkEnv/HighwayLotParked-v0"])
 def test_expert_parks_in_other_park_env_scenes(env_id: str) -> None:
-    env = gym.make(env_id)
+    env = make_driving_on(env_id)
     policy = ExpertPolicy(env)
     for seed in (2, 3):
         out = rollout(env, policy, seed, max_steps=300)
@@ -76,7 +82,7 @@ def test_expert_replans_after_a_disturbance() -> None:
             u._x -= 0.6 * math.sin(u._h)
             u._y += 0.6 * math.cos(u._h)
 
-    env = gym.make("ParkEnv/PaperReverse-v0")
+    env = make_driving_on("ParkEnv/PaperReverse-v0")
     policy = ExpertPolicy(env)
     out = rollout(env, policy, 0, max_steps=300, disturb=push)
     assert out["policy"].replans == 1
@@ -151,7 +157,7 @@ def test_planner_exception_does_not_crash_the_rollout(monkeypatch) -> None:
 
 
 def test_fallback_is_used_when_the_first_plan_fails(monkeypatch) -> None:
-    env = gym.make("ParkEnv/PaperReverse-v0")
+    env = make_driving_on("ParkEnv/PaperReverse-v0")
     policy = ExpertPolicy(env)
     real = policy.planner.plan
 

@@ -451,6 +451,56 @@ def test_truncation_at_the_limit() -> None:
     assert made.spec.max_episode_steps == 3
 
 
+def _drive_until_terminated(env: gym.Env, action: np.ndarray) -> dict:
+    for _ in range(200):
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    return info
+
+
+@pytest.mark.parametrize("make_env", [
+    lambda: ParkingEnv(scenario=open_box(), success_termination="none"),
+    lambda: gym.make("ParkEnv/Bay-v0"),  # through Gymnasium's wrappers too
+])
+def test_step_after_a_crash_is_refused_and_the_car_stays(make_env) -> None:
+    env = make_env()
+    env.reset(seed=0)
+    info = _drive_until_terminated(env, np.array([1.0, 0.0]))
+    assert info["crashed"]
+    unwrapped = env.unwrapped
+    pose, steps = unwrapped.pose, unwrapped.elapsed_steps
+    for _ in range(50):
+        with pytest.raises(gym.error.ResetNeeded, match="terminated \\(crashed, at step"):
+            env.step(np.array([1.0, 0.0]))
+    np.testing.assert_array_equal(unwrapped.pose, pose)  # not moved by a millimetre
+    assert unwrapped.elapsed_steps == steps and unwrapped.speed == 0.0
+    env.reset(seed=0)
+    env.step(np.zeros(2))  # a new episode runs
+
+
+def test_step_after_success_is_refused() -> None:
+    env = ParkingEnv(scenario=open_box(goal=(0.05, 0.0, 0.0)))
+    env.reset(seed=0)
+    assert env.step(np.zeros(2))[2]
+    with pytest.raises(gym.error.ResetNeeded, match="is_success"):
+        env.step(np.zeros(2))
+    env.reset()
+    assert env.step(np.zeros(2))[2]  # reset clears the end
+
+
+def test_step_after_truncation_drives_on_as_with_time_limit() -> None:
+    own = ParkingEnv(scenario=open_box(), max_episode_steps=2)
+    made = gym.make("ParkEnv/Scenario-v0", scenario=open_box(), max_episode_steps=2)
+    for env in (own, made):
+        env.reset(seed=0)
+        flags = [env.step(np.array([0.5, 0.0]))[2:4] for _ in range(4)]
+        assert flags == [(False, False)] + [(False, True)] * 3
+        assert env.unwrapped.elapsed_steps == 4
+    np.testing.assert_array_equal(own.pose, made.unwrapped.pose)
+
+
 # ---------------------------------------------------------------------------- range sensor
 def test_range_sensor_shape_bounds_and_values() -> None:
     env = ParkingEnv(scenario=open_box(), range_sensor_beams=4)

@@ -55,7 +55,7 @@ from agents.benchmark.methods import (
 )
 from agents.benchmark.scenes import SCENE_BY_NAME, SCENES, Scene
 from agents.common.cli import add_logging_flags, command_parser, parse_command_line
-from agents.common.envs import make_env
+from agents.common.envs import make_env, rollout_config
 from agents.common.processes import results_as_completed
 from agents.evaluation.rollout import EpisodeResult, finite_mean, run_episode
 from agents.expert.adapters import make_adapter
@@ -104,7 +104,8 @@ class TaskResult:
 def run_task(task: Task) -> TaskResult:
     """Run a task's episodes (in a worker process or here)."""
     method = METHOD_BY_NAME[task.method]
-    env = make_env(task.scene.env_id, task.scene.config)
+    env = make_env(task.scene.env_id,
+                   rollout_config(task.scene.env_id, task.scene.config, method.learned))
     try:
         env.reset(seed=task.seeds[0])  # highway-env builds its road on reset
         policy = method.make_policy(env, Path(task.model) if task.model else None)

@@ -43,7 +43,7 @@ from agents.common.cli import (
     json_object,
     parse_command_line,
 )
-from agents.common.envs import EnvIdError, make_env
+from agents.common.envs import EnvIdError, make_env, rollout_config
 from agents.evaluation import video as video_files
 from agents.evaluation.rollout import EpisodeResult, run_episode, summarise
 from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
@@ -79,11 +79,12 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     vs = video_settings or VideoSettings()
     recorded = vs.recorded_episodes(episodes) if video_path is not None else 0
     frames: list[np.ndarray] = []
+    env_config = rollout_config(env_id, config, stop_at_success)
     if video_path is not None:
         video_files.prepare_headless()
-        env = make_env(env_id, config, render_mode="rgb_array")
+        env = make_env(env_id, env_config, render_mode="rgb_array")
     else:
-        env = make_env(env_id, config)
+        env = make_env(env_id, env_config)
     try:
         env.reset(seed=seed)  # highway-env builds its road on reset
         pol = make_policy(policy, env, planner, tracker, expert)

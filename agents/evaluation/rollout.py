@@ -21,6 +21,13 @@ termination: it runs until the car is parked and the policy is done, a crash, th
 limit, or the policy stops for good. ``stop_at_success`` ends episodes at the env's own
 termination instead (then ``parked`` is usually false in highway-env, whose success
 fires metres before the goal).
+
+park_env refuses ``step()`` after ``terminated=True``, so a park_env episode always
+ends at its termination; to drive on past the loose success make the env with
+``success_termination="none"``, as :func:`agents.common.envs.rollout_config` does for
+``agents.evaluate`` and the benchmark (the rollout's numbers are the same: that setting
+changes only the ``terminated`` flag). highway-env keeps simulating after its own
+termination, and the rollout drives on there as before.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import numpy as np
 from agents.evaluation.video import FrameRecorder, render_frame
 from agents.expert.adapters import EnvAdapter, make_adapter
 from agents.policies.contract import ParkingPolicy
+from park_env.envs.parking import ParkingEnv
 from park_env.goal import STRICT_PARKING, heading_error
 from park_env.kinematics import count_cusps
 
@@ -93,6 +101,7 @@ def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success:
     """
     obs, info = env.reset(seed=seed)
     policy.reset()
+    ends_at_termination = isinstance(env.unwrapped, ParkingEnv)  # no step() after the end
     adapter = adapter or make_adapter(env)
     if recorder is not None:
         adapter.show_path(None)  # park_env keeps the last episode's path over a reset
@@ -101,7 +110,7 @@ def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success:
     state = adapter.state()
     if trace is not None:
         trace.append((state.x, state.y, state.heading))
-    success = crashed = parked = False
+    success = crashed = parked = ended_by_env = False
     t_park = t_success = math.nan
     length = 0.0
     gears: list[int] = []  # per step: +1 forward, -1 reverse, 0 standing
@@ -137,7 +146,8 @@ def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success:
         parked = parked_now
         if crashed or truncated:
             break
-        if terminated and stop_at_success:
+        if terminated and (stop_at_success or ends_at_termination):
+            ended_by_env = True
             break
         if policy.done and abs(state.speed) <= STRICT_PARKING.speed:
             break  # parked and holding, or given up and stopped: nothing more happens
@@ -154,6 +164,8 @@ def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success:
         failure = "crash"
     elif stop_at_success and success:
         failure = ""  # ended at the env's own success, as asked
+    elif ended_by_env and success:
+        failure = ""  # park_env's episode ended at its success termination
     elif report.gave_up:
         failure = "planner"
     elif truncated and not policy.done:

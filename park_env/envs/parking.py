@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 import shapely
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from park_env.checks import check_count, check_in_range, check_positive
 from park_env.geometry import CollisionChecker
@@ -278,6 +279,13 @@ class ParkingEnv(gym.Env):
     apply the limit with Gymnasium's ``TimeLimit`` instead (the env's own limit is off
     there), so ``gymnasium.make(id, max_episode_steps=n)`` changes it.
 
+    Gymnasium leaves ``step()`` after the end undefined; here ``step()`` after
+    ``terminated=True`` raises ``gymnasium.error.ResetNeeded`` (naming the reason:
+    ``crashed``, ``is_success`` or ``is_parked``) and changes nothing: the car stays
+    where the episode ended and ``pose``, ``speed`` and the last observation stay valid
+    until ``reset()``. After truncation alone the car may drive on, as with Gymnasium's
+    ``TimeLimit`` (``truncated`` stays True); start a new episode with ``reset()``.
+
     ``info`` holds ``is_success`` (highway-env's test), ``is_parked`` (strict: within
     0.1 m and 3 deg of the goal, speed below 0.05 m/s), ``crashed``, ``clearance``
     (m, as :meth:`CollisionChecker.clearance`; 0 in collision, inf with nothing to hit),
@@ -463,6 +471,7 @@ class ParkingEnv(gym.Env):
         self._steer = 0.0
         self._steps = 0
         self._crashed = False
+        self._ended: str | None = None  # why the episode terminated; None while it runs
         self._trace.clear()
         self._trace.append((self._x, self._y))
 
@@ -643,10 +652,16 @@ class ParkingEnv(gym.Env):
         """Apply ``[acceleration, steering]`` in [-1, 1] for ``policy_dt`` seconds.
 
         Raises:
+            gymnasium.error.ResetNeeded: the episode has terminated (see "Episode End").
             TypeError: the action holds anything but real numbers (strings, booleans,
                 complex numbers, objects).
             ValueError: the action's shape is not (2,), or it holds NaN or inf.
         """
+        if self._ended is not None:
+            raise ResetNeeded(
+                f"step() called after the episode terminated ({self._ended}, at step "
+                f"{self._steps}); call reset() first (the car stays where it ended)"
+            )
         act = np.asarray(_real_action(action), dtype=np.float64)
         if act.shape != (2,):
             raise ValueError(
@@ -698,6 +713,8 @@ class ParkingEnv(gym.Env):
             reward += self.config.collision_reward
         term = self.config.success_termination
         terminated = self._crashed or (term != "none" and bool(info[term]))
+        if terminated:
+            self._ended = "crashed" if self._crashed else term
         limit = self.config.max_episode_steps
         truncated = limit is not None and self._steps >= limit and not terminated
         if self.render_mode == "human":
