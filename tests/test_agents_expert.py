@@ -25,6 +25,12 @@ from park_env.vehicle import HIGHWAY_CAR
 from planner import Plan
 
 
+def make_driving_on(env_id: str) -> gym.Env:
+    """A park_env env whose episode does not end at the loose success (park_env refuses
+    ``step()`` after termination; :func:`rollout` drives on to the strict test)."""
+    return gym.make(env_id, success_termination="none")
+
+
 def rollout(env: gym.Env, policy: ExpertPolicy, seed: int, max_steps: int = 500,
             disturb=None) -> dict:
     """One episode; runs past the env's loose success until the expert is done."""
@@ -47,7 +53,7 @@ def rollout(env: gym.Env, policy: ExpertPolicy, seed: int, max_steps: int = 500,
 # ---------------------------------------------------------------------------- park_env
 @pytest.mark.parametrize("env_id, seed", [("ParkEnv/PaperReverse-v0", 3), ("ParkEnv/Bay-v0", 1)])
 def test_expert_parks_in_park_env(env_id: str, seed: int) -> None:
-    env = gym.make(env_id)
+    env = make_driving_on(env_id)
     policy = ExpertPolicy(env)
     out = rollout(env, policy, seed, max_steps=300)
     assert out["parked"] and out["success"] and not out["crashed"], out["policy"]
@@ -60,7 +66,7 @@ def test_expert_parks_in_park_env(env_id: str, seed: int) -> None:
 @pytest.mark.parametrize("env_id", ["ParkEnv/PaperParallel-v0", "ParkEnv/Parallel-v0",
                                     "ParkEnv/HighwayLot-v0", "ParkEnv/HighwayLotParked-v0"])
 def test_expert_parks_in_other_park_env_scenes(env_id: str) -> None:
-    env = gym.make(env_id)
+    env = make_driving_on(env_id)
     policy = ExpertPolicy(env)
     for seed in (2, 3):
         out = rollout(env, policy, seed, max_steps=300)
@@ -76,7 +82,7 @@ def test_expert_replans_after_a_disturbance() -> None:
             u._x -= 0.6 * math.sin(u._h)
             u._y += 0.6 * math.cos(u._h)
 
-    env = gym.make("ParkEnv/PaperReverse-v0")
+    env = make_driving_on("ParkEnv/PaperReverse-v0")
     policy = ExpertPolicy(env)
     out = rollout(env, policy, 0, max_steps=300, disturb=push)
     assert out["policy"].replans == 1
@@ -151,7 +157,7 @@ def test_planner_exception_does_not_crash_the_rollout(monkeypatch) -> None:
 
 
 def test_fallback_is_used_when_the_first_plan_fails(monkeypatch) -> None:
-    env = gym.make("ParkEnv/PaperReverse-v0")
+    env = make_driving_on("ParkEnv/PaperReverse-v0")
     policy = ExpertPolicy(env)
     real = policy.planner.plan
 
@@ -240,6 +246,24 @@ def test_highway_adapter_state_is_the_rear_axle() -> None:
     action = adapter.action(2.5, math.radians(-22.5))
     beta = math.atan(0.5 * math.tan(math.radians(22.5)))
     assert action == pytest.approx([0.5 / math.cos(beta), -0.5], abs=1e-6)
+
+
+@pytest.mark.parametrize("env_id", ["ParkEnv/Bay-v0", "parking-v0"])
+@pytest.mark.parametrize("acceleration, steer, name", [
+    (0.0, math.inf, "steer"), (0.0, -math.inf, "steer"), (0.0, math.nan, "steer"),
+    (math.inf, 0.0, "acceleration"), (math.nan, 0.0, "acceleration"),
+    ("1", 0.0, "acceleration"), (0.0, True, "steer"), (1j, 0.0, "acceleration"),
+    (0.0, None, "steer"),
+])
+def test_adapter_refuses_commands_that_are_not_finite_reals(env_id: str, acceleration,
+                                                            steer, name: str) -> None:
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    adapter = make_adapter(env)
+    with pytest.raises(ValueError, match=f"{name} must be a finite real number, got "):
+        adapter.action(acceleration, steer)
+    # numpy and Python reals are fine, and map as floats do
+    assert adapter.action(np.float32(1.0), np.int64(0)) == pytest.approx(adapter.action(1.0, 0))
 
 
 def test_strict_parking_test() -> None:
