@@ -7,8 +7,17 @@ Each raises ``ValueError`` naming the first field that fails: ``owner.name`` (or
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable
 from typing import Any
+
+import numpy as np
+
+
+def is_real(value: Any) -> bool:
+    """A real number: a Python or numpy int or float, not a bool (which Python counts as
+    an int, and numpy turns into 0 / 1 without a word)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 def _number(value: Any) -> bool:

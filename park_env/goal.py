@@ -27,6 +27,11 @@ class ParkingTolerance:
     heading_rad: float = math.radians(3.0)
     speed: float = 0.05
 
+    def admits(self, position_error: float, heading_error: float, speed: float) -> bool:
+        """Whether errors already measured (m, rad, m/s) count as parked."""
+        return (position_error <= self.position_m and heading_error <= self.heading_rad
+                and abs(speed) <= self.speed)
+
 
 #: The default strict test: 0.1 m, 3 deg, 0.05 m/s.
 STRICT_PARKING = ParkingTolerance()
@@ -40,7 +45,5 @@ def heading_error(heading: float, goal_heading: float) -> float:
 def is_parked(pose: Pose, speed: float, goal: Pose,
               tolerance: ParkingTolerance = STRICT_PARKING) -> bool:
     """Whether a rear-axle ``pose`` at ``speed`` is parked on ``goal`` (m, m, rad; m/s)."""
-    position_error = math.hypot(pose[0] - goal[0], pose[1] - goal[1])
-    return (position_error <= tolerance.position_m
-            and heading_error(pose[2], goal[2]) <= tolerance.heading_rad
-            and abs(speed) <= tolerance.speed)
+    return tolerance.admits(math.hypot(pose[0] - goal[0], pose[1] - goal[1]),
+                            heading_error(pose[2], goal[2]), speed)

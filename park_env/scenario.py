@@ -9,7 +9,6 @@ collision model: ``"footprint"`` (the whole car must stay clear, the default) or
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -17,6 +16,7 @@ from typing import Any, Literal
 import numpy as np
 import shapely
 
+from park_env.checks import is_real
 from park_env.geometry import CollisionChecker
 from park_env.vehicle import Vehicle
 
@@ -50,8 +50,7 @@ def _finite_vector(value: Any, length: int, field_name: str) -> tuple[float, ...
         raise ScenarioError(field_name, f"expected a list of {length} numbers, got {value!r}")
     if len(value) != length:
         raise ScenarioError(field_name, f"expected {length} numbers, got {len(value)}")
-    bad = next((v for v in value if isinstance(v, bool) or not isinstance(v, numbers.Real)),
-               None)
+    bad = next((v for v in value if not is_real(v)), None)
     if bad is not None:
         raise ScenarioError(field_name, f"not a number: {bad!r}")
     try:

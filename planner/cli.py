@@ -6,10 +6,13 @@ import argparse
 import contextlib
 import json
 import logging
+import math
 import os
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -62,6 +65,15 @@ def _write_atomic(path: Path, text: str) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _failure(path: Path, write: Callable[..., None], *args: Any) -> str:
+    """Run ``write(*args)``, which writes ``path``: ``""``, or why it failed in one line."""
+    try:
+        write(*args)
+    except OSError as error:
+        return f"cannot write {path}: {error.strerror or error}"
+    return ""
 
 
 def _write_plan(plan: Plan, scenario: Scenario | None, out: Path, plot: Path | None) -> None:
@@ -124,16 +136,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
             return Plan("bad_input", f"{type(error).__name__}: {error}", _name(spec)), None
         return planner.plan(scenario), scenario
 
-    def write(plan: Plan, scenario: Scenario | None, path: Path, plot: Path | None) -> str:
-        try:
-            _write_plan(plan, scenario, path, plot)
-        except OSError as error:
-            return f"cannot write {path}: {error.strerror or error}"
-        return ""
-
     if not many:
         plan, scenario = run(specs[0])
-        failed = write(plan, scenario, out, Path(args.plot) if args.plot else None)
+        plot = Path(args.plot) if args.plot else None
+        failed = _failure(out, _write_plan, plan, scenario, out, plot)
         if failed:
             print(f"error: {failed}", file=sys.stderr)
             return 2
@@ -152,28 +158,23 @@ def cmd_plan(args: argparse.Namespace) -> int:
                           strict=True):
         plan, scenario = run(spec)
         plot = out / f"{name}.png" if args.plot else None
-        failed = write(plan, scenario, out / f"{name}.json", plot)
+        path = out / f"{name}.json"
+        failed = _failure(path, _write_plan, plan, scenario, path, plot)
+        length = plan.path_length_m
         summary.append({"name": name, "file": spec, "status": plan.status,
                         "reason": plan.reason + (f"; {failed}" if failed else ""),
                         "iterations": len(plan.iterations),
                         "planning_time_s": plan.timings.total_s,
-                        "path_length_m": plan.to_dict()["path_length_m"], "cusps": plan.cusps})
-    failed = write_summary(out / "summary.json", summary)
+                        "path_length_m": length if math.isfinite(length) else None,
+                        "cusps": plan.cusps})
+    path = out / "summary.json"
+    failed = _failure(path, _write_atomic, path, json.dumps(summary, indent=2))
     ok = sum(s["status"] == "converged" for s in summary)
     print(f"{ok}/{len(summary)} converged -> {out}")
     if failed:
         print(f"error: {failed}", file=sys.stderr)
         return 2
     return 0 if ok == len(summary) else 1
-
-
-def write_summary(path: Path, summary: list[dict]) -> str:
-    """Write the batch summary atomically; what went wrong, or ``""``."""
-    try:
-        _write_atomic(path, json.dumps(summary, indent=2))
-    except OSError as error:
-        return f"cannot write {path}: {error.strerror or error}"
-    return ""
 
 
 def main(argv: list[str] | None = None) -> int:

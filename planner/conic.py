@@ -161,7 +161,7 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     Q, R = len(sub.point_a), sub.rows_per_interval
     w = sub.weights
     k0 = layout.interval_start
-    k1 = k0 + 1
+    k1 = layout.interval_end
     sec_of_interval, sec_of_node = layout.interval_section, layout.node_section
 
     # ---- variables

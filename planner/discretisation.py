@@ -14,6 +14,7 @@ with the next node is the dynamics defect used by the merit function.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -35,23 +36,26 @@ class Layout:
     def intervals(self) -> int:
         return self.sections * (self.nodes_per_section - 1)
 
-    @property
+    # The index arrays below are read in every iteration (discretisation, assembly,
+    # merit); computed once per layout. Callers must not write into them.
+    @cached_property
     def interval_start(self) -> np.ndarray:
         """Node index at the start of each interval (intervals,)."""
         K = self.nodes_per_section
         return np.concatenate([i * K + np.arange(K - 1) for i in range(self.sections)])
 
-    @property
+    @cached_property
+    def interval_end(self) -> np.ndarray:
+        """Node index at the end of each interval (intervals,)."""
+        return self.interval_start + 1
+
+    @cached_property
     def interval_section(self) -> np.ndarray:
         return np.repeat(np.arange(self.sections), self.nodes_per_section - 1)
 
-    @property
+    @cached_property
     def node_section(self) -> np.ndarray:
         return np.repeat(np.arange(self.sections), self.nodes_per_section)
-
-    def constraint_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """The two end nodes ``(a, b)`` of every interval, where path constraints hold."""
-        return self.interval_start, self.interval_start + 1
 
 
 @dataclass(frozen=True)
@@ -81,7 +85,7 @@ def discretise(
     """FOH model of all intervals around the reference ``(X (N, n_x), U (N, n_u), sigma
     (S,))``, by RK4 over ``substeps`` steps of every interval at once."""
     k0 = layout.interval_start
-    k1 = k0 + 1
+    k1 = layout.interval_end
     sig = sigma[layout.interval_section]
     u0, u1 = U[k0], U[k1]
     M = len(k0)

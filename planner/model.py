@@ -114,6 +114,24 @@ class CarModel(Protocol):
         """Path curvature (1/m) of each sample."""
 
 
+def pose_scaling(box: tuple[float, float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Scales and centres ``(D, C)`` of the pose ``[x, y, heading]`` in a workspace box:
+    x and y by the larger half-range (one scale, so the trust region is round in the
+    plane) about the box's centre, the heading by pi about 0."""
+    xmin, ymin, xmax, ymax = box
+    half = max(xmax - xmin, ymax - ymin) / 2.0
+    return (np.array([half, half, np.pi]),
+            np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0, 0.0]))
+
+
+def speed_bounds(vehicle: Vehicle, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest signed speed (m/s) of every node: ``[0, v_max]`` in a forward
+    section, ``[-v_max, 0]`` in a reverse one (the gear as a convex bound)."""
+    forward = np.asarray(directions) > 0
+    return (np.where(forward, 0.0, -vehicle.max_speed),
+            np.where(forward, vehicle.max_speed, 0.0))
+
+
 class KinematicCar:
     """The paper's car: state ``[x, y, heading]``, control ``u = [v, kappa]``.
 
@@ -153,23 +171,20 @@ class KinematicCar:
 
     def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
         N = len(directions)
-        forward = np.asarray(directions) > 0
+        v_lo, v_hi = speed_bounds(vehicle, directions)
         k = vehicle.max_curvature
-        u_lo = np.stack([np.where(forward, 0.0, -vehicle.max_speed), np.full(N, -k)], axis=1)
-        u_hi = np.stack([np.where(forward, vehicle.max_speed, 0.0), np.full(N, k)], axis=1)
+        u_lo = np.stack([v_lo, np.full(N, -k)], axis=1)
+        u_hi = np.stack([v_hi, np.full(N, k)], axis=1)
         unbounded = np.full((N, 3), np.inf)
         return NodeBounds(-unbounded, unbounded, u_lo, u_hi)
 
     def scaling(self, box: tuple[float, float, float, float], vehicle: Vehicle,
                 nominal_duration: float) -> Scaling:
-        """Position by the larger half-range of the box (one scale for x and y, so the
-        trust region is round in the plane), heading by pi, speed and curvature by their
-        limits, durations by a nominal duration (s)."""
-        xmin, ymin, xmax, ymax = box
-        half = max(xmax - xmin, ymax - ymin) / 2.0
+        """The pose as :func:`pose_scaling`, speed and curvature by their limits,
+        durations by a nominal duration (s)."""
+        Dx, Cx = pose_scaling(box)
         return Scaling(
-            Dx=np.array([half, half, np.pi]),
-            Cx=np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0, 0.0]),
+            Dx=Dx, Cx=Cx,
             Du=np.array([vehicle.max_speed, vehicle.max_curvature]),
             Cu=np.zeros(2),
             Ds=float(nominal_duration),
@@ -312,23 +327,22 @@ class RateLimitedCar:
 
     def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
         N = len(directions)
-        forward = np.asarray(directions) > 0
         rate = vehicle.max_steer_rate if vehicle.max_steer_rate is not None else np.inf
         x_lo = np.tile([-np.inf, -np.inf, -np.inf, 0.0, -vehicle.max_steer], (N, 1))
         x_hi = np.tile([np.inf, np.inf, np.inf, 0.0, vehicle.max_steer], (N, 1))
-        x_lo[:, 3] = np.where(forward, 0.0, -vehicle.max_speed)
-        x_hi[:, 3] = np.where(forward, vehicle.max_speed, 0.0)
+        x_lo[:, 3], x_hi[:, 3] = speed_bounds(vehicle, directions)
         u_hi = np.tile([vehicle.max_acceleration, rate], (N, 1))
         return NodeBounds(x_lo, x_hi, -u_hi, u_hi)
 
     def scaling(self, box: tuple[float, float, float, float], vehicle: Vehicle,
                 nominal_duration: float) -> Scaling:
-        xmin, ymin, xmax, ymax = box
-        half = max(xmax - xmin, ymax - ymin) / 2.0
+        """The pose as :func:`pose_scaling`, speed and steering by their limits, their
+        rates by theirs, durations by a nominal duration (s)."""
+        D_pose, C_pose = pose_scaling(box)
         rate = vehicle.max_steer_rate or vehicle.max_steer
         return Scaling(
-            Dx=np.array([half, half, np.pi, vehicle.max_speed, vehicle.max_steer]),
-            Cx=np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0, 0.0, 0.0, 0.0]),
+            Dx=np.concatenate([D_pose, [vehicle.max_speed, vehicle.max_steer]]),
+            Cx=np.concatenate([C_pose, [0.0, 0.0]]),
             Du=np.array([vehicle.max_acceleration, rate]),
             Cu=np.zeros(2),
             Ds=float(nominal_duration),

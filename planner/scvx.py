@@ -130,7 +130,7 @@ def run_scvx(
         except SubproblemError as error:
             status, reason = "solver_error", str(error)
             break
-        sol = setup.unscaled(point, assembly_s)
+        sol = setup.unscaled(point)
         t0 = time.perf_counter()
         candidate = evaluate(setup, providers, sol.X, sol.U, sol.sigma)
         discretise_s = time.perf_counter() - t0
@@ -138,8 +138,8 @@ def run_scvx(
         actual = current.merit - candidate.merit
         scale = max(1.0, abs(current.merit))
         ratio = actual / predicted if predicted > 1e-9 * scale else 1.0
-        step = float(np.max(np.abs(sc.scale_x(sol.X) - sc.scale_x(X)).sum(1)
-                            + np.abs(sc.scale_u(sol.U) - sc.scale_u(U)).sum(1)))
+        step = float(np.max(np.abs(sc.scale_x(sol.X) - sub.X_ref).sum(1)
+                            + np.abs(sc.scale_u(sol.U) - sub.U_ref).sum(1)))
         decision = update_radius(ratio, radius, tr, step)
         smooth_gain = current.smooth - sol.smooth_cost  # predicted decrease of the smooth cost
         verdict = None

@@ -113,30 +113,15 @@ class ScaledPoint:
 
 @dataclass(frozen=True)
 class SubproblemSolution:
-    """Optimal point of one subproblem, unscaled, with its model cost and solve time.
-
-    ``cost`` is the subproblem's objective; ``virtual_control_penalty`` and
-    ``buffer_penalty`` are its parts that relax the dynamics and the path rows.
-    ``solve_s`` is the wall time of the solver call (set-up included) and
-    ``assembly_s`` that of building the solver's data.
-    """
+    """Optimal point of one subproblem, unscaled: ``cost`` is the subproblem's objective
+    and ``smooth_cost`` the same without the penalties on the virtual control and the
+    virtual buffer (what relaxes the dynamics and the path rows)."""
 
     X: np.ndarray
     U: np.ndarray
     sigma: np.ndarray
     cost: float
-    virtual_control: float
-    buffer: float
-    virtual_control_penalty: float
-    buffer_penalty: float
-    solve_s: float
-    assembly_s: float
-    solver_iterations: int
-
-    @property
-    def smooth_cost(self) -> float:
-        """The model cost without the virtual control and buffer penalties."""
-        return self.cost - self.virtual_control_penalty - self.buffer_penalty
+    smooth_cost: float
 
 
 @dataclass(frozen=True)
@@ -180,11 +165,12 @@ class SubproblemSetup:
 
     @property
     def point_a(self) -> np.ndarray:
+        """The first node of every interval, where path rows hold with ``point_b``."""
         return self.layout.interval_start
 
     @property
     def point_b(self) -> np.ndarray:
-        return self.layout.interval_start + 1
+        return self.layout.interval_end
 
     def linearised(self, X: np.ndarray, U: np.ndarray, sigma: np.ndarray,
                    disc: Discretisation, rows: Rows, radius: float) -> ConvexSubproblem:
@@ -224,16 +210,14 @@ class SubproblemSetup:
             prune=self.prune,
         )
 
-    def unscaled(self, point: ScaledPoint, assembly_s: float) -> SubproblemSolution:
-        """The solver's point in physical units, with the penalties split out."""
+    def unscaled(self, point: ScaledPoint) -> SubproblemSolution:
+        """The solver's point in physical units, with the penalties taken off its cost."""
         sc, w = self.scaling, self.weights
         vc, bc = float(np.abs(point.nu).sum()), float(point.buf.sum())
         return SubproblemSolution(
             X=point.Xh * sc.Dx + sc.Cx, U=point.Uh * sc.Du + sc.Cu, sigma=point.sh * sc.Ds,
-            cost=point.cost, virtual_control=vc, buffer=bc,
-            virtual_control_penalty=w.virtual_control * vc, buffer_penalty=w.buffer * bc,
-            solve_s=point.solve_s, assembly_s=assembly_s,
-            solver_iterations=point.iterations,
+            cost=point.cost,
+            smooth_cost=point.cost - w.virtual_control * vc - w.buffer * bc,
         )
 
     def cost_terms(self, X: np.ndarray, U: np.ndarray, sigma: np.ndarray) -> float:

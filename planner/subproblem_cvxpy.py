@@ -52,7 +52,7 @@ class CvxpySubproblem:
         n_x, n_u, R = sub.n_x, sub.n_u, sub.rows_per_interval
         Q = len(sub.point_a)
         k0 = layout.interval_start
-        k1 = k0 + 1
+        k1 = layout.interval_end
         P = cp.Parameter
 
         # ---- variables (scaled)

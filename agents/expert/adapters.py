@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import logging
 import math
-import numbers
 from abc import ABC, abstractmethod
 from dataclasses import replace
 from typing import Any
@@ -33,6 +32,7 @@ import numpy as np
 import shapely
 
 from agents.expert.tracking import VehicleState
+from park_env.checks import is_real
 from park_env.goal import STRICT_PARKING, ParkingTolerance, is_parked
 from park_env.kinematics import body_to_world, wrap_angle
 from park_env.scenario import Pose, Scenario
@@ -84,8 +84,7 @@ def _check_command(acceleration: Any, steer: Any) -> tuple[float, float]:
     finite real number (m/s^2, rad)."""
     out = []
     for name, value in (("acceleration", acceleration), ("steer", steer)):
-        real = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
-        if not (real and math.isfinite(value)):
+        if not (is_real(value) and math.isfinite(value)):
             raise ValueError(f"{name} must be a finite real number, got {value!r}")
         out.append(float(value))
     return out[0], out[1]

@@ -10,7 +10,6 @@ rear-axle centre.
 from __future__ import annotations
 
 import math
-import numbers
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -23,9 +22,9 @@ import shapely
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from park_env.checks import check_count, check_in_range, check_positive
+from park_env.checks import check_count, check_in_range, check_positive, is_real
 from park_env.geometry import CollisionChecker
-from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error, is_parked
+from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error
 from park_env.kinematics import body_to_world, body_to_world_at, wrap_angle
 from park_env.scenario import Scenario, ScenarioError
 from park_env.scenario_io import load_scenario
@@ -129,7 +128,7 @@ class ParkingEnvConfig:
             )
         check_positive(self, ("success_goal_reward", "parked_position_tolerance",
                               "parked_heading_tolerance", "parked_speed_tolerance"))
-        if not (_is_real(self.collision_reward) and math.isfinite(self.collision_reward)):
+        if not (is_real(self.collision_reward) and math.isfinite(self.collision_reward)):
             raise ValueError(f"collision_reward must be finite, got {self.collision_reward!r}")
 
 
@@ -137,17 +136,12 @@ def _float_tuple(values: Sequence[float], name: str) -> tuple[float, ...]:
     """``values`` as 6 floats; anything but a sequence of 6 finite reals raises ValueError."""
     items = list(values) if isinstance(values, Sequence | np.ndarray) \
         and not isinstance(values, str | bytes) else None
-    if items is None or len(items) != 6 or not all(_is_real(v) for v in items):
+    if items is None or len(items) != 6 or not all(is_real(v) for v in items):
         raise ValueError(f"{name} must be 6 finite numbers, got {values!r}")
     out = tuple(float(v) for v in items)
     if not all(math.isfinite(v) for v in out):
         raise ValueError(f"{name} must be 6 finite numbers, got {values!r}")
     return out
-
-
-def _is_real(value: Any) -> bool:
-    """A real number (Python or numpy int or float, not a bool)."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 def _scenario_option(options: Any) -> Scenario | None:
@@ -173,8 +167,9 @@ def _scenario_option(options: Any) -> Scenario | None:
     return scenario
 
 
-def _real_action(action: Any) -> Any:
-    """``action`` unchanged if it holds only real numbers; TypeError naming it otherwise.
+def _real_action(action: Any) -> np.ndarray:
+    """``action`` as a float64 array if it holds only real numbers; TypeError naming it
+    otherwise.
 
     Booleans are refused even inside a list of floats (numpy would turn them into 0 / 1),
     as are strings, bytes, complex numbers and other objects.
@@ -185,14 +180,15 @@ def _real_action(action: Any) -> Any:
         raise TypeError(
             f"action must hold real numbers [acceleration, steering], got booleans in {action!r}"
         )
-    kind = np.asarray(action).dtype.kind
+    values = np.asarray(action)
+    kind = values.dtype.kind
     if kind not in "iuf":
         what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}
         raise TypeError(
             f"action must hold real numbers [acceleration, steering], got "
             f"{what.get(kind, 'objects')} in {action!r}"
         )
-    return action
+    return values.astype(np.float64, copy=False)
 
 
 def _distance_and_speed(v0: float, accel: float, vmax: float, dt: float) -> tuple[float, float]:
@@ -662,7 +658,7 @@ class ParkingEnv(gym.Env):
                 f"step() called after the episode terminated ({self._ended}, at step "
                 f"{self._steps}); call reset() first (the car stays where it ended)"
             )
-        act = np.asarray(_real_action(action), dtype=np.float64)
+        act = _real_action(action)
         if act.shape != (2,):
             raise ValueError(
                 f"action must have shape (2,) [acceleration, steering], got {act.shape}"
@@ -759,8 +755,7 @@ class ParkingEnv(gym.Env):
         cfg = self.config
         return {
             "is_success": goal_reward > -cfg.success_goal_reward,
-            "is_parked": is_parked((self._x, self._y, self._h), self._v, self._goal,
-                                   self._parking_tolerance),
+            "is_parked": self._parking_tolerance.admits(position_error, heading_err, self._v),
             "crashed": self._crashed,
             "clearance": self._clearance(),
             "position_error_m": position_error,
