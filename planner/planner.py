@@ -28,16 +28,23 @@ from planner.discretisation import Layout
 from planner.model import KinematicCar
 from planner.result import Plan, Timings, count_cusps, resimulate
 from planner.scvx import ScvxResult, run_scvx, safety_net_reason
-from planner.settings import MAX_NODES_PER_SECTION, PlannerSettings
+from planner.search import FastCollisionChecker, search_route
+from planner.settings import MAX_NODES_PER_SECTION, MAX_SECTIONS, PlannerSettings
 from planner.subproblem import SubproblemSetup
 from planner.warm_start import (
     Guess,
+    clear_reeds_shepp_route,
     direction_candidates,
     linear_guess,
     reeds_shepp_guesses,
+    route_guess,
 )
 
 log = logging.getLogger(__name__)
+
+
+class NoRouteError(Exception):
+    """The global search proved, at its finest resolution, that no route exists."""
 
 
 def _unreachable_reason(scenario: Scenario) -> str | None:
@@ -100,24 +107,57 @@ class Planner:
 
     # ------------------------------------------------------------------ internals
     def _guesses(self, scenario: Scenario, settings: PlannerSettings, layout: Layout,
-                 checker: CollisionChecker):
-        """Yield (init name, Guess) in the order to try them."""
+                 checker: FastCollisionChecker):
+        """Yield (init name, Guess) in the order to try them.
+
+        With ``init="rs"``: the shortest clear Reeds-Shepp word if there is one, else the
+        route of the global search (Hybrid A*); then Reeds-Shepp detours and other gear
+        patterns; then straight lines. A search that proves there is no route at its
+        finest resolution raises :class:`NoRouteError`.
+        """
         start, goal = np.array(scenario.start), np.array(scenario.goal)
         vehicle = scenario.vehicle
         if settings.directions is not None:
             patterns = [settings.directions]
         else:
             patterns = direction_candidates(start, goal, settings.sections)[:4]
+        tried: set[tuple[int, ...]] = set()
+
+        def wanted(guess: Guess) -> bool:
+            ok = guess.directions not in tried and (settings.directions is None
+                                                    or guess.directions == settings.directions)
+            tried.add(guess.directions)
+            return ok
+
         if settings.init == "rs":
-            for guess in reeds_shepp_guesses(layout, start, goal, vehicle.min_turning_radius,
-                                             vehicle.max_speed, checker.collides,
+            R = vehicle.min_turning_radius
+            direct = clear_reeds_shepp_route(start, goal, R, checker.collides,
+                                             settings.max_sections)
+            if direct is None and scenario.obstacles:
+                found = search_route(scenario, settings.search, settings.search_levels,
+                                     checker)
+                log.info("global search: %s (%s)", found.status, found.reason)
+                if found.status == "exhausted":
+                    raise NoRouteError(f"no route: the global search {found.reason}")
+                direct = found.route
+                init = "search"
+            else:
+                init = "rs"
+            if direct is not None and len(direct.groups) <= MAX_SECTIONS:
+                guess = route_guess(Layout(max(layout.sections, len(direct.groups)),
+                                           layout.nodes_per_section), direct, start, goal,
+                                    R, vehicle.max_speed)
+                if wanted(guess):
+                    yield init, guess
+            for guess in reeds_shepp_guesses(layout, start, goal, R, vehicle.max_speed,
+                                             checker.collides,
                                              max_sections=settings.max_sections,
                                              car_length=vehicle.length):
-                if settings.directions is None or guess.directions == settings.directions:
+                if wanted(guess):
                     yield "rs", guess
-                    patterns = [p for p in patterns if p != guess.directions]
         for pattern in patterns:
-            yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
+            if pattern not in tried:
+                yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
 
     def _providers(self, scenario: Scenario, settings: PlannerSettings,
                    margin: float) -> list[RowProvider]:
@@ -149,12 +189,21 @@ class Planner:
     def _plan_attempts(self, scenario: Scenario, settings: PlannerSettings, t_start: float,
                        deadline: float) -> Plan:
         checker = CollisionChecker(scenario)
+        fast = FastCollisionChecker(scenario, checker, settings.search.field_resolution_m)
         layout = Layout(settings.sections, settings.nodes_per_section)
         best: Plan | None = None
         attempts = 0
         totals = {"build": 0.0, "assembly": 0.0, "disc": 0.0, "solve": 0.0}
         fired = False
-        for init, guess in self._guesses(scenario, settings, layout, checker):
+        guesses = self._guesses(scenario, settings, layout, fast)
+        while True:
+            try:
+                init, guess = next(guesses)
+            except StopIteration:
+                break
+            except NoRouteError as proof:
+                return Plan("infeasible", str(proof), scenario.name,
+                            timings=Timings(total_s=time.perf_counter() - t_start))
             if time.perf_counter() > deadline:
                 fired = True
                 break

@@ -15,8 +15,11 @@ from planner.discretisation import Layout
 from planner.model import POSE, CarModel
 from planner.scvx import IterationRecord
 
-STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "solver_error",
-            "bad_input", "collision")
+#: ``infeasible`` only when proven: the goal is cut off even for a point, or the global
+#: search visited every cell the car reaches at its finest resolution. SCvx stuck where
+#: no step helps is a ``local_minimum``.
+STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "local_minimum",
+            "solver_error", "bad_input", "collision")
 
 
 @dataclass(frozen=True)

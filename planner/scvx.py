@@ -161,7 +161,8 @@ def run_scvx(
             break
         radius = decision.radius
         if trust_region_collapsed(records, radius, tr.minimum):
-            status, reason = "infeasible", "trust region collapsed: no step improves the merit"
+            status, reason = ("local_minimum", "trust region collapsed: no step improves the "
+                              "merit (a local minimum of the merit that is not a feasible path)")
             break
     return ScvxResult(X, U, sigma, status, reason, tuple(records))
 
@@ -218,9 +219,9 @@ def stopping_test(setup: SubproblemSetup, settings: PlannerSettings, current: Ev
     if clear and np.max(current.defect * Dx[None, :]) <= settings.defect_tolerance:
         return "converged", ("converged in {it} iterations (stationary; re-simulated end "
                              "error above end_tolerance_m)")
-    return "infeasible", (f"stalled with dynamics defect {np.max(current.defect * Dx):.2e} "
-                          f"and constraint violation {current.violation.max():.2e} m: the "
-                          "goal may be unreachable")
+    return "local_minimum", (f"stalled with dynamics defect {np.max(current.defect * Dx):.2e} "
+                             f"and constraint violation {current.violation.max():.2e} m: a "
+                             "local minimum that is not a feasible path")
 
 
 #: The iteration table logged at DEBUG (``python -m planner -v plan ...``).

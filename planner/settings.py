@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
+from planner.search.hybrid_astar import SearchSettings
+
 Init = Literal["linear", "rs"]
 Backend = Literal["direct", "cvxpy"]
 Solver = Literal["clarabel", "qoco", "ecos"]
@@ -80,7 +82,11 @@ class PlannerSettings:
         node_spacing_m: for the whole-car model, sections get more nodes (up to 24) so
             that nodes of the first guess lie at most this far apart (m).
         init: ``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"``
-            (Reeds-Shepp warm start that also fixes each section's driving direction).
+            (warm start on a route that also fixes each section's driving direction: the
+            shortest clear Reeds-Shepp word, else the global search's route).
+        search: the global search's lattice and costs; search_levels: lattices tried,
+            each twice as fine as the last, before the search gives up. A searched route
+            gets a section per gear run, up to MAX_SECTIONS.
         directions: driving direction per section (+1 forward, -1 reverse); ``None``
             chooses it (from the Reeds-Shepp gear pattern, or by trying a few patterns).
         backend: ``"direct"`` (the subproblem assembled with numpy and handed to the
@@ -128,6 +134,8 @@ class PlannerSettings:
     nodes_per_section: int = 12
     node_spacing_m: float = 0.5
     init: Init = "rs"
+    search: SearchSettings = field(default_factory=SearchSettings)
+    search_levels: int = 2
     directions: tuple[int, ...] | None = None
     backend: Backend = "direct"
     solver: Solver = "clarabel"
@@ -158,7 +166,8 @@ class PlannerSettings:
         for name, low, high in (("sections", 1, MAX_SECTIONS),
                                 ("max_sections", 1, MAX_SECTIONS),
                                 ("nodes_per_section", 3, MAX_NODES_PER_SECTION),
-                                ("max_iterations", 1, 10_000)):
+                                ("max_iterations", 1, 10_000),
+                                ("search_levels", 1, 4)):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool)
                     and low <= value <= high):

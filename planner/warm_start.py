@@ -184,6 +184,14 @@ def _first_clear_word(start, goal, turn_radius, collides, max_groups: int,
                  if _is_clear(collides, r.poses)), None)
 
 
+def clear_reeds_shepp_route(start: np.ndarray, goal: np.ndarray, turn_radius: float,
+                            collides: Callable[[np.ndarray], np.ndarray], max_groups: int,
+                            max_words: int = 24) -> Route | None:
+    """The shortest collision-free Reeds-Shepp word with at most ``max_groups`` gear
+    groups among the ``max_words`` shortest, or None: the direct route, when there is one."""
+    return _first_clear_word(start, goal, turn_radius, collides, max_groups, max_words)
+
+
 def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: int):
     """(route, colliding samples) of the shortest collision-free word, else the least
     colliding one; ``(None, inf)`` when no word has at most ``max_groups`` gear groups."""
@@ -281,7 +289,7 @@ def reeds_shepp_guesses(
 
     def guess(route: Route) -> Guess:
         sections = max(layout.sections, len(route.groups))
-        return _guess_from_route(Layout(sections, layout.nodes_per_section), route, start, goal,
+        return route_guess(Layout(sections, layout.nodes_per_section), route, start, goal,
                                  turn_radius, max_speed)
 
     route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
@@ -314,7 +322,7 @@ def reeds_shepp_guesses(
             return
 
 
-def _guess_from_route(
+def route_guess(
     layout: Layout, route: Route, start: np.ndarray, goal: np.ndarray, turn_radius: float,
     max_speed: float,
 ) -> Guess:

@@ -265,7 +265,7 @@ def test_non_finite_subproblem_solution_never_raises(planner, monkeypatch) -> No
 
     monkeypatch.setattr(SubproblemSolver, "solve", nan_point)
     plan = planner.plan(make_scene("paper_reverse"), PlannerSettings(init="linear"))
-    assert plan.status in ("solver_error", "infeasible", "iteration_limit")
+    assert plan.status in ("solver_error", "local_minimum", "iteration_limit")
 
 
 def test_paper_trigger_refuses_another_layout(planner) -> None:

@@ -136,15 +136,15 @@ def test_linear_initialisation_converges(linear_plan) -> None:
     assert linear_plan.cusps >= 1
 
 
-def test_tight_kerb_gap_is_rescued_by_another_gear_pattern(planner) -> None:
-    """A 1.35-car-length gap: one reverse sweep (the shortest clear Reeds-Shepp word)
-    cannot get in; the next Reeds-Shepp guess, with a gear change, does."""
+def test_tight_kerb_gap_is_entered_on_the_searched_route(planner) -> None:
+    """A 1.35-car-length gap: no Reeds-Shepp word is clear; the global search's route,
+    with a gear change, gets in at the first attempt."""
     scene = make_scene("parallel", 150)
     assert scene.extras["gap"] / scene.vehicle.length < 1.36
     plan = planner.plan(scene)
     assert plan.status == "converged", plan.reason
     assert plan.collision_free and plan.goal_error_m < 0.01
-    assert plan.init == "rs" and plan.attempts >= 2
+    assert plan.init == "search" and plan.attempts == 1
     assert len(set(plan.directions)) == 2  # forward and reverse sections
 
 

@@ -59,7 +59,7 @@ def test_converged_when_stationary_but_the_end_check_misses(monkeypatch) -> None
 def test_stalled_when_stationary_and_infeasible(monkeypatch) -> None:
     monkeypatch.setattr(scvx, "_dynamically_feasible", lambda *args: False)
     result = run(PlannerSettings(stationary_tolerance=1.0, defect_tolerance=0.0))
-    assert result.status == "infeasible" and result.reason.startswith("stalled")
+    assert result.status == "local_minimum" and result.reason.startswith("stalled")
 
 
 def test_trust_region_collapse() -> None:
@@ -72,7 +72,7 @@ def test_trust_region_collapse() -> None:
                 assembly_s
 
     result = run(solver=Worse())
-    assert result.status == "infeasible" and "trust region collapsed" in result.reason
+    assert result.status == "local_minimum" and "trust region collapsed" in result.reason
     assert not any(r.accepted for r in result.iterations)
     assert result.iterations[-1].trust_radius == PlannerSettings().trust_region.minimum
 

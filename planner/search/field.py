@@ -1,0 +1,158 @@
+"""The scene as a distance field, and a fast whole-car collision test built on it.
+
+The field stores, on a square grid, each cell's distance (m) to the nearest cell that
+touches an obstacle or lies outside the bounds. The car's body is covered by a row of
+discs; a pose whose discs all clear the field is certainly free, and only the poses the
+field cannot decide are checked exactly with shapely (:class:`CollisionChecker`). The
+answer is always the exact one; the field only makes most answers cheap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.ndimage import distance_transform_edt
+
+from park_env.geometry import CollisionChecker
+from park_env.scenario import Scenario
+
+#: Metres around the obstacles, the start and the goal searched when a scene has no bounds.
+UNBOUNDED_PAD_M = 10.0
+
+
+def search_region(scenario: Scenario) -> tuple[float, float, float, float]:
+    """The box (xmin, ymin, xmax, ymax) in m that the search may use: the bounds, or a box
+    :data:`UNBOUNDED_PAD_M` around the obstacles, the start and the goal."""
+    if scenario.bounds is not None:
+        return tuple(float(b) for b in scenario.bounds)
+    points = [np.asarray(scenario.start[:2]), np.asarray(scenario.goal[:2])]
+    points += [np.asarray(p, dtype=float) for p in scenario.obstacles]
+    stacked = np.vstack(points)
+    lo, hi = stacked.min(0) - UNBOUNDED_PAD_M, stacked.max(0) + UNBOUNDED_PAD_M
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+@dataclass(frozen=True)
+class DistanceField:
+    """Distances on a grid: ``distance[i, j]`` is for the cell centred at
+    ``origin + (i + 0.5, j + 0.5) * resolution``.
+
+    Attributes:
+        origin: (x, y) of the grid's lower-left corner (m).
+        resolution: cell side (m).
+        distance: (nx, ny) distance (m) from each cell centre to the nearest blocked cell
+            centre; 0 in blocked cells (those touching an obstacle or outside the region).
+    """
+
+    origin: tuple[float, float]
+    resolution: float
+    distance: np.ndarray
+
+    @classmethod
+    def of(cls, scenario: Scenario, resolution: float = 0.1) -> DistanceField:
+        xmin, ymin, xmax, ymax = search_region(scenario)
+        pad = 2 * resolution
+        origin = (xmin - pad, ymin - pad)
+        nx = math.ceil((xmax - xmin + 2 * pad) / resolution)
+        ny = math.ceil((ymax - ymin + 2 * pad) / resolution)
+        xs = origin[0] + (np.arange(nx) + 0.5) * resolution
+        ys = origin[1] + (np.arange(ny) + 0.5) * resolution
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        # A cell is blocked if any point of it may be an obstacle's: its centre lies within
+        # half a diagonal of an obstacle or of the outside of the region.
+        reach = resolution * math.sqrt(0.5)
+        inside = shapely.box(xmin, ymin, xmax, ymax).buffer(-reach, join_style="mitre")
+        blocked = np.ones_like(gx, dtype=bool)
+        if not inside.is_empty:
+            blocked = ~shapely.contains_xy(inside, gx, gy)
+        if scenario.obstacles:
+            obstacles = shapely.union_all([shapely.Polygon(p) for p in scenario.obstacles])
+            grown = obstacles.buffer(reach)
+            shapely.prepare(grown)
+            blocked |= shapely.intersects_xy(grown, gx, gy)
+        distance = distance_transform_edt(~blocked) * resolution
+        return cls(origin, float(resolution), distance)
+
+    def lower_bound(self, points: np.ndarray) -> np.ndarray:
+        """A lower bound (m) on the distance from each point (..., 2) to anything blocked:
+        the cell's distance less one cell diagonal (quantisation of the point and of the
+        obstacles). Points off the grid get -inf."""
+        ij = np.floor((points - np.asarray(self.origin)) / self.resolution).astype(int)
+        nx, ny = self.distance.shape
+        on = (ij[..., 0] >= 0) & (ij[..., 0] < nx) & (ij[..., 1] >= 0) & (ij[..., 1] < ny)
+        out = np.full(points.shape[:-1], -np.inf)
+        out[on] = self.distance[ij[..., 0][on], ij[..., 1][on]]
+        return out - self.resolution * math.sqrt(2.0)
+
+    def upper_bound(self, points: np.ndarray) -> np.ndarray:
+        """An upper bound (m) on the same distance: the cell's distance plus one cell
+        diagonal (a blocked cell centre lies within half a diagonal of what blocks it).
+        Points off the grid get +inf."""
+        return self.lower_bound(points) + 2 * self.resolution * math.sqrt(2.0)
+
+
+def covering_discs(scenario: Scenario, overhang_m: float = 0.15) -> tuple[np.ndarray, float]:
+    """Disc centres (n, 2) in the body frame and one radius (m) whose union covers the
+    car's body, sticking out sideways by at most ``overhang_m``; for the point model, one
+    disc of radius 0 at the rear axle."""
+    if scenario.collision_model == "point":
+        return np.zeros((1, 2)), 0.0
+    v = scenario.vehicle
+    half_width = v.width / 2
+    radius = half_width + overhang_m
+    half_span = math.sqrt(radius**2 - half_width**2)  # each disc covers 2 * this of length
+    count = max(1, math.ceil(v.length / (2 * half_span)))
+    half_span = v.length / (2 * count)
+    radius = math.hypot(half_span, half_width)
+    xs = -v.rear_overhang + half_span * (2 * np.arange(count) + 1)
+    return np.column_stack([xs, np.zeros(count)]), float(radius)
+
+
+def inscribed_discs(scenario: Scenario) -> tuple[np.ndarray, float]:
+    """Disc centres (n, 2) in the body frame and one radius (m), every disc inside the
+    body, spaced along its axis at most a radius apart: a disc that touches an obstacle
+    proves that the body does. None (radius 0) for the point model."""
+    if scenario.collision_model == "point":
+        return np.zeros((0, 2)), 0.0
+    v = scenario.vehicle
+    radius = min(v.width / 2, v.length / 2)
+    lo, hi = -v.rear_overhang + radius, v.wheelbase + v.front_overhang - radius
+    xs = np.linspace(lo, hi, max(1, math.ceil((hi - lo) / radius) + 1))
+    return np.column_stack([xs, np.zeros(len(xs))]), float(radius)
+
+
+def _centres(poses: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """World positions (n, m, 2) of body-frame points (m, 2) at poses (n, 3)."""
+    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+    bx, by = body[:, 0], body[:, 1]
+    return np.stack([poses[:, 0:1] + c * bx - s * by, poses[:, 1:2] + s * bx + c * by], -1)
+
+
+class FastCollisionChecker:
+    """Exact whole-car collision tests of many poses, most decided by a distance field."""
+
+    def __init__(self, scenario: Scenario, checker: CollisionChecker | None = None,
+                 resolution: float = 0.1, disc_overhang_m: float = 0.05) -> None:
+        self.exact = checker or CollisionChecker(scenario)
+        self.field = DistanceField.of(scenario, resolution)
+        self.discs, self.radius = covering_discs(scenario, disc_overhang_m)
+        self.inner_discs, self.inner_radius = inscribed_discs(scenario)
+        self.exact_checks = 0  # poses the field could not decide (a statistic only)
+
+    def collides(self, poses: np.ndarray) -> np.ndarray:
+        """Boolean per pose (..., 3): the body touches an obstacle or leaves the bounds."""
+        poses = np.asarray(poses, dtype=float)
+        flat = poses.reshape(-1, 3)
+        clear = np.all(self.field.lower_bound(_centres(flat, self.discs)) >= self.radius, axis=1)
+        hit = np.zeros(len(flat), dtype=bool)
+        if self.inner_radius > 0:
+            inner = self.field.upper_bound(_centres(flat, self.inner_discs))
+            hit = np.any(inner < self.inner_radius, axis=1) & ~clear
+        unsure = ~clear & ~hit
+        if np.any(unsure):
+            self.exact_checks += int(unsure.sum())
+            hit[unsure] = self.exact.collides(flat[unsure])
+        return hit.reshape(poses.shape[:-1])

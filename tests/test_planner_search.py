@@ -1,0 +1,107 @@
+"""The global front end (planner.search): distance field, fast collision test, Hybrid A*."""
+
+import math
+
+import numpy as np
+import pytest
+
+from park_env.geometry import CollisionChecker
+from park_env.scenario import Scenario
+from park_env.scenes import make_scene
+from park_env.vehicle import TPCAP_CAR
+from planner import Planner
+from planner.search import FastCollisionChecker, HybridAStar, SearchSettings, search_route
+from planner.search.field import DistanceField
+
+
+def box(x0, y0, x1, y1):
+    return ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+
+
+def wall_scene() -> Scenario:
+    """A wall across the middle with one car-wide opening near the top: the straight
+    line and every short Reeds-Shepp word are blocked."""
+    return Scenario(start=(-8.0, -6.0, 0.0), goal=(8.0, -6.0, 0.0), vehicle=TPCAP_CAR,
+                    obstacles=(box(-1.0, -10.0, 1.0, 3.0),), bounds=(-14.0, -10.0, 14.0, 10.0),
+                    collision_model="footprint", name="wall").validate()
+
+
+def narrow_door_scene() -> Scenario:
+    """The goal is in a room behind a 1.5 m door: a point gets there, the car's body
+    (1.94 m wide) cannot."""
+    return Scenario(start=(-6.0, 0.0, 0.0), goal=(6.0, 0.0, 0.0), vehicle=TPCAP_CAR,
+                    obstacles=(box(0.0, 0.75, 1.0, 6.0), box(0.0, -6.0, 1.0, -0.75)),
+                    bounds=(-10.0, -6.0, 12.0, 6.0), collision_model="footprint",
+                    name="door").validate()
+
+
+@pytest.mark.parametrize("scene", [wall_scene(), make_scene("bay", 3), make_scene("parallel", 7),
+                                   make_scene("paper_reverse")], ids=lambda s: s.name)
+def test_fast_checker_agrees_with_the_exact_one(scene: Scenario) -> None:
+    rng = np.random.default_rng(0)
+    b = scene.bounds or (-10.0, -10.0, 10.0, 10.0)
+    poses = np.column_stack([rng.uniform(b[0], b[2], 5000), rng.uniform(b[1], b[3], 5000),
+                             rng.uniform(-4.0, 4.0, 5000)])
+    fast = FastCollisionChecker(scene)
+    exact = CollisionChecker(scene).collides(poses)
+    np.testing.assert_array_equal(fast.collides(poses), exact)
+    assert 0 < exact.mean() < 1
+    assert fast.exact_checks < 0.5 * len(poses)  # the field decides most poses
+
+
+def test_distance_field_bounds_the_true_distance() -> None:
+    scene = wall_scene()
+    field = DistanceField.of(scene, 0.1)
+    rng = np.random.default_rng(1)
+    points = np.column_stack([rng.uniform(-14, 14, 2000), rng.uniform(-10, 10, 2000)])
+    import shapely
+
+    walls = shapely.union_all([shapely.Polygon(p) for p in scene.obstacles]
+                              + [shapely.box(*scene.bounds).exterior])
+    true = shapely.distance(walls, shapely.points(points))
+    inside = shapely.contains_xy(shapely.Polygon(scene.obstacles[0]), points[:, 0], points[:, 1])
+    true[inside] = 0.0
+    assert np.all(field.lower_bound(points) <= true + 1e-9)
+    assert np.all(field.upper_bound(points) >= true - 1e-9)
+
+
+def test_search_finds_a_clear_route_through_the_opening() -> None:
+    scene = wall_scene()
+    result = search_route(scene)
+    assert result.status == "found", result.reason
+    route = result.route
+    assert not CollisionChecker(scene).collides(route.poses).any()
+    np.testing.assert_allclose(route.poses[0], scene.start, atol=1e-9)
+    np.testing.assert_allclose(route.poses[-1, :2], scene.goal[:2], atol=1e-6)
+    assert math.isclose(math.remainder(route.poses[-1, 2] - scene.goal[2], 2 * math.pi), 0.0,
+                        abs_tol=1e-6)
+    assert route.poses[:, 1].max() > 3.0  # it went round the wall's end
+    assert route.length == pytest.approx(sum(length for _, length in route.groups))
+
+
+def test_search_is_deterministic() -> None:
+    scene = wall_scene()
+    a, b = search_route(scene), search_route(scene)
+    assert a.expansions == b.expansions
+    np.testing.assert_array_equal(a.route.poses, b.route.poses)
+
+
+def test_search_reports_a_blocked_start() -> None:
+    scene = wall_scene()
+    result = HybridAStar(scene).search(start=np.array([0.0, 0.0, 0.0]))
+    assert result.status == "start_blocked" and result.route is None
+
+
+def test_search_exhausts_when_the_body_cannot_fit_and_the_planner_says_infeasible() -> None:
+    scene = narrow_door_scene()
+    coarse = SearchSettings(xy_resolution_m=1.0, heading_bins=36, step_m=1.2)
+    result = search_route(scene, coarse, levels=1)
+    assert result.status == "exhausted", result.reason
+    plan = Planner().plan(scene, Planner().settings.with_(search=coarse, search_levels=1))
+    assert plan.status == "infeasible" and "global search" in plan.reason
+
+
+def test_expansion_limit_is_a_count_not_a_clock() -> None:
+    scene = wall_scene()
+    result = search_route(scene, SearchSettings(max_expansions=3), levels=1)
+    assert result.status == "expansion_limit" and result.expansions == 3
