@@ -72,9 +72,10 @@ def convex_parts(polygon: np.ndarray | list) -> list[np.ndarray]:
     """Split a simple polygon into convex pieces, each as CCW vertices (n, 2).
 
     Convex polygons come back whole; others are triangulated (constrained Delaunay),
-    which is exact: the union of the pieces is the polygon.
+    which is exact: the union of the pieces is the polygon. Repeated vertices are dropped
+    (a zero-length edge has no normal).
     """
-    shape = shapely.Polygon(polygon)
+    shape = shapely.remove_repeated_points(shapely.Polygon(polygon), 1e-9)
     shape = shapely.geometry.polygon.orient(shape, sign=1.0)
     if shape.convex_hull.area - shape.area <= 1e-9 * max(shape.area, 1.0):
         return [np.asarray(shape.exterior.coords)[:-1]]

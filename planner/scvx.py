@@ -16,6 +16,7 @@ the status says.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -134,6 +135,9 @@ def run_scvx(
         t0 = time.perf_counter()
         candidate = evaluate(setup, providers, sol.X, sol.U, sol.sigma)
         discretise_s = time.perf_counter() - t0
+        if not (math.isfinite(sol.cost) and math.isfinite(candidate.merit)):
+            status, reason = "solver_error", "the subproblem's solution has a non-finite cost"
+            break
         predicted = current.merit - sol.cost
         actual = current.merit - candidate.merit
         scale = max(1.0, abs(current.merit))

@@ -148,6 +148,12 @@ class Route:
         return cls(np.concatenate(s_parts), np.vstack(chunks),
                    tuple((d, length) for d, length in groups) or ((1, 0.0),))
 
+    def reversed(self) -> Route:
+        """The same path driven from its end back to its start: poses in reverse order,
+        every gear swapped (what was driven forward is now reversed over)."""
+        return Route(self.length - self.s[::-1], self.poses[::-1].copy(),
+                     tuple((-d, length) for d, length in reversed(self.groups)))
+
     def then(self, other: Route) -> Route:
         """This route followed by ``other`` (which starts where this one ends)."""
         P2 = other.poses[1:].copy()

@@ -168,3 +168,15 @@ def test_convex_parts_keeps_convex_polygon_whole_and_ccw() -> None:
     assert len(parts) == 1
     assert parts[0].shape == (4, 2)
     assert signed_area(parts[0]) == pytest.approx(2.0)
+
+
+def test_convex_parts_drop_repeated_vertices() -> None:
+    """A zero-length edge has no normal: a repeated vertex (as in TPCAP Case19) once gave
+    the keep-out rows NaN."""
+    from park_env.geometry import convex_parts
+
+    for polygon in ([(0, 0), (1, 0), (1, 0), (1, 1), (0, 1)],
+                    [(0, 0), (2, 0), (2, 2), (1, 1), (1, 1), (0, 2)]):
+        for piece in convex_parts(polygon):
+            edges = np.roll(piece, -1, axis=0) - piece
+            assert np.all(np.linalg.norm(edges, axis=1) > 1e-9)

@@ -142,6 +142,11 @@ class FastCollisionChecker:
         self.inner_discs, self.inner_radius = inscribed_discs(scenario)
         self.exact_checks = 0  # poses the field could not decide (a statistic only)
 
+    def room(self, poses: np.ndarray) -> np.ndarray:
+        """A lower bound (m) on each pose's (n, 3) clearance from the field alone (it may be
+        negative near obstacles, where it says nothing)."""
+        return np.min(self.field.lower_bound(_centres(poses, self.discs)), axis=1) - self.radius
+
     def collides(self, poses: np.ndarray) -> np.ndarray:
         """Boolean per pose (..., 3): the body touches an obstacle or leaves the bounds."""
         poses = np.asarray(poses, dtype=float)

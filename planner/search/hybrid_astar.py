@@ -48,6 +48,10 @@ class SearchSettings:
         steer_cost_m: cost per metre driven at full lock (m), less towards straight.
         steer_change_cost_m: cost of swinging the steering from straight to full lock
             between two primitives (m).
+        proximity_m, proximity_cost_m: a primitive ending with less than ``proximity_m`` of
+            room (m, from the distance field) costs up to ``proximity_cost_m`` more (at no
+            room): routes keep clear of obstacles where they can, which gives SCvx room to
+            move its nodes.
         analytic_every: try the Reeds-Shepp shot every this many expansions ...
         analytic_near_m: ... and at every expansion this close to the goal (m).
         max_expansions: the search stops, without a result, after this many expansions.
@@ -64,9 +68,11 @@ class SearchSettings:
     gear_switch_cost_m: float = CUSP_COST_M
     steer_cost_m: float = 0.1
     steer_change_cost_m: float = 0.2
+    proximity_m: float = 0.5
+    proximity_cost_m: float = 1.0
     analytic_every: int = 5
     analytic_near_m: float = 8.0
-    max_expansions: int = 20_000
+    max_expansions: int = 5_000
     field_resolution_m: float = 0.1
     heuristic_resolution_m: float = 0.5
 
@@ -145,7 +151,7 @@ class HybridAStar:
             return SearchResult("start_blocked", "the start pose collides", None, 0)
         heuristic = GoalDistance(self.scenario, self.checker.field, goal,
                                  s.heuristic_resolution_m)
-        root = np.array([start[0], start[1], wrap_angle(float(start[2]))])
+        root = start.copy()  # its heading as given: the route continues from it
         nodes = [_Node(root, 0.0, -1, np.zeros((0, 3)), 0, 0.0)]
         best_g = {self._cell(root): 0.0}
         closed: set[tuple[int, int, int]] = set()
@@ -214,6 +220,9 @@ class HybridAStar:
         if node.direction != 0:
             g = g + s.gear_switch_cost_m * (self.directions != node.direction)
             g = g + s.steer_change_cost_m * np.abs(self.curvatures - node.curvature) / self.kmax
+        if s.proximity_cost_m > 0:
+            room = np.clip(self.checker.room(ends), 0.0, s.proximity_m)
+            g = g + s.proximity_cost_m * (1.0 - room / s.proximity_m)
         h = np.full(len(g), np.inf)
         h[clear] = heuristic(ends[clear])
         return [(float(g[p]), float(h[p]), world[p], int(self.directions[p]),
@@ -256,16 +265,39 @@ class HybridAStar:
 def search_route(scenario: Scenario, settings: SearchSettings | None = None,
                  levels: int = 2, checker: FastCollisionChecker | None = None) -> SearchResult:
     """Search on ``levels`` lattices, each twice as fine as the last, until one finds a
-    route. The result is the first route found, else the finest search's verdict."""
+    route. The result is the first route found, else the finest search's verdict.
+
+    Each lattice is searched from the end with less room first: the car drives out of a
+    tight gap more easily than it shoots into one, and the path out, driven backwards,
+    is a path in. Only when both directions fail does the next lattice start."""
     settings = settings or SearchSettings()
     checker = checker or FastCollisionChecker(scenario, resolution=settings.field_resolution_m)
+    start, goal = np.asarray(scenario.start, float), np.asarray(scenario.goal, float)
+    room = checker.exact.clearance(np.vstack([start, goal]))
+    outward = bool(room[1] < room[0])  # the goal is tighter: search from it first
     total = 0
     result = None
     for _ in range(levels):
-        result = HybridAStar(scenario, settings, checker).search()
-        total += result.expansions
-        if result.status in ("found", "start_blocked"):
-            break
+        search = HybridAStar(scenario, settings, checker)
+        for backwards in (outward, not outward):
+            if backwards:
+                result = search.search(start=goal, goal=start)
+                if result.route is not None:
+                    result = replace(result, route=_retrace(result.route, start, goal))
+            else:
+                result = search.search()
+            total += result.expansions
+            if result.status == "found":
+                return replace(result, expansions=total)
         settings = settings.finer()
     assert result is not None
     return replace(result, expansions=total)
+
+
+def _retrace(route: Route, start: np.ndarray, goal: np.ndarray) -> Route:
+    """A goal-to-start route driven the other way, its headings continuous from the
+    start's heading."""
+    forward = route.reversed()
+    poses = forward.poses.copy()
+    poses[:, 2] += start[2] - poses[0, 2]
+    return replace(forward, poses=poses)
