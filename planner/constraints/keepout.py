@@ -30,6 +30,9 @@ from park_env.scenario import Scenario
 from planner.constraints.rows import Rows, corner_rows, pair_of, world_points
 
 _FAR = 1e3  # offset of a padding row that can never bind (m)
+#: Pieces whose bounding circle stays this far (m) from the car's at a node get no
+#: exact separation test there: they are far, and rows of theirs could not bind.
+_NEAR_M = 5.0
 
 
 def body_points(scenario: Scenario) -> np.ndarray:
@@ -89,6 +92,9 @@ class KeepOutZones:
         self.rows_per_node = self.slots * len(self.body)
         if pieces:
             self.V, self.normals, self.supports = _pad(pieces)
+            self.centres = np.array([p.mean(axis=0) for p in pieces])
+            self.radii = np.array([np.linalg.norm(p - c, axis=1).max()
+                                   for p, c in zip(pieces, self.centres, strict=True)])
 
     def separation(
         self, X: np.ndarray, X2: np.ndarray | None = None
@@ -121,37 +127,55 @@ class KeepOutZones:
         """
         poses = [X] if X2 is None else [X, X2]
         pts = np.concatenate([world_points(x, self.body) for x in poses], axis=1)  # (Q, C', 2)
-        V, normals = self.V, self.normals
         N, C = pts.shape[:2]
-        P, m = V.shape[:2]
+        P, m = self.V.shape[:2]
+        # only the pieces whose bounding circle comes within _NEAR_M of the car's get the
+        # exact test; the others are far: no row of theirs can bind
+        car_c = pts.mean(axis=1)
+        car_r = np.linalg.norm(pts - car_c[:, None], axis=-1).max(axis=1)
+        gap = (np.linalg.norm(car_c[:, None] - self.centres[None], axis=-1)
+               - car_r[:, None] - self.radii[None])  # (Q, P), a lower bound on the distance
+        K = int(min(P, max(self.slots, np.count_nonzero(gap < _NEAR_M, axis=1).max())))
+        near = (np.argsort(gap, axis=1, kind="stable")[:, :K] if K < P
+                else np.broadcast_to(np.arange(P), (N, P)))
+        V, normals = self.V[near], self.normals[near]  # (Q, K, m, 2)
         # (a) the pieces' own edge normals
-        cand = [np.broadcast_to(normals[None], (N, P, m, 2))]
+        cand = [normals]
         # (b) the car's edge normals, pointing from the piece to the car
         if len(self.body) > 1:
             for x in poses:
                 c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
                 car = np.stack([np.stack([c, s], 1), np.stack([-s, c], 1),
                                 np.stack([-c, -s], 1), np.stack([s, -c], 1)], axis=1)
-                cand.append(np.broadcast_to(-car[:, None], (N, P, 4, 2)))
+                cand.append(np.broadcast_to(-car[:, None], (N, K, 4, 2)))
         # (c) vertex-to-point directions (closest features that are two vertices)
-        d = pts[:, None, None, :, :] - V[None, :, :, None, :]  # (N, P, m, C, 2)
-        d = d.reshape(N, P, m * C, 2)
+        d = pts[:, None, None, :, :] - V[:, :, :, None, :]  # (N, K, m, C, 2)
+        d = d.reshape(N, K, m * C, 2)
         d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
         cand.append(d)
-        axes = np.concatenate(cand, axis=2)  # (N, P, A, 2)
+        axes = np.concatenate(cand, axis=2)  # (N, K, A, 2)
         A = axes.shape[2]
         # projections as batched matrix products (several times faster than einsum here)
-        car_low = (axes.reshape(N, P * A, 2) @ pts.transpose(0, 2, 1)).min(axis=-1)
-        car_low = car_low.reshape(N, P, A)
-        piece_high = (axes.transpose(1, 0, 2, 3).reshape(P, N * A, 2)
-                      @ V.transpose(0, 2, 1)).max(axis=-1).reshape(P, N, A).transpose(1, 0, 2)
-        sep = car_low - piece_high  # (N, P, A)
+        car_low = (axes.reshape(N, K * A, 2) @ pts.transpose(0, 2, 1)).min(axis=-1)
+        car_low = car_low.reshape(N, K, A)
+        piece_high = (axes.reshape(N * K, A, 2) @ V.reshape(N * K, m, 2).transpose(0, 2, 1)
+                      ).max(axis=-1).reshape(N, K, A)
+        sep = car_low - piece_high  # (N, K, A)
         best = np.argmax(sep, axis=2)
         take = best[..., None]
-        sep_best = np.take_along_axis(sep, take, axis=2)[..., 0]
-        offset = np.take_along_axis(piece_high, take, axis=2)[..., 0]
-        normal = np.take_along_axis(axes, take[..., None], axis=2)[:, :, 0, :]
-        return sep_best, normal, offset
+        sep_near = np.take_along_axis(sep, take, axis=2)[..., 0]
+        offset_near = np.take_along_axis(piece_high, take, axis=2)[..., 0]
+        normal_near = np.take_along_axis(axes, take[..., None], axis=2)[:, :, 0, :]
+        if K == P:
+            return sep_near, normal_near, offset_near
+        sep_all = np.full((N, P), 10 * _FAR)
+        normal_all = np.zeros((N, P, 2))
+        normal_all[..., 0] = 1.0
+        offset_all = np.full((N, P), -_FAR)
+        rows = np.arange(N)[:, None]
+        sep_all[rows, near], normal_all[rows, near], offset_all[rows, near] = (
+            sep_near, normal_near, offset_near)
+        return sep_all, normal_all, offset_all
 
     def _lines(self, X: np.ndarray, X2: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Normals (Q, slots, 2) and offsets (Q, slots) of the most critical pieces."""
