@@ -21,6 +21,11 @@ centre):
   bounds are their inner faces (x in [-34.5, 34.5], y in [-20.5, 20.5]). As in
   highway-env, the spot nearest the ego's (0, 0) spawn by highway-env's lane distance
   (x = -2, upper or lower row by heading) never holds the goal or a parked car.
+* ``lot`` — a TPCAP-like lot (see :class:`LotLayout`): one or two rows of perpendicular
+  bays (2.5-3.0 m x 5.0-5.5 m) facing a 6-8 m aisle, 60-90 % of the bays holding a
+  parked car, square pillars on the back lines between groups of bays, end lanes; the
+  goal bay is free (reversed in or nose in) and the start lies in the aisle or an end
+  lane 8-30 m from the goal at any heading. TPCAP car, footprint.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from park_env.geometry import CollisionChecker
 from park_env.kinematics import wrap_angle
 from park_env.scenario import Pose, Scenario, ScenarioError
 from park_env.vehicle import HIGHWAY_CAR, PAPER_CAR, TPCAP_CAR
@@ -365,6 +371,279 @@ def _highway(
     return default, random
 
 
+# ---------------------------------------------------------------------------- lot
+#: Bay width (m, across the bay) and depth (m, back line to aisle) of a random lot.
+LOT_BAY_WIDTH_RANGE = (2.5, 3.0)
+LOT_BAY_DEPTH_RANGE = (5.0, 5.5)
+#: Aisle width (m) between the row(s) of bays, and the end lanes' width (m, along x).
+LOT_AISLE_WIDTH_RANGE = (6.0, 8.0)
+LOT_END_LANE_RANGE = (6.0, 8.0)
+#: Pillar side (m): square pillars stand on a row's back line between groups of bays.
+LOT_PILLAR_SIZE_RANGE = (0.5, 0.8)
+#: Clear space (m) left on each side of a pillar inside its strip between bays.
+LOT_PILLAR_CLEARANCE = 0.15
+#: Fraction of a lot's bays (the goal bay counts as one of them) holding a parked car.
+LOT_OCCUPANCY_RANGE = (0.6, 0.9)
+#: Largest yaw (rad) of a parked car away from its bay's axis.
+LOT_PARKED_MAX_YAW = math.radians(3.0)
+#: Least gap (m) between a parked car and its bay's lines.
+LOT_PARKED_MARGIN = 0.1
+#: Rear-axle distance (m) between the start and the goal.
+LOT_START_DISTANCE_RANGE = (8.0, 30.0)
+#: Least clearance (m) of the start's body from the obstacles and bounds: a car in a
+#: lane, not one wedged against a pillar or a wall.
+LOT_START_CLEARANCE = 0.3
+#: Start poses tried per batch, and batches tried, before a lot is re-drawn.
+LOT_START_BATCH, LOT_START_BATCHES = 64, 20
+
+
+@dataclass(frozen=True)
+class LotLayout:
+    """The geometry of a ``lot``: rows of perpendicular bays along x facing one aisle.
+
+    Row 0 has its back line on the bound y = 0 and its bays in y in [0, bay_depth]; the
+    aisle is y in [bay_depth, bay_depth + aisle_width]; row 1 (when ``rows == 2``) mirrors
+    row 0 across the aisle with its back line on the top bound. Along x a row is
+    ``groups`` groups of ``bays_per_group`` bays, with a pillar strip (a pillar plus
+    :data:`LOT_PILLAR_CLEARANCE` either side) before, between and after the groups; the
+    row spans x in [0, row_length]. End lanes ``end_lane`` wide run the full height on
+    both sides, so the bounds are (-end_lane, 0, row_length + end_lane, height).
+    All lengths in m.
+    """
+
+    bay_width: float
+    bay_depth: float
+    aisle_width: float
+    rows: int
+    groups: int
+    bays_per_group: int
+    pillar_size: float
+    end_lane: float
+
+    @property
+    def bays_per_row(self) -> int:
+        """Bays in one row."""
+        return self.groups * self.bays_per_group
+
+    @property
+    def strip_width(self) -> float:
+        """Width (m, along x) of a pillar strip."""
+        return self.pillar_size + 2.0 * LOT_PILLAR_CLEARANCE
+
+    @property
+    def row_length(self) -> float:
+        """Length (m, along x) of a row: its bays and pillar strips."""
+        return self.bays_per_row * self.bay_width + (self.groups + 1) * self.strip_width
+
+    @property
+    def height(self) -> float:
+        """Extent (m, along y) of the lot: the rows and the aisle."""
+        return self.rows * self.bay_depth + self.aisle_width
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(xmin, ymin, xmax, ymax)`` of the lot (m)."""
+        return (-self.end_lane, 0.0, self.row_length + self.end_lane, self.height)
+
+    @property
+    def aisle(self) -> tuple[float, float]:
+        """``(ymin, ymax)`` of the aisle (m)."""
+        return (self.bay_depth, self.bay_depth + self.aisle_width)
+
+    def bay_centre(self, row: int, index: int) -> tuple[float, float]:
+        """Centre (m, m) of bay ``index`` (0 at the lowest x) of ``row``."""
+        group = index // self.bays_per_group
+        x = (group + 1) * self.strip_width + (index + 0.5) * self.bay_width
+        y = self.bay_depth / 2 if row == 0 else self.height - self.bay_depth / 2
+        return (x, y)
+
+    def entry_heading(self, row: int) -> float:
+        """Heading (rad) pointing out of a bay of ``row`` into the aisle."""
+        return math.pi / 2 if row == 0 else -math.pi / 2
+
+    def pillars(self) -> tuple[Polygon, ...]:
+        """The pillars: one per strip per row, squares standing on the row's back line."""
+        side, out = self.pillar_size, []
+        for row in range(self.rows):
+            y0 = 0.0 if row == 0 else self.height - side
+            for strip in range(self.groups + 1):
+                x0 = strip * (self.strip_width + self.bays_per_group * self.bay_width)
+                x0 += LOT_PILLAR_CLEARANCE
+                out.append(_box(x0, y0, x0 + side, y0 + side))
+        return tuple(out)
+
+
+def _rectangle(centre: tuple[float, float], heading: float, length: float,
+               width: float) -> Polygon:
+    """A ``length`` x ``width`` rectangle (m) centred at ``centre`` (m), its length along
+    ``heading`` (rad), as CCW vertices."""
+    c, s = math.cos(heading), math.sin(heading)
+    half_l, half_w = length / 2, width / 2
+    return tuple(
+        (float(centre[0] + u * c - v * s), float(centre[1] + u * s + v * c))
+        for u, v in ((-half_l, -half_w), (half_l, -half_w), (half_l, half_w), (-half_l, half_w))
+    )
+
+
+def _parked_in_bay(layout: LotLayout, row: int, index: int, yaw: float,
+                   offset: tuple[float, float]) -> Polygon:
+    """A parked car (1.9 m x 4.7 m) in a bay, along the bay's axis turned by ``yaw`` (rad),
+    its centre moved by ``offset`` (m across, m along the bay's axis) from the bay's."""
+    x, y = layout.bay_centre(row, index)
+    return _rectangle((x + offset[0], y + offset[1]), math.pi / 2 + yaw,
+                      PARKED_LENGTH, PARKED_WIDTH)
+
+
+def _parked_slack(layout: LotLayout, yaw: float) -> tuple[float, float]:
+    """Largest centre offsets (m across, m along the bay) that keep a parked car turned by
+    ``yaw`` (rad) :data:`LOT_PARKED_MARGIN` inside its bay's lines."""
+    c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+    across = PARKED_WIDTH * c + PARKED_LENGTH * s
+    along = PARKED_LENGTH * c + PARKED_WIDTH * s
+    return (max(0.0, (layout.bay_width - across) / 2 - LOT_PARKED_MARGIN),
+            max(0.0, (layout.bay_depth - along) / 2 - LOT_PARKED_MARGIN))
+
+
+def _lot_goal(layout: LotLayout, row: int, index: int, reversed_in: bool) -> Pose:
+    """Rear-axle pose that centres the TPCAP car's body in a bay, reversed in (nose to
+    the aisle) or nose in."""
+    heading = layout.entry_heading(row) + (0.0 if reversed_in else math.pi)
+    x, y = layout.bay_centre(row, index)
+    offset = TPCAP_CAR.centre_offset
+    return (float(x - offset * math.cos(heading)), float(y - offset * math.sin(heading)),
+            _heading(heading))
+
+
+def _lot(layout: LotLayout, parked: Mapping[tuple[int, int], Polygon], goal_bay: int,
+         reversed_in: bool, start: Pose) -> Scenario:
+    """A ``lot`` scenario: TPCAP car, footprint model, the layout's bounds and pillars,
+    the parked cars keyed by ``(row, index)``, the goal in bay ``goal_bay`` (row-major:
+    ``row * bays_per_row + index``)."""
+    row, index = divmod(goal_bay, layout.bays_per_row)
+    if (row, index) in parked:
+        raise ScenarioError("goal", f"lot: goal bay {goal_bay} holds a parked car")
+    bays = layout.rows * layout.bays_per_row
+    pillars = layout.pillars()
+    return Scenario(
+        start=start,
+        goal=_lot_goal(layout, row, index, reversed_in),
+        vehicle=TPCAP_CAR,
+        obstacles=(*pillars, *(parked[key] for key in sorted(parked))),
+        bounds=layout.bounds,
+        collision_model="footprint",
+        name="lot",
+        extras={
+            "rows": layout.rows,
+            "bays_per_row": layout.bays_per_row,
+            "bays_per_group": layout.bays_per_group,
+            "bay_width": layout.bay_width,
+            "bay_depth": layout.bay_depth,
+            "aisle_width": layout.aisle_width,
+            "end_lane": layout.end_lane,
+            "pillar_size": layout.pillar_size,
+            "pillars": len(pillars),
+            "parked": len(parked),
+            "occupancy": len(parked) / bays,
+            "goal_bay": goal_bay,
+            "reversed_in": reversed_in,
+        },
+    )
+
+
+#: The default lot: two rows of two groups of four 2.7 m x 5.3 m bays, a 7 m aisle,
+#: 0.6 m pillars, 6 m end lanes.
+LOT_DEFAULT_LAYOUT = LotLayout(bay_width=2.7, bay_depth=5.3, aisle_width=7.0, rows=2,
+                               groups=2, bays_per_group=4, pillar_size=0.6, end_lane=6.0)
+
+
+def _lot_default() -> Scenario:
+    """The default lot: goal bay 5 (row 0), reversed in; 12 of 16 bays taken (all but
+    row 0's bays 2 and 5 and row 1's bays 1 and 6), cars centred and straight; start in
+    the aisle 10 m to the goal's left, heading 0."""
+    layout = LOT_DEFAULT_LAYOUT
+    free = {(0, 2), (0, 5), (1, 1), (1, 6)}
+    parked = {
+        (row, index): _parked_in_bay(layout, row, index, 0.0, (0.0, 0.0))
+        for row in range(layout.rows) for index in range(layout.bays_per_row)
+        if (row, index) not in free
+    }
+    goal_x, _ = layout.bay_centre(0, 5)
+    start = (goal_x - 10.0, sum(layout.aisle) / 2, 0.0)
+    return _lot(layout, parked, 5, True, start)
+
+
+def _lot_start(scenario: Scenario, layout: LotLayout, rng: np.random.Generator) -> Pose:
+    """A start pose: rear axle uniform over the aisle and the end lanes, heading
+    ~ U[-pi, pi), the whole car at least :data:`LOT_START_CLEARANCE` from every obstacle
+    and bound, 8-30 m from the goal (the first such pose of the batches).
+
+    Raises:
+        ScenarioError: no such pose among :data:`LOT_START_BATCHES` batches of
+            :data:`LOT_START_BATCH`.
+    """
+    checker = CollisionChecker(scenario)
+    xmin, ymin, xmax, ymax = layout.bounds
+    aisle_low, aisle_high = layout.aisle
+    near, far = LOT_START_DISTANCE_RANGE
+    for _ in range(LOT_START_BATCHES):
+        x = rng.uniform(xmin, xmax, LOT_START_BATCH)
+        y = rng.uniform(ymin, ymax, LOT_START_BATCH)
+        heading = rng.uniform(-math.pi, math.pi, LOT_START_BATCH)
+        in_lane = (x <= 0.0) | (x >= layout.row_length)
+        in_aisle = (y >= aisle_low) & (y <= aisle_high)
+        distance = np.hypot(x - scenario.goal[0], y - scenario.goal[1])
+        keep = (in_lane | in_aisle) & (distance >= near) & (distance <= far)
+        poses = np.column_stack([x, y, heading])[keep]
+        if len(poses):
+            clear = np.flatnonzero(checker.clearance(poses) >= LOT_START_CLEARANCE)
+            if len(clear):
+                px, py, ph = poses[clear[0]]
+                return (float(px), float(py), _heading(float(ph)))
+    raise ScenarioError("start", f"lot: no clear start {near:g}-{far:g} m from the goal")
+
+
+def _lot_random(rng: np.random.Generator) -> Scenario:
+    """A random lot.
+
+    Draws, in order: bay width ~ U[2.5, 3.0], depth ~ U[5.0, 5.5], aisle ~ U[6, 8],
+    end lanes ~ U[6, 8], pillar side ~ U[0.5, 0.8] (m); rows 1 or 2, 2 or 3 groups of 3
+    or 4 bays (each p = 1/2); the goal bay uniformly, reversed in or nose in (p = 1/2);
+    occupancy ~ U[0.6, 0.9] of all bays, rounded and clipped so that the parked count
+    over the bays stays in [0.6, 0.9] with the goal bay free; the parked bays uniformly
+    among the others; per parked car a yaw ~ U[-3, 3] deg and offsets uniform within the
+    slack that keeps it 0.1 m inside its bay; then the start (see :func:`_lot_start`).
+    """
+    layout = LotLayout(
+        bay_width=float(rng.uniform(*LOT_BAY_WIDTH_RANGE)),
+        bay_depth=float(rng.uniform(*LOT_BAY_DEPTH_RANGE)),
+        aisle_width=float(rng.uniform(*LOT_AISLE_WIDTH_RANGE)),
+        end_lane=float(rng.uniform(*LOT_END_LANE_RANGE)),
+        pillar_size=float(rng.uniform(*LOT_PILLAR_SIZE_RANGE)),
+        rows=int(rng.integers(1, 3)),
+        groups=int(rng.integers(2, 4)),
+        bays_per_group=int(rng.integers(3, 5)),
+    )
+    bays = layout.rows * layout.bays_per_row
+    goal_bay = int(rng.integers(bays))
+    reversed_in = bool(rng.uniform() < 0.5)
+    low, high = LOT_OCCUPANCY_RANGE
+    count = round(float(rng.uniform(low, high)) * bays)
+    count = min(max(count, math.ceil(low * bays)), math.floor(high * bays), bays - 1)
+    others = np.array([b for b in range(bays) if b != goal_bay])
+    taken = sorted(int(b) for b in rng.choice(others, size=count, replace=False))
+    parked: dict[tuple[int, int], Polygon] = {}
+    for bay in taken:
+        row, index = divmod(bay, layout.bays_per_row)
+        yaw = float(rng.uniform(-LOT_PARKED_MAX_YAW, LOT_PARKED_MAX_YAW))
+        across, along = _parked_slack(layout, yaw)
+        offset = (float(rng.uniform(-across, across)), float(rng.uniform(-along, along)))
+        parked[(row, index)] = _parked_in_bay(layout, row, index, yaw, offset)
+    row, index = divmod(goal_bay, layout.bays_per_row)
+    placeholder = _lot_goal(layout, row, index, reversed_in)
+    scene = _lot(layout, parked, goal_bay, reversed_in, placeholder)
+    return scene.with_(start=_lot_start(scene, layout, rng))
+
+
 # ---------------------------------------------------------------------------- registry
 def _specs() -> dict[str, SceneSpec]:
     hw_default, hw_random = _highway(0, "highway_lot")
@@ -405,6 +684,13 @@ def _specs() -> dict[str, SceneSpec]:
             "highway-env's parking-parked-v0: the lot with 10 parked cars (HIGHWAY_CAR).",
             hwp_default,
             hwp_random,
+        ),
+        (
+            "lot",
+            "TPCAP-like lot: rows of bays, most taken, pillars, a far start at any "
+            "heading (TPCAP_CAR, footprint).",
+            _lot_default,
+            _lot_random,
         ),
     ]
     return {

@@ -56,7 +56,7 @@ def rollout(env: gym.Env, seed: int, steps: int) -> tuple[list, list, list]:
 
 # ---------------------------------------------------------------------------- API
 def test_env_ids_registered() -> None:
-    assert len(ENV_IDS) == 7
+    assert len(ENV_IDS) == 8
     for env_id in ENV_IDS:
         assert env_id in gym.registry
         assert gym.spec(env_id).max_episode_steps == MAX_EPISODE_STEPS

@@ -24,7 +24,7 @@ from park_env.vehicle import HIGHWAY_CAR, PAPER_CAR, TPCAP_CAR
 
 NAMES = list(SCENES)
 EXPECTED = {"paper_reverse", "paper_parallel", "bay", "parallel", "highway_lot",
-            "highway_lot_parked"}
+            "highway_lot_parked", "lot"}
 
 
 def test_scene_names_and_specs() -> None:

@@ -38,6 +38,7 @@ SCENE_OF_ID: Mapping[str, str | None] = MappingProxyType({
     "ParkEnv/Parallel-v0": "parallel",
     "ParkEnv/HighwayLot-v0": "highway_lot",
     "ParkEnv/HighwayLotParked-v0": "highway_lot_parked",
+    "ParkEnv/Lot-v0": "lot",
     "ParkEnv/Scenario-v0": None,
 })
 
