@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from agents.common import cli
 from agents.evaluation import evaluate
 from planner import cli as planner_cli
 
@@ -26,7 +27,8 @@ EPISODES = (
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m agents.demo", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m agents.demo", description=__doc__,
+                                     formatter_class=cli.HelpFormatter)
     parser.add_argument("out", nargs="?", default="out/demo", help="output folder")
     args = parser.parse_args(argv)
     out = Path(args.out)

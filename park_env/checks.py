@@ -1,11 +1,13 @@
 """Checks of the numbers in settings dataclasses (``__post_init__``), with one wording.
 
 Each raises ``ValueError`` naming the first field that fails: ``owner.name`` (or
-``prefix + name``), what it must be and the value given.
+``prefix + name``), what it must be and the value given. :func:`unknown_names` words the
+refusal of a name (a keyword, a scene) that is not among the valid ones.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 import numbers
 from collections.abc import Iterable
@@ -18,6 +20,25 @@ def is_real(value: Any) -> bool:
     """A real number: a Python or numpy int or float, not a bool (which Python counts as
     an int, and numpy turns into 0 / 1 without a word)."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def unknown_names(given: Iterable[str], valid: Iterable[str], what: str) -> str | None:
+    """One line naming the names of ``given`` that are not in ``valid``, or ``None``.
+
+    Each unknown name gets its closest valid one (``difflib``), if any is close, e.g.
+    ``unknown scene 'bays' (did you mean 'bay'?); valid scenes: paper_reverse, bay``;
+    ``what`` is the singular noun ("scene", "env config key").
+    """
+    valid = [str(v) for v in valid]
+    unknown = [name for name in given if name not in valid]
+    if not unknown:
+        return None
+    parts = []
+    for name in unknown:
+        close = difflib.get_close_matches(str(name), valid, n=1)
+        parts.append(repr(name) + (f" (did you mean {close[0]!r}?)" if close else ""))
+    plural = "s" if len(unknown) > 1 else ""
+    return f"unknown {what}{plural} {', '.join(parts)}; valid {what}s: {', '.join(valid)}"
 
 
 def _number(value: Any) -> bool:

@@ -4,7 +4,8 @@ Run ``python -m park_env.demo [--out DIR] [--seed N] [--scenes ...]``. The paper
 scenes and a realistic bay are built (default instances); an open-loop script of
 straight and constant-curvature segments, worked out by hand for each scene, drives the
 car with a trapezoidal speed profile; a PNG per scene (footprints once a second,
-travelled trace, goal) is written to DIR (default ``out/demo``). Scenes without a
+travelled trace, goal) is written to DIR (default ``out/park_env_demo``, apart from the
+main job's ``out/demo``). Scenes without a
 script get a generic reverse-then-forward drive. The scripts are not a planner (no
 feedback); they show the environment, the kinematics and the renderer working
 together. A summary table is printed.
@@ -21,10 +22,14 @@ from types import MappingProxyType
 
 import numpy as np
 
+from park_env.checks import unknown_names
 from park_env.envs.parking import ParkingEnv
 from park_env.envs.rendering import render_scenario, save_png
+from park_env.scenes import SCENES
 
 DEMO_SCENES = ("paper_reverse", "paper_parallel", "bay")
+#: Where the pictures go by default (the main job, ``agents.demo``, writes ``out/demo``).
+DEFAULT_OUT = Path("out/park_env_demo")
 
 
 #: Open-loop scripts: (signed arc length in m, steering as a fraction of max_steer) per
@@ -148,13 +153,24 @@ def run_scene(scene: str, out_dir: Path, seed: int = 0, duration_s: float = 40.0
     )
 
 
+def scene_name(text: str) -> str:
+    """An argparse type: a name of :data:`park_env.scenes.SCENES` (else a one-line error
+    with the closest name)."""
+    message = unknown_names([text], SCENES, "scene")
+    if message:
+        raise argparse.ArgumentTypeError(message)
+    return text
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m park_env.demo", description=__doc__.split("\n")[0]
+        prog="python -m park_env.demo", description=__doc__.split("\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     parser.add_argument("--seed", type=int, default=0, help="reset seed")
-    parser.add_argument("--scenes", nargs="+", default=list(DEMO_SCENES), help="scene names")
+    parser.add_argument("--scenes", nargs="+", type=scene_name, default=list(DEMO_SCENES),
+                        metavar="SCENE", help=f"scene names, of {', '.join(SCENES)}")
     args = parser.parse_args(argv)
     results = [run_scene(scene, args.out, seed=args.seed) for scene in args.scenes]
     header = (f"{'scene':<16} {'steps':>5} {'pos err (m)':>11} {'head err (deg)':>14} "

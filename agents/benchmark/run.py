@@ -32,6 +32,7 @@ done; ``--resume`` continues a run, skipping the episodes already in ``episodes.
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import logging
@@ -56,6 +57,7 @@ from agents.benchmark.methods import (
 from agents.benchmark.scenes import SCENE_BY_NAME, SCENES, Scene
 from agents.common.cli import add_logging_flags, command_parser, parse_command_line
 from agents.common.envs import make_env, rollout_config
+from agents.common.extras import MissingExtraError, require
 from agents.common.processes import results_as_completed
 from agents.evaluation.rollout import EpisodeResult, finite_mean, run_episode
 from agents.expert.adapters import make_adapter
@@ -129,10 +131,29 @@ def run_task(task: Task) -> TaskResult:
     return TaskResult(task, tuple(results), traces)
 
 
-def _init_worker() -> None:
-    import torch  # the rl extra: learned policies run on torch
+def _init_worker(learned: bool) -> None:
+    """Worker start: a worker that runs learned policies gives torch one core."""
+    if learned:
+        import torch  # the rl extra: learned policies run on torch
 
-    torch.set_num_threads(1)  # one core per worker
+        torch.set_num_threads(1)  # one core per worker
+
+
+def check_requirements(settings: BenchmarkSettings) -> None:
+    """Refuse, before any output or worker, methods whose packages are not installed.
+
+    Raises:
+        MissingExtraError: a learned method is selected and the ``rl`` extra is missing
+            (the message names the methods and how to run without them).
+    """
+    learned = [m for m in settings.methods if METHOD_BY_NAME[m].learned]
+    if not learned:
+        return
+    experts = [m for m in settings.methods if not METHOD_BY_NAME[m].learned] or [
+        m for m in METHOD_NAMES if not METHOD_BY_NAME[m].learned]
+    require(f"method{'s' if len(learned) > 1 else ''} {', '.join(learned)}", "torch",
+            "stable_baselines3", *(("sb3_contrib",) if "sb3" in learned else ()),
+            hint=f"or run without them: --methods {','.join(experts)}")
 
 
 # --------------------------------------------------------------------------- tables
@@ -385,8 +406,10 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
         BenchmarkError: the output folder holds a run (without resume / overwrite), or a
             worker failed.
         FileNotFoundError: a learned method's model is missing (the message names it).
+        MissingExtraError: a learned method is selected without the ``rl`` extra.
         KeyboardInterrupt: after writing what was finished.
     """
+    check_requirements(settings)
     output = Output(settings.out, settings.resume, settings.overwrite)
     tasks = plan_tasks(settings, output)
     t0 = time.perf_counter()
@@ -407,7 +430,7 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
         bar.close()
         rows = _rows(settings, output)
         output.write_tables(rows, _header(settings, time.perf_counter() - t0, complete))
-        if settings.plots and rows:
+        if settings.plots and rows and output.episodes:  # nothing to draw without episodes
             from agents.benchmark.plots import write_plots  # matplotlib: only for plots
 
             try:
@@ -422,42 +445,49 @@ def _results(tasks: Sequence[Task], workers: int) -> Generator[TaskResult, None,
     """Task results as they finish: here (one worker) or in spawned processes."""
     if workers == 1 or len(tasks) <= 1:
         return (run_task(task) for task in tasks)
-    return results_as_completed(run_task, tasks, workers, BenchmarkError, _init_worker)
+    learned = any(METHOD_BY_NAME[t.method].learned for t in tasks)
+    return results_as_completed(run_task, tasks, workers, BenchmarkError, _init_worker,
+                                (learned,))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = command_parser("agents.benchmark", __doc__)
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
+                        help="output folder")
     parser.add_argument("--episodes", type=int,
-                        help=f"episodes per scene and method (default {DEFAULT_EPISODES}; "
-                             f"--quick: {QUICK_EPISODES})")
+                        help=f"episodes per scene and method (None: {DEFAULT_EPISODES}; "
+                             f"with --quick: {QUICK_EPISODES})")
     parser.add_argument("--seed", type=int, default=BenchmarkSettings.seed,
                         help="episode i uses seed S + i")
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_EPISODES} episodes per scene and method (CI)")
-    parser.add_argument("--scenes", help=f"comma-separated subset of {','.join(SCENE_BY_NAME)}")
-    parser.add_argument("--methods", help=f"comma-separated subset of {','.join(METHOD_NAMES)} "
-                        "(given, every named method runs on every scene)")
+    parser.add_argument("--scenes", default=",".join(SCENE_BY_NAME),
+                        help="comma-separated subset of the scenes")
+    parser.add_argument("--methods",
+                        help=f"comma-separated subset of {','.join(METHOD_NAMES)}; given, "
+                             "every named method runs on every scene (None: all, without "
+                             "the pairs a scene leaves out)")
     parser.add_argument("--sb3", type=Path, default=DEFAULT_SB3,
                         help="SB3 baseline: model zip or agents.train_rl run folder")
     parser.add_argument("--bc", type=Path, default=DEFAULT_BC,
                         help="folder of agents.train_bc runs, one per scene name "
                              "(parking serves both parking-v0 scenes)")
     parser.add_argument("--workers", type=int,
-                        default=min(BenchmarkSettings.workers, mp.cpu_count()))
+                        default=min(BenchmarkSettings.workers, mp.cpu_count()),
+                        help="worker processes (1: none, episodes run in this process)")
     parser.add_argument("--traces", type=int, default=BenchmarkSettings.traces,
                         help="episodes per scene whose paths are plotted")
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in --out (skip finished episodes)")
     parser.add_argument("--overwrite", action="store_true", help="replace the run in --out")
-    parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--no-plots", action="store_true", help="write the tables only")
     add_logging_flags(parser, "ERROR")
     args = parse_command_line(parser, argv)
     episodes = args.episodes or (QUICK_EPISODES if args.quick else DEFAULT_EPISODES)
     try:
         settings = BenchmarkSettings(
             out=args.out, episodes=episodes, seed=args.seed,
-            scenes=tuple(args.scenes.split(",")) if args.scenes else BenchmarkSettings.scenes,
+            scenes=tuple(args.scenes.split(",")),
             methods=tuple(args.methods.split(",")) if args.methods else METHOD_NAMES,
             all_pairs=bool(args.methods),
             sb3=args.sb3, bc=args.bc, workers=args.workers, traces=args.traces,
@@ -468,7 +498,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         rows = run_benchmark(settings)
-    except (BenchmarkError, FileNotFoundError) as error:
+    except (BenchmarkError, FileNotFoundError, MissingExtraError) as error:
         parser.error(str(error))
     except KeyboardInterrupt:
         print(f"interrupted: finished episodes kept in {args.out}", file=sys.stderr)

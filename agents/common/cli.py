@@ -15,18 +15,27 @@ from typing import Any
 LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter,
+                    argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` keeps the description's line breaks and shows every option's default
+    (``(default: ...)``, argparse's own wording; options given ``default=SUPPRESS``, the
+    required ones, show none)."""
+
+
 def command_parser(prog: str, doc: str | None) -> argparse.ArgumentParser:
-    """A parser for ``python -m prog`` described by the first paragraph of ``doc``."""
+    """A parser for ``python -m prog`` described by the first paragraph of ``doc``; its
+    ``--help`` shows the defaults (:class:`HelpFormatter`)."""
     return argparse.ArgumentParser(prog=f"python -m {prog}",
                                    description=(doc or "").split("\n\n")[0],
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+                                   formatter_class=HelpFormatter)
 
 
 def add_logging_flags(parser: argparse.ArgumentParser, default_level: str = "WARNING") -> None:
     """``--log-level LEVEL`` (a :mod:`logging` level name, default ``default_level``) and
     ``--quiet`` (also spelled ``--no-progress``): no progress bar."""
     parser.add_argument("--log-level", default=default_level,
-                        help=f"logging level (default {default_level})")
+                        choices=("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"),
+                        type=str.upper, help="logging level")
     parser.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
                         help="no progress bar")
 
@@ -63,9 +72,11 @@ def positive_int(text: str) -> int:
 def add_episode_flags(parser: argparse.ArgumentParser, episodes: int | None = None) -> None:
     """``--env`` (required), ``--episodes`` (>= 1; required without a default) and
     ``--seed`` (episode i uses seed S + i)."""
-    parser.add_argument("--env", required=True, help="env id, e.g. ParkEnv/Bay-v0 or parking-v0")
-    parser.add_argument("--episodes", type=positive_int, default=episodes,
-                        required=episodes is None)
+    parser.add_argument("--env", required=True, default=argparse.SUPPRESS,
+                        help="env id, e.g. ParkEnv/Bay-v0 or parking-v0")
+    parser.add_argument("--episodes", type=positive_int,
+                        default=argparse.SUPPRESS if episodes is None else episodes,
+                        required=episodes is None, help="number of episodes")
     parser.add_argument("--seed", type=int, default=0, help="episode i uses seed S + i")
 
 
@@ -84,10 +95,12 @@ def json_object(text: str | None, name: str) -> dict[str, Any]:
 
 def add_settings_flags(parser: argparse.ArgumentParser) -> None:
     """``--config``, ``--planner``, ``--tracker``, ``--expert``: JSON objects of settings."""
-    parser.add_argument("--config", help="JSON object: env config (park_env: keywords)")
-    parser.add_argument("--planner", help="JSON object: PlannerSettings fields")
-    parser.add_argument("--tracker", help="JSON object: TrackerSettings fields")
-    parser.add_argument("--expert", help="JSON object: ExpertSettings fields")
+    parser.add_argument("--config", default="{}",
+                        help="JSON object: env config (park_env: gym.make keywords; "
+                             "highway-env: its config dict)")
+    parser.add_argument("--planner", default="{}", help="JSON object: PlannerSettings fields")
+    parser.add_argument("--tracker", default="{}", help="JSON object: TrackerSettings fields")
+    parser.add_argument("--expert", default="{}", help="JSON object: ExpertSettings fields")
 
 
 def parse_net(text: str) -> tuple[int, ...]:

@@ -2,16 +2,68 @@
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers parking-v0 and friends)
+from highway_env.envs.common.abstract import AbstractEnv
 
 import park_env  # noqa: F401  (registers the ParkEnv/... ids)
+from park_env.checks import unknown_names
+from park_env.envs.parking import ParkingEnv
 
 
 class EnvIdError(ValueError):
     """An env id that Gymnasium cannot make (the message names it)."""
+
+
+class EnvConfigError(EnvIdError):
+    """A config key the env does not take: the message names it, the closest valid key
+    and every valid one. An :class:`EnvIdError`, so every command reports it as one."""
+
+
+def _make_keywords() -> tuple[str, ...]:
+    """The keywords ``gymnasium.make`` takes itself (``max_episode_steps``, ...)."""
+    return tuple(p.name for p in inspect.signature(gym.make).parameters.values()
+                 if p.kind is inspect.Parameter.KEYWORD_ONLY
+                 or (p.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD and p.name != "id"))
+
+
+def _check_park_env_config(env_id: str, config: Mapping[str, Any]) -> None:
+    valid = dict.fromkeys((*ParkingEnv.keywords(), *_make_keywords()))
+    message = unknown_names(config, valid, "config key")
+    if message:
+        raise EnvConfigError(f"{env_id}: {message}")
+
+
+def _check_highway_config(env_id: str, env: gym.Env, config: Mapping[str, Any]) -> None:
+    unwrapped = env.unwrapped
+    if not isinstance(unwrapped, AbstractEnv):
+        return
+    message = unknown_names(config, type(unwrapped).default_config(), "config key")
+    if message:
+        raise EnvConfigError(f"{env_id}: {message}")
+
+
+def check_env_config(env_id: str, config: Mapping[str, Any] | None) -> None:
+    """Refuse an unknown ``env_id`` or a key of ``config`` the env does not take.
+
+    park_env ids are checked against :meth:`ParkingEnv.keywords` and ``gym.make``'s own
+    keywords without making the env; highway-env ids against the env's
+    ``default_config()`` (the env is made and closed).
+
+    Raises:
+        EnvIdError: the id is not registered.
+        EnvConfigError: an unknown config key (with the closest valid one).
+    """
+    if env_id.startswith("ParkEnv/"):
+        if env_id not in gym.registry:
+            make_env(env_id)  # raises EnvIdError naming the id
+        _check_park_env_config(env_id, dict(config or {}))
+    else:
+        make_env(env_id, config).close()
 
 
 def make_env(env_id: str, config: dict[str, Any] | None = None, **kwargs: Any) -> gym.Env:
@@ -20,16 +72,27 @@ def make_env(env_id: str, config: dict[str, Any] | None = None, **kwargs: Any) -
 
     Raises:
         EnvIdError: the id is not registered (or Gymnasium refuses it otherwise).
+        EnvConfigError: a key of ``config`` the env does not take (highway-env would
+            ignore it without a word).
     """
     config = dict(config or {})
     if env_id.startswith("ParkEnv/"):
+        if env_id in gym.registry:
+            _check_park_env_config(env_id, config)
         make_kwargs = {**config, **kwargs}
     else:
         make_kwargs = {"config": config, **kwargs} if config else dict(kwargs)
     try:
-        return gym.make(env_id, **make_kwargs)
+        env = gym.make(env_id, **make_kwargs)
     except gym.error.Error as error:
         raise EnvIdError(f"cannot make env {env_id!r}: {error}") from error
+    if config and not env_id.startswith("ParkEnv/"):
+        try:
+            _check_highway_config(env_id, env, config)
+        except EnvConfigError:
+            env.close()
+            raise
+    return env
 
 
 def rollout_config(env_id: str, config: dict[str, Any] | None,

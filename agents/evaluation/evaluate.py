@@ -44,6 +44,7 @@ from agents.common.cli import (
     parse_command_line,
 )
 from agents.common.envs import EnvIdError, make_env, rollout_config
+from agents.common.extras import MissingExtraError
 from agents.evaluation import video as video_files
 from agents.evaluation.rollout import EpisodeResult, run_episode, summarise
 from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
@@ -170,20 +171,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="expert, or PATH: a model zip or run folder written by "
                              "agents.train_rl / agents.train_bc")
     add_episode_flags(parser, episodes=20)
-    parser.add_argument("--json", type=Path, help="write the report here")
+    parser.add_argument("--json", type=Path, help="write the report here (None: only printed)")
     add_settings_flags(parser)
     parser.add_argument("--stop-at-success", action="store_true",
                         help="end episodes at the env's own termination")
     parser.add_argument("--video", type=Path, metavar="OUT.gif|OUT.mp4",
                         help="record the first episode(s) into this file (MP4 needs "
-                             "imageio-ffmpeg: the 'video' extra)")
+                             "imageio-ffmpeg: the 'video' extra; None: no video)")
     parser.add_argument("--video-episodes", type=int, default=VideoSettings.episodes,
                         metavar="K", help="episodes recorded into the video, one after "
-                        f"another (0: all; default {VideoSettings.episodes})")
+                        "another (0: all)")
     parser.add_argument("--video-max-frames", type=int, default=VideoSettings.max_frames,
-                        help=f"most frames in the video file (default {VideoSettings.max_frames})")
+                        help="most frames in the video file")
     parser.add_argument("--video-fps", type=float, default=VideoSettings.fps,
-                        help=f"playback frames per second (default {VideoSettings.fps:g})")
+                        help="playback frames per second")
     add_logging_flags(parser)
     args = parse_command_line(parser, argv)
     video_settings = None
@@ -205,7 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=not args.quiet,
             video=args.video, video_settings=video_settings,
         )
-    except (FileNotFoundError, PolicyLoadError, EnvIdError) as error:
+    except (FileNotFoundError, PolicyLoadError, EnvIdError, MissingExtraError) as error:
         parser.error(str(error))
     if args.json is not None:  # written first: a closed stdout must not lose it
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -47,6 +47,7 @@ does not use): the ``data`` extra installs ``minari[hdf5]`` and ``ray``.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import importlib
 import json
@@ -68,7 +69,8 @@ import numpy as np
 from tqdm import tqdm
 
 from agents.common import cli
-from agents.common.envs import make_env
+from agents.common.envs import check_env_config, make_env
+from agents.common.extras import MissingExtraError, require
 from agents.common.processes import results_as_completed
 from agents.common.provenance import git_commit, package_versions
 from agents.expert.adapters import make_adapter
@@ -540,7 +542,12 @@ def collect(settings: CollectSettings, dataset_id: str, workers: int | None = No
             before any episode runs).
         CollectError: a worker failed or died; nothing was written.
         KeyboardInterrupt: interrupted; nothing was written.
+        MissingExtraError: Minari (or, with ``ray_address``, Ray) is not installed: the
+            ``data`` extra (checked before any episode runs).
+        EnvIdError: an unknown env id or config key (checked before any episode runs).
     """
+    require("agents.collect", "minari", *(("ray",) if ray_address else ()))
+    check_env_config(settings.env_id, settings.config)
     check_dataset_id(dataset_id, overwrite)
     meta = settings_record(settings)  # also checks the settings before any worker starts
     n_workers = workers if workers is not None else (None if ray_address else os.cpu_count())
@@ -624,25 +631,28 @@ def format_report(report: dict[str, Any]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = cli.command_parser("agents.collect", __doc__)
     cli.add_episode_flags(parser)
-    parser.add_argument("--out", required=True, metavar="DATASET_ID",
+    parser.add_argument("--out", required=True, default=argparse.SUPPRESS, metavar="DATASET_ID",
                         help="Minari dataset id, (namespace/)name-vN, written under "
-                             "MINARI_DATASETS_PATH (default ~/.minari/datasets)")
+                             "MINARI_DATASETS_PATH (if unset: ~/.minari/datasets)")
     cli.add_settings_flags(parser)
     parser.add_argument("--policy-factory", metavar="MODULE:CALLABLE",
                         help="record this policy instead of the expert: CALLABLE(env) -> "
-                             "agents.policies.contract.ParkingPolicy")
+                             "agents.policies.contract.ParkingPolicy (None: the expert)")
     parser.add_argument("--workers", type=int,
-                        help="worker processes (default: all cores; 1: no subprocess); "
-                             "with --ray: Ray actors (default: the cluster's CPUs)")
+                        help="worker processes (None: all cores; 1: no subprocess); "
+                             "with --ray: Ray actors (None: the cluster's CPUs)")
     parser.add_argument("--ray", metavar="ADDRESS",
                         help="run episodes on Ray: 'local' starts a local instance, else "
-                             "ray.init(address=ADDRESS), e.g. 'auto'")
+                             "ray.init(address=ADDRESS), e.g. 'auto' (None: no Ray)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
-    parser.add_argument("--author")
-    parser.add_argument("--author-email")
-    parser.add_argument("--code-permalink")
-    parser.add_argument("--description", help="text before the settings JSON")
-    parser.add_argument("--report", type=Path, help="write the run's report (JSON) here")
+    parser.add_argument("--author", help="Minari metadata: the dataset's author")
+    parser.add_argument("--author-email", help="Minari metadata: the author's e-mail")
+    parser.add_argument("--code-permalink", help="Minari metadata: a link to the code")
+    parser.add_argument("--description",
+                        help="text before the settings JSON (None: a sentence naming the "
+                             "expert, env, episodes and seeds)")
+    parser.add_argument("--report", type=Path,
+                        help="write the run's report (JSON) here (None: only printed)")
     cli.add_logging_flags(parser)
     args = cli.parse_command_line(parser, argv)
     if args.workers is not None and args.workers < 1:
@@ -657,7 +667,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                          progress=not args.quiet, author=args.author,
                          author_email=args.author_email, code_permalink=args.code_permalink,
                          description=args.description)
-    except (ValueError, TypeError) as error:  # a malformed dataset id or bad settings
+    except (ValueError, TypeError, MissingExtraError) as error:  # bad id, settings, install
         print(f"error: {error}", file=sys.stderr)
         return 2
     except CollectError as error:

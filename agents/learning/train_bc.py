@@ -53,6 +53,7 @@ from tqdm import tqdm
 
 from agents.common import cli
 from agents.common.envs import EnvIdError, make_env
+from agents.common.extras import MissingExtraError, require
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.policies.sb3 import ALGOS, PolicyLoadError, make_offline_model, space_signature
 from park_env.checks import check_count
@@ -161,11 +162,10 @@ def load_minari_dataset(dataset_id: str) -> MinariDataset:
 
     Raises:
         DatasetNotFoundError: no such dataset in ``MINARI_DATASETS_PATH``.
+        MissingExtraError: Minari (the ``data`` extra) is not installed.
     """
-    try:
-        import minari
-    except ImportError as error:  # pragma: no cover - minari is in the data extra
-        raise ImportError("behaviour cloning needs minari: pip install -e '.[data]'") from error
+    require("behaviour cloning", "minari")
+    import minari
     from minari.storage import get_dataset_path
 
     try:
@@ -288,7 +288,10 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
             ``settings.env_id``.
         FileExistsError: ``settings.out`` holds a run and ``overwrite`` is false.
         ValueError: bad settings or data.
+        MissingExtraError: the ``rl`` or ``data`` extra is not installed.
     """
+    require("agents.train_bc", "torch", "stable_baselines3", "minari",
+            *(("sb3_contrib",) if settings.algo == "tqc" else ()))
     import torch
 
     out = settings.out
@@ -421,23 +424,33 @@ def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
     d = BCSettings(dataset_id="", out=Path("."))
     p = cli.command_parser("agents.train_bc", __doc__)
-    p.add_argument("--dataset", required=True, help="Minari dataset id (in MINARI_DATASETS_PATH)")
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--epochs", type=int, default=d.epochs)
-    p.add_argument("--episodes", type=int, help="use only the first N episodes")
-    p.add_argument("--env", help="env id the policy is for (checked against the dataset)")
-    p.add_argument("--config", help="JSON object: env config for --env")
+    p.add_argument("--dataset", required=True, default=argparse.SUPPRESS,
+                   help="Minari dataset id (in MINARI_DATASETS_PATH)")
+    p.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
+                   help="output directory")
+    p.add_argument("--epochs", type=int, default=d.epochs,
+                   help="passes over the training transitions")
+    p.add_argument("--episodes", type=int,
+                   help="use only the first N episodes (None: all but the validation ones)")
+    p.add_argument("--env", help="env id the policy is for, checked against the dataset "
+                                 "(None: the dataset's env)")
+    p.add_argument("--config", default="{}", help="JSON object: env config for --env")
     p.add_argument("--algo", choices=ALGOS, default=d.algo, help="SB3 class of the saved model")
-    p.add_argument("--net", type=cli.parse_net, default=d.net_arch, help="hidden widths (256,256)")
-    p.add_argument("--batch", type=int, default=d.batch_size)
-    p.add_argument("--lr", type=float, default=d.learning_rate)
-    p.add_argument("--weight-decay", type=float, default=d.weight_decay)
-    p.add_argument("--val-fraction", type=float, default=d.val_fraction)
+    p.add_argument("--net", type=cli.parse_net, default=",".join(map(str, d.net_arch)),
+                   help="hidden widths")
+    p.add_argument("--batch", type=int, default=d.batch_size,
+                   help="transitions per gradient step")
+    p.add_argument("--lr", type=float, default=d.learning_rate, help="Adam step size")
+    p.add_argument("--weight-decay", type=float, default=d.weight_decay,
+                   help="Adam L2 penalty")
+    p.add_argument("--val-fraction", type=float, default=d.val_fraction,
+                   help="fraction of the episodes (the last ones) held out for validation")
     p.add_argument("--no-standardise", action="store_true",
-                   help="feed the raw observations (default: standardised in the policy)")
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--threads", type=int, help="torch CPU threads")
-    p.add_argument("--device", default=d.device)
+                   help="feed the raw observations (without it: standardised in the policy)")
+    p.add_argument("--seed", type=int, default=d.seed,
+                   help="seed of torch, NumPy (shuffling) and the model")
+    p.add_argument("--threads", type=int, help="torch CPU threads (None: torch's default)")
+    p.add_argument("--device", default=d.device, help="torch device")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     cli.add_logging_flags(p, "INFO")
     return p
@@ -461,6 +474,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = cli.command_line("agents.train_bc", argv)
     try:
         result = train_bc(settings, command=command)
+    except MissingExtraError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     except (DatasetNotFoundError, DatasetEnvMismatchError, EnvIdError, FileExistsError,
             PolicyLoadError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)

@@ -73,6 +73,7 @@ from agents.common.cli import (
     parse_net,
 )
 from agents.common.envs import EnvIdError, make_env
+from agents.common.extras import MissingExtraError, require
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.policies.sb3 import (
     ALGOS,
@@ -447,7 +448,12 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
         FileExistsError: ``run.out`` already holds a run and ``overwrite`` is false.
         FileNotFoundError / PolicyLoadError: a bad ``run.init``.
         ValueError: bad settings (e.g. ``learning_starts`` not above the episode length).
+        MissingExtraError: the ``rl`` extra is not installed.
     """
+    require(f"agents.train_rl --algo {run.algo}", "torch", "stable_baselines3",
+            *(("sb3_contrib",) if run.algo == "tqc" else ()))
+    if run.tensorboard:
+        require("agents.train_rl's logs", "tensorboard", hint="or pass --no-tensorboard")
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
@@ -561,35 +567,44 @@ def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
     d = HyperParams()
     p = command_parser("agents.train_rl", __doc__)
-    p.add_argument("--algo", required=True, choices=ALGOS)
-    p.add_argument("--env", required=True, help="env id, e.g. parking-v0 or ParkEnv/Bay-v0")
-    p.add_argument("--config", help="JSON object: env config (park_env: gym.make keywords)")
-    p.add_argument("--steps", type=int, required=True, help="env steps of training")
-    p.add_argument("--seed", type=int, default=RunSettings.seed)
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--net", type=parse_net, default=d.net_arch,
-                   help=f"hidden widths, e.g. 256,256 (default {','.join(map(str, d.net_arch))})")
-    p.add_argument("--batch", type=int, default=d.batch_size,
-                   help=f"batch size (default {d.batch_size})")
-    p.add_argument("--buffer-size", type=int, default=d.buffer_size)
+    p.add_argument("--algo", required=True, default=argparse.SUPPRESS, choices=ALGOS,
+                   help="SB3 algorithm")
+    p.add_argument("--env", required=True, default=argparse.SUPPRESS,
+                   help="env id, e.g. parking-v0 or ParkEnv/Bay-v0")
+    p.add_argument("--config", default="{}",
+                   help="JSON object: env config (park_env: gym.make keywords; highway-env: "
+                        "its config dict)")
+    p.add_argument("--steps", type=int, required=True, default=argparse.SUPPRESS,
+                   help="env steps of training")
+    p.add_argument("--seed", type=int, default=RunSettings.seed,
+                   help="seed of SB3 (Python, NumPy, torch) and the env")
+    p.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
+                   help="output directory")
+    p.add_argument("--net", type=parse_net, default=",".join(map(str, d.net_arch)),
+                   help="hidden widths, e.g. 256,256")
+    p.add_argument("--batch", type=int, default=d.batch_size, help="batch size")
+    p.add_argument("--buffer-size", type=int, default=d.buffer_size,
+                   help="replay buffer size (capped at --steps)")
     p.add_argument("--lr", type=float, default=d.learning_rate, help="learning rate")
-    p.add_argument("--gamma", type=float, default=d.gamma)
-    p.add_argument("--tau", type=float, default=d.tau)
-    p.add_argument("--n-sampled-goal", type=int, default=d.n_sampled_goal)
+    p.add_argument("--gamma", type=float, default=d.gamma, help="discount factor")
+    p.add_argument("--tau", type=float, default=d.tau, help="target network update rate")
+    p.add_argument("--n-sampled-goal", type=int, default=d.n_sampled_goal,
+                   help="HER: relabelled goals per transition")
     p.add_argument("--learning-starts", type=int,
-                   help="random steps before learning (default: episode length + 1)")
+                   help="random steps before learning (None: episode length + 1)")
     p.add_argument("--eval-freq", type=int, default=RunSettings.eval_freq,
                    help="env steps between evaluations (0: start and end only)")
-    p.add_argument("--eval-episodes", type=int, default=RunSettings.eval_episodes)
+    p.add_argument("--eval-episodes", type=int, default=RunSettings.eval_episodes,
+                   help="episodes per evaluation")
     p.add_argument("--eval-seed", type=int, default=RunSettings.eval_seed,
                    help="evaluation episode i uses seed EVAL_SEED + i")
     p.add_argument("--checkpoint-freq", type=int, default=RunSettings.checkpoint_freq,
                    help="env steps between checkpoints (0: none)")
     p.add_argument("--init", type=Path, help="SB3 zip (e.g. a BC policy.zip) to start the "
-                                             "actor from; same --net")
-    p.add_argument("--threads", type=int, help="torch CPU threads")
-    p.add_argument("--device", default=RunSettings.device)
-    p.add_argument("--no-tensorboard", action="store_true")
+                                             "actor from; same --net (None: a fresh actor)")
+    p.add_argument("--threads", type=int, help="torch CPU threads (None: torch's default)")
+    p.add_argument("--device", default=RunSettings.device, help="torch device")
+    p.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     p.add_argument("--verbose", type=int, default=RunSettings.verbose, help="SB3 verbosity 0-2")
     add_logging_flags(p, "INFO")
@@ -617,6 +632,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = command_line("agents.train_rl", argv)
     try:
         result = train(run, hyper, command=command)
+    except MissingExtraError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     except (EnvIdError, FileExistsError, FileNotFoundError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

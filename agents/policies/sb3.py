@@ -37,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from agents.common.extras import require
 from agents.policies.contract import PolicyInfo
 
 if TYPE_CHECKING:
@@ -60,16 +61,22 @@ class PolicyLoadError(ValueError):
 
 
 def algo_class(algo: str) -> type[OffPolicyAlgorithm]:
-    """The SB3 class of ``algo`` (``"sac"`` or ``"tqc"``)."""
+    """The SB3 class of ``algo`` (``"sac"`` or ``"tqc"``).
+
+    Raises:
+        MissingExtraError: the ``rl`` extra (torch, stable-baselines3, sb3-contrib) is not
+            installed.
+        ValueError: another algo.
+    """
     if algo == "sac":
+        require("a SAC policy", "torch", "stable_baselines3")
         from stable_baselines3 import SAC
 
         return SAC
     if algo == "tqc":
-        try:
-            from sb3_contrib import TQC
-        except ImportError as error:  # pragma: no cover - sb3-contrib is in the rl extra
-            raise ImportError("TQC needs sb3-contrib: pip install -e '.[rl]'") from error
+        require("a TQC policy", "torch", "stable_baselines3", "sb3_contrib")
+        from sb3_contrib import TQC
+
         return TQC
     raise ValueError(f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)}")
 
@@ -130,6 +137,7 @@ def load_sb3_model(path: str | Path, device: str = "cpu") -> OffPolicyAlgorithm:
     Raises:
         FileNotFoundError: no such file (named in the message).
         PolicyLoadError: the file is not a SAC / TQC model zip.
+        MissingExtraError: the ``rl`` extra is not installed.
     """
     p = resolve_policy_path(path)
     algo = detect_algo(p)
@@ -225,6 +233,7 @@ def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu
     Raises:
         FileNotFoundError: no policy at ``path`` (the message names it).
         PolicyLoadError: not a SAC / TQC zip, or made for an env with other spaces.
+        MissingExtraError: the ``rl`` extra is not installed.
     """
     p = resolve_policy_path(path)
     model = load_sb3_model(p, device=device)

@@ -9,10 +9,11 @@ rear-axle centre.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Literal, SupportsFloat
 
@@ -22,7 +23,7 @@ import shapely
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from park_env.checks import check_count, check_in_range, check_positive, is_real
+from park_env.checks import check_count, check_in_range, check_positive, is_real, unknown_names
 from park_env.geometry import CollisionChecker
 from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error
 from park_env.kinematics import body_to_world, body_to_world_at, wrap_angle
@@ -317,6 +318,9 @@ class ParkingEnv(gym.Env):
         **config: Any,
     ) -> None:
         super().__init__()
+        unknown = unknown_names(config, self.keywords(), "ParkingEnv keyword")
+        if unknown:
+            raise TypeError(unknown)
         self.config = ParkingEnvConfig(**config)
         self._parking_tolerance = self.config.parking_tolerance
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -332,8 +336,9 @@ class ParkingEnv(gym.Env):
         self.scene = scene
         self.randomize = bool(randomize) and scene is not None
         if scene is not None:
-            if scene not in SCENES:
-                raise ValueError(f"unknown scene {scene!r}; known scenes: {', '.join(SCENES)}")
+            unknown = unknown_names([scene], SCENES, "scene")
+            if unknown:
+                raise ValueError(unknown)
             self._make_scene = SCENES[scene].make
             self._fixed_scenario: Scenario | None = None
             self._default_instance = default = self._make_scene(None)
@@ -370,6 +375,15 @@ class ParkingEnv(gym.Env):
         self._trace: deque[tuple[float, float]] = deque(maxlen=_TRACE_LENGTH)
         self._checkers: dict[int, tuple[Scenario, CollisionChecker]] = {}
         self._set_scenario(default)
+
+    @classmethod
+    def keywords(cls) -> tuple[str, ...]:
+        """Every keyword the constructor takes (``gym.make`` passes its own on): ``scene``,
+        ``scenario``, ``randomize``, ``render_mode``, ``render_size`` and the fields of
+        :class:`ParkingEnvConfig`. Any other raises ``TypeError`` naming it."""
+        own = [p.name for p in inspect.signature(cls.__init__).parameters.values()
+               if p.kind is inspect.Parameter.KEYWORD_ONLY]
+        return (*own, *(f.name for f in fields(ParkingEnvConfig)))
 
     # ------------------------------------------------------------------ public state
     @property
