@@ -120,7 +120,8 @@ def test_benchmark_checks_the_rl_extra_before_any_output_or_worker(tmp_path, mon
         run.main(["--quick", "--out", str(out), "--quiet"])
     assert exit_.value.code == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "methods sb3, bc" in last and "pip install -e '.[rl]'" in last
+    assert "agents.benchmark (methods sb3, bc) needs torch" in last
+    assert "pip install -e '.[rl]'" in last
     assert "--methods scvx_linear,scvx_rs,rs_blind" in last
     assert not out.exists()
     # the experts alone need no torch

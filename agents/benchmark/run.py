@@ -151,8 +151,9 @@ def check_requirements(settings: BenchmarkSettings) -> None:
         return
     experts = [m for m in settings.methods if not METHOD_BY_NAME[m].learned] or [
         m for m in METHOD_NAMES if not METHOD_BY_NAME[m].learned]
-    require(f"method{'s' if len(learned) > 1 else ''} {', '.join(learned)}", "torch",
-            "stable_baselines3", *(("sb3_contrib",) if "sb3" in learned else ()),
+    methods = f"method{'s' if len(learned) > 1 else ''} {', '.join(learned)}"
+    require(f"agents.benchmark ({methods})", "torch", "stable_baselines3",
+            *(("sb3_contrib",) if "sb3" in learned else ()),
             hint=f"or run without them: --methods {','.join(experts)}")
 
 
