@@ -299,3 +299,23 @@ def test_help_shows_every_default(command: str, capsys) -> None:
     assert not any("(default: None)" in options[opt] for opt in required)
     if command == "agents.demo":
         assert "(default: out/demo)" in text
+
+
+def test_a_run_that_fails_before_any_episode_draws_no_plots(tmp_path, monkeypatch,
+                                                            caplog) -> None:
+    """The tables of a failed run are written; plots of no episodes are not attempted
+    (they crashed on the kerb scene's one placeholder row)."""
+    from agents.benchmark import run
+
+    def fail(task: run.Task) -> run.TaskResult:
+        raise run.BenchmarkError("a worker failed")
+
+    monkeypatch.setattr(run, "run_task", fail)
+    settings = run.BenchmarkSettings(out=tmp_path / "b", episodes=1, scenes=("parallel",),
+                                     methods=("scvx_linear", "scvx_rs"), workers=1,
+                                     progress=False)
+    with pytest.raises(run.BenchmarkError):
+        run.run_benchmark(settings)
+    assert (tmp_path / "b" / "results.md").is_file()
+    assert not list((tmp_path / "b").glob("*.png"))
+    assert "could not draw the plots" not in caplog.text
