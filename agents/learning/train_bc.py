@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import logging
 import math
 import os
@@ -52,8 +53,9 @@ from gymnasium import spaces
 from tqdm import tqdm
 
 from agents.common import cli
-from agents.common.envs import EnvIdError, make_env
+from agents.common.envs import EnvIdError
 from agents.common.extras import MissingExtraError, require
+from agents.common.observations import OBSERVATIONS, Observation
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.policies.sb3 import ALGOS, PolicyLoadError, make_offline_model, space_signature
 from park_env.checks import check_count
@@ -75,6 +77,64 @@ class DatasetEnvMismatchError(ValueError):
 
 
 @dataclass(frozen=True)
+class FitSettings:
+    """How the policy is fitted to (observation, action) pairs: the network, the optimiser
+    and the seeds. Shared by :func:`train_bc` and DAgger (:mod:`agents.learning.dagger`).
+
+    Attributes:
+        epochs: passes over the training transitions.
+        algo: SB3 class of the saved model (``"sac"`` or ``"tqc"``).
+        net_arch: hidden layer widths of the actor (and of the untrained critics).
+        batch_size: transitions per gradient step.
+        learning_rate: Adam step size.
+        weight_decay: Adam L2 penalty.
+        standardise: standardise each observation input with the training data's mean
+            and standard deviation inside the policy
+            (:class:`agents.policies.standardise.StandardisedExtractor`; Dict observations only).
+        seed: seed of torch, NumPy (shuffling) and the model.
+        device: torch device.
+        threads: torch CPU threads (``None``: torch's default).
+    """
+
+    epochs: int = 50
+    algo: str = "sac"
+    net_arch: tuple[int, ...] = (256, 256)
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    weight_decay: float = 0.0
+    standardise: bool = True
+    seed: int = 0
+    device: str = "cpu"
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
+        if not self.net_arch or any(n < 1 for n in self.net_arch):
+            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
+        check_count(self, ("epochs", "batch_size"))
+        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
+            raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
+        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
+            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
+        if self.threads is not None and self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads}")
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """What :func:`fit_policy` produced: the model (an SB3 SAC / TQC whose actor was
+    fitted), the per-epoch MSE losses (NaN validation losses without validation data)
+    and the wall time (s)."""
+
+    model: Any
+    train_losses: tuple[float, ...]
+    val_losses: tuple[float, ...]
+    wall_time_s: float
+
+
+@dataclass(frozen=True)
 class BCSettings:
     """Behaviour-cloning settings.
 
@@ -86,6 +146,10 @@ class BCSettings:
         env_id: the env the policy is for (checked against the dataset); ``None``: the
             dataset's own env, unchecked.
         config: env config for ``env_id`` (highway-env ``config`` / park_env keywords).
+        observation: the observation option the dataset was recorded with
+            (:class:`agents.common.observations.Observation`; ``None``: the one its
+            metadata names, else ``"goal"``); written to ``run.json``, so evaluation
+            makes the same env.
         algo: SB3 class of the saved model (``"sac"`` or ``"tqc"``).
         net_arch: hidden layer widths of the actor (and of the untrained critics).
         batch_size: transitions per gradient step.
@@ -108,6 +172,7 @@ class BCSettings:
     episodes: int | None = None
     env_id: str | None = None
     config: dict[str, Any] = field(default_factory=dict)
+    observation: Observation | None = None
     algo: str = "sac"
     net_arch: tuple[int, ...] = (256, 256)
     batch_size: int = 256
@@ -124,22 +189,20 @@ class BCSettings:
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
         object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
-        if self.algo not in ALGOS:
-            raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
-        if not self.net_arch or any(n < 1 for n in self.net_arch):
-            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
-        check_count(self, ("epochs", "batch_size"))
+        self.fit  # noqa: B018 - checks the fitting fields
         if self.episodes is not None and not (isinstance(self.episodes, int)
                                               and self.episodes >= 1):
             raise ValueError(f"episodes must be None or an int >= 1, got {self.episodes!r}")
-        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
-            raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
-        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
-            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
-        if self.threads is not None and self.threads < 1:
-            raise ValueError(f"threads must be >= 1, got {self.threads}")
+
+    @property
+    def fit(self) -> FitSettings:
+        """The fitting fields as :class:`FitSettings` (ValueError if one is bad)."""
+        return FitSettings(epochs=self.epochs, algo=self.algo, net_arch=self.net_arch,
+                           batch_size=self.batch_size, learning_rate=self.learning_rate,
+                           weight_decay=self.weight_decay, standardise=self.standardise,
+                           seed=self.seed, device=self.device, threads=self.threads)
 
 
 @dataclass(frozen=True)
@@ -279,57 +342,45 @@ def load_transitions(dataset: MinariDataset,
     return obs, actions
 
 
-def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
-    """Behaviour-clone ``settings.dataset_id`` (see the module doc for the outputs).
+def fit_policy(observation_space: gym.Space, action_space: gym.Space,
+               train_obs: dict[str, np.ndarray], train_act: np.ndarray,
+               val_obs: dict[str, np.ndarray], val_act: np.ndarray,
+               settings: FitSettings, loss_csv: Path | None = None, progress: bool = True,
+               desc: str = "BC") -> FitResult:
+    """Fit a fresh SB3 actor's deterministic action ``tanh(mu(obs))`` to ``train_act`` (env
+    actions, scaled to [-1, 1] by the policy) by mean squared error with Adam.
+
+    ``train_obs`` / ``val_obs`` are dicts of (N, ...) arrays as :func:`load_transitions`
+    returns them (key ``"obs"`` for a Box space); the validation loss is NaN without
+    validation pairs. With ``loss_csv`` each epoch's losses and wall time are written
+    there (:data:`LOSS_COLUMNS`).
 
     Raises:
-        DatasetNotFoundError: unknown dataset id.
-        DatasetEnvMismatchError: the dataset was recorded for another env than
-            ``settings.env_id``.
-        FileExistsError: ``settings.out`` holds a run and ``overwrite`` is false.
-        ValueError: bad settings or data.
-        MissingExtraError: the ``rl`` or ``data`` extra is not installed.
+        ValueError: no training pairs.
+        MissingExtraError: the ``rl`` extra is not installed.
     """
-    require("agents.train_bc", "torch", "stable_baselines3", "minari",
+    require("behaviour cloning", "torch", "stable_baselines3",
             *(("sb3_contrib",) if settings.algo == "tqc" else ()))
     import torch
 
-    out = settings.out
-    if (out / "run.json").exists() and not settings.overwrite:
-        raise FileExistsError(f"{out} already holds a run (run.json); pass --overwrite "
-                              "or choose another --out")
-    dataset = load_minari_dataset(settings.dataset_id)
-    recorded_env = dataset_env_id(dataset)
-    if settings.env_id is not None:
-        env = make_env(settings.env_id, settings.config)
-        try:
-            check_dataset_env(dataset, settings.env_id, env)
-        finally:
-            env.close()
-    train_pos, val_pos = split_episodes(dataset.total_episodes, settings.episodes,
-                                        settings.val_fraction)
-    train_obs, train_act = load_transitions(dataset, train_pos)
-    val_obs, val_act = load_transitions(dataset, val_pos)
     n = len(train_act)
     if n == 0:
-        raise ValueError(f"dataset {settings.dataset_id!r}: the training episodes hold no steps")
-    log.info("BC on %d transitions of %d episodes (%d validation episodes)", n,
-             len(train_pos), len(val_pos))
-
+        raise ValueError("no training transitions")
     if settings.threads is not None:
         torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
     extractor = None
-    if settings.standardise and isinstance(dataset.observation_space, spaces.Dict):
+    if settings.standardise and isinstance(observation_space, spaces.Dict):
         from agents.policies.standardise import StandardisedExtractor, statistics  # torch
 
         extractor = {"features_extractor_class": StandardisedExtractor,
                      "features_extractor_kwargs": statistics(train_obs)}
-    model = make_offline_model(dataset.observation_space, dataset.action_space,
-                               settings.algo, settings.net_arch, settings.seed,
-                               settings.device, extractor)
-    if not isinstance(dataset.observation_space, spaces.Dict):
-        train_obs, val_obs = train_obs.get("obs"), val_obs.get("obs")  # type: ignore[assignment]
+    model = make_offline_model(observation_space, action_space, settings.algo,
+                               settings.net_arch, settings.seed, settings.device, extractor)
+    t_obs_train: Any = train_obs
+    t_obs_val: Any = val_obs
+    if not isinstance(observation_space, spaces.Dict):
+        t_obs_train, t_obs_val = train_obs.get("obs"), val_obs.get("obs")
     policy, actor = model.policy, model.actor
     device = model.device
 
@@ -341,9 +392,9 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
         target = np.clip(policy.scale_action(act), -1.0, 1.0).astype(np.float32)
         return t_obs, torch.as_tensor(target, device=device)
 
-    t_train_obs, t_train_act = tensors(train_obs, train_act)
+    t_train_obs, t_train_act = tensors(t_obs_train, train_act)
     has_val = len(val_act) > 0
-    t_val_obs, t_val_act = tensors(val_obs, val_act) if has_val else (None, None)
+    t_val_obs, t_val_act = tensors(t_obs_val, val_act) if has_val else (None, None)
 
     def take(obs: Any, idx: torch.Tensor) -> Any:
         return {k: v[idx] for k, v in obs.items()} if isinstance(obs, dict) else obs[idx]
@@ -351,35 +402,17 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
     def mse(obs: Any, target: torch.Tensor) -> torch.Tensor:
         return torch.mean((actor(obs, deterministic=True) - target) ** 2)
 
-    out.mkdir(parents=True, exist_ok=True)
-    loss_csv, run_json, policy_path = out / "bc_loss.csv", out / "run.json", out / "policy.zip"
-    policy_path.unlink(missing_ok=True)
-    with loss_csv.open("w", newline="") as f:
-        csv.writer(f).writerow(LOSS_COLUMNS)
-    info: dict[str, Any] = {
-        "command": command or shlex.join([Path(sys.executable).name, *sys.argv]),
-        "status": "running",
-        "dataset": settings.dataset_id, "dataset_path": str(dataset.storage.data_path),
-        "dataset_episodes": dataset.total_episodes, "dataset_steps": dataset.total_steps,
-        "env": settings.env_id or recorded_env, "dataset_env": recorded_env,
-        "config": settings.config,
-        "train_episodes": len(train_pos), "val_episodes": len(val_pos),
-        "train_episode_positions": [int(train_pos[0]), int(train_pos[-1])],
-        "transitions": n, "val_transitions": len(val_act),
-        "settings": {k: v for k, v in asdict(settings).items() if k not in ("out",)},
-        "started": datetime.now(UTC).isoformat(timespec="seconds"),
-        "versions": package_versions(), "git": git_commit(), "machine": machine_info(),
-    }
-    write_json(run_json, info)
-
+    if loss_csv is not None:
+        with loss_csv.open("w", newline="") as f:
+            csv.writer(f).writerow(LOSS_COLUMNS)
     optimizer = torch.optim.Adam(actor.parameters(), lr=settings.learning_rate,
                                  weight_decay=settings.weight_decay)
     generator = torch.Generator().manual_seed(settings.seed)
     train_losses: list[float] = []
     val_losses: list[float] = []
     t0 = time.perf_counter()
-    bar = tqdm(range(1, settings.epochs + 1), desc=f"BC {settings.dataset_id}", unit="epoch",
-               disable=not settings.progress, file=sys.stderr)
+    bar = tqdm(range(1, settings.epochs + 1), desc=desc, unit="epoch",
+               disable=not progress, file=sys.stderr)
     for epoch in bar:
         actor.set_training_mode(True)
         order = torch.randperm(n, generator=generator)
@@ -398,15 +431,96 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
             with torch.no_grad():
                 val = float(mse(t_val_obs, t_val_act))
         val_losses.append(val)
-        with loss_csv.open("a", newline="") as f:
-            csv.writer(f).writerow([epoch, train_losses[-1], "" if math.isnan(val) else val,
-                                    time.perf_counter() - t0])
+        if loss_csv is not None:
+            with loss_csv.open("a", newline="") as f:
+                csv.writer(f).writerow([epoch, train_losses[-1],
+                                        "" if math.isnan(val) else val,
+                                        time.perf_counter() - t0])
         postfix = {"loss": f"{train_losses[-1]:.4g}"}
         if has_val:
             postfix["val"] = f"{val:.4g}"
         bar.set_postfix(postfix)
-    wall = time.perf_counter() - t0
-    model.save(policy_path)
+    bar.close()
+    return FitResult(model=model, train_losses=tuple(train_losses),
+                     val_losses=tuple(val_losses), wall_time_s=time.perf_counter() - t0)
+
+
+def dataset_observation(dataset: MinariDataset) -> Observation:
+    """The observation option a dataset's metadata names (its ``scvx_parking`` settings
+    record, key ``"observation"``); ``"goal"`` when it names none."""
+    raw = dataset.storage.metadata.get("scvx_parking")
+    try:
+        record = json.loads(raw) if isinstance(raw, str) else None
+    except json.JSONDecodeError:
+        record = None
+    value = record.get("observation") if isinstance(record, dict) else None
+    return Observation.from_record(value)
+
+
+def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
+    """Behaviour-clone ``settings.dataset_id`` (see the module doc for the outputs).
+
+    Raises:
+        DatasetNotFoundError: unknown dataset id.
+        DatasetEnvMismatchError: the dataset was recorded for another env than
+            ``settings.env_id``.
+        FileExistsError: ``settings.out`` holds a run and ``overwrite`` is false.
+        ValueError: bad settings or data.
+        MissingExtraError: the ``rl`` or ``data`` extra is not installed.
+    """
+    require("agents.train_bc", "torch", "stable_baselines3", "minari",
+            *(("sb3_contrib",) if settings.algo == "tqc" else ()))
+    out = settings.out
+    if (out / "run.json").exists() and not settings.overwrite:
+        raise FileExistsError(f"{out} already holds a run (run.json); pass --overwrite "
+                              "or choose another --out")
+    dataset = load_minari_dataset(settings.dataset_id)
+    recorded_env = dataset_env_id(dataset)
+    observation = settings.observation or dataset_observation(dataset)
+    if settings.env_id is not None:
+        env = observation.make_env(settings.env_id, settings.config)
+        try:
+            check_dataset_env(dataset, settings.env_id, env)
+        finally:
+            env.close()
+    train_pos, val_pos = split_episodes(dataset.total_episodes, settings.episodes,
+                                        settings.val_fraction)
+    train_obs, train_act = load_transitions(dataset, train_pos)
+    val_obs, val_act = load_transitions(dataset, val_pos)
+    n = len(train_act)
+    if n == 0:
+        raise ValueError(f"dataset {settings.dataset_id!r}: the training episodes hold no steps")
+    log.info("BC on %d transitions of %d episodes (%d validation episodes)", n,
+             len(train_pos), len(val_pos))
+
+    out.mkdir(parents=True, exist_ok=True)
+    loss_csv, run_json, policy_path = out / "bc_loss.csv", out / "run.json", out / "policy.zip"
+    policy_path.unlink(missing_ok=True)
+    info: dict[str, Any] = {
+        "command": command or shlex.join([Path(sys.executable).name, *sys.argv]),
+        "status": "running",
+        "dataset": settings.dataset_id, "dataset_path": str(dataset.storage.data_path),
+        "dataset_episodes": dataset.total_episodes, "dataset_steps": dataset.total_steps,
+        "env": settings.env_id or recorded_env, "dataset_env": recorded_env,
+        "config": settings.config, "observation": observation.record(),
+        "train_episodes": len(train_pos), "val_episodes": len(val_pos),
+        "train_episode_positions": [int(train_pos[0]), int(train_pos[-1])],
+        "transitions": n, "val_transitions": len(val_act),
+        "settings": {k: v for k, v in asdict(settings).items() if k not in ("out",)},
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "versions": package_versions(), "git": git_commit(), "machine": machine_info(),
+    }
+    if settings.threads is not None:
+        import torch
+
+        torch.set_num_threads(settings.threads)  # before machine_info reads it
+        info["machine"] = machine_info()
+    write_json(run_json, info)
+    fitted = fit_policy(dataset.observation_space, dataset.action_space, train_obs, train_act,
+                        val_obs, val_act, settings.fit, loss_csv, settings.progress,
+                        desc=f"BC {settings.dataset_id}")
+    fitted.model.save(policy_path)
+    train_losses, val_losses, wall = fitted.train_losses, fitted.val_losses, fitted.wall_time_s
     info.update({
         "status": "finished", "wall_time_s": wall, "epochs": settings.epochs,
         "final_train_loss": train_losses[-1], "final_val_loss": val_losses[-1],
@@ -416,8 +530,7 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
     write_json(run_json, info)
     return BCResult(policy_path=policy_path, loss_csv=loss_csv, run_json=run_json,
                     train_episodes=len(train_pos), val_episodes=len(val_pos), transitions=n,
-                    train_losses=tuple(train_losses), val_losses=tuple(val_losses),
-                    wall_time_s=wall)
+                    train_losses=train_losses, val_losses=val_losses, wall_time_s=wall)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -435,6 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", help="env id the policy is for, checked against the dataset "
                                  "(None: the dataset's env)")
     p.add_argument("--config", default="{}", help="JSON object: env config for --env")
+    p.add_argument("--observation", choices=OBSERVATIONS,
+                   help="observation option the dataset was recorded with "
+                        "(agents.common.observations; None: the dataset's metadata says)")
     p.add_argument("--algo", choices=ALGOS, default=d.algo, help="SB3 class of the saved model")
     p.add_argument("--net", type=cli.parse_net, default=",".join(map(str, d.net_arch)),
                    help="hidden widths")
@@ -462,7 +578,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         settings = BCSettings(
             dataset_id=args.dataset, out=args.out, epochs=args.epochs, episodes=args.episodes,
-            env_id=args.env, config=cli.json_object(args.config, "config"), algo=args.algo,
+            env_id=args.env, config=cli.json_object(args.config, "config"),
+            observation=Observation(args.observation) if args.observation else None,
+            algo=args.algo,
             net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
             weight_decay=args.weight_decay, val_fraction=args.val_fraction,
             standardise=not args.no_standardise, seed=args.seed,

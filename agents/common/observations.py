@@ -1,0 +1,222 @@
+"""What a learned policy observes: one named option that BC, DAgger, SB3 and the
+evaluation share (:data:`OBSERVATIONS`).
+
+* ``"goal"`` — the env's own goal-conditioned dict (``observation``, ``achieved_goal``,
+  ``desired_goal``): the car's kinematics and the goal, no walls and no parked cars.
+* ``"lidar"`` — the same dict plus a key ``"ranges"``, ``Box(0, 1, (beams,), float32)``:
+  the free distance along ``beams`` evenly spaced beams divided by the beam range
+  (1: nothing within range). The three goal keys are untouched, so SB3's HER relabels
+  goals exactly as before (the extra key is stored and replayed as it is).
+
+  - park_env (``ParkEnv/...``): its own range sensor (``range_sensor_beams``,
+    ``range_sensor_max_range``): beams from the centre of the car body in the car's
+    frame (beam 0 straight ahead, counter-clockwise), the body's outline subtracted, so
+    0 is touching.
+  - highway-env (``parking-v0``): its own ``LidarObservation`` through its
+    ``observation`` config, as a ``TupleObservation`` of the usual ``KinematicsGoal``
+    and the lidar; :class:`GoalLidarObservation` turns the tuple into the flat dict.
+    Sectors are in the world frame (sector 0 towards +x, counter-clockwise in x-y) and
+    distances are from the car's centre (the car is 5 m x 2 m: 1 m to the side, 2.5 m
+    ahead is touching). Only highway-env's distance column is kept: its second column,
+    the obstacles' relative speed along each beam, is minus the car's own velocity for
+    the parked cars and walls, already in ``observation``.
+
+The option travels with a trained policy: training commands write it into their
+``run.json`` (key ``"observation"``) and :func:`policy_observation` reads it back, so
+``agents.evaluate --policy PATH`` and the benchmark make the env the policy was trained
+on.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import RecordConstructorArgs
+
+from agents.common.envs import make_env
+
+#: The observation options, the default first.
+OBSERVATIONS: tuple[str, ...] = ("goal", "lidar")
+DEFAULT_OBSERVATION = "goal"
+#: The key the ``"lidar"`` option adds.
+RANGES_KEY = "ranges"
+#: highway-env's goal observation (its ``ParkingEnv.PARKING_OBS``), the tuple's first part.
+HIGHWAY_GOAL_OBSERVATION: Mapping[str, Any] = {
+    "type": "KinematicsGoal",
+    "features": ["x", "y", "vx", "vy", "cos_h", "sin_h"],
+    "scales": [100, 100, 5, 5, 1, 1],
+    "normalize": False,
+}
+
+
+@dataclass(frozen=True)
+class Observation:
+    """An observation option and its beams.
+
+    Attributes:
+        name: one of :data:`OBSERVATIONS`.
+        beams: ``"lidar"``: number of beams (park_env) or angular sectors (highway-env),
+            an int in [4, 1024].
+        park_env_range_m: ``"lidar"``: park_env's beam range (m); ``None``: 4 x the car's
+            length (park_env's own default).
+        highway_range_m: ``"lidar"``: highway-env's lidar range (m); its lot is 70 m x 42 m.
+    """
+
+    name: str = DEFAULT_OBSERVATION
+    beams: int = 32
+    park_env_range_m: float | None = None
+    highway_range_m: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.name not in OBSERVATIONS:
+            raise ValueError(f"unknown observation {self.name!r}; choose one of "
+                             f"{', '.join(OBSERVATIONS)}")
+        if not (isinstance(self.beams, int) and not isinstance(self.beams, bool)
+                and 4 <= self.beams <= 1024):
+            raise ValueError(f"beams must be an int in [4, 1024], got {self.beams!r}")
+        for name in ("park_env_range_m", "highway_range_m"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, int | float)
+                                          and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number of metres, got {value!r}")
+
+    @classmethod
+    def from_record(cls, record: str | Mapping[str, Any] | None) -> Observation:
+        """From a name or from :meth:`record`'s dict (``None``: the default).
+
+        Raises:
+            ValueError: an unknown name or field.
+        """
+        if record is None:
+            return cls()
+        if isinstance(record, str):
+            return cls(record)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(record) - known)
+        if unknown:
+            raise ValueError(f"unknown observation field(s) {', '.join(unknown)}; "
+                             f"known: {', '.join(sorted(known))}")
+        return cls(**record)
+
+    def record(self) -> dict[str, Any]:
+        """The option as a JSON-able dict (what ``run.json`` holds)."""
+        return asdict(self)
+
+    def config(self, env_id: str, config: Mapping[str, Any] | None) -> dict[str, Any]:
+        """The env config that gives this observation (``config`` as it is for ``"goal"``).
+
+        Raises:
+            ValueError: ``config`` already sets what the option sets (park_env's
+                ``range_sensor_beams`` / ``range_sensor_max_range``, highway-env's
+                ``observation``).
+        """
+        config = dict(config or {})
+        if self.name == "goal":
+            return config
+        if is_park_env(env_id):
+            taken = [k for k in ("range_sensor_beams", "range_sensor_max_range") if k in config]
+            if taken:
+                raise ValueError(f"observation 'lidar' sets {', '.join(taken)} itself; "
+                                 "leave it out of the config")
+            config["range_sensor_beams"] = self.beams
+            if self.park_env_range_m is not None:
+                config["range_sensor_max_range"] = float(self.park_env_range_m)
+            return config
+        if "observation" in config:
+            raise ValueError("observation 'lidar' sets highway-env's 'observation' config "
+                             "itself; leave it out of the config")
+        config["observation"] = {
+            "type": "TupleObservation",
+            "observation_configs": [
+                dict(HIGHWAY_GOAL_OBSERVATION),
+                {"type": "LidarObservation", "cells": self.beams,
+                 "maximum_range": float(self.highway_range_m), "normalize": True},
+            ],
+        }
+        return config
+
+    def wrap(self, env: gym.Env, env_id: str) -> gym.Env:
+        """``env`` (made with :meth:`config`) as this option's observations show it."""
+        if self.name == "lidar" and not is_park_env(env_id):
+            return GoalLidarObservation(env)
+        return env
+
+    def make_env(self, env_id: str, config: Mapping[str, Any] | None = None,
+                 **kwargs: Any) -> gym.Env:
+        """:func:`~agents.common.envs.make_env` with this observation.
+
+        The expert reads the env's internals, not its observations, so it drives a
+        learner's env as it drives any other.
+
+        Raises:
+            ValueError: see :meth:`config`.
+            EnvIdError, EnvConfigError: see :func:`~agents.common.envs.make_env`.
+        """
+        env = make_env(env_id, self.config(env_id, config), **kwargs)
+        try:
+            return self.wrap(env, env_id)
+        except ValueError:
+            env.close()
+            raise
+
+
+def is_park_env(env_id: str) -> bool:
+    """Whether ``env_id`` is one of park_env's (``ParkEnv/...``)."""
+    return env_id.startswith("ParkEnv/")
+
+
+class GoalLidarObservation(gym.ObservationWrapper, RecordConstructorArgs):
+    """highway-env's ``(goal dict, lidar (cells, 2))`` tuple as one flat dict: the goal
+    keys and ``"ranges"``, the lidar's distance column (see the module doc).
+
+    Raises:
+        ValueError: the env's observation space is not that tuple.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        space = env.observation_space
+        if not (isinstance(space, spaces.Tuple) and len(space.spaces) == 2
+                and isinstance(space.spaces[0], spaces.Dict)
+                and isinstance(space.spaces[1], spaces.Box)
+                and len(space.spaces[1].shape) == 2):
+            raise ValueError("GoalLidarObservation needs highway-env's TupleObservation of "
+                             f"KinematicsGoal and LidarObservation, got {space}")
+        goal, lidar = space.spaces
+        keys: dict[str, spaces.Space] = dict(goal.spaces)
+        keys[RANGES_KEY] = spaces.Box(0.0, 1.0, shape=(lidar.shape[0],), dtype=np.float32)
+        self.observation_space = spaces.Dict(keys)
+
+    def observation(self, observation: Any) -> dict[str, np.ndarray]:
+        goal, lidar = observation
+        out = dict(goal)
+        out[RANGES_KEY] = np.clip(np.asarray(lidar, dtype=np.float32)[:, 0], 0.0, 1.0)
+        return out
+
+
+def policy_observation(path: str | Path) -> Observation:
+    """The observation a trained policy was trained with: ``"observation"`` of the
+    ``run.json`` beside the model zip (or in the run folder); the default (``"goal"``)
+    when there is none or it does not say.
+
+    Raises:
+        ValueError: the run.json names an unknown option.
+    """
+    p = Path(path)
+    run = (p if p.is_dir() else p.parent) / "run.json"
+    if not run.is_file():
+        return Observation()
+    try:
+        record = json.loads(run.read_text()).get("observation")
+    except (OSError, json.JSONDecodeError):
+        return Observation()
+    return Observation.from_record(record)

@@ -1,0 +1,145 @@
+"""The expert's action for whatever state the car is in: labels for DAgger.
+
+:class:`ExpertLabeller` wraps an :class:`~agents.expert.policy.ExpertPolicy` and is
+called at every state an episode visits, whoever drives (the learner, the expert, or a
+mixture). The expert holds a plan and its tracking controller; a state is labelled with
+the tracker's command on that plan as long as the car stays inside the plan's *tube*
+(lateral error at most :attr:`LabelSettings.tube_m`, heading error at most
+:attr:`LabelSettings.tube_rad`). A state outside the tube is labelled by replanning
+from it: the expert forgets its plan (:meth:`ExpertPolicy.reset`), reads the scene with
+the car where it is now and plans, exactly as at the start of an episode, and the label
+is the first command of the new plan's tracker. So every label is the expert's action
+for that state, and the planner (0.1–1 s a call) runs only when the learner has left
+the plan, not at every step.
+
+The tube is tighter than the expert's own replanning thresholds (``replan_error_m``,
+``replan_heading_rad``), so the expert never starts its brake-then-replan manoeuvre for
+a tracking error while labelling: that manoeuvre exists because the planner plans from
+rest, and the labeller replans at once instead. When no plan can be made (the expert
+gives up, e.g. from a pose in collision) the label is the expert's brake-and-hold, and
+planning is tried again after :attr:`LabelSettings.retry_steps` labels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+
+from agents.expert.policy import ExpertPolicy, ExpertSettings
+from agents.expert.tracking import TrackerSettings
+from park_env.checks import check_positive
+from planner import PlannerSettings
+
+#: Where a label came from: the plan being tracked, a plan made for this state, or no
+#: plan (brake and hold).
+LabelSource = Literal["tracked", "replanned", "no_plan"]
+LABEL_SOURCES: tuple[str, ...] = ("tracked", "replanned", "no_plan")
+
+
+@dataclass(frozen=True)
+class LabelSettings:
+    """When :class:`ExpertLabeller` replans (lengths in m, angles in rad).
+
+    Attributes:
+        tube_m: largest lateral distance from the plan (m) at which the plan's tracker
+            still labels the state; beyond it the expert replans from the state.
+        tube_rad: largest heading error from the plan (rad), likewise.
+        retry_steps: after the expert found no plan, labels (of brake-and-hold) before
+            planning is tried again.
+    """
+
+    tube_m: float = 0.3
+    tube_rad: float = math.radians(10.0)
+    retry_steps: int = 5
+
+    def __post_init__(self) -> None:
+        check_positive(self, ("tube_m", "tube_rad"))
+        if not (isinstance(self.retry_steps, int) and self.retry_steps >= 1):
+            raise ValueError(f"retry_steps must be an int >= 1, got {self.retry_steps!r}")
+
+
+@dataclass(frozen=True)
+class Label:
+    """The expert's action for one state.
+
+    Attributes:
+        action: the env action (normalised, as ``env.step`` takes it).
+        source: one of :data:`LABEL_SOURCES`.
+        planning_time_s: wall time spent planning for this label (s; 0 when tracked).
+    """
+
+    action: np.ndarray
+    source: LabelSource
+    planning_time_s: float = 0.0
+
+
+class ExpertLabeller:
+    """Labels the states of ``env`` with the expert's actions (see the module doc).
+
+    Call :meth:`reset` after each ``env.reset`` and :meth:`label` at each state, before
+    the step.
+
+    Args:
+        env: the env (the expert reads its internals).
+        planner_settings, tracker_settings, expert_settings: the expert's settings.
+        settings: the tube and the retry interval.
+
+    Raises:
+        ValueError: the tube is wider than the expert's own replanning thresholds.
+    """
+
+    def __init__(self, env: gym.Env, planner_settings: PlannerSettings | None = None,
+                 tracker_settings: TrackerSettings | None = None,
+                 expert_settings: ExpertSettings | None = None,
+                 settings: LabelSettings | None = None) -> None:
+        self.settings = settings or LabelSettings()
+        expert_settings = expert_settings or ExpertSettings()
+        if (self.settings.tube_m > expert_settings.replan_error_m
+                or self.settings.tube_rad > expert_settings.replan_heading_rad):
+            raise ValueError(
+                f"the labelling tube ({self.settings.tube_m} m, "
+                f"{math.degrees(self.settings.tube_rad):.1f} deg) must lie inside the "
+                f"expert's replanning thresholds ({expert_settings.replan_error_m} m, "
+                f"{math.degrees(expert_settings.replan_heading_rad):.1f} deg)")
+        self.expert = ExpertPolicy(env, planner_settings, tracker_settings=tracker_settings,
+                                   settings=expert_settings)
+        self._since_failure = 0
+
+    def reset(self) -> None:
+        """A new episode: forget the plan."""
+        self.expert.reset()
+        self._since_failure = 0
+
+    def label(self, observation: Any) -> Label:
+        """The expert's action for the env's state now (``observation`` is only used for
+        its batch shape, as the expert reads the env itself)."""
+        expert = self.expert
+        if expert.info.gave_up:
+            self._since_failure += 1
+            if self._since_failure < self.settings.retry_steps:
+                return Label(self._act(observation), "no_plan")
+            expert.reset()  # try again from here
+        calls, spent = expert.info.planner_calls, expert.info.planning_time_s
+        action = self._act(observation)
+        if expert.info.planner_calls == calls:  # the plan it holds gave the command
+            error = expert.tracking_error
+            if error is None or (abs(error.lateral_m) <= self.settings.tube_m
+                                 and abs(error.heading_rad) <= self.settings.tube_rad):
+                return Label(action, "tracked")
+            expert.reset()  # left the tube: plan from this state
+            calls, spent = 0, 0.0
+            action = self._act(observation)
+        info = expert.info
+        planning = info.planning_time_s - spent
+        if info.gave_up:
+            self._since_failure = 0
+            return Label(action, "no_plan", planning)
+        return Label(action, "replanned", planning)
+
+    def _act(self, observation: Any) -> np.ndarray:
+        return np.asarray(self.expert(observation), dtype=np.float32)
+
