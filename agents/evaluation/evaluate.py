@@ -43,8 +43,9 @@ from agents.common.cli import (
     json_object,
     parse_command_line,
 )
-from agents.common.envs import EnvIdError, make_env, rollout_config
+from agents.common.envs import EnvIdError, rollout_config
 from agents.common.extras import MissingExtraError
+from agents.common.observations import OBSERVATIONS, Observation, policy_observation
 from agents.evaluation import video as video_files
 from agents.evaluation.rollout import EpisodeResult, run_episode, summarise
 from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
@@ -58,8 +59,12 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
              stop_at_success: bool = False, progress: bool = True,
              on_episode: Callable[[EpisodeResult], None] | None = None,
              video: str | Path | None = None,
-             video_settings: VideoSettings | None = None) -> dict[str, Any]:
+             video_settings: VideoSettings | None = None,
+             observation: Observation | None = None) -> dict[str, Any]:
     """Evaluate ``policy`` on ``episodes`` seeded episodes of ``env_id``; see the module doc.
+
+    ``observation`` is what the policy observes (:mod:`agents.common.observations`;
+    ``None``: for a model path the option its ``run.json`` names, else ``"goal"``).
 
     With ``video`` (a ``.gif`` or ``.mp4`` path) the first episodes, as
     ``video_settings`` says, are recorded into that file (written as soon as they are
@@ -81,11 +86,13 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     recorded = vs.recorded_episodes(episodes) if video_path is not None else 0
     frames: list[np.ndarray] = []
     env_config = rollout_config(env_id, config, stop_at_success)
+    if observation is None:
+        observation = policy_observation(policy) if policy != EXPERT else Observation()
     if video_path is not None:
         video_files.prepare_headless()
-        env = make_env(env_id, env_config, render_mode="rgb_array")
+        env = observation.make_env(env_id, env_config, render_mode="rgb_array")
     else:
-        env = make_env(env_id, env_config)
+        env = observation.make_env(env_id, env_config)
     try:
         env.reset(seed=seed)  # highway-env builds its road on reset
         pol = make_policy(policy, env, planner, tracker, expert)
@@ -116,6 +123,7 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     report: dict[str, Any] = summarise(results)
     report.update({
         "env": env_id, "config": dict(config or {}), "seed": seed, "policy": policy,
+        "observation": observation.record(),
         "planner_settings": dict(planner or {}), "tracker_settings": dict(tracker or {}),
         "expert_settings": dict(expert or {}), "stop_at_success": stop_at_success,
         "wall_time_s": wall, "steps_per_s": sum(r.steps for r in results) / max(wall, 1e-9),
@@ -165,6 +173,15 @@ def format_report(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _observation(name: str | None, policy: str) -> Observation | None:
+    """``--observation``: ``None`` keeps the policy's own; a name equal to the policy's
+    keeps its beams."""
+    if name is None:
+        return None
+    own = policy_observation(policy) if policy != EXPERT else Observation()
+    return own if own.name == name else Observation(name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = command_parser("agents.evaluate", __doc__)
     parser.add_argument("--policy", default=EXPERT,
@@ -172,6 +189,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "agents.train_rl / agents.train_bc")
     add_episode_flags(parser, episodes=20)
     parser.add_argument("--json", type=Path, help="write the report here (None: only printed)")
+    parser.add_argument("--observation", choices=OBSERVATIONS,
+                        help="what the policy observes (agents.common.observations; None: "
+                             "the option its run.json names, 'goal' for the expert)")
     add_settings_flags(parser)
     parser.add_argument("--stop-at-success", action="store_true",
                         help="end episodes at the env's own termination")
@@ -205,8 +225,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             json_object(args.expert, "expert"), args.stop_at_success or args.policy != EXPERT,
             progress=not args.quiet,
             video=args.video, video_settings=video_settings,
+            observation=_observation(args.observation, args.policy),
         )
-    except (FileNotFoundError, PolicyLoadError, EnvIdError, MissingExtraError) as error:
+    except (FileNotFoundError, PolicyLoadError, EnvIdError, MissingExtraError,
+            ValueError) as error:
         parser.error(str(error))
     if args.json is not None:  # written first: a closed stdout must not lose it
         args.json.parent.mkdir(parents=True, exist_ok=True)

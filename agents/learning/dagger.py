@@ -1,0 +1,829 @@
+"""DAgger: the learner drives, the expert labels every state it visits, the labels of all
+rounds are aggregated and the learner is trained again (Ross, Gordon & Bagnell, 2011).
+
+    python -m agents dagger --env parking-v0 --config '{"vehicles_count": 10}' \\
+        --rounds 6 --episodes 100 --out out/dagger/parking_cars
+    python -m agents dagger --env parking-v0 --config '{"vehicles_count": 10}' \\
+        --rounds 8 --episodes 100 --out out/dagger/parking_cars     # resume: two more rounds
+    python -m agents dagger --env ParkEnv/Bay-v0 --beta-decay 1 --rounds 1 --episodes 500 \\
+        --out out/bc_lidar/bay          # the expert drives every step: behaviour cloning
+
+Round ``i`` = 0, 1, ...:
+
+1. **Rollouts.** Episode ``k`` of round ``i`` is ``env.reset(seed=S + i * E + k)``
+   (``S`` = ``--seed``, ``E`` = ``--episodes``), run until the env ends it or for
+   ``--max-steps`` steps. At every state the expert gives its action
+   (:class:`~agents.expert.labeller.ExpertLabeller`: it tracks its plan while the car
+   stays in the plan's tube and replans from the state when it leaves it). The action
+   executed is the expert's with probability ``beta_i`` and the learner's (the policy
+   trained after round ``i - 1``) otherwise, a coin per step from a NumPy generator
+   seeded by ``(S, i, k)``. ``beta_i = p ** i`` (:class:`BetaSchedule`, ``p`` =
+   ``--beta-decay``, imitation's ``ExponentialBetaSchedule``): round 0 is the expert
+   alone; ``p = 0`` lets the learner drive alone from round 1 (then round ``i + 1``'s
+   rollouts measure policy ``i`` on seeds it has never seen); ``p = 1`` lets the expert
+   drive always, which is behaviour cloning on the labeller's episodes.
+2. **Labels.** The round's episodes are kept in seed order until ``--label-budget``
+   labels in all rounds are reached (the episode that crosses it is cut there, marked
+   truncated); no round starts once the budget is spent.
+3. **Dataset.** The kept episodes are a Minari dataset (written by
+   :func:`agents.learning.collect.write_dataset`) in ``OUT/round_II/`` (a Minari datasets
+   root; id :data:`DATASET_ID`). Its ``actions`` are the expert's labels, what the
+   learner is trained on; ``infos`` hold per step ``executed_action`` (the action the
+   env was stepped with), ``learner_acted``, ``label_source`` (an index into
+   :data:`~agents.expert.labeller.LABEL_SOURCES`; -1 at the reset entry, which has no
+   label), ``is_success`` and ``crashed``; the episode metadata the seed, ``beta`` and
+   the episode's outcome.
+4. **Training.** A fresh policy is fitted to the labels of rounds ``0..i``
+   (:func:`agents.learning.train_bc.fit_policy`, the network and loss of behaviour
+   cloning; ``--epochs`` etc.): ``OUT/round_II/policy.zip``, ``bc_loss.csv`` and
+   ``round.json`` (the round's numbers). With ``--eval-episodes N`` the new policy is
+   evaluated on ``N`` seeded episodes from ``--eval-seed`` (:mod:`agents.evaluation`)
+   and ``OUT/curve.csv`` gets a row: labels so far against success and crashes.
+
+At the end ``OUT/policy.zip`` is the last round's policy and ``OUT/run.json`` describes
+the run (``agents.evaluate --policy OUT`` and the benchmark read it, including the
+observation option, :mod:`agents.common.observations`).
+
+**Resume.** Run the same command again (``--rounds`` may be raised, and
+``--label-budget``): rounds whose ``round.json`` says ``finished`` are kept, a round
+interrupted before its dataset was written runs again, one interrupted while training
+trains again. Every other setting must equal the one in ``OUT/dagger.json``.
+
+**Determinism.** An episode depends only on its seed, the round's ``beta`` and the
+learner of the previous round; plans depend only on the scene and the settings (the
+planner keeps no state between calls); the fit is seeded. So the same command gives the
+same datasets and policies whatever the number of ``--workers`` (processes; one env,
+expert and learner each), on the same machine and torch build (unless a planning call
+hits the planner's ``time_budget_s`` safety net, whose firing the plan's status reports).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import json
+import logging
+import math
+import os
+import shutil
+import sys
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from agents.common import cli
+from agents.common.envs import EnvIdError, check_env_config
+from agents.common.extras import MissingExtraError, require
+from agents.common.observations import OBSERVATIONS, Observation
+from agents.common.processes import results_as_completed
+from agents.common.provenance import git_commit, machine_info, package_versions, write_json
+from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, LabelSettings
+from agents.expert.policy import ExpertSettings
+from agents.expert.tracking import TrackerSettings
+from agents.learning.train_bc import FitSettings, fit_policy, load_transitions
+from agents.policies.sb3 import ALGOS, PolicyLoadError
+from planner import PlannerSettings
+
+log = logging.getLogger(__name__)
+
+#: The Minari id of each round's dataset, inside the round folder (a datasets root).
+DATASET_ID = "labels-v0"
+#: Columns of ``curve.csv``.
+CURVE_COLUMNS = ("round", "labels", "episodes", "eval_episodes", "success_rate",
+                 "crash_rate", "mean_policy_ms_per_step")
+#: Settings that may differ when a run is resumed.
+RESUMABLE = ("rounds", "label_budget", "workers", "progress", "eval_episodes")
+
+
+class DaggerError(RuntimeError):
+    """DAgger cannot run or continue (a worker failed, or ``out`` holds another run)."""
+
+
+@dataclass(frozen=True)
+class BetaSchedule:
+    """``beta_i = decay ** i``: the probability that the expert's action is executed at a
+    step of round ``i`` (``beta_0 = 1``: round 0 is the expert's).
+
+    Attributes:
+        decay: in [0, 1]; 0: the learner drives alone from round 1, 1: the expert always.
+    """
+
+    decay: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.decay, int | float) and 0.0 <= self.decay <= 1.0):
+            raise ValueError(f"beta decay must be in [0, 1], got {self.decay!r}")
+
+    def __call__(self, round_index: int) -> float:
+        if round_index < 0:
+            raise ValueError(f"round index must be >= 0, got {round_index}")
+        return 1.0 if round_index == 0 else float(self.decay) ** round_index
+
+
+@dataclass(frozen=True)
+class DaggerSettings:
+    """A DAgger run (see the module doc).
+
+    Attributes:
+        env_id: a park_env id (``ParkEnv/...``) or a highway-env id (``parking-v0``).
+        out: the run folder.
+        config: env config (park_env: ``gym.make`` keywords; highway-env: ``config=``).
+        observation: what the learner observes (:class:`Observation`).
+        rounds: rounds in all (a resumed run may raise it).
+        episodes: episodes per round.
+        seed: seed of round 0's first episode (see the module doc).
+        beta: the mixing schedule.
+        label_budget: most expert labels (states) over all rounds.
+        max_steps: most steps per episode (``None``: the env's own limit).
+        planner, tracker, expert: the expert's settings (fields of
+            :class:`planner.PlannerSettings`, :class:`TrackerSettings`,
+            :class:`ExpertSettings` that differ from the defaults).
+        label: when the labeller replans (:class:`LabelSettings`).
+        fit: how each round's policy is fitted (:class:`FitSettings`).
+        eval_episodes: episodes each round's policy is evaluated on (0: none).
+        eval_seed: seed of the first evaluation episode (keep it apart from the
+            rollouts' seeds).
+        workers: rollout processes (1: this process).
+        progress: progress bars on stderr.
+    """
+
+    env_id: str
+    out: Path
+    config: Mapping[str, Any] = field(default_factory=dict)
+    observation: Observation = field(default_factory=lambda: Observation("lidar"))
+    rounds: int = 5
+    episodes: int = 100
+    seed: int = 0
+    beta: BetaSchedule = field(default_factory=BetaSchedule)
+    label_budget: int = 50_000
+    max_steps: int | None = 200
+    planner: Mapping[str, Any] = field(default_factory=dict)
+    tracker: Mapping[str, Any] = field(default_factory=dict)
+    expert: Mapping[str, Any] = field(default_factory=dict)
+    label: LabelSettings = field(default_factory=LabelSettings)
+    fit: FitSettings = field(default_factory=lambda: FitSettings(threads=1))
+    eval_episodes: int = 0
+    eval_seed: int = 1_000_000
+    workers: int = 1
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        for name in ("config", "planner", "tracker", "expert"):
+            object.__setattr__(self, name, dict(getattr(self, name) or {}))
+        for name in ("rounds", "episodes", "label_budget", "workers"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if self.max_steps is not None and not (isinstance(self.max_steps, int)
+                                               and self.max_steps >= 1):
+            raise ValueError(f"max_steps must be None or an int >= 1, got {self.max_steps!r}")
+        if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 0):
+            raise ValueError(f"eval_episodes must be an int >= 0, got {self.eval_episodes!r}")
+        PlannerSettings(**self.planner)  # bad fields fail here, before any worker starts
+        TrackerSettings(**self.tracker)
+        ExpertSettings(**self.expert)
+
+    def round_seeds(self, round_index: int) -> range:
+        """Seeds of round ``round_index``'s episodes, in dataset order."""
+        first = self.seed + round_index * self.episodes
+        return range(first, first + self.episodes)
+
+    def record(self) -> dict[str, Any]:
+        """The settings as JSON (what ``dagger.json`` and the datasets' metadata hold)."""
+        record = asdict(self)
+        record["out"] = str(self.out)
+        return json.loads(json.dumps(record, default=str))
+
+
+# ---------------------------------------------------------------------------- rollouts
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode to roll out: its round, position in the round, seed, ``beta`` and
+    the learner's policy zip (``None``: none yet, the expert drives)."""
+
+    round_index: int
+    index: int
+    seed: int
+    beta: float
+    learner: str | None
+
+
+@dataclass(frozen=True)
+class LabelledEpisode:
+    """One rolled-out episode.
+
+    Attributes:
+        record: the episode as :class:`agents.learning.collect.EpisodeRecord` (actions
+            = the expert's labels; see the module doc for the infos).
+        planning_time_s: wall time the expert spent planning (s).
+        learner_time_s: wall time of the learner's calls (s).
+    """
+
+    record: Any
+    planning_time_s: float
+    learner_time_s: float
+
+    @property
+    def outcome(self) -> dict[str, Any]:
+        return self.record.outcome
+
+
+class RolloutWorker:
+    """One env (with the learner's observation), one labeller and the current learner."""
+
+    def __init__(self, settings: DaggerSettings) -> None:
+        self.settings = settings
+        self.env = settings.observation.make_env(settings.env_id, settings.config)
+        self.env.reset(seed=settings.seed)  # highway-env builds its road on reset
+        self.labeller = ExpertLabeller(
+            self.env, PlannerSettings(**settings.planner), TrackerSettings(**settings.tracker),
+            ExpertSettings(**settings.expert), settings.label)
+        self._learner_path: str | None = None
+        self._learner: Any = None
+
+    def learner(self, path: str | None) -> Any:
+        """The learner's policy loaded from ``path`` (kept until another path comes)."""
+        if path is None:
+            return None
+        if path != self._learner_path:
+            from agents.policies.sb3 import load_policy
+
+            self._learner = load_policy(path, self.env)
+            self._learner_path = path
+        return self._learner
+
+    def run(self, task: EpisodeTask) -> LabelledEpisode:
+        """Roll out ``task`` (see the module doc)."""
+        from agents.learning.collect import EpisodeRecord
+
+        env, labeller = self.env, self.labeller
+        learner = self.learner(task.learner)
+        coin = np.random.default_rng([self.settings.seed, task.round_index, task.index])
+        limit = self.settings.max_steps
+        t0 = time.perf_counter()
+        env.action_space.seed(task.seed)
+        obs, info = env.reset(seed=task.seed)
+        labeller.reset()
+        observations = [obs]
+        labels: list[np.ndarray] = []
+        executed: list[np.ndarray] = [np.zeros(env.action_space.shape, np.float32)]
+        learner_acted = [False]
+        sources = [-1]
+        rewards: list[float] = []
+        terminations: list[bool] = []
+        truncations: list[bool] = []
+        successes = [bool(info.get("is_success", False))]
+        crashes = [bool(info.get("crashed", False))]
+        planning = learner_time = 0.0
+        while True:
+            label = labeller.label(obs)
+            planning += label.planning_time_s
+            expert_acts = learner is None or coin.random() < task.beta
+            if expert_acts:
+                action = label.action
+            else:
+                t_call = time.perf_counter()
+                action = np.asarray(learner(obs), dtype=np.float32).reshape(label.action.shape)
+                learner_time += time.perf_counter() - t_call
+            obs, reward, terminated, truncated, info = env.step(action)
+            truncated = bool(truncated) or (limit is not None and len(labels) + 1 >= limit)
+            observations.append(obs)
+            labels.append(label.action)
+            executed.append(np.asarray(action, dtype=np.float32))
+            learner_acted.append(not expert_acts)
+            sources.append(LABEL_SOURCES.index(label.source))
+            rewards.append(float(reward))
+            terminations.append(bool(terminated))
+            truncations.append(truncated)
+            successes.append(bool(info.get("is_success", False)))
+            crashes.append(bool(info.get("crashed", False)))
+            if terminated or truncated:
+                break
+        crashed = any(crashes)
+        counts = {name: sources.count(k) for k, name in enumerate(LABEL_SOURCES)}
+        outcome: dict[str, Any] = {
+            "seed": task.seed, "round": task.round_index, "beta": task.beta,
+            "steps": len(labels), "success": any(successes) and not crashed,
+            "crashed": crashed, "learner_steps": int(sum(learner_acted)), **counts,
+        }
+        record = EpisodeRecord(
+            index=task.index, seed=task.seed, observations=_stack(observations),
+            actions=np.stack(labels), rewards=np.asarray(rewards, dtype=np.float64),
+            terminations=np.asarray(terminations), truncations=np.asarray(truncations),
+            infos={"executed_action": np.stack(executed),
+                   "learner_acted": np.asarray(learner_acted),
+                   "label_source": np.asarray(sources, dtype=np.int8),
+                   "is_success": np.asarray(successes), "crashed": np.asarray(crashes)},
+            outcome=outcome, wall_s=time.perf_counter() - t0)
+        return LabelledEpisode(record, planning, learner_time)
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def _stack(items: Sequence[Any]) -> Any:
+    """Observations (arrays or dicts of arrays) stacked along a new first axis."""
+    if isinstance(items[0], Mapping):
+        return {k: np.stack([np.asarray(item[k]) for item in items]) for k in items[0]}
+    return np.stack([np.asarray(item) for item in items])
+
+
+_PROCESS_WORKER: RolloutWorker | None = None
+
+
+def _init_process(settings: DaggerSettings) -> None:
+    """Worker-process setup: one torch thread, then the worker."""
+    global _PROCESS_WORKER
+    import torch
+
+    torch.set_num_threads(1)
+    _PROCESS_WORKER = RolloutWorker(settings)
+
+
+def _run_in_process(task: EpisodeTask) -> LabelledEpisode:
+    assert _PROCESS_WORKER is not None, "worker process not initialised"
+    return _PROCESS_WORKER.run(task)
+
+
+def run_episodes(settings: DaggerSettings, tasks: Sequence[EpisodeTask]
+                 ) -> Iterator[LabelledEpisode]:
+    """The episodes of ``tasks``, as they finish (here or in ``settings.workers``
+    spawned processes)."""
+    workers = min(settings.workers, len(tasks))
+    if workers <= 1:
+        worker = RolloutWorker(settings)
+        try:
+            for task in tasks:
+                yield worker.run(task)
+        finally:
+            worker.close()
+        return
+    yield from results_as_completed(_run_in_process, tasks, workers, DaggerError,
+                                    _init_process, (settings,))
+
+
+# ---------------------------------------------------------------------------- labels
+def keep_within_budget(episodes: Sequence[Any], budget: int) -> list[Any]:
+    """The episodes (collect's ``EpisodeRecord``, in seed order) that fit in ``budget``
+    labels: whole ones while they fit, then the one that crosses it cut to the budget
+    (its last kept step marked truncated), then none."""
+    kept: list[Any] = []
+    left = budget
+    for record in episodes:
+        if left <= 0:
+            break
+        if record.steps <= left:
+            kept.append(record)
+            left -= record.steps
+            continue
+        kept.append(_cut(record, left))
+        break
+    return kept
+
+
+def _cut(record: Any, steps: int) -> Any:
+    """The first ``steps`` steps of ``record`` (its last step then truncated)."""
+    def head(value: Any, n: int) -> Any:
+        if isinstance(value, Mapping):
+            return {k: head(v, n) for k, v in value.items()}
+        return np.asarray(value)[:n]
+
+    truncations = np.array(record.truncations[:steps], copy=True)
+    truncations[-1] = True
+    terminations = np.asarray(record.terminations[:steps])
+    outcome = {**record.outcome, "steps": steps, "cut_at_budget": True}
+    return replace(record, observations=head(record.observations, steps + 1),
+                   actions=np.asarray(record.actions)[:steps],
+                   rewards=np.asarray(record.rewards)[:steps], terminations=terminations,
+                   truncations=truncations, infos=head(record.infos, steps + 1),
+                   outcome=outcome)
+
+
+@contextlib.contextmanager
+def datasets_root(path: Path) -> Iterator[None]:
+    """``MINARI_DATASETS_PATH`` set to ``path`` inside the block (Minari writes there)."""
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(path)
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def round_dir(out: Path, round_index: int) -> Path:
+    """The folder of round ``round_index``."""
+    return out / f"round_{round_index:02d}"
+
+
+def dataset_path(out: Path, round_index: int) -> Path:
+    """The Minari dataset folder of round ``round_index``."""
+    return round_dir(out, round_index) / DATASET_ID
+
+
+def load_round(out: Path, round_index: int) -> Any:
+    """Round ``round_index``'s dataset (a ``minari.MinariDataset``)."""
+    from minari import MinariDataset
+
+    return MinariDataset(dataset_path(out, round_index) / "data")
+
+
+def write_round_dataset(settings: DaggerSettings, round_index: int,
+                        records: Sequence[Any]) -> Path:
+    """Write a round's kept episodes as its Minari dataset (see the module doc)."""
+    from agents.learning.collect import CollectSettings, write_dataset
+
+    seeds = settings.round_seeds(round_index)
+    env_config = settings.observation.config(settings.env_id, settings.config)
+    collect = CollectSettings(settings.env_id, len(records), seeds.start, env_config,
+                              settings.planner, settings.tracker, settings.expert)
+    record = {"dagger": settings.record(), "round": round_index,
+              "beta": settings.beta(round_index), "observation": settings.observation.record(),
+              "seeds": [seeds.start, seeds.stop - 1]}
+    description = (f"DAgger round {round_index} in {settings.env_id}: {len(records)} "
+                   f"episodes (seeds {seeds.start}..{seeds.stop - 1}), beta "
+                   f"{settings.beta(round_index):g}; actions are the expert's labels.")
+    env = settings.observation.make_env(settings.env_id, settings.config)
+    root = round_dir(settings.out, round_index)
+    try:
+        with datasets_root(root):
+            return write_dataset(DATASET_ID, records, env, collect, overwrite=True,
+                                 description=description, record=record)
+    finally:
+        env.close()
+
+
+def aggregate(out: Path, rounds: int) -> tuple[dict[str, np.ndarray], np.ndarray, Any]:
+    """(observations, labels) of rounds ``0..rounds-1`` concatenated in round order, and
+    round 0's dataset (for its spaces)."""
+    parts = [load_round(out, i) for i in range(rounds)]
+    obs_parts: list[dict[str, np.ndarray]] = []
+    act_parts: list[np.ndarray] = []
+    for dataset in parts:
+        obs, act = load_transitions(dataset, np.arange(dataset.total_episodes))
+        obs_parts.append(obs)
+        act_parts.append(act)
+    keys = list(obs_parts[0])
+    observations = {k: np.concatenate([p[k] for p in obs_parts]) for k in keys}
+    return observations, np.concatenate(act_parts), parts[0]
+
+
+# ---------------------------------------------------------------------------- rounds
+@dataclass(frozen=True)
+class RoundResult:
+    """What a round did (rates over its rollouts, which the round's ``beta`` mixes)."""
+
+    round_index: int
+    beta: float
+    episodes: int
+    labels: int
+    labels_total: int
+    success_rate: float
+    crash_rate: float
+    learner_fraction: float
+    sources: dict[str, int]
+    planning_time_s: float
+    learner_ms_per_step: float
+    rollout_wall_s: float
+    train_wall_s: float
+    final_loss: float
+    eval: dict[str, Any] | None
+
+
+def _check_out(settings: DaggerSettings) -> None:
+    """Refuse an ``out`` that holds a run with other settings; record ours otherwise."""
+    path = settings.out / "dagger.json"
+    mine = settings.record()
+    if path.is_file():
+        theirs = json.loads(path.read_text()).get("settings", {})
+        differ = sorted(k for k in set(mine) | set(theirs)
+                        if k not in RESUMABLE and k != "out" and mine.get(k) != theirs.get(k))
+        if differ:
+            raise DaggerError(
+                f"{settings.out} holds a DAgger run with other settings ({', '.join(differ)}"
+                f"); resume it with the same settings or choose another --out")
+    settings.out.mkdir(parents=True, exist_ok=True)
+    write_json(path, {"settings": mine, "updated": datetime.now(UTC).isoformat(timespec="seconds")})
+
+
+def _finished(out: Path, round_index: int) -> dict[str, Any] | None:
+    path = round_dir(out, round_index) / "round.json"
+    if not path.is_file():
+        return None
+    info = json.loads(path.read_text())
+    return info if info.get("status") == "finished" else None
+
+
+def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
+              learner: Path | None) -> RoundResult:
+    """Roll out, label, write and train round ``round_index`` (see the module doc)."""
+    folder = round_dir(settings.out, round_index)
+    folder.mkdir(parents=True, exist_ok=True)
+    beta = settings.beta(round_index)
+    partial = folder / "rollouts.json"
+    t0 = time.perf_counter()
+    if dataset_path(settings.out, round_index).is_dir() and partial.is_file():
+        info = json.loads(partial.read_text())  # rolled out before an interruption
+        log.info("round %d: dataset already written, training only", round_index)
+    else:
+        info = _roll_out(settings, round_index, beta, labels_before, learner)
+        write_json(partial, info)
+    rollout_wall = info.get("rollout_wall_s", time.perf_counter() - t0)
+
+    observations, labels, first = aggregate(settings.out, round_index + 1)
+    log.info("round %d: fitting on %d labels", round_index, len(labels))
+    fitted = fit_policy(first.observation_space, first.action_space, observations, labels,
+                        {}, np.zeros((0,) + labels.shape[1:], np.float32), settings.fit,
+                        folder / "bc_loss.csv", settings.progress,
+                        desc=f"round {round_index} fit")
+    policy = folder / "policy.zip"
+    fitted.model.save(policy)
+    evaluation = None
+    if settings.eval_episodes > 0:
+        evaluation = evaluate_policy(settings, policy)
+        write_json(folder / "eval.json", evaluation)
+    result = RoundResult(
+        round_index=round_index, beta=beta, episodes=info["episodes"], labels=info["labels"],
+        labels_total=labels_before + info["labels"], success_rate=info["success_rate"],
+        crash_rate=info["crash_rate"], learner_fraction=info["learner_fraction"],
+        sources=info["sources"], planning_time_s=info["planning_time_s"],
+        learner_ms_per_step=info["learner_ms_per_step"], rollout_wall_s=rollout_wall,
+        train_wall_s=fitted.wall_time_s, final_loss=fitted.train_losses[-1],
+        eval=_eval_summary(evaluation))
+    write_json(folder / "round.json", {"status": "finished", **asdict(result),
+                                       "fit_transitions": int(len(labels)),
+                                       "finished": datetime.now(UTC).isoformat(timespec="seconds")})
+    partial.unlink(missing_ok=True)
+    return result
+
+
+def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_before: int,
+              learner: Path | None) -> dict[str, Any]:
+    seeds = settings.round_seeds(round_index)
+    tasks = [EpisodeTask(round_index, k, seed, beta, str(learner) if learner else None)
+             for k, seed in enumerate(seeds)]
+    done: dict[int, LabelledEpisode] = {}
+    bar = tqdm(total=len(tasks), desc=f"round {round_index} (beta {beta:.3g})", unit="ep",
+               disable=not settings.progress, file=sys.stderr)
+    t0 = time.perf_counter()
+    stream = run_episodes(settings, tasks)
+    try:
+        for episode in stream:
+            done[episode.record.index] = episode
+            bar.update(1)
+            outs = [e.outcome for e in done.values()]
+            n = len(outs)
+            bar.set_postfix(labels=sum(o["steps"] for o in outs),
+                            success=f"{sum(o['success'] for o in outs) / n:.0%}",
+                            crash=f"{sum(o['crashed'] for o in outs) / n:.0%}",
+                            replans=sum(o["replanned"] for o in outs))
+    finally:
+        bar.close()
+        with contextlib.suppress(Exception):
+            stream.close()
+    wall = time.perf_counter() - t0
+    ordered = [done[k] for k in range(len(tasks))]
+    kept = keep_within_budget([e.record for e in ordered],
+                              settings.label_budget - labels_before)
+    if not kept:
+        raise DaggerError(f"round {round_index}: the label budget is spent")
+    shutil.rmtree(dataset_path(settings.out, round_index), ignore_errors=True)
+    write_round_dataset(settings, round_index, kept)
+    outs = [r.outcome for r in kept]
+    steps = sum(r.steps for r in kept)
+    learner_steps = sum(o["learner_steps"] for o in outs)
+    learner_time = sum(e.learner_time_s for e in ordered[:len(kept)])
+    return {
+        "episodes": len(kept), "episodes_run": len(ordered), "labels": steps,
+        "success_rate": sum(o["success"] for o in outs) / len(outs),
+        "crash_rate": sum(o["crashed"] for o in outs) / len(outs),
+        "learner_fraction": learner_steps / max(steps, 1),
+        "sources": {s: int(sum(o[s] for o in outs)) for s in LABEL_SOURCES},
+        "planning_time_s": sum(e.planning_time_s for e in ordered[:len(kept)]),
+        "learner_ms_per_step": 1e3 * learner_time / learner_steps if learner_steps else math.nan,
+        "rollout_wall_s": wall,
+    }
+
+
+def evaluate_policy(settings: DaggerSettings, policy: Path) -> dict[str, Any]:
+    """``agents.evaluate`` of ``policy`` on ``settings.eval_episodes`` episodes (its report
+    without the per-episode rows' bulk)."""
+    from agents.evaluation.evaluate import evaluate
+
+    return evaluate(settings.env_id, settings.eval_episodes, settings.eval_seed,
+                    dict(settings.config), str(policy), stop_at_success=True,
+                    progress=settings.progress, observation=settings.observation)
+
+
+def _eval_summary(report: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    if report is None:
+        return None
+    episodes = report["per_episode"]
+    steps = sum(e["steps"] for e in episodes)
+    return {"episodes": report["episodes"], "seed": report["seed"],
+            "success_rate": report["success_rate"], "crash_rate": report["crash_rate"],
+            "policy_ms_per_step": 1e3 * sum(e["policy_time_s"] for e in episodes)
+            / max(steps, 1)}
+
+
+def _curve_row(result: RoundResult) -> list[Any]:
+    ev = result.eval or {}
+    return [result.round_index, result.labels_total, result.episodes, ev.get("episodes", 0),
+            ev.get("success_rate", ""), ev.get("crash_rate", ""),
+            ev.get("policy_ms_per_step", "")]
+
+
+# ---------------------------------------------------------------------------- the run
+@dataclass(frozen=True)
+class DaggerResult:
+    """What :func:`dagger` produced: the rounds (finished earlier ones included), the final
+    policy zip and ``run.json``."""
+
+    rounds: tuple[RoundResult, ...]
+    policy_path: Path
+    run_json: Path
+
+
+def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult:
+    """Run (or resume) DAgger; see the module doc.
+
+    Raises:
+        DaggerError: ``out`` holds a run with other settings, or a worker failed.
+        EnvIdError: an unknown env id or config key (before any episode runs).
+        ValueError: an observation option that clashes with the config.
+        MissingExtraError: the ``rl`` or ``data`` extra is not installed.
+    """
+    require("agents.dagger", "torch", "stable_baselines3", "minari",
+            *(("sb3_contrib",) if settings.fit.algo == "tqc" else ()))
+    check_env_config(settings.env_id,
+                     settings.observation.config(settings.env_id, settings.config))
+    _check_out(settings)
+    out = settings.out
+    results: list[RoundResult] = []
+    labels = 0
+    learner: Path | None = None
+    t0 = time.perf_counter()
+    for i in range(settings.rounds):
+        earlier = _finished(out, i)
+        if earlier is not None:
+            result = _round_from_json(earlier)
+        else:
+            if labels >= settings.label_budget:
+                log.info("label budget of %d spent after %d rounds", settings.label_budget, i)
+                break
+            result = run_round(settings, i, labels, learner)
+            with (out / "curve.csv").open("a", newline="") as f:
+                if f.tell() == 0:
+                    csv.writer(f).writerow(CURVE_COLUMNS)
+                csv.writer(f).writerow(_curve_row(result))
+        results.append(result)
+        labels = result.labels_total
+        learner = round_dir(out, i) / "policy.zip"
+    if learner is None:
+        raise DaggerError("no round was run")
+    final = out / "policy.zip"
+    shutil.copyfile(learner, final)
+    run_json = out / "run.json"
+    write_json(run_json, {
+        "command": command or cli.command_line("agents.dagger", None), "status": "finished",
+        "method": "dagger", "env": settings.env_id, "config": dict(settings.config),
+        "observation": settings.observation.record(), "rounds": len(results),
+        "train_episodes": sum(r.episodes for r in results), "labels": labels,
+        "steps": labels, "beta": [r.beta for r in results],
+        "settings": settings.record(), "round_results": [asdict(r) for r in results],
+        "wall_time_s": sum(r.rollout_wall_s + r.train_wall_s for r in results),
+        "this_invocation_wall_s": time.perf_counter() - t0,
+        "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+        "versions": package_versions(), "git": git_commit(), "machine": machine_info(),
+        "files": {"policy": "policy.zip", "rounds": [round_dir(out, r.round_index).name
+                                                     for r in results]},
+    })
+    return DaggerResult(tuple(results), final, run_json)
+
+
+def _round_from_json(info: Mapping[str, Any]) -> RoundResult:
+    names = {f for f in RoundResult.__dataclass_fields__}
+    return RoundResult(**{k: v for k, v in info.items() if k in names})
+
+
+def format_results(result: DaggerResult) -> str:
+    """One line per round for the terminal."""
+    lines = []
+    for r in result.rounds:
+        ev = r.eval
+        evaluation = (f"; eval {ev['success_rate']:.1%} success, {ev['crash_rate']:.1%} "
+                      f"crashes on {ev['episodes']}" if ev else "")
+        lines.append(
+            f"round {r.round_index}: beta {r.beta:.3g}, {r.episodes} episodes, {r.labels} "
+            f"labels ({r.labels_total} in all; replanned {r.sources.get('replanned', 0)}, "
+            f"no plan {r.sources.get('no_plan', 0)}), rollouts {r.success_rate:.1%} success "
+            f"{r.crash_rate:.1%} crashes ({r.learner_fraction:.0%} learner steps), "
+            f"{r.rollout_wall_s:.0f} s + fit {r.train_wall_s:.0f} s{evaluation}")
+    lines.append(f"wrote {result.policy_path} and {result.run_json}")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface (see the module doc)."""
+    d = DaggerSettings(env_id="", out=Path("."))
+    f, lab = d.fit, d.label
+    p = cli.command_parser("agents.dagger", __doc__)
+    p.add_argument("--env", required=True, default=argparse.SUPPRESS,
+                   help="env id, e.g. parking-v0 or ParkEnv/Bay-v0")
+    p.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
+                   help="run folder (a round folder per round)")
+    p.add_argument("--observation", choices=OBSERVATIONS, default=d.observation.name,
+                   help="what the learner observes (agents.common.observations)")
+    p.add_argument("--beams", type=int, default=d.observation.beams,
+                   help="beams of the lidar observation")
+    p.add_argument("--rounds", type=cli.positive_int, default=d.rounds, help="rounds in all")
+    p.add_argument("--episodes", type=cli.positive_int, default=d.episodes,
+                   help="episodes per round")
+    p.add_argument("--seed", type=int, default=d.seed,
+                   help="episode k of round i uses seed S + i * EPISODES + k")
+    p.add_argument("--beta-decay", type=float, default=d.beta.decay,
+                   help="beta_i = P ** i (0: the learner alone from round 1; 1: the expert "
+                        "always, i.e. behaviour cloning)")
+    p.add_argument("--label-budget", type=cli.positive_int, default=d.label_budget,
+                   help="most expert labels over all rounds")
+    p.add_argument("--max-steps", type=int, default=d.max_steps,
+                   help="most steps per episode (0: the env's own limit)")
+    cli.add_settings_flags(p)
+    p.add_argument("--tube", type=float, default=lab.tube_m,
+                   help="lateral distance from the expert's plan (m) beyond which it replans")
+    p.add_argument("--tube-deg", type=float, default=math.degrees(lab.tube_rad),
+                   help="heading error (deg) beyond which it replans")
+    p.add_argument("--epochs", type=cli.positive_int, default=f.epochs,
+                   help="passes over the aggregated labels per round")
+    p.add_argument("--algo", choices=ALGOS, default=f.algo, help="SB3 class of the policy")
+    p.add_argument("--net", type=cli.parse_net, default=",".join(map(str, f.net_arch)),
+                   help="hidden widths")
+    p.add_argument("--batch", type=cli.positive_int, default=f.batch_size,
+                   help="transitions per gradient step")
+    p.add_argument("--lr", type=float, default=f.learning_rate, help="Adam step size")
+    p.add_argument("--fit-seed", type=int, default=f.seed, help="seed of each round's fit")
+    p.add_argument("--threads", type=cli.positive_int, default=f.threads,
+                   help="torch CPU threads of the fit")
+    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
+                   help="episodes each round's policy is evaluated on (0: none)")
+    p.add_argument("--eval-seed", type=int, default=d.eval_seed,
+                   help="seed of the first evaluation episode")
+    p.add_argument("--workers", type=cli.positive_int, default=d.workers,
+                   help="rollout processes (1: this process)")
+    cli.add_logging_flags(p)
+    return p
+
+
+def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
+    """:class:`DaggerSettings` from parsed arguments (ValueError on a bad value)."""
+    return DaggerSettings(
+        env_id=args.env, out=args.out, config=cli.json_object(args.config, "config"),
+        observation=Observation(args.observation, beams=args.beams), rounds=args.rounds,
+        episodes=args.episodes, seed=args.seed, beta=BetaSchedule(args.beta_decay),
+        label_budget=args.label_budget, max_steps=args.max_steps or None,
+        planner=cli.json_object(args.planner, "planner"),
+        tracker=cli.json_object(args.tracker, "tracker"),
+        expert=cli.json_object(args.expert, "expert"),
+        label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg)),
+        fit=FitSettings(epochs=args.epochs, algo=args.algo, net_arch=args.net,
+                        batch_size=args.batch, learning_rate=args.lr, seed=args.fit_seed,
+                        threads=args.threads),
+        eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, workers=args.workers,
+        progress=not args.quiet)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = cli.parse_command_line(parser, argv)
+    try:
+        settings = settings_from_args(args)
+    except (TypeError, ValueError) as error:
+        parser.error(str(error))
+    if settings.fit.threads is not None:
+        import torch
+
+        torch.set_num_threads(settings.fit.threads)
+    try:
+        result = dagger(settings, cli.command_line("agents.dagger", argv))
+    except (MissingExtraError, EnvIdError, PolicyLoadError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except DaggerError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted: finished rounds are kept; run the same command to resume",
+              file=sys.stderr)
+        return 130
+    print(format_results(result))
+    return 0
