@@ -11,10 +11,14 @@
 * ``sb3`` — the SB3 (SAC / TQC + HER) baseline written by :mod:`agents.learning.train_rl`.
 * ``bc`` — behaviour cloning from the expert's data, written by
   :mod:`agents.learning.train_bc`.
+* ``bc_lidar`` — behaviour cloning with the obstacle-aware ``"lidar"`` observation
+  (:mod:`agents.common.observations`) on the expert's labelled episodes
+  (:mod:`agents.learning.dagger` with ``beta = 1``: the expert drives every step).
+* ``dagger`` — DAgger with the same observation (:mod:`agents.learning.dagger`).
 
 Adding a method is adding one :class:`Method` to :data:`METHODS`. Learned methods load a
 model zip (or a run folder holding one); their ``run.json`` says how many env steps of
-training they used.
+training they used, and each runs with the observation its ``run.json`` names.
 """
 
 from __future__ import annotations
@@ -54,10 +58,16 @@ class ModelPaths:
     Attributes:
         sb3: the SB3 baseline: a model zip or an ``agents.train_rl`` run folder.
         bc: a folder of ``agents.train_bc`` runs, one per scene (:attr:`Scene.bc_folder`).
+        bc_lidar: a folder of BC runs with the lidar observation, one per scene
+            (:attr:`Scene.learned_folder`).
+        dagger: a folder of ``agents.dagger`` runs, one per scene
+            (:attr:`Scene.learned_folder`).
     """
 
     sb3: Path
     bc: Path
+    bc_lidar: Path | None = None
+    dagger: Path | None = None
 
 
 #: Makes a method's policy for an env, given the model it runs (``None`` for experts).
@@ -113,6 +123,12 @@ def _learned(env: gym.Env, model: Path | None) -> ParkingPolicy:
     return make_policy(model, env)
 
 
+def _in(folder: Path | None, name: str, scene: Scene) -> Path:
+    if folder is None:
+        raise FileNotFoundError(f"no folder of {name} runs given")
+    return folder / scene.learned_folder
+
+
 #: Every method, in table order.
 METHODS: tuple[Method, ...] = (
     Method("scvx_linear", "SCvx expert, straight-line init", "tab:blue", 3, _expert("linear")),
@@ -122,6 +138,10 @@ METHODS: tuple[Method, ...] = (
            model=lambda scene, paths: paths.sb3),
     Method("bc", "Behaviour cloning", "tab:purple", 1, _learned,
            model=lambda scene, paths: paths.bc / scene.bc_folder),
+    Method("bc_lidar", "Behaviour cloning, lidar", "tab:pink", 1, _learned,
+           model=lambda scene, paths: _in(paths.bc_lidar, "bc_lidar", scene)),
+    Method("dagger", "DAgger, lidar", "tab:brown", 1, _learned,
+           model=lambda scene, paths: _in(paths.dagger, "dagger", scene)),
 )
 METHOD_BY_NAME = {m.name: m for m in METHODS}
 METHOD_NAMES = tuple(METHOD_BY_NAME)
@@ -145,16 +165,20 @@ class TrainingRecord:
     """What a learned method's ``run.json`` says about its training.
 
     Attributes:
-        env_steps: env steps of interaction during training (0 for BC).
-        expert_episodes: expert episodes it learned from (0 for RL).
+        env_steps: env steps of interaction during training (0 for BC; for DAgger the
+            steps its rollouts drove, each one labelled).
+        expert_episodes: expert episodes it learned from (0 for RL; for DAgger its
+            rollouts' episodes, driven by the learner, the expert or both).
         trained_on: env id it was trained on.
         wall_time_s: training wall time (s).
+        expert_labels: states the expert labelled (BC: the transitions; 0 for RL).
     """
 
     env_steps: int
     expert_episodes: int
     trained_on: str
     wall_time_s: float
+    expert_labels: int = 0
 
 
 def training_record(path: str | Path) -> TrainingRecord:
@@ -168,8 +192,13 @@ def training_record(path: str | Path) -> TrainingRecord:
     if not run.is_file():
         raise FileNotFoundError(f"no run.json beside the model {p}")
     info = json.loads(run.read_text())
+    env, wall = str(info.get("env") or ""), float(info.get("wall_time_s") or 0.0)
+    if info.get("method") == "dagger":  # agents.dagger
+        labels = int(info.get("labels") or 0)
+        steps = 0 if all(b == 1.0 for b in info.get("beta", [])) else labels
+        return TrainingRecord(steps, int(info["train_episodes"]), env, wall, labels)
     if "train_episodes" in info:  # agents.train_bc
-        return TrainingRecord(0, int(info["train_episodes"]), str(info.get("env") or ""),
-                              float(info.get("wall_time_s") or 0.0))
+        return TrainingRecord(0, int(info["train_episodes"]), env, wall,
+                              int(info.get("transitions") or 0))
     return TrainingRecord(int(info.get("steps_done") or info.get("steps") or 0), 0,
                           str(info.get("env") or ""), float(info.get("wall_time_s") or 0.0))

@@ -7,11 +7,15 @@
   scenes, columns: the first traced episodes), drawn on each episode's scene.
 * ``rl_curve.png`` — the SB3 baseline's evaluation success against env steps of
   training, with the expert's and BC's success on ``parking-v0`` as lines.
+* ``imitation_curve.png`` — DAgger's evaluation success against the expert labels it
+  used (one line per scene with a DAgger run holding a ``curve.csv``), beside the SB3
+  baseline's success against env steps.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -168,9 +172,75 @@ def rl_curve_figure(sb3_run: Path, rows: Sequence[Mapping[str, Any]], path: Path
     return True
 
 
+def _read_curve(run: Path) -> list[tuple[int, float, float]]:
+    """(labels, success %, crashes %) of the evaluated rows of a DAgger run's curve.csv."""
+    path = run / "curve.csv"
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return [(int(r["labels"]), 100 * float(r["success_rate"]), 100 * float(r["crash_rate"]))
+                for r in csv.DictReader(f) if r["success_rate"] not in ("", None)]
+
+
+def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None,
+                           path: Path) -> bool:
+    """DAgger's success against expert labels beside SB3's against env steps; ``False``
+    when no DAgger run has an evaluated round."""
+    curves: dict[str, list[tuple[int, float, float]]] = {}
+    seen: set[Path] = set()
+    for scene, run in dagger_runs.items():  # scenes sharing a run draw it once
+        if run.resolve() not in seen and (curve := _read_curve(run)):
+            seen.add(run.resolve())
+            curves[scene] = curve
+    if not curves:
+        return False
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10.0, 3.8), sharey=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (scene, curve) in enumerate(curves.items()):
+        labels, success, crashes = zip(*curve, strict=True)
+        colour = colours[k % len(colours)]
+        left.plot(labels, success, "o-", color=colour, label=f"{_label(scene)}: success")
+        left.plot(labels, crashes, "x:", color=colour, lw=1, label=f"{_label(scene)}: crashes")
+    left.set_xlabel("expert labels (states) used")
+    left.set_ylabel("evaluation rate [%]")
+    left.set_title("DAgger, lidar observation (one point per round)", fontsize=9)
+    left.set_ylim(-3, 103)
+    left.grid(alpha=0.3)
+    left.legend(fontsize=7, loc="center right")
+    run = None if sb3_run is None else (sb3_run if sb3_run.is_dir() else sb3_run.parent)
+    if run is not None and (run / "eval.csv").is_file():
+        with (run / "eval.csv").open(newline="") as f:
+            rows = [(int(r["env_steps"]), 100 * float(r["success_rate"]),
+                     100 * float(r["crash_rate"])) for r in csv.DictReader(f)]
+        steps, success, crashes = zip(*rows, strict=True)
+        right.plot(steps, success, "o-", color=_colour("sb3"), label="success")
+        right.plot(steps, crashes, "x:", color=_colour("sb3"), lw=1, label="crashes")
+        trained_on = _run_env(run)
+        right.set_title(f"SB3 baseline (HER), trained on {trained_on}", fontsize=9)
+        right.legend(fontsize=7, loc="center right")
+    else:
+        right.text(0.5, 0.5, "no SB3 eval.csv", ha="center", transform=right.transAxes)
+    right.set_xlabel("env steps of training")
+    right.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
+def _run_env(run: Path) -> str:
+    try:
+        info = json.loads((run / "run.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return "?"
+    config = info.get("config") or {}
+    return str(info.get("env", "?")) + (f" {json.dumps(config)}" if config else "")
+
+
 def write_plots(out: Path, rows: Sequence[Mapping[str, Any]],
                 episodes: Sequence[Mapping[str, Any]],
-                traces: Mapping[str, Mapping[str, Any]], sb3_run: Path | None) -> list[Path]:
+                traces: Mapping[str, Mapping[str, Any]], sb3_run: Path | None,
+                dagger_runs: Mapping[str, Path] | None = None) -> list[Path]:
     """Write the figures of the module doc into ``out``; returns the files written."""
     written = [out / "success.png", out / "path_length.png"]
     success_figure(rows, written[0])
@@ -180,4 +250,7 @@ def write_plots(out: Path, rows: Sequence[Mapping[str, Any]],
         written.append(out / "trajectories.png")
     if sb3_run is not None and rl_curve_figure(sb3_run, rows, out / "rl_curve.png"):
         written.append(out / "rl_curve.png")
+    if dagger_runs and imitation_curve_figure(dagger_runs, sb3_run,
+                                              out / "imitation_curve.png"):
+        written.append(out / "imitation_curve.png")
     return written

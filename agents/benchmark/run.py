@@ -56,8 +56,9 @@ from agents.benchmark.methods import (
 )
 from agents.benchmark.scenes import SCENE_BY_NAME, SCENES, Scene
 from agents.common.cli import add_logging_flags, command_parser, parse_command_line
-from agents.common.envs import make_env, rollout_config
+from agents.common.envs import rollout_config
 from agents.common.extras import MissingExtraError, require
+from agents.common.observations import Observation, policy_observation
 from agents.common.processes import results_as_completed
 from agents.evaluation.rollout import EpisodeResult, finite_mean, run_episode
 from agents.expert.adapters import make_adapter
@@ -68,6 +69,8 @@ log = logging.getLogger(__name__)
 BASELINES = Path(__file__).resolve().parents[2] / "benchmarks" / "baselines"
 DEFAULT_SB3 = BASELINES / "tqc_parking-v0"
 DEFAULT_BC = BASELINES / "bc"
+DEFAULT_BC_LIDAR = BASELINES / "bc_lidar"
+DEFAULT_DAGGER = BASELINES / "dagger"
 DEFAULT_EPISODES = 50
 QUICK_EPISODES = 2
 CHUNK_EPISODES = 25  # episodes per worker task (one policy, planner build, model load each)
@@ -76,7 +79,7 @@ CHUNK_EPISODES = 25  # episodes per worker task (one policy, planner build, mode
 SUMMARY_COLUMNS = (
     "scene", "method", "episodes", "success_rate", "parked_rate", "crash_rate",
     "path_length_m", "cusps", "time_to_success_s", "time_to_park_s", "policy_ms_per_step",
-    "train_env_steps", "expert_episodes", "note",
+    "train_env_steps", "expert_episodes", "expert_labels", "note",
 )
 EPISODE_COLUMNS = ("scene", "method", *(f.name for f in fields(EpisodeResult)))
 
@@ -106,8 +109,10 @@ class TaskResult:
 def run_task(task: Task) -> TaskResult:
     """Run a task's episodes (in a worker process or here)."""
     method = METHOD_BY_NAME[task.method]
-    env = make_env(task.scene.env_id,
-                   rollout_config(task.scene.env_id, task.scene.config, method.learned))
+    observation = policy_observation(task.model) if task.model else Observation()
+    env = observation.make_env(task.scene.env_id,
+                               rollout_config(task.scene.env_id, task.scene.config,
+                                              method.learned))
     try:
         env.reset(seed=task.seeds[0])  # highway-env builds its road on reset
         policy = method.make_policy(env, Path(task.model) if task.model else None)
@@ -176,12 +181,13 @@ def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]]
         "time_to_park_s": finite_mean(float(e["time_to_park_s"]) for e in parked),
         "policy_ms_per_step": 1e3 * sum(float(e["policy_time_s"]) for e in episodes)
         / max(steps, 1),
-        "train_env_steps": 0, "expert_episodes": 0, "note": "",
+        "train_env_steps": 0, "expert_episodes": 0, "expert_labels": 0, "note": "",
     }
     if model is not None:
         record = training_record(model)
         row["train_env_steps"] = record.env_steps
         row["expert_episodes"] = record.expert_episodes
+        row["expert_labels"] = record.expert_labels
         if record.trained_on and record.trained_on != scene.env_id:
             row["note"] = f"trained on {record.trained_on}"
     return row
@@ -209,7 +215,8 @@ MARKDOWN_COLUMNS = (  # (key, header, format)
     ("time_to_park_s", "time to park (s)", "f1"),
     ("policy_ms_per_step", "compute per step (ms)", "f2"),
     ("train_env_steps", "training env steps", "int"),
-    ("expert_episodes", "expert episodes", "int"), ("note", "note", "str"),
+    ("expert_episodes", "expert episodes", "int"),
+    ("expert_labels", "expert labels", "int"), ("note", "note", "str"),
 )
 
 
@@ -317,6 +324,8 @@ class BenchmarkSettings:
     all_pairs: bool = False  # also the scene-method pairs a Scene skips by default
     sb3: Path = DEFAULT_SB3
     bc: Path = DEFAULT_BC
+    bc_lidar: Path = DEFAULT_BC_LIDAR
+    dagger: Path = DEFAULT_DAGGER
     workers: int = 2
     traces: int = 3
     resume: bool = False
@@ -341,7 +350,7 @@ class BenchmarkSettings:
     @property
     def models(self) -> ModelPaths:
         """Where the learned methods' models are."""
-        return ModelPaths(self.sb3, self.bc)
+        return ModelPaths(self.sb3, self.bc, self.bc_lidar, self.dagger)
 
 
 def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
@@ -387,7 +396,8 @@ def _rows(settings: BenchmarkSettings, output: Output) -> list[dict[str, Any]]:
             elif method in scene.skipped:
                 rows.append({**{k: math.nan for k in SUMMARY_COLUMNS}, "scene": name,
                              "method": method, "episodes": 0, "train_env_steps": 0,
-                             "expert_episodes": 0, "note": scene.skipped[method]})
+                             "expert_episodes": 0, "expert_labels": 0,
+                             "note": scene.skipped[method]})
     return rows
 
 
@@ -435,8 +445,11 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
             from agents.benchmark.plots import write_plots  # matplotlib: only for plots
 
             try:
+                dagger_runs = {name: settings.dagger / SCENE_BY_NAME[name].learned_folder
+                               for name in settings.scenes} if "dagger" in settings.methods \
+                    else None
                 write_plots(settings.out, rows, output.episodes, output.traces,
-                            settings.sb3 if "sb3" in settings.methods else None)
+                            settings.sb3 if "sb3" in settings.methods else None, dagger_runs)
             except Exception:  # noqa: BLE001 - plots must not lose the tables
                 log.exception("could not draw the plots")
     return rows
@@ -473,6 +486,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--bc", type=Path, default=DEFAULT_BC,
                         help="folder of agents.train_bc runs, one per scene name "
                              "(parking serves both parking-v0 scenes)")
+    parser.add_argument("--bc-lidar", type=Path, default=DEFAULT_BC_LIDAR,
+                        help="folder of BC runs with the lidar observation, one per scene")
+    parser.add_argument("--dagger", type=Path, default=DEFAULT_DAGGER,
+                        help="folder of agents.dagger runs, one per scene")
     parser.add_argument("--workers", type=int,
                         default=min(BenchmarkSettings.workers, mp.cpu_count()),
                         help="worker processes (1: none, episodes run in this process)")
@@ -491,7 +508,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             scenes=tuple(args.scenes.split(",")),
             methods=tuple(args.methods.split(",")) if args.methods else METHOD_NAMES,
             all_pairs=bool(args.methods),
-            sb3=args.sb3, bc=args.bc, workers=args.workers, traces=args.traces,
+            sb3=args.sb3, bc=args.bc, bc_lidar=args.bc_lidar, dagger=args.dagger,
+            workers=args.workers, traces=args.traces,
             resume=args.resume, overwrite=args.overwrite, plots=not args.no_plots,
             progress=not args.quiet)
     except ValueError as error:

@@ -17,6 +17,8 @@ class Scene:
         env_id: Gymnasium id.
         config: env config (highway-env ``config`` / park_env keywords).
         bc_run: the folder under ``--bc`` whose policy runs on this scene.
+        learned_run: the folder under ``--dagger`` and ``--bc-lidar`` whose policy runs
+            on this scene (``""``: the scene's name).
         skipped: methods not run on this scene unless ``--methods`` names them, with why.
     """
 
@@ -25,19 +27,31 @@ class Scene:
     env_id: str
     config: dict[str, Any] = field(default_factory=dict)
     bc_run: str = ""
+    learned_run: str = ""
     skipped: dict[str, str] = field(default_factory=dict)
 
     @property
     def bc_folder(self) -> str:
         return self.bc_run or self.name
 
+    @property
+    def learned_folder(self) -> str:
+        return self.learned_run or self.name
+
+
+#: Why the lidar learners do not run on the paper's scenes.
+_NO_LIDAR_POLICY = ("not in the default run: no lidar policy is trained for the paper's "
+                    "scenes (the targets are parking-v0, Bay-v0 and Parallel-v0)")
+
 
 SCENES = (
     Scene("parking", "parking-v0 (walls)", "parking-v0"),
     Scene("parking_cars", "parking-v0, 10 parked cars", "parking-v0", {"vehicles_count": 10},
           bc_run="parking"),
-    Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0"),
-    Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0"),
+    Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0",
+          skipped={"bc_lidar": _NO_LIDAR_POLICY, "dagger": _NO_LIDAR_POLICY}),
+    Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0",
+          skipped={"bc_lidar": _NO_LIDAR_POLICY, "dagger": _NO_LIDAR_POLICY}),
     Scene("bay", "bay between cars", "ParkEnv/Bay-v0"),
     Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0",
           skipped={"scvx_linear": "not in the default run: from a straight line through the "

@@ -1,2 +1,2 @@
-"""Shared plumbing of the agents commands: CLI flags and logging, env making, worker
-processes and run provenance."""
+"""Shared plumbing of the agents commands: CLI flags and logging, env making, the learners'
+observation option, worker processes and run provenance."""

@@ -7,4 +7,6 @@
   ``parking-v0``.
 * :mod:`agents.expert.policy` — :class:`~agents.expert.policy.ExpertPolicy`: plan on each
   episode, track, replan, fall back.
+* :mod:`agents.expert.labeller` — :class:`~agents.expert.labeller.ExpertLabeller`: the
+  expert's action for any state the car is in (DAgger's labels).
 """

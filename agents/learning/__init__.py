@@ -6,4 +6,6 @@
   baseline.
 * :mod:`agents.learning.train_bc` — ``python -m agents.train_bc``: behaviour cloning from
   a Minari dataset into an SB3 policy.
+* :mod:`agents.learning.dagger` — ``python -m agents.dagger``: DAgger, the learner drives
+  and the expert labels every state it visits (:mod:`agents.expert.labeller`).
 """

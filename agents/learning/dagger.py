@@ -175,7 +175,7 @@ class DaggerSettings:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "out", Path(self.out))
+        object.__setattr__(self, "out", Path(self.out).absolute())  # Minari needs it absolute
         for name in ("config", "planner", "tracker", "expert"):
             object.__setattr__(self, name, dict(getattr(self, name) or {}))
         for name in ("rounds", "episodes", "label_budget", "workers"):

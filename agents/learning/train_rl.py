@@ -72,8 +72,9 @@ from agents.common.cli import (
     parse_command_line,
     parse_net,
 )
-from agents.common.envs import EnvIdError, make_env
+from agents.common.envs import EnvIdError
 from agents.common.extras import MissingExtraError, require
+from agents.common.observations import OBSERVATIONS, Observation
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.policies.sb3 import (
     ALGOS,
@@ -170,6 +171,9 @@ class RunSettings:
         eval_seed: evaluation episode ``i`` is ``reset(seed=eval_seed + i)``.
         checkpoint_freq: env steps between checkpoints (0: none).
         init: an SB3 zip (e.g. the BC policy) whose actor weights start the training.
+        observation: what the policy observes (:mod:`agents.common.observations`: the
+            goal dict, or with ``"lidar"`` the range beams too; HER relabels the goal keys
+            alone); written to ``run.json``.
         progress: show a progress bar.
         tensorboard: write TensorBoard logs to ``out/tb``.
         device: torch device.
@@ -189,6 +193,7 @@ class RunSettings:
     eval_seed: int = 10_000
     checkpoint_freq: int = 25_000
     init: Path | None = None
+    observation: Observation = field(default_factory=Observation)
     progress: bool = True
     tensorboard: bool = True
     device: str = "cpu"
@@ -464,8 +469,8 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
                               "or choose another --out")
     if run.threads is not None:
         torch.set_num_threads(run.threads)
-    env = make_env(run.env_id, run.config)
-    eval_env = make_env(run.env_id, run.config)
+    env = run.observation.make_env(run.env_id, run.config)
+    eval_env = run.observation.make_env(run.env_id, run.config)
     try:
         learning_starts, length = resolve_learning_starts(hyper, env, run.env_id)
         if learning_starts >= run.steps:
@@ -494,6 +499,7 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
             "command": command or _this_command(),
             "status": "running",
             "algo": run.algo, "env": run.env_id, "config": run.config, "seed": run.seed,
+            "observation": run.observation.record(),
             "steps": run.steps, "init": run.init,
             "hyperparameters": {**asdict(hyper), "learning_starts": learning_starts,
                                 "buffer_size": buffer_size},
@@ -600,6 +606,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="evaluation episode i uses seed EVAL_SEED + i")
     p.add_argument("--checkpoint-freq", type=int, default=RunSettings.checkpoint_freq,
                    help="env steps between checkpoints (0: none)")
+    p.add_argument("--observation", choices=OBSERVATIONS, default=Observation().name,
+                   help="what the policy observes (agents.common.observations)")
     p.add_argument("--init", type=Path, help="SB3 zip (e.g. a BC policy.zip) to start the "
                                              "actor from; same --net (None: a fresh actor)")
     p.add_argument("--threads", type=int, help="torch CPU threads (None: torch's default)")
@@ -624,6 +632,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           seed=args.seed, config=config, eval_freq=args.eval_freq,
                           eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
                           checkpoint_freq=args.checkpoint_freq, init=args.init,
+                          observation=Observation(args.observation),
                           progress=not args.quiet, tensorboard=not args.no_tensorboard,
                           device=args.device, threads=args.threads, overwrite=args.overwrite,
                           verbose=args.verbose)

@@ -1,0 +1,209 @@
+"""Tests of DAgger (agents.learning.dagger) and the expert labeller on tiny runs: the beta
+schedule, the label budget, label aggregation across rounds, resuming after a round,
+and seeded rounds (same command, same datasets and policies)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.common.observations import RANGES_KEY, Observation
+from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, LabelSettings
+from agents.expert.policy import ExpertSettings
+from agents.learning.collect import EpisodeRecord
+from agents.learning.dagger import (
+    BetaSchedule,
+    DaggerError,
+    DaggerSettings,
+    aggregate,
+    dagger,
+    keep_within_budget,
+    load_round,
+    main,
+    round_dir,
+)
+from agents.learning.train_bc import FitSettings
+
+ENV = "ParkEnv/PaperReverse-v0"  # the expert plans it in ~0.05 s
+
+
+def tiny(out: Path, **changes) -> DaggerSettings:
+    """Two episodes a round, 12 steps each at most, a 16x16 net fitted for one epoch."""
+    base = DaggerSettings(
+        env_id=ENV, out=out, observation=Observation("lidar", beams=8), rounds=2, episodes=2,
+        seed=7, beta=BetaSchedule(0.5), max_steps=12,
+        fit=FitSettings(epochs=1, net_arch=(16, 16), batch_size=32, threads=1),
+        progress=False)
+    return replace(base, **changes)
+
+
+def test_beta_schedule() -> None:
+    half = BetaSchedule(0.5)
+    assert [half(i) for i in range(4)] == [1.0, 0.5, 0.25, 0.125]
+    assert [BetaSchedule(0.0)(i) for i in range(3)] == [1.0, 0.0, 0.0]
+    assert [BetaSchedule(1.0)(i) for i in range(3)] == [1.0, 1.0, 1.0]
+    with pytest.raises(ValueError, match="beta decay"):
+        BetaSchedule(1.5)
+    with pytest.raises(ValueError, match="round index"):
+        half(-1)
+
+
+def _record(index: int, steps: int) -> EpisodeRecord:
+    return EpisodeRecord(
+        index=index, seed=index, observations={"observation": np.zeros((steps + 1, 6))},
+        actions=np.full((steps, 2), index, dtype=np.float32), rewards=np.zeros(steps),
+        terminations=np.zeros(steps, bool), truncations=np.zeros(steps, bool),
+        infos={"crashed": np.zeros(steps + 1, bool)}, outcome={"steps": steps}, wall_s=0.0)
+
+
+def test_label_budget_keeps_whole_episodes_then_cuts_one() -> None:
+    kept = keep_within_budget([_record(0, 5), _record(1, 5), _record(2, 5)], 8)
+    assert [r.steps for r in kept] == [5, 3]
+    cut = kept[1]
+    assert cut.truncations.tolist() == [False, False, True]
+    assert cut.observations["observation"].shape == (4, 6)
+    assert cut.infos["crashed"].shape == (4,)
+    assert cut.outcome == {"steps": 3, "cut_at_budget": True}
+    assert keep_within_budget([_record(0, 5)], 0) == []
+
+
+def test_labeller_tracks_its_plan_and_replans_off_the_tube() -> None:
+    env = Observation().make_env(ENV)
+    try:
+        obs, _ = env.reset(seed=0)
+        labeller = ExpertLabeller(env)
+        labeller.reset()
+        sources = []
+        for step in range(12):
+            label = labeller.label(obs)
+            sources.append(label.source)
+            assert label.action.shape == (2,) and np.all(np.abs(label.action) <= 1.0)
+            # drive the labels, but swerve at full lock for four steps
+            action = np.array([1.0, -1.0], np.float32) if 3 <= step < 7 else label.action
+            obs, _, terminated, truncated, _ = env.step(action)
+            assert not (terminated or truncated)
+        assert sources[0] == "replanned" and sources[1:3] == ["tracked", "tracked"]
+        assert "replanned" in sources[4:]  # the swerve left the tube
+        assert set(sources) <= set(LABEL_SOURCES)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="inside the expert's replanning thresholds"):
+        ExpertLabeller(env, expert_settings=ExpertSettings(replan_error_m=0.1),
+                       settings=LabelSettings(tube_m=0.3))
+
+
+@pytest.fixture(scope="module")
+def resumed(tmp_path_factory) -> tuple[Path, Path]:
+    """One run made as round 0 then resumed for round 1, one made in one go."""
+    root = tmp_path_factory.mktemp("dagger")
+    a, b = root / "resumed", root / "at_once"
+    dagger(tiny(a, rounds=1))
+    (root / "round0.mtime").write_text(str((round_dir(a, 0) / "labels-v0").stat().st_mtime_ns))
+    dagger(tiny(a, rounds=2))
+    dagger(tiny(b, rounds=2))
+    return a, b
+
+
+def test_rounds_write_datasets_and_policies(resumed) -> None:
+    out, _ = resumed
+    run = json.loads((out / "run.json").read_text())
+    assert run["rounds"] == 2 and run["observation"]["name"] == "lidar"
+    assert (out / "policy.zip").is_file()
+    for i, beta in ((0, 1.0), (1, 0.5)):
+        info = json.loads((round_dir(out, i) / "round.json").read_text())
+        assert info["status"] == "finished" and info["beta"] == beta
+        dataset = load_round(out, i)
+        assert dataset.total_episodes == 2 and dataset.total_steps == info["labels"]
+        assert RANGES_KEY in dataset.observation_space.spaces
+        episode = next(dataset.iterate_episodes())
+        acted = episode.infos["learner_acted"]
+        assert not acted[0] and (not acted.any() if i == 0 else True)
+        assert episode.infos["label_source"][0] == -1
+        assert set(episode.infos["label_source"][1:]) <= set(range(len(LABEL_SOURCES)))
+    assert json.loads((round_dir(out, 1) / "round.json").read_text())["learner_fraction"] > 0
+
+
+def test_labels_aggregate_across_rounds(resumed) -> None:
+    out, _ = resumed
+    observations, labels, _ = aggregate(out, 2)
+    per_round = [np.concatenate([e.actions for e in load_round(out, i).iterate_episodes()])
+                 for i in range(2)]
+    assert np.array_equal(labels, np.concatenate(per_round).astype(np.float32))
+    assert observations[RANGES_KEY].shape == (len(labels), 8)
+    run = json.loads((out / "run.json").read_text())
+    second = json.loads((round_dir(out, 1) / "round.json").read_text())
+    assert run["labels"] == second["labels_total"] == second["fit_transitions"] == len(labels)
+
+
+def test_resume_keeps_finished_rounds(resumed, tmp_path) -> None:
+    out, _ = resumed
+    mtime = int((out.parent / "round0.mtime").read_text())
+    assert (round_dir(out, 0) / "labels-v0").stat().st_mtime_ns == mtime
+    with pytest.raises(DaggerError, match="other settings.*seed"):
+        dagger(tiny(out, seed=8))
+
+
+def test_rounds_are_seeded(resumed) -> None:
+    a, b = resumed
+    for i in range(2):
+        da, db = load_round(a, i), load_round(b, i)
+        for ea, eb in zip(da.iterate_episodes(), db.iterate_episodes(), strict=True):
+            assert np.array_equal(ea.actions, eb.actions)
+            for key in ea.observations:
+                assert np.array_equal(ea.observations[key], eb.observations[key])
+            for key in ea.infos:
+                assert np.array_equal(ea.infos[key], eb.infos[key])
+    from agents.policies.sb3 import load_sb3_model
+
+    pa = load_sb3_model(a / "policy.zip").actor.state_dict()
+    pb = load_sb3_model(b / "policy.zip").actor.state_dict()
+    assert all(np.array_equal(pa[k].numpy(), pb[k].numpy()) for k in pa)
+
+
+def test_label_budget_stops_the_rounds(tmp_path) -> None:
+    result = dagger(tiny(tmp_path / "budget", rounds=3, label_budget=15))
+    assert [r.labels for r in result.rounds] == [15]
+    assert result.rounds[0].labels_total == 15
+
+
+def test_cli_runs_and_refuses_bad_values(tmp_path, capsys, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    out = Path("cli")  # relative: Minari is given it absolute
+    assert main(["--env", ENV, "--out", str(out), "--rounds", "1", "--episodes", "1",
+                 "--max-steps", "5", "--epochs", "1", "--net", "8", "--beams", "4",
+                 "--quiet"]) == 0
+    assert "round 0: beta 1, 1 episodes, 5 labels" in capsys.readouterr().out
+    assert (tmp_path / "cli" / "round_00" / "labels-v0" / "data" / "main_data.hdf5").is_file()
+    with pytest.raises(SystemExit):
+        main(["--env", ENV, "--out", str(out), "--beta-decay", "2", "--quiet"])
+    assert "beta decay must be in [0, 1]" in capsys.readouterr().err
+    assert main(["--env", "ParkEnv/Nowhere-v0", "--out", str(tmp_path / "x"),
+                 "--quiet"]) == 2
+    assert "Nowhere" in capsys.readouterr().err
+
+
+def test_settings_refuse_bad_values(tmp_path) -> None:
+    with pytest.raises(ValueError, match="episodes must be an int >= 1"):
+        tiny(tmp_path, episodes=0)
+    with pytest.raises(ValueError, match="max_steps"):
+        tiny(tmp_path, max_steps=0)
+    with pytest.raises(TypeError):
+        tiny(tmp_path, planner={"no_such_field": 1})
+    assert math.isclose(tiny(tmp_path).beta(2), 0.25)
+
+
+@pytest.mark.slow
+def test_worker_processes_give_the_same_round(resumed, tmp_path) -> None:
+    _, one_process = resumed
+    two = tmp_path / "two"
+    dagger(tiny(two, rounds=2, workers=2))
+    for i in range(2):
+        for ea, eb in zip(load_round(one_process, i).iterate_episodes(),
+                          load_round(two, i).iterate_episodes(), strict=True):
+            assert np.array_equal(ea.actions, eb.actions)
+            assert np.array_equal(ea.infos["executed_action"], eb.infos["executed_action"])

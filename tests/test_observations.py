@@ -1,0 +1,99 @@
+"""Tests of the learners' observation option (agents.common.observations) in both env
+families: keys, shapes, bounds, the goal keys HER needs, and the clear refusals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.common.observations import (
+    OBSERVATIONS,
+    RANGES_KEY,
+    GoalLidarObservation,
+    Observation,
+    policy_observation,
+)
+
+GOAL_KEYS = {"observation", "achieved_goal", "desired_goal"}
+
+
+@pytest.mark.parametrize("env_id, config", [("ParkEnv/Bay-v0", {}),
+                                            ("parking-v0", {"vehicles_count": 10})])
+def test_lidar_adds_ranges_to_the_goal_dict(env_id: str, config: dict) -> None:
+    env = Observation("lidar", beams=16).make_env(env_id, config)
+    try:
+        assert set(env.observation_space.spaces) == GOAL_KEYS | {RANGES_KEY}
+        assert env.observation_space[RANGES_KEY].shape == (16,)
+        obs, _ = env.reset(seed=3)
+        for _ in range(2):
+            assert set(obs) == GOAL_KEYS | {RANGES_KEY}
+            ranges = obs[RANGES_KEY]
+            assert ranges.shape == (16,) and ranges.dtype == np.float32
+            assert np.all((ranges >= 0.0) & (ranges <= 1.0))
+            assert ranges.min() < 1.0  # a wall or a parked car is in range somewhere
+            for key in GOAL_KEYS:
+                assert obs[key].shape == (6,)
+            obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+        # HER's reward recomputation still works through the wrapper
+        reward = env.unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"], {})
+        assert np.isfinite(reward)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("env_id", ["ParkEnv/PaperReverse-v0", "parking-v0"])
+def test_goal_is_the_env_as_it_is(env_id: str) -> None:
+    env = Observation().make_env(env_id)
+    try:
+        assert set(env.observation_space.spaces) == GOAL_KEYS
+        assert not isinstance(env, GoalLidarObservation)
+    finally:
+        env.close()
+
+
+def test_park_env_lidar_is_its_range_sensor() -> None:
+    config = Observation("lidar", beams=8, park_env_range_m=12.0).config("ParkEnv/Bay-v0", {})
+    assert config == {"range_sensor_beams": 8, "range_sensor_max_range": 12.0}
+
+
+def test_highway_lidar_is_its_own_observation_type() -> None:
+    config = Observation("lidar").config("parking-v0", {"vehicles_count": 10})
+    assert config["vehicles_count"] == 10
+    types = [c["type"] for c in config["observation"]["observation_configs"]]
+    assert config["observation"]["type"] == "TupleObservation"
+    assert types == ["KinematicsGoal", "LidarObservation"]
+
+
+@pytest.mark.parametrize("env_id, config, taken", [
+    ("ParkEnv/Bay-v0", {"range_sensor_beams": 4}, "range_sensor_beams"),
+    ("parking-v0", {"observation": {"type": "KinematicsGoal"}}, "'observation'"),
+])
+def test_a_clashing_config_is_refused(env_id: str, config: dict, taken: str) -> None:
+    with pytest.raises(ValueError, match=taken):
+        Observation("lidar").config(env_id, config)
+
+
+def test_bad_options_are_refused() -> None:
+    with pytest.raises(ValueError, match="unknown observation 'radar'"):
+        Observation("radar")
+    with pytest.raises(ValueError, match="beams"):
+        Observation("lidar", beams=2)
+    with pytest.raises(ValueError, match="highway_range_m"):
+        Observation("lidar", highway_range_m=float("nan"))
+    with pytest.raises(ValueError, match="unknown observation field"):
+        Observation.from_record({"name": "lidar", "cells": 3})
+    assert OBSERVATIONS[0] == "goal"
+
+
+def test_the_option_travels_in_run_json(tmp_path) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    assert policy_observation(run / "policy.zip") == Observation()  # no run.json
+    option = Observation("lidar", beams=24)
+    (run / "run.json").write_text(json.dumps({"observation": option.record()}))
+    assert policy_observation(run / "policy.zip") == option
+    assert policy_observation(run) == option
+    (run / "run.json").write_text(json.dumps({"observation": "lidar"}))
+    assert policy_observation(run) == Observation("lidar")
