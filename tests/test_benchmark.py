@@ -18,6 +18,7 @@ from agents.benchmark.methods import (
     METHOD_NAMES,
     METHODS,
     ObstacleBlindPlanner,
+    TrainingRecord,
     method,
     training_record,
 )
@@ -40,7 +41,8 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     assert {(r["scene"], r["method"]) for r in rows} == {
         (s.name, m) for s in SCENES for m in METHOD_NAMES}
     skipped = {(s.name, m) for s in SCENES for m in s.skipped}
-    assert skipped == {("parallel", "scvx_linear")}
+    assert skipped == {("parallel", "scvx_linear")} | {
+        (scene, m) for scene in ("paper_reverse", "paper_parallel") for m in ("bc_lidar", "dagger")}
     for r in rows:
         if (r["scene"], r["method"]) in skipped:  # listed with the reason, not run
             assert int(r["episodes"]) == 0 and "default run" in r["note"]
@@ -51,8 +53,11 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
         assert float(r["policy_ms_per_step"]) > 0.0
     learned = [r for r in rows if r["method"] == "sb3"]
     assert all(int(r["train_env_steps"]) > 0 for r in learned)
-    assert all(int(r["expert_episodes"]) > 0 for r in rows if r["method"] == "bc")
-    assert all(int(r["train_env_steps"]) == 0 for r in rows if r["method"] != "sb3")
+    ran = [r for r in rows if int(r["episodes"]) > 0]
+    assert all(int(r["expert_episodes"]) > 0 for r in ran if r["method"] in ("bc", "dagger"))
+    assert all(int(r["expert_labels"]) > 0 for r in ran if r["method"] in ("bc_lidar", "dagger"))
+    assert all(int(r["train_env_steps"]) > 0 for r in ran if r["method"] == "dagger")
+    assert all(int(r["train_env_steps"]) == 0 for r in rows if r["method"] not in ("sb3", "dagger"))
     episodes = read_csv(out / "episodes.csv")
     assert len(episodes) == (len(SCENES) * len(METHODS) - len(skipped)) * benchmark.QUICK_EPISODES
     table = (out / "results.md").read_text()
@@ -144,6 +149,14 @@ def test_training_record_reads_rl_and_bc_runs(tmp_path: Path) -> None:
     assert training_record(rl / "model.zip").env_steps == 90
     record = training_record(bc)
     assert (record.env_steps, record.expert_episodes, record.trained_on) == (0, 50, "parking-v0")
+    dagger, cloned = tmp_path / "dagger", tmp_path / "cloned"
+    for folder, beta in ((dagger, [1.0, 0.5]), (cloned, [1.0])):
+        folder.mkdir()
+        (folder / "run.json").write_text(json.dumps({
+            "method": "dagger", "env": "ParkEnv/Bay-v0", "train_episodes": 20, "labels": 900,
+            "beta": beta, "wall_time_s": 3.0}))
+    assert training_record(dagger) == TrainingRecord(900, 20, "ParkEnv/Bay-v0", 3.0, 900)
+    assert training_record(cloned).env_steps == 0  # the expert drove every step
     with pytest.raises(FileNotFoundError, match="run.json"):
         training_record(tmp_path / "nothing" / "model.zip")
 

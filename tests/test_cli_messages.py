@@ -278,10 +278,11 @@ def _mains() -> dict[str, Callable[[list[str]], object]]:
     from agents import demo
     from agents.benchmark import run
     from agents.evaluation import evaluate
-    from agents.learning import collect, train_bc, train_rl
+    from agents.learning import collect, dagger, train_bc, train_rl
     from park_env import demo as park_env_demo
 
     return {"agents.demo": demo.main, "agents.evaluate": evaluate.main,
+            "agents.dagger": dagger.main,
             "agents.collect": collect.main, "agents.train_rl": train_rl.main,
             "agents.train_bc": train_bc.main, "agents.benchmark": run.main,
             "park_env.demo": park_env_demo.main}

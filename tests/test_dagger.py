@@ -37,7 +37,7 @@ def tiny(out: Path, **changes) -> DaggerSettings:
     base = DaggerSettings(
         env_id=ENV, out=out, observation=Observation("lidar", beams=8), rounds=2, episodes=2,
         seed=7, beta=BetaSchedule(0.5), max_steps=12,
-        fit=FitSettings(epochs=1, net_arch=(16, 16), batch_size=32, threads=1),
+        fit=FitSettings(epochs=1, net_arch=(16, 16), batch_size=32, ego_goal=True, threads=1),
         progress=False)
     return replace(base, **changes)
 

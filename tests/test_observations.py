@@ -97,3 +97,33 @@ def test_the_option_travels_in_run_json(tmp_path) -> None:
     assert policy_observation(run) == option
     (run / "run.json").write_text(json.dumps({"observation": "lidar"}))
     assert policy_observation(run) == Observation("lidar")
+
+
+def test_world_rays_turn_into_the_cars_frame() -> None:
+    from agents.common.observations import to_car_frame
+
+    world = np.array([0.1, 0.2, 0.3, 0.4], dtype=np.float32)  # rays to +x, +y, -x, -y
+    assert np.allclose(to_car_frame(world, 0.0), world)
+    assert np.allclose(to_car_frame(world, np.pi / 2), [0.2, 0.3, 0.4, 0.1])  # facing +y
+    assert np.allclose(to_car_frame(world, -np.pi / 4), [0.25, 0.15, 0.25, 0.35])
+
+
+def test_highway_beam_zero_looks_ahead_of_the_car() -> None:
+    env = Observation("lidar", beams=64).make_env("parking-v0")  # walls only
+    try:
+        env.reset(seed=1)
+        car = env.unwrapped.vehicle
+        obs = None
+        for heading in (0.0, np.pi / 2, 2.5):  # face a wall at a known distance
+            car.heading = heading
+            obs = env.unwrapped.observation_type.observe()
+            ranges = env.observation(obs)[RANGES_KEY]
+            ahead = 30.0 * ranges[0]
+            # walls at x = +-35 and y = +-21 (1 m thick): the ray ahead ends on the first
+            c, s = np.cos(heading), np.sin(heading)
+            hits = [(34.5 - car.position[0]) / c if c > 1e-9 else np.inf,
+                    (20.5 - car.position[1]) / s if s > 1e-9 else np.inf,
+                    (-34.5 - car.position[0]) / c if c < -1e-9 else np.inf]
+            assert ahead == pytest.approx(min(min(hits), 30.0), abs=1.0)
+    finally:
+        env.close()

@@ -15,11 +15,15 @@ evaluation share (:data:`OBSERVATIONS`).
   - highway-env (``parking-v0``): its own ``LidarObservation`` through its
     ``observation`` config, as a ``TupleObservation`` of the usual ``KinematicsGoal``
     and the lidar; :class:`GoalLidarObservation` turns the tuple into the flat dict.
-    Sectors are in the world frame (sector 0 towards +x, counter-clockwise in x-y) and
-    distances are from the car's centre (the car is 5 m x 2 m: 1 m to the side, 2.5 m
-    ahead is touching). Only highway-env's distance column is kept: its second column,
-    the obstacles' relative speed along each beam, is minus the car's own velocity for
-    the parked cars and walls, already in ``observation``.
+    highway-env casts its rays in fixed world directions (ray ``k`` at ``k * 360 / n``
+    deg from +x) from the car's centre; the wrapper turns them into the car's frame like
+    park_env's beams (beam 0 straight ahead, counter-clockwise in x-y), each beam
+    interpolated linearly between the two world rays beside it, so in both families the
+    same beam looks the same way relative to the car. Distances are from the car's
+    centre (the car is 5 m x 2 m: 1 m to the side, 2.5 m ahead is touching). Only
+    highway-env's distance column is kept: its second column, the obstacles' speed
+    along each ray relative to the car, is minus the car's own velocity for the parked
+    cars and walls, already in ``observation``.
 
 The option travels with a trained policy: training commands write it into their
 ``run.json`` (key ``"observation"``) and :func:`policy_observation` reads it back, so
@@ -175,7 +179,8 @@ def is_park_env(env_id: str) -> bool:
 
 class GoalLidarObservation(gym.ObservationWrapper, RecordConstructorArgs):
     """highway-env's ``(goal dict, lidar (cells, 2))`` tuple as one flat dict: the goal
-    keys and ``"ranges"``, the lidar's distance column (see the module doc).
+    keys and ``"ranges"``, the lidar's distance column turned into the car's frame (see
+    the module doc; the car's heading is read from the goal dict's ``cos_h``, ``sin_h``).
 
     Raises:
         ValueError: the env's observation space is not that tuple.
@@ -199,8 +204,22 @@ class GoalLidarObservation(gym.ObservationWrapper, RecordConstructorArgs):
     def observation(self, observation: Any) -> dict[str, np.ndarray]:
         goal, lidar = observation
         out = dict(goal)
-        out[RANGES_KEY] = np.clip(np.asarray(lidar, dtype=np.float32)[:, 0], 0.0, 1.0)
+        world = np.clip(np.asarray(lidar, dtype=np.float32)[:, 0], 0.0, 1.0)
+        features = np.asarray(goal["observation"], dtype=float)
+        out[RANGES_KEY] = to_car_frame(world, math.atan2(features[5], features[4]))
         return out
+
+
+def to_car_frame(world: np.ndarray, heading: float) -> np.ndarray:
+    """Ranges of rays in world directions ``k * 2 pi / n`` as beams in the car's frame
+    (beam ``j`` at ``heading + j * 2 pi / n``), linearly interpolated between the two
+    world rays beside each beam."""
+    n = len(world)
+    position = (heading / (2.0 * math.pi) * n + np.arange(n)) % n
+    below = np.floor(position).astype(int)
+    weight = (position - below).astype(np.float32)
+    return ((1.0 - weight) * world[below % n] + weight * world[(below + 1) % n]
+            ).astype(np.float32)
 
 
 def policy_observation(path: str | Path) -> Observation:

@@ -35,7 +35,9 @@ Round ``i`` = 0, 1, ...:
    the episode's outcome.
 4. **Training.** A fresh policy is fitted to the labels of rounds ``0..i``
    (:func:`agents.learning.train_bc.fit_policy`, the network and loss of behaviour
-   cloning; ``--epochs`` etc.): ``OUT/round_II/policy.zip``, ``bc_loss.csv`` and
+   cloning; ``--epochs`` etc.; the network also gets the goal and velocity in the car's
+   frame, :class:`~agents.policies.standardise.EgoGoalExtractor`, unless
+   ``--no-ego-goal``): ``OUT/round_II/policy.zip``, ``bc_loss.csv`` and
    ``round.json`` (the round's numbers). With ``--eval-episodes N`` the new policy is
    evaluated on ``N`` seeded episodes from ``--eval-seed`` (:mod:`agents.evaluation`)
    and ``OUT/curve.csv`` gets a row: labels so far against success and crashes.
@@ -168,7 +170,7 @@ class DaggerSettings:
     tracker: Mapping[str, Any] = field(default_factory=dict)
     expert: Mapping[str, Any] = field(default_factory=dict)
     label: LabelSettings = field(default_factory=LabelSettings)
-    fit: FitSettings = field(default_factory=lambda: FitSettings(threads=1))
+    fit: FitSettings = field(default_factory=lambda: FitSettings(ego_goal=True, threads=1))
     eval_episodes: int = 0
     eval_seed: int = 1_000_000
     workers: int = 1
@@ -545,7 +547,8 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
     fitted = fit_policy(first.observation_space, first.action_space, observations, labels,
                         {}, np.zeros((0,) + labels.shape[1:], np.float32), settings.fit,
                         folder / "bc_loss.csv", settings.progress,
-                        desc=f"round {round_index} fit")
+                        desc=f"round {round_index} fit",
+                        scales=settings.config.get("observation_scales"))
     policy = folder / "policy.zip"
     fitted.model.save(policy)
     evaluation = None
@@ -772,6 +775,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="transitions per gradient step")
     p.add_argument("--lr", type=float, default=f.learning_rate, help="Adam step size")
     p.add_argument("--fit-seed", type=int, default=f.seed, help="seed of each round's fit")
+    p.add_argument("--no-ego-goal", action="store_true",
+                   help="feed the network the observation only (without it: also the goal "
+                        "and velocity in the car's frame, computed in the network)")
     p.add_argument("--threads", type=cli.positive_int, default=f.threads,
                    help="torch CPU threads of the fit")
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
@@ -797,7 +803,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg)),
         fit=FitSettings(epochs=args.epochs, algo=args.algo, net_arch=args.net,
                         batch_size=args.batch, learning_rate=args.lr, seed=args.fit_seed,
-                        threads=args.threads),
+                        ego_goal=not args.no_ego_goal, threads=args.threads),
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, workers=args.workers,
         progress=not args.quiet)
 

@@ -91,6 +91,9 @@ class FitSettings:
         standardise: standardise each observation input with the training data's mean
             and standard deviation inside the policy
             (:class:`agents.policies.standardise.StandardisedExtractor`; Dict observations only).
+        ego_goal: also give the network the goal and the car's velocity in the car's frame
+            (:class:`agents.policies.standardise.EgoGoalExtractor`; needs ``standardise``
+            and the goal-conditioned keys).
         seed: seed of torch, NumPy (shuffling) and the model.
         device: torch device.
         threads: torch CPU threads (``None``: torch's default).
@@ -103,12 +106,15 @@ class FitSettings:
     learning_rate: float = 1e-3
     weight_decay: float = 0.0
     standardise: bool = True
+    ego_goal: bool = False
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        if self.ego_goal and not self.standardise:
+            raise ValueError("ego_goal needs standardise")
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
         if not self.net_arch or any(n < 1 for n in self.net_arch):
@@ -159,6 +165,7 @@ class BCSettings:
         standardise: standardise each observation input with the training data's mean
             and standard deviation inside the policy
             (:class:`agents.policies.standardise.StandardisedExtractor`; Dict observations only).
+        ego_goal: see :class:`FitSettings`.
         seed: seed of torch, NumPy (shuffling) and the model.
         device: torch device.
         threads: torch CPU threads (``None``: torch's default).
@@ -180,6 +187,7 @@ class BCSettings:
     weight_decay: float = 0.0
     val_fraction: float = 0.1
     standardise: bool = True
+    ego_goal: bool = False
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
@@ -202,7 +210,8 @@ class BCSettings:
         return FitSettings(epochs=self.epochs, algo=self.algo, net_arch=self.net_arch,
                            batch_size=self.batch_size, learning_rate=self.learning_rate,
                            weight_decay=self.weight_decay, standardise=self.standardise,
-                           seed=self.seed, device=self.device, threads=self.threads)
+                           ego_goal=self.ego_goal, seed=self.seed, device=self.device,
+                           threads=self.threads)
 
 
 @dataclass(frozen=True)
@@ -346,14 +355,16 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
                train_obs: dict[str, np.ndarray], train_act: np.ndarray,
                val_obs: dict[str, np.ndarray], val_act: np.ndarray,
                settings: FitSettings, loss_csv: Path | None = None, progress: bool = True,
-               desc: str = "BC") -> FitResult:
+               desc: str = "BC", scales: Sequence[float] | None = None) -> FitResult:
     """Fit a fresh SB3 actor's deterministic action ``tanh(mu(obs))`` to ``train_act`` (env
     actions, scaled to [-1, 1] by the policy) by mean squared error with Adam.
 
     ``train_obs`` / ``val_obs`` are dicts of (N, ...) arrays as :func:`load_transitions`
     returns them (key ``"obs"`` for a Box space); the validation loss is NaN without
     validation pairs. With ``loss_csv`` each epoch's losses and wall time are written
-    there (:data:`LOSS_COLUMNS`).
+    there (:data:`LOSS_COLUMNS`). ``scales`` are the observation's divisors of
+    ``[x, y, vx, vy, cos_h, sin_h]`` for ``settings.ego_goal`` (default: both env
+    families' defaults).
 
     Raises:
         ValueError: no training pairs.
@@ -371,10 +382,22 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
     torch.manual_seed(settings.seed)
     extractor = None
     if settings.standardise and isinstance(observation_space, spaces.Dict):
-        from agents.policies.standardise import StandardisedExtractor, statistics  # torch
+        from agents.policies.standardise import (  # torch
+            DEFAULT_SCALES,
+            EgoGoalExtractor,
+            StandardisedExtractor,
+            statistics,
+        )
 
         extractor = {"features_extractor_class": StandardisedExtractor,
                      "features_extractor_kwargs": statistics(train_obs)}
+        if settings.ego_goal:
+            extractor = {"features_extractor_class": EgoGoalExtractor,
+                         "features_extractor_kwargs": {
+                             **statistics(train_obs),
+                             "scales": [float(v) for v in (scales or DEFAULT_SCALES)]}}
+    elif settings.ego_goal:
+        raise ValueError("ego_goal needs a Dict observation with the goal-conditioned keys")
     model = make_offline_model(observation_space, action_space, settings.algo,
                                settings.net_arch, settings.seed, settings.device, extractor)
     t_obs_train: Any = train_obs
@@ -518,7 +541,8 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
     write_json(run_json, info)
     fitted = fit_policy(dataset.observation_space, dataset.action_space, train_obs, train_act,
                         val_obs, val_act, settings.fit, loss_csv, settings.progress,
-                        desc=f"BC {settings.dataset_id}")
+                        desc=f"BC {settings.dataset_id}",
+                        scales=settings.config.get("observation_scales"))
     fitted.model.save(policy_path)
     train_losses, val_losses, wall = fitted.train_losses, fitted.val_losses, fitted.wall_time_s
     info.update({
@@ -563,6 +587,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fraction of the episodes (the last ones) held out for validation")
     p.add_argument("--no-standardise", action="store_true",
                    help="feed the raw observations (without it: standardised in the policy)")
+    p.add_argument("--ego-goal", action="store_true",
+                   help="also feed the goal and velocity in the car's frame (computed in "
+                        "the network from the goal keys)")
     p.add_argument("--seed", type=int, default=d.seed,
                    help="seed of torch, NumPy (shuffling) and the model")
     p.add_argument("--threads", type=int, help="torch CPU threads (None: torch's default)")
@@ -583,7 +610,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             algo=args.algo,
             net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
             weight_decay=args.weight_decay, val_fraction=args.val_fraction,
-            standardise=not args.no_standardise, seed=args.seed,
+            standardise=not args.no_standardise, ego_goal=args.ego_goal, seed=args.seed,
             device=args.device, threads=args.threads, progress=not args.quiet,
             overwrite=args.overwrite,
         )
