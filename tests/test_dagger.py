@@ -207,3 +207,12 @@ def test_worker_processes_give_the_same_round(resumed, tmp_path) -> None:
                           load_round(two, i).iterate_episodes(), strict=True):
             assert np.array_equal(ea.actions, eb.actions)
             assert np.array_equal(ea.infos["executed_action"], eb.infos["executed_action"])
+
+
+def test_gradient_steps_set_the_epochs() -> None:
+    fit = FitSettings(gradient_steps=1000, batch_size=100)
+    assert fit.epochs_for(1000) == 100  # 10 minibatches an epoch
+    assert fit.epochs_for(250_000) == 1  # at least one epoch
+    assert FitSettings(epochs=7).epochs_for(10) == 7
+    with pytest.raises(ValueError, match="gradient_steps"):
+        FitSettings(gradient_steps=0)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from agents.common.observations import (
+    GEAR_KEY,
     OBSERVATIONS,
     RANGES_KEY,
     GoalLidarObservation,
@@ -24,11 +25,11 @@ GOAL_KEYS = {"observation", "achieved_goal", "desired_goal"}
 def test_lidar_adds_ranges_to_the_goal_dict(env_id: str, config: dict) -> None:
     env = Observation("lidar", beams=16).make_env(env_id, config)
     try:
-        assert set(env.observation_space.spaces) == GOAL_KEYS | {RANGES_KEY}
+        assert set(env.observation_space.spaces) == GOAL_KEYS | {RANGES_KEY, GEAR_KEY}
         assert env.observation_space[RANGES_KEY].shape == (16,)
         obs, _ = env.reset(seed=3)
         for _ in range(2):
-            assert set(obs) == GOAL_KEYS | {RANGES_KEY}
+            assert set(obs) == GOAL_KEYS | {RANGES_KEY, GEAR_KEY}
             ranges = obs[RANGES_KEY]
             assert ranges.shape == (16,) and ranges.dtype == np.float32
             assert np.all((ranges >= 0.0) & (ranges <= 1.0))
@@ -112,12 +113,15 @@ def test_highway_beam_zero_looks_ahead_of_the_car() -> None:
     env = Observation("lidar", beams=64).make_env("parking-v0")  # walls only
     try:
         env.reset(seed=1)
+        lidar = env
+        while not isinstance(lidar, GoalLidarObservation):
+            lidar = lidar.env
         car = env.unwrapped.vehicle
         obs = None
         for heading in (0.0, np.pi / 2, 2.5):  # face a wall at a known distance
             car.heading = heading
             obs = env.unwrapped.observation_type.observe()
-            ranges = env.observation(obs)[RANGES_KEY]
+            ranges = lidar.observation(obs)[RANGES_KEY]
             ahead = 30.0 * ranges[0]
             # walls at x = +-35 and y = +-21 (1 m thick): the ray ahead ends on the first
             c, s = np.cos(heading), np.sin(heading)
@@ -125,5 +129,21 @@ def test_highway_beam_zero_looks_ahead_of_the_car() -> None:
                     (20.5 - car.position[1]) / s if s > 1e-9 else np.inf,
                     (-34.5 - car.position[0]) / c if c < -1e-9 else np.inf]
             assert ahead == pytest.approx(min(min(hits), 30.0), abs=1.0)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("env_id", ["ParkEnv/Bay-v0", "parking-v0"])
+def test_gear_is_the_direction_last_moved_in(env_id: str) -> None:
+    env = Observation("lidar", beams=8).make_env(env_id)
+    try:
+        obs, _ = env.reset(seed=0)
+        gears = [float(obs[GEAR_KEY][0])]
+        for action in [[1.0, 0.0]] * 3 + [[-1.0, 0.0]] * 8:  # forward, brake, reverse
+            obs, *_ = env.step(np.array(action, dtype=np.float32))
+            gears.append(float(obs[GEAR_KEY][0]))
+        assert gears[0] == 0.0 and gears[1:4] == [1.0, 1.0, 1.0] and gears[-1] == -1.0
+        obs, _ = env.reset(seed=1)
+        assert obs[GEAR_KEY][0] == 0.0
     finally:
         env.close()

@@ -3,10 +3,13 @@ evaluation share (:data:`OBSERVATIONS`).
 
 * ``"goal"`` — the env's own goal-conditioned dict (``observation``, ``achieved_goal``,
   ``desired_goal``): the car's kinematics and the goal, no walls and no parked cars.
-* ``"lidar"`` — the same dict plus a key ``"ranges"``, ``Box(0, 1, (beams,), float32)``:
-  the free distance along ``beams`` evenly spaced beams divided by the beam range
-  (1: nothing within range). The three goal keys are untouched, so SB3's HER relabels
-  goals exactly as before (the extra key is stored and replayed as it is).
+* ``"lidar"`` — the same dict plus two keys. ``"ranges"``, ``Box(0, 1, (beams,),
+  float32)``: the free distance along ``beams`` evenly spaced beams divided by the beam
+  range (1: nothing within range). ``"gear"``, ``Box(-1, 1, (1,), float32)``: the
+  direction the car last moved in this episode (+1, -1, 0 before it moved;
+  :class:`LastGear`), since at rest a memoryless policy cannot otherwise tell the start
+  of a manoeuvre from a cusp. The three goal keys are untouched, so SB3's HER relabels
+  goals exactly as before (the extra keys are stored and replayed as they are).
 
   - park_env (``ParkEnv/...``): its own range sensor (``range_sensor_beams``,
     ``range_sensor_max_range``): beams from the centre of the car body in the car's
@@ -50,8 +53,11 @@ from agents.common.envs import make_env
 #: The observation options, the default first.
 OBSERVATIONS: tuple[str, ...] = ("goal", "lidar")
 DEFAULT_OBSERVATION = "goal"
-#: The key the ``"lidar"`` option adds.
+#: The keys the ``"lidar"`` option adds.
 RANGES_KEY = "ranges"
+GEAR_KEY = "gear"
+#: Speeds below this (m/s) leave the gear as it was.
+GEAR_SPEED = 0.05
 #: highway-env's goal observation (its ``ParkingEnv.PARKING_OBS``), the tuple's first part.
 HIGHWAY_GOAL_OBSERVATION: Mapping[str, Any] = {
     "type": "KinematicsGoal",
@@ -147,11 +153,16 @@ class Observation:
         }
         return config
 
-    def wrap(self, env: gym.Env, env_id: str) -> gym.Env:
-        """``env`` (made with :meth:`config`) as this option's observations show it."""
-        if self.name == "lidar" and not is_park_env(env_id):
-            return GoalLidarObservation(env)
-        return env
+    def wrap(self, env: gym.Env, env_id: str, config: Mapping[str, Any] | None = None
+             ) -> gym.Env:
+        """``env`` (made with :meth:`config` of ``config``) as this option's observations
+        show it."""
+        if self.name == "goal":
+            return env
+        if not is_park_env(env_id):
+            env = GoalLidarObservation(env)
+        scales = (config or {}).get("observation_scales", (100.0, 100.0, 5.0, 5.0, 1.0, 1.0))
+        return LastGear(env, tuple(float(v) for v in scales))
 
     def make_env(self, env_id: str, config: Mapping[str, Any] | None = None,
                  **kwargs: Any) -> gym.Env:
@@ -166,10 +177,50 @@ class Observation:
         """
         env = make_env(env_id, self.config(env_id, config), **kwargs)
         try:
-            return self.wrap(env, env_id)
+            return self.wrap(env, env_id, config)
         except ValueError:
             env.close()
             raise
+
+
+class LastGear(gym.Wrapper, RecordConstructorArgs):
+    """Adds ``"gear"``, ``Box(-1, 1, (1,), float32)``: the direction the car last moved in
+    (+1 forward, -1 reverse, 0 not yet this episode), from the signed speed along its
+    heading in the goal dict's ``observation`` (``scales`` are its divisors of
+    ``[x, y, vx, vy, cos_h, sin_h]``); speeds below :data:`GEAR_SPEED` keep the gear.
+
+    At rest a memoryless policy cannot tell the start of a manoeuvre from a cusp (where
+    the expert, having reversed, now drives forward from almost the same pose); the gear
+    it last moved in tells them apart.
+    """
+
+    def __init__(self, env: gym.Env, scales: tuple[float, ...] = (100.0, 100.0, 5.0, 5.0,
+                                                                    1.0, 1.0)) -> None:
+        RecordConstructorArgs.__init__(self, scales=tuple(scales))
+        gym.Wrapper.__init__(self, env)
+        space = env.observation_space
+        if not (isinstance(space, spaces.Dict) and "observation" in space.spaces):
+            raise ValueError(f"LastGear needs a goal dict observation, got {space}")
+        self.observation_space = spaces.Dict(
+            {**space.spaces, GEAR_KEY: spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)})
+        self._scales = np.asarray(scales, dtype=float)
+        self._gear = 0.0
+
+    def _with_gear(self, obs: Mapping[str, Any]) -> dict[str, Any]:
+        o = np.asarray(obs["observation"], dtype=float) * self._scales
+        speed = o[2] * o[4] + o[3] * o[5]  # along the heading (m/s)
+        if abs(speed) >= GEAR_SPEED:
+            self._gear = 1.0 if speed > 0 else -1.0
+        return {**obs, GEAR_KEY: np.array([self._gear], dtype=np.float32)}
+
+    def reset(self, **kwargs: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._gear = 0.0
+        return self._with_gear(obs), info
+
+    def step(self, action: Any) -> tuple[dict[str, Any], Any, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._with_gear(obs), reward, terminated, truncated, info
 
 
 def is_park_env(env_id: str) -> bool:

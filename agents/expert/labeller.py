@@ -8,7 +8,10 @@ the tracker's command on that plan as long as the car stays inside the plan's *t
 :attr:`LabelSettings.tube_rad`). A state outside the tube is labelled by replanning
 from it: the expert forgets its plan (:meth:`ExpertPolicy.reset`), reads the scene with
 the car where it is now and plans, exactly as at the start of an episode, and the label
-is the first command of the new plan's tracker. So every label is the expert's action
+is the first command of the new plan's tracker. So is a state where the expert would
+hold still off the goal (the learner stopped at the plan's end outside the strict
+parking test after the expert's corrections were spent): holding still is the expert's
+end of *its* episode, not its action for the learner's state. So every label is the expert's action
 for that state, and the planner (0.1–1 s a call) runs only when the learner has left
 the plan, not at every step.
 
@@ -127,10 +130,13 @@ class ExpertLabeller:
         action = self._act(observation)
         if expert.info.planner_calls == calls:  # the plan it holds gave the command
             error = expert.tracking_error
-            if error is None or (abs(error.lateral_m) <= self.settings.tube_m
-                                 and abs(error.heading_rad) <= self.settings.tube_rad):
+            inside = error is None or (abs(error.lateral_m) <= self.settings.tube_m
+                                       and abs(error.heading_rad) <= self.settings.tube_rad)
+            if inside and not (expert.done and not expert.adapter.is_parked()):
                 return Label(action, "tracked")
-            expert.reset()  # left the tube: plan from this state
+            # left the tube, or the expert holds still off the goal (its corrections of
+            # the plan it was tracking are spent): plan from this state
+            expert.reset()
             calls, spent = 0, 0.0
             action = self._act(observation)
         info = expert.info

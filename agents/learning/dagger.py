@@ -768,6 +768,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="heading error (deg) beyond which it replans")
     p.add_argument("--epochs", type=cli.positive_int, default=f.epochs,
                    help="passes over the aggregated labels per round")
+    p.add_argument("--gradient-steps", type=cli.positive_int, default=f.gradient_steps,
+                   help="minibatches per round's fit instead of --epochs (rounded up to "
+                        "whole epochs)")
     p.add_argument("--algo", choices=ALGOS, default=f.algo, help="SB3 class of the policy")
     p.add_argument("--net", type=cli.parse_net, default=",".join(map(str, f.net_arch)),
                    help="hidden widths")
@@ -801,7 +804,8 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         tracker=cli.json_object(args.tracker, "tracker"),
         expert=cli.json_object(args.expert, "expert"),
         label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg)),
-        fit=FitSettings(epochs=args.epochs, algo=args.algo, net_arch=args.net,
+        fit=FitSettings(epochs=args.epochs, gradient_steps=args.gradient_steps,
+                        algo=args.algo, net_arch=args.net,
                         batch_size=args.batch, learning_rate=args.lr, seed=args.fit_seed,
                         ego_goal=not args.no_ego_goal, threads=args.threads),
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, workers=args.workers,

@@ -83,6 +83,8 @@ class FitSettings:
 
     Attributes:
         epochs: passes over the training transitions.
+        gradient_steps: when given, train for this many minibatches instead (rounded up
+            to whole epochs, at least one), whatever the number of transitions.
         algo: SB3 class of the saved model (``"sac"`` or ``"tqc"``).
         net_arch: hidden layer widths of the actor (and of the untrained critics).
         batch_size: transitions per gradient step.
@@ -100,6 +102,7 @@ class FitSettings:
     """
 
     epochs: int = 50
+    gradient_steps: int | None = None
     algo: str = "sac"
     net_arch: tuple[int, ...] = (256, 256)
     batch_size: int = 256
@@ -111,6 +114,13 @@ class FitSettings:
     device: str = "cpu"
     threads: int | None = None
 
+    def epochs_for(self, transitions: int) -> int:
+        """Epochs to train on ``transitions`` pairs (see ``gradient_steps``)."""
+        if self.gradient_steps is None:
+            return self.epochs
+        batches = max(1, math.ceil(transitions / self.batch_size))
+        return max(1, math.ceil(self.gradient_steps / batches))
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
         if self.ego_goal and not self.standardise:
@@ -120,6 +130,8 @@ class FitSettings:
         if not self.net_arch or any(n < 1 for n in self.net_arch):
             raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
         check_count(self, ("epochs", "batch_size"))
+        if self.gradient_steps is not None:
+            check_count(self, ("gradient_steps",))
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
         if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
@@ -434,7 +446,7 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
     train_losses: list[float] = []
     val_losses: list[float] = []
     t0 = time.perf_counter()
-    bar = tqdm(range(1, settings.epochs + 1), desc=desc, unit="epoch",
+    bar = tqdm(range(1, settings.epochs_for(n) + 1), desc=desc, unit="epoch",
                disable=not progress, file=sys.stderr)
     for epoch in bar:
         actor.set_training_mode(True)
