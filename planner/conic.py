@@ -202,6 +202,8 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     for kind, index in sub.rest:
         var = X if kind == "x" else U
         eq.add(var[[0, N - 1], index])
+    for kind, index in sub.rest_at_start:
+        eq.add((X if kind == "x" else U)[[0], index])
     # joins: states, and the continuous controls, equal across each join
     if S > 1:
         ends, starts = np.arange(S - 1) * K + K - 1, np.arange(1, S) * K
@@ -225,6 +227,12 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
         nonneg.add(var[low], 1.0, -lo[low])
         high = np.isfinite(hi) & (hi <= ref + reach)
         nonneg.add(var[high], -1.0, hi[high])
+    # states within their bounds between nodes (rows over one state and one control)
+    held = sub.bound_rows
+    if held.count:
+        cols = np.stack([X[:, held.state], U[:, held.control]], axis=2).reshape(-1, 2)
+        vals = np.stack([held.gx, held.gu], axis=2).reshape(-1, 2)
+        nonneg.add(cols, vals, -held.e.reshape(-1))
     nonneg.add(np.concatenate([nu_p.ravel(), nu_m.ravel()]))
     if buf is not None:
         nonneg.add(buf)

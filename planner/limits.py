@@ -38,9 +38,14 @@ class LimitReport:
         return not self.violations
 
     def to_dict(self) -> dict:
-        return {"max_speed": self.max_speed, "max_acceleration": self.max_acceleration,
-                "max_steer": self.max_steer, "max_steer_rate": self.max_steer_rate,
-                "violations": list(self.violations)}
+        """The report as JSON values: an infinite rate (a jump) becomes ``None``."""
+        def num(value: float) -> float | None:
+            return float(value) if np.isfinite(value) else None
+
+        return {"max_speed": num(self.max_speed),
+                "max_acceleration": num(self.max_acceleration),
+                "max_steer": num(self.max_steer), "max_steer_rate": num(self.max_steer_rate),
+                "ok": self.ok, "violations": list(self.violations)}
 
 
 def _largest_rate(values: np.ndarray, t: np.ndarray) -> float:

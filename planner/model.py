@@ -67,19 +67,33 @@ class CarModel(Protocol):
     """What the planner needs to know about a car (see the module docstring).
 
     Attributes:
+        name: what the planner's settings call it (``PlannerSettings.model``).
         state_names / control_names: the components, in order, with the pose first.
         rest: ``("x" | "u", index)`` entries that are zero at the start and at the end of
             the manoeuvre (the car stands still).
+        rest_at_start: entries that are zero at the start only (the rate-limited car
+            starts with straight wheels; where it ends them is free).
         join_controls: control indices that are continuous where sections meet (states
             always are); ``steer_join_controls`` adds to them when the steering must be
             continuous at joins too.
+        limits_kept: the vehicle limits (names of :class:`planner.limits.LimitReport`
+            fields) that the model's bounds keep, so that a plan breaking one on the
+            dense check is not converged.
+        held_between_nodes: ``(state, control)`` index pairs where the control is the
+            state's rate: the state's bounds must hold between nodes too, where the
+            state is a quadratic of time and can overshoot them (the subproblem adds
+            rows for it, :class:`planner.subproblem.BoundRows`).
     """
 
+    name: str
     state_names: tuple[str, ...]
     control_names: tuple[str, ...]
     rest: tuple[tuple[str, int], ...]
+    rest_at_start: tuple[tuple[str, int], ...]
     join_controls: tuple[int, ...]
     steer_join_controls: tuple[int, ...]
+    limits_kept: tuple[str, ...]
+    held_between_nodes: tuple[tuple[int, int], ...]
 
     @property
     def n_x(self) -> int: ...
@@ -140,11 +154,15 @@ class KinematicCar:
     node to node: the paper's model, without acceleration or steering-rate limits.
     """
 
+    name = "kinematic"
     state_names = ("x", "y", "heading")
     control_names = ("v", "kappa")
     rest = (("u", 0), )
+    rest_at_start = ()
     join_controls = (0,)  # speed is continuous at joins, so a cusp passes through v = 0
     steer_join_controls = (1,)
+    limits_kept = ("max_speed", "max_steer")  # speed and curvature are bounded controls
+    held_between_nodes = ()  # FOH controls are linear between nodes: node bounds hold
     n_x = 3
     n_u = 2
 
@@ -290,15 +308,30 @@ class RateLimitedCar:
     State ``[x, y, heading, v, steer]`` (m, m, rad, m/s, rad), control ``u = [a, omega]``:
     acceleration (m/s^2) and steering rate (rad/s). ``heading' = v tan(steer) / L``. The
     bounds are the vehicle's: speed (signed by the section's gear), steering angle,
-    acceleration and steering rate; with first-order-hold controls, bounds at the nodes
-    hold all along the trajectory. Speed is zero at both ends of the manoeuvre.
+    acceleration and steering rate. With first-order-hold controls the control bounds
+    at the nodes hold all along the trajectory; the steering angle, a quadratic of time
+    between nodes, is kept within its bound there by the rows of
+    :attr:`held_between_nodes`.
+
+    Boundary conditions: the car stands still at both ends of the manoeuvre (v = 0), and
+    starts with straight wheels (steer = 0: the state of a parked car; the planner knows
+    no other). The steering at the goal is free. At joins speed and steering are
+    continuous, being states; at a cusp the speed bounds of the two gears meet at 0, and
+    the wheels may turn while the car stands.
     """
 
+    name = "rate_limited"
     state_names = ("x", "y", "heading", "v", "steer")
     control_names = ("a", "omega")
     rest = (("x", 3),)
+    rest_at_start = (("x", 4),)
     join_controls = ()  # speed and steering are states: continuous at joins already
     steer_join_controls = ()
+    limits_kept = ("max_speed", "max_acceleration", "max_steer", "max_steer_rate")
+    # the steering angle would overshoot full lock between nodes where the steering rate
+    # changes sign; the speed is not held (its limit is far from binding in a parking
+    # manoeuvre, and the dense check reports it if ever it is broken)
+    held_between_nodes = ((4, 1),)
     n_x = 5
     n_u = 2
 
@@ -350,14 +383,89 @@ class RateLimitedCar:
 
     def rollout(self, layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray,
                 step_m: float) -> Samples:
-        # the speed bound is not known here: take the fastest the substeps could need
-        # from the start speed and the accelerations (m/s)
-        dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)
-        peak = abs(float(start[3])) + float(np.sum(np.abs(U[layout.interval_start, 0]) * dt))
-        return integrate_foh(self, layout, start, U, sigma, step_m, max(peak, 1e-3))
+        """Integrate the FOH controls from ``start``, all substeps at once.
+
+        With acceleration and steering rate linear in time, speed and steering angle are
+        exact quadratics of time within each interval (their values where intervals meet
+        follow by a cumulative sum). Each interval is cut into substeps of at most
+        ``step_m`` of travel and ``MAX_TURN_PER_SAMPLE`` of heading. The heading rate
+        ``v tan(steer) / L`` is integrated by Simpson's rule on each substep (and by the
+        quadratic through the substep's ends and midpoint up to its midpoint); x and y
+        integrate ``v cos(heading)``, ``v sin(heading)`` by Simpson's rule (error
+        O(h^5) per substep, like RK4). No Python loop.
+        """
+        start = np.asarray(start, dtype=float)
+        k0, k1 = layout.interval_start, layout.interval_end
+        dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)  # (M,) s
+        a0, da = U[k0, 0], U[k1, 0] - U[k0, 0]
+        w0, dw = U[k0, 1], U[k1, 1] - U[k0, 1]
+        # speed and steering where each interval starts: exact (trapezoidal) sums
+        v_start = start[3] + np.concatenate([[0.0], np.cumsum(dt * (a0 + da / 2))])
+        steer_start = start[4] + np.concatenate([[0.0], np.cumsum(dt * (w0 + dw / 2))])
+        v_start, steer_start = v_start[:-1], steer_start[:-1]
+        # substeps: a bound on |v| and on the heading rate within each interval
+        fastest = (np.maximum(np.abs(v_start), np.abs(v_start + dt * (a0 + da / 2)))
+                   + dt * (np.abs(a0) + np.abs(da)) / 2)
+        sharpest = np.tan(np.minimum(
+            np.maximum(np.abs(steer_start), np.abs(steer_start + dt * (w0 + dw / 2)))
+            + dt * (np.abs(w0) + np.abs(dw)) / 2, 1.5)) / self.wheelbase
+        n = np.maximum(1, np.ceil(np.maximum(fastest * dt / step_m, fastest * sharpest * dt
+                                             / MAX_TURN_PER_SAMPLE))).astype(int)
+        j = np.repeat(np.arange(len(k0)), n)  # the interval of each substep
+        n_j = n[j]
+        i = np.arange(len(j)) - np.repeat(np.cumsum(n) - n, n)  # substep within its interval
+        L = self.wheelbase
+
+        def at(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """Speed, steering and heading rate at fraction ``lam`` of each substep's
+            interval."""
+            tt = lam * dt[j]
+            v = v_start[j] + tt * (a0[j] + lam * da[j] / 2)
+            steer = steer_start[j] + tt * (w0[j] + lam * dw[j] / 2)
+            return v, steer, v * np.tan(steer) / L
+
+        h = dt[j] / n_j
+        lam_a, lam_m, lam_b = i / n_j, (i + 0.5) / n_j, (i + 1) / n_j
+        (va, _, ra), (vm, _, rm), (vb, steer_b, rb) = at(lam_a), at(lam_m), at(lam_b)
+        heading_b = start[2] + np.cumsum(h / 6 * (ra + 4 * rm + rb))
+        heading_a = np.concatenate([[start[2]], heading_b[:-1]])
+        heading_m = heading_a + h / 24 * (5 * ra + 8 * rm - rb)
+        x = start[0] + np.cumsum(h / 6 * (va * np.cos(heading_a) + 4 * vm * np.cos(heading_m)
+                                          + vb * np.cos(heading_b)))
+        y = start[1] + np.cumsum(h / 6 * (va * np.sin(heading_a) + 4 * vm * np.sin(heading_m)
+                                          + vb * np.sin(heading_b)))
+        return Samples(
+            t=np.concatenate([[0.0], np.cumsum(h)]),
+            states=np.vstack([start[None], np.column_stack([x, y, heading_b, vb, steer_b])]),
+            controls=np.vstack([U[:1], np.column_stack([a0[j] + lam_b * da[j],
+                                                        w0[j] + lam_b * dw[j]])]),
+            section=np.concatenate([[0], layout.interval_section[j]]).astype(int),
+        )
 
     def speed(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
         return states[:, 3]
 
     def curvature(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
         return np.tan(states[:, 4]) / self.wheelbase
+
+
+#: ``PlannerSettings.model``: ``"auto"`` chooses by the vehicle (see :func:`car_model`).
+MODEL_CHOICES = ("auto", "kinematic", "rate_limited")
+
+
+def car_model(choice: str, vehicle: Vehicle, obstacle_form: str = "keepout") -> CarModel:
+    """The car model of a planning call.
+
+    ``"auto"``: :class:`RateLimitedCar` whenever ``vehicle.max_steer_rate`` is set (a real
+    car's steering takes time), else :class:`KinematicCar`; the paper's trigger
+    (``obstacle_form="paper_trigger"``, the paper's scene and model) stays kinematic.
+
+    Raises:
+        ValueError: ``choice`` is not one of :data:`MODEL_CHOICES`.
+    """
+    if choice not in MODEL_CHOICES:
+        raise ValueError(f"model must be one of {MODEL_CHOICES}, got {choice!r}")
+    if choice == "auto":
+        limited = vehicle.max_steer_rate is not None and obstacle_form != "paper_trigger"
+        choice = "rate_limited" if limited else "kinematic"
+    return RateLimitedCar(vehicle.wheelbase) if choice == "rate_limited" else KinematicCar()

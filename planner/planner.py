@@ -25,7 +25,9 @@ from planner.backend import SubproblemSolver
 from planner.constraints import KeepOutZones, PaperReverseTrigger, WorkspaceBounds, body_points
 from planner.constraints.rows import RowProvider
 from planner.discretisation import Layout
-from planner.model import KinematicCar
+from planner.lifting import lift_guess
+from planner.limits import check_limits
+from planner.model import CarModel, RateLimitedCar, car_model
 from planner.result import Plan, Timings, count_cusps, resimulate
 from planner.scvx import ScvxResult, run_scvx, safety_net_reason
 from planner.settings import MAX_NODES_PER_SECTION, PlannerSettings
@@ -66,7 +68,6 @@ class Planner:
 
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
-        self.model = KinematicCar()
         self._solvers: dict[tuple[str, str], SubproblemSolver] = {}
 
     def _solver(self, settings: PlannerSettings) -> SubproblemSolver:
@@ -127,8 +128,9 @@ class Planner:
                     PaperReverseTrigger(margin=margin)]
         return [KeepOutZones(scenario, margin, settings.obstacle_slots)]
 
-    def _solve(self, scenario: Scenario, settings: PlannerSettings, guess: Guess,
-               margin: float, deadline: float, cold: bool) -> tuple[ScvxResult, Layout, float]:
+    def _solve(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
+               guess: Guess, margin: float, deadline: float,
+               cold: bool) -> tuple[ScvxResult, Layout, float]:
         """One SCvx run from ``guess``; also the seconds spent compiling (cvxpy only)."""
         layout = Layout(len(guess.directions), settings.nodes_per_section)
         providers = self._providers(scenario, settings, margin)
@@ -136,10 +138,10 @@ class Planner:
         box = scenario.bounds or _box_around(scenario, guess)
         nominal = max(float(np.mean(guess.sigma)), 0.5)
         setup = SubproblemSetup.for_guess(
-            self.model, layout, vehicle, box, np.array(scenario.start), guess.goal,
+            model, layout, vehicle, box, np.array(scenario.start), guess.goal,
             guess.directions, nominal, settings.max_duration_s, settings.weights,
             settings.trust_norm, settings.steer_continuous, settings.prune_rows)
-        X, U = setup.bounds.clip(guess.X, guess.U)
+        X, U = setup.clip(guess.X, guess.U, guess.sigma)
         solver = self._solver(settings)
         built = solver.build_s
         result = run_scvx(setup, solver, providers, X, U, guess.sigma, settings, deadline,
@@ -149,6 +151,7 @@ class Planner:
     def _plan_attempts(self, scenario: Scenario, settings: PlannerSettings, t_start: float,
                        deadline: float) -> Plan:
         checker = CollisionChecker(scenario)
+        model = car_model(settings.model, scenario.vehicle, settings.obstacle_form)
         layout = Layout(settings.sections, settings.nodes_per_section)
         best: Plan | None = None
         attempts = 0
@@ -165,20 +168,22 @@ class Planner:
                 if nodes != settings.nodes_per_section:
                     current = settings.with_(nodes_per_section=nodes)
                     guess = _refine(guess.X, guess.U, guess.sigma, guess, nodes)
+            guess = _for_model(model, guess, scenario)
             for repair in range(settings.repair_attempts + 1):
                 if repair and time.perf_counter() > deadline:
                     fired = True
                     break
                 attempts += 1
                 cold = init == "linear" and repair == 0
-                result, lay, build_s = self._solve(scenario, current, guess, margin, deadline, cold)
+                result, lay, build_s = self._solve(model, scenario, current, guess, margin,
+                                                   deadline, cold)
                 totals["build"] += build_s
                 for r in result.iterations:
                     totals["assembly"] += r.assembly_s
                     totals["disc"] += r.discretise_s
                     totals["solve"] += r.solve_s
-                plan = self._finish(scenario, current, result, lay, guess, init, checker,
-                                    attempts, totals, t_start)
+                plan = self._finish(model, scenario, current, result, lay, guess, init,
+                                    checker, attempts, totals, t_start)
                 log.info("attempt %d (%s, directions %s): %s — %s", attempts, init,
                          guess.directions, plan.status, plan.reason)
                 if plan.status != "collision":
@@ -210,22 +215,31 @@ class Planner:
                                   f" ({best.reason})")
         return best
 
-    def _finish(self, scenario, settings, result: ScvxResult, layout: Layout, guess: Guess,
-                init: str, checker: CollisionChecker, attempts: int, totals, t_start) -> Plan:
-        traj = resimulate(self.model, layout, np.array(scenario.start), result.U, result.sigma,
-                          scenario, settings.dense_step_m)
+    def _finish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
+                result: ScvxResult, layout: Layout, guess: Guess, init: str,
+                checker: CollisionChecker, attempts: int, totals: dict[str, float],
+                t_start: float) -> Plan:
+        traj = resimulate(model, layout, _start_state(model, scenario, result.X), result.U,
+                          result.sigma, scenario, settings.dense_step_m)
         poses = traj.poses
         collides = checker.collides(poses)
         clearance = float(np.min(checker.clearance(poses)))
         end = poses[-1]
         goal_error = float(np.hypot(end[0] - scenario.goal[0], end[1] - scenario.goal[1]))
         heading_error = float(abs(wrap_angle(end[2] - scenario.goal[2])))
+        limits = check_limits(traj.t, traj.v, traj.steer, scenario.vehicle)
+        broken = [name for name in limits.violations if name in model.limits_kept]
         status, reason = result.status, result.reason
         if status == "converged" and collides.any():
             status = "collision"
             first = int(np.argmax(collides))
             reason = (f"nodes are clear but the dense re-simulation collides at t = "
                       f"{traj.t[first]:.2f} s ({int(collides.sum())} samples)")
+        elif status == "converged" and broken:
+            status = "limit_violation"
+            reason = ("nodes are within the limits but the dense re-simulation exceeds "
+                      + ", ".join(f"{name} ({getattr(limits, name):.3g} > "
+                                  f"{getattr(scenario.vehicle, name):.3g})" for name in broken))
         lengths = np.hypot(np.diff(traj.x), np.diff(traj.y))
         return Plan(
             status=status, reason=reason, scenario_name=scenario.name,
@@ -236,11 +250,30 @@ class Planner:
             path_length_m=float(lengths.sum()), cusps=count_cusps(traj),
             min_clearance_m=clearance, collision_free=not bool(collides.any()),
             goal_error_m=goal_error, goal_heading_error_rad=heading_error,
+            model=model.name, limits=limits,
         )
 
 
+def _start_state(model: CarModel, scenario: Scenario, X: np.ndarray) -> np.ndarray:
+    """The state the dense re-simulation starts from: the scenario's start pose, the
+    model's resting entries at exactly zero, any other state as the first node has it."""
+    start = np.array(X[0], dtype=float)
+    start[:3] = scenario.start
+    for kind, index in (*model.rest, *model.rest_at_start):
+        if kind == "x":
+            start[index] = 0.0
+    return start
+
+
+def _for_model(model: CarModel, guess: Guess, scenario: Scenario) -> Guess:
+    """A warm start (always the kinematic car's) in ``model``'s states and controls."""
+    if isinstance(model, RateLimitedCar) and guess.X.shape[1] == 3:
+        return lift_guess(guess, scenario.vehicle)
+    return guess
+
+
 def _rank(plan: Plan) -> tuple[int, float]:
-    order = {"converged": 3, "collision": 2}
+    order = {"converged": 3, "collision": 2, "limit_violation": 2}
     last = plan.iterations[-1] if plan.iterations else None
     return order.get(plan.status, 0), -(last.defect + last.violation) if last else -math.inf
 

@@ -12,11 +12,12 @@ from park_env.kinematics import CUSP_MIN_TRAVEL_M, steer_from_curvature
 from park_env.kinematics import count_cusps as kinematics_count_cusps
 from park_env.scenario import Scenario
 from planner.discretisation import Layout
+from planner.limits import LimitReport
 from planner.model import POSE, CarModel
 from planner.scvx import IterationRecord
 
 STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "solver_error",
-            "bad_input", "collision")
+            "bad_input", "collision", "limit_violation")
 
 
 @dataclass(frozen=True)
@@ -61,8 +62,13 @@ class Timings:
 class Plan:
     """What a planning call returns (see README for the JSON form).
 
-    ``status`` is one of STATUSES; ``reason`` says why in words. Node arrays are empty
-    for a plan refused before optimisation (status ``"bad_input"``).
+    ``status`` is one of STATUSES; ``reason`` says why in words. ``"collision"``: the
+    nodes are clear but the dense trajectory is not; ``"limit_violation"``: the nodes
+    keep the vehicle's limits (those of :attr:`model`) but the dense trajectory does not.
+    Node arrays are empty for a plan refused before optimisation (status
+    ``"bad_input"``); their columns are the model's states and controls
+    (:mod:`planner.model`). ``limits`` measures the dense trajectory against every
+    limit of the vehicle, kept by the model or not (``None`` without a trajectory).
     """
 
     status: str
@@ -83,6 +89,8 @@ class Plan:
     collision_free: bool = False
     goal_error_m: float = math.nan
     goal_heading_error_rad: float = math.nan
+    model: str = ""
+    limits: LimitReport | None = None
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -113,6 +121,8 @@ class Plan:
             "goal_error_m": num(self.goal_error_m),
             "goal_heading_error_rad": num(self.goal_heading_error_rad),
             "directions": list(self.directions),
+            "model": self.model,
+            "limits": self.limits.to_dict() if self.limits is not None else None,
             "nodes": {"x": self.X.tolist(), "u": self.U.tolist(), "sigma": self.sigma.tolist()},
             "iteration_log": [vars(r) for r in self.iterations],
             "trajectory": self.trajectory.to_dict() if self.trajectory is not None else None,
@@ -123,15 +133,20 @@ def resimulate(
     model: CarModel, layout: Layout, start: np.ndarray, U: np.ndarray, sigma: np.ndarray,
     scenario: Scenario, step_m: float,
 ) -> Trajectory:
-    """The dense trajectory of the controls, re-simulated with the nonlinear model."""
+    """The dense trajectory of the controls, re-simulated with the nonlinear model from
+    the state ``start`` (n_x,). The steering angle is the model's ``"steer"`` state where
+    it has one, else the angle of the path's curvature."""
     samples = model.rollout(layout, start, U, sigma, step_m)
     x, y, heading = samples.states[:, POSE].T
     curvature = model.curvature(samples.states, samples.controls)
+    if "steer" in model.state_names:
+        steer = samples.states[:, model.state_names.index("steer")]
+    else:
+        steer = np.asarray(steer_from_curvature(curvature, scenario.vehicle))
     return Trajectory(
         t=samples.t, x=x, y=y, heading=heading,
         v=model.speed(samples.states, samples.controls),
-        steer=np.asarray(steer_from_curvature(curvature, scenario.vehicle)),
-        curvature=curvature, section=samples.section,
+        steer=steer, curvature=curvature, section=samples.section,
     )
 
 

@@ -10,6 +10,7 @@ Backend = Literal["direct", "cvxpy"]
 Solver = Literal["clarabel", "qoco", "ecos"]
 TrustNorm = Literal["l1", "inf"]
 ObstacleForm = Literal["keepout", "paper_trigger"]
+ModelChoice = Literal["auto", "kinematic", "rate_limited"]
 
 
 #: Most sections and nodes per section a plan may have: far beyond any manoeuvre (a
@@ -93,6 +94,11 @@ class PlannerSettings:
             region keeps from binding (exact: the optimum is the same; fewer rows).
         obstacle_form: ``"keepout"`` (compound-trigger keep-out zones of any polygon) or
             ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only).
+        model: the car model (:mod:`planner.model`): ``"kinematic"`` (speed and
+            curvature as controls, no acceleration or steering-rate limit),
+            ``"rate_limited"`` (speed and steering as states, acceleration and steering
+            rate as bounded controls), or ``"auto"``: rate-limited whenever the vehicle
+            has a ``max_steer_rate``, except with the paper's trigger.
         weights: cost weights; trust_region: the radius schedule.
         max_iterations: SCvx iterations per attempt (no converged plan of the 200-seed
             bench needed more than 21; an attempt still going at 30 is crawling in a
@@ -134,6 +140,7 @@ class PlannerSettings:
     trust_norm: TrustNorm = "l1"
     prune_rows: bool = True
     obstacle_form: ObstacleForm = "keepout"
+    model: ModelChoice = "auto"
     weights: CostWeights = field(default_factory=CostWeights)
     trust_region: TrustRegion = field(default_factory=TrustRegion)
     max_iterations: int = 30
@@ -168,7 +175,8 @@ class PlannerSettings:
             raise ValueError(f"init must be 'linear' or 'rs', got {self.init!r}")
         for name, allowed in (("backend", ("direct", "cvxpy")),
                               ("solver", ("clarabel", "qoco", "ecos")),
-                              ("trust_norm", ("l1", "inf"))):
+                              ("trust_norm", ("l1", "inf")),
+                              ("model", ("auto", "kinematic", "rate_limited"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if not self.time_budget_s > 0:  # also refuses NaN

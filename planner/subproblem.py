@@ -5,9 +5,11 @@ Around a reference ``(X, U, sigma)`` the subproblem is the SOCP
     minimise    w_d sum(sigma) + w_nu ||nu||_1 + w_j sum_sections ||dU||_2
                 + w_l sum ||dP||_2 + w_b sum(buffer)
     subject to  x_{k+1} = A x_k + Bm u_k + Bp u_{k+1} + S sigma + z + nu   (FOH dynamics)
-                start and goal poses, rest at both ends, continuity at joins,
+                start and goal poses, rest at both ends (and at the start), continuity
+                at joins,
                 box bounds on states, controls and durations,
                 G [pose_a, pose_b] + buffer >= e                            (path rows)
+                lo <= x_i +- c u_j <= hi   (state bounds between nodes, BoundRows)
                 ||step of each node|| <= trust radius                        (l1 or l-inf)
 
 in scaled variables ``x = Dx x_hat + Cx`` (the car model chooses the scales).
@@ -39,6 +41,37 @@ class SubproblemError(RuntimeError):
     """The convex solver failed or returned no usable point."""
 
 
+#: The rows of :class:`BoundRows` take ``c`` as this many half intervals of the
+#: reference: above 1, so that they still suffice when the step lengthens the sections.
+BETWEEN_NODES_FACTOR = 1.1
+
+
+@dataclass(frozen=True)
+class BoundRows:
+    """Rows that keep a state within its bounds between nodes, where its rate (a control,
+    first-order hold) changes: ``gx[k, r] * x[k, state[r]] + gu[k, r] * u[k, control[r]]
+    >= e[k, r]`` at every node k.
+
+    Between nodes k and k+1 a state whose rate is linear in time peaks at most
+    ``dt * |rate_k| / 2`` beyond its value at node k (and likewise from node k+1), so
+    ``lo <= x_k +- c u_k <= hi`` with ``c >= dt / 2`` keeps it within ``[lo, hi]`` all
+    along: four rows per node and pair. ``c`` is taken from the reference's section
+    durations (:data:`BETWEEN_NODES_FACTOR`).
+
+    Attributes: state, control (R,) column indices; gx, gu, e (N, R).
+    """
+
+    state: np.ndarray
+    control: np.ndarray
+    gx: np.ndarray
+    gu: np.ndarray
+    e: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return len(self.state)
+
+
 @dataclass(frozen=True)
 class ConvexSubproblem:
     """One subproblem in scaled variables (hat quantities; see the module docstring).
@@ -47,7 +80,9 @@ class ConvexSubproblem:
         layout: sections and nodes; n_x, n_u: state and control sizes.
         A, Bm, Bp, S, z: the scaled FOH model of every interval (M, n_x, ...).
         start, goal: scaled start and goal poses (3,).
-        rest: ``("x" | "u", index)`` entries that are zero at the first and last node.
+        rest: ``("x" | "u", index)`` entries that are zero at the first and last node;
+            rest_at_start: entries that are zero at the first node only.
+        bound_rows: scaled rows keeping states within bounds between nodes.
         join_controls: control indices continuous at joins (states always are).
         x_lo, x_hi (N, n_x), u_lo, u_hi (N, n_u), sigma_lo, sigma_hi (S,): scaled box
             bounds, ``inf`` where unconstrained.
@@ -72,11 +107,13 @@ class ConvexSubproblem:
     start: np.ndarray
     goal: np.ndarray
     rest: tuple[tuple[str, int], ...]
+    rest_at_start: tuple[tuple[str, int], ...]
     join_controls: tuple[int, ...]
     x_lo: np.ndarray
     x_hi: np.ndarray
     u_lo: np.ndarray
     u_hi: np.ndarray
+    bound_rows: BoundRows
     sigma_lo: np.ndarray
     sigma_hi: np.ndarray
     G: np.ndarray
@@ -194,11 +231,12 @@ class SubproblemSetup:
             Bp=disc.Bp * Du[None, None, :] / Dx[None, :, None],
             S=disc.S * sc.Ds / Dx, z=z,
             start=(self.start - Cx[POSE]) / Dx[POSE], goal=(self.goal - Cx[POSE]) / Dx[POSE],
-            rest=model.rest,
+            rest=model.rest, rest_at_start=model.rest_at_start,
             join_controls=tuple(model.join_controls)
             + (tuple(model.steer_join_controls) if self.steer_continuous else ()),
             x_lo=sc.scale_x(bounds.x_lo), x_hi=sc.scale_x(bounds.x_hi),
             u_lo=sc.scale_u(bounds.u_lo), u_hi=sc.scale_u(bounds.u_hi),
+            bound_rows=self._scaled(self.bound_rows(sigma)),
             sigma_lo=np.full(S, self.sigma_bounds[0] / sc.Ds),
             sigma_hi=np.full(S, self.sigma_bounds[1] / sc.Ds),
             G=rows.G * pose_D, e=rows.e - rows.G @ pose_C,
@@ -209,6 +247,61 @@ class SubproblemSetup:
                                 w.length * float(Dx[0]), w.buffer),
             prune=self.prune,
         )
+
+    def _half_intervals(self, sigma: np.ndarray) -> np.ndarray:
+        """``c`` of :class:`BoundRows` at every node (s)."""
+        dt = sigma[self.layout.node_section] / (self.layout.nodes_per_section - 1)
+        return BETWEEN_NODES_FACTOR * dt / 2
+
+    def bound_rows(self, sigma: np.ndarray) -> BoundRows:
+        """The rows of :class:`BoundRows` (physical units) for the model's
+        ``held_between_nodes`` pairs, with the section durations ``sigma`` (s)."""
+        pairs = [(i, j) for i, j in self.model.held_between_nodes
+                 if np.all(np.isfinite(self.bounds.x_lo[:, i]))
+                 and np.all(np.isfinite(self.bounds.x_hi[:, i]))]
+        N = self.layout.nodes
+        c = self._half_intervals(sigma)
+        gx, gu, e, state, control = [], [], [], [], []
+        for i, j in pairs:
+            lo, hi = self.bounds.x_lo[:, i], self.bounds.x_hi[:, i]
+            for sign_x, sign_u, bound in ((-1, -1, -hi), (-1, 1, -hi), (1, 1, lo), (1, -1, lo)):
+                gx.append(np.full(N, float(sign_x)))
+                gu.append(sign_u * c)
+                e.append(bound)
+                state.append(i)
+                control.append(j)
+        if not pairs:
+            empty = np.zeros((N, 0))
+            return BoundRows(np.zeros(0, int), np.zeros(0, int), empty, empty, empty)
+        return BoundRows(np.array(state), np.array(control), np.stack(gx, 1), np.stack(gu, 1),
+                         np.stack(e, 1))
+
+    def _scaled(self, rows: BoundRows) -> BoundRows:
+        sc = self.scaling
+        s, c = rows.state, rows.control
+        return BoundRows(s, c, rows.gx * sc.Dx[s], rows.gu * sc.Du[c],
+                         rows.e - rows.gx * sc.Cx[s] - rows.gu * sc.Cu[c])
+
+    def clip(self, X: np.ndarray, U: np.ndarray,
+             sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A guess moved inside the box bounds and the :class:`BoundRows` (a reference
+        outside them cannot be converged to): each held state is pulled in by ``c`` times
+        its rate, and a rate too large for any state is cut first."""
+        X, U = self.bounds.clip(X, U)
+        c = self._half_intervals(sigma)
+        for i, j in self.model.held_between_nodes:
+            lo, hi = self.bounds.x_lo[:, i], self.bounds.x_hi[:, i]
+            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+                continue
+            reach = np.minimum(c * np.abs(U[:, j]), (hi - lo) / 2)
+            U[:, j] = np.sign(U[:, j]) * reach / np.maximum(c, 1e-12)
+            # the two nodes of a join are one state: pulled in alike
+            K = self.layout.nodes_per_section
+            ends = np.arange(1, self.layout.sections) * K
+            pulled = np.maximum(reach[ends - 1], reach[ends])
+            reach[ends - 1] = reach[ends] = pulled
+            X[:, i] = np.clip(X[:, i], lo + reach, hi - reach)
+        return X, U
 
     def unscaled(self, point: ScaledPoint) -> SubproblemSolution:
         """The solver's point in physical units, with the penalties taken off its cost."""

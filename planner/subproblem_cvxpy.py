@@ -30,16 +30,21 @@ class Shape:
     n_u: int
     rows_per_interval: int
     rest: tuple[tuple[str, int], ...]
+    rest_at_start: tuple[tuple[str, int], ...]
     join_controls: tuple[int, ...]
     trust_norm: str
     finite: tuple[bytes, ...]
+    held: tuple[tuple[int, int], ...]
 
     @classmethod
     def of(cls, sub: ConvexSubproblem) -> Shape:
         finite = tuple(np.packbits(np.isfinite(b)).tobytes() + bytes(str(b.shape), "ascii")
                        for b in (sub.x_lo, sub.x_hi, sub.u_lo, sub.u_hi))
         return cls(sub.layout.sections, sub.layout.nodes_per_section, sub.n_x, sub.n_u,
-                   sub.rows_per_interval, sub.rest, sub.join_controls, sub.trust_norm, finite)
+                   sub.rows_per_interval, sub.rest, sub.rest_at_start, sub.join_controls,
+                   sub.trust_norm, finite,
+                   tuple(zip(sub.bound_rows.state.tolist(), sub.bound_rows.control.tolist(),
+                             strict=True)))
 
 
 class CvxpySubproblem:
@@ -97,6 +102,8 @@ class CvxpySubproblem:
         for kind, index in sub.rest:
             var = Xh if kind == "x" else Uh
             cons += [var[0, index] == 0, var[N - 1, index] == 0]
+        for kind, index in sub.rest_at_start:
+            cons.append((Xh if kind == "x" else Uh)[0, index] == 0)
         if S > 1:
             ends = [s * K + K - 1 for s in range(S - 1)]
             starts = [s * K for s in range(1, S)]
@@ -112,6 +119,12 @@ class CvxpySubproblem:
                 entries = cp.vec(var, order="C")[np.flatnonzero(mask.ravel())]
                 cons.append(entries >= bound if lower else entries <= bound)
         cons += [sh >= self.sigma_lo, sh <= self.sigma_hi, buf >= 0]
+        # states within their bounds between nodes
+        held = sub.bound_rows
+        self.held = [tuple(P(N, name=f"{name}{r}") for name in ("held_gx", "held_gu", "held_e"))
+                     for r in range(held.count)]
+        for (gx, gu, e), i, j in zip(self.held, held.state, held.control, strict=True):
+            cons.append(cp.multiply(gx, Xh[:, int(i)]) + cp.multiply(gu, Uh[:, int(j)]) >= e)
         # path rows over both nodes of each interval, with a virtual buffer per interval
         if R:
             rep = np.repeat(np.arange(Q), R)
@@ -161,6 +174,9 @@ class CvxpySubproblem:
                                   strict=True):
             p.value = bound[mask]
         self.sigma_lo.value, self.sigma_hi.value = sub.sigma_lo, sub.sigma_hi
+        rows = sub.bound_rows
+        for r, (gx, gu, e) in enumerate(self.held):
+            gx.value, gu.value, e.value = rows.gx[:, r], rows.gu[:, r], rows.e[:, r]
         if sub.rows_per_interval:
             self.G.value = sub.G.reshape(-1, 6)
             self.e.value = sub.e.reshape(-1)

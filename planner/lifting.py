@@ -1,0 +1,138 @@
+"""Lifting a kinematic warm start to the rate-limited car.
+
+Every warm start (:mod:`planner.warm_start`) is a :class:`~planner.warm_start.Guess` of
+the kinematic car: poses X (N, 3), controls U (N, 2) = [speed m/s, curvature 1/m] and
+section durations sigma (s). :func:`lift_guess` turns it into a guess of
+:class:`~planner.model.RateLimitedCar`: states [x, y, heading, v, steer], controls
+[a, omega], on the same path, re-timed so that speed and steering change no faster than
+the vehicle allows.
+
+Each section is re-timed along its path (arc length s from its nodes):
+
+1. **Steering at a standstill.** The car stands where the section starts and turns the
+   wheels from the angle the previous section ended with (0 at the start of the
+   manoeuvre: a car standing with straight wheels) to the angle the path starts with.
+   This costs time, not distance; going from straight wheels to full lock takes
+   ``max_steer / max_steer_rate`` seconds.
+2. **Driving.** A speed profile along s, the usual forward-backward pass of a
+   time-optimal path parametrisation: from rest to rest, at most ``cruise`` m/s, at most
+   the acceleration limit, and slow enough where the path's steering angle changes that
+   the steering rate stays within its limit (``v <= omega_max * ds / |d steer|``).
+
+The section's duration is the time this takes; its nodes are placed at equal times along
+the profile (the planner's nodes are equally spaced in time within a section), their
+poses interpolated on the path, and the controls are the rates of the node speeds and
+steering angles. The limits used are ``LIFT_FRACTION`` of the vehicle's, which leaves the
+optimiser room inside its bounds. The lifted guess is not dynamically exact (SCvx makes
+it so); it is on the path and within the limits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from park_env.vehicle import Vehicle
+from planner.warm_start import Guess
+
+#: Fraction of the vehicle's speed, acceleration and steering-rate limits the lifted
+#: guess uses (the cruise speed is this fraction of ``max_speed``).
+LIFT_FRACTION = 0.8
+#: Shortest duration (s) of a lifted section: one that neither moves nor steers.
+MIN_SECTION_S = 0.1
+
+
+def lift_guess(guess: Guess, vehicle: Vehicle, nodes_per_section: int | None = None) -> Guess:
+    """The rate-limited car's guess on the path of the kinematic ``guess`` (see the module
+    docstring), with ``nodes_per_section`` nodes a section (default: as many as the
+    guess has).
+
+    Raises:
+        ValueError: the guess is not a kinematic one (X (N, 3), U (N, 2)), or its nodes
+            do not split evenly into its sections.
+    """
+    S = len(guess.directions)
+    N = len(guess.X)
+    if guess.X.ndim != 2 or guess.X.shape[1] != 3 or guess.U.shape != (N, 2):
+        raise ValueError(f"lift_guess needs a kinematic guess, X (N, 3) and U (N, 2); got "
+                         f"X {guess.X.shape}, U {guess.U.shape}")
+    if S == 0 or N % S or N // S < 2:
+        raise ValueError(f"{N} nodes do not split into {S} sections of at least 2 nodes")
+    K_in = N // S
+    K = K_in if nodes_per_section is None else int(nodes_per_section)
+    if K < 2:
+        raise ValueError(f"nodes_per_section must be at least 2, got {nodes_per_section!r}")
+    rate = vehicle.max_steer_rate
+    omega = LIFT_FRACTION * rate if rate is not None else math.inf
+    accel = LIFT_FRACTION * vehicle.max_acceleration
+    cruise = LIFT_FRACTION * vehicle.max_speed
+    steer_in = 0.0  # the car starts standing with straight wheels
+    Xs, Us, sigma = [], [], []
+    for i, d in enumerate(guess.directions):
+        rows = slice(i * K_in, (i + 1) * K_in)
+        steer_path = np.clip(np.arctan(guess.U[rows, 1] * vehicle.wheelbase),
+                             -vehicle.max_steer, vehicle.max_steer)
+        X, U, duration = _lift_section(guess.X[rows], steer_path, d, steer_in, K, cruise,
+                                       accel, omega)
+        Xs.append(X)
+        Us.append(U)
+        sigma.append(duration)
+        steer_in = float(X[-1, 4])
+    return Guess(np.concatenate(Xs), np.concatenate(Us), np.array(sigma), guess.directions,
+                 guess.goal)
+
+
+def _lift_section(poses: np.ndarray, steer_path: np.ndarray, direction: int, steer_in: float,
+                  K: int, cruise: float, accel: float,
+                  omega: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """One section: node states (K, 5), controls (K, 2) and duration (s)."""
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
+    ds = np.diff(s)
+    # speed caps at the path's nodes: cruise, and the steering rate on each side
+    cap = np.full(len(s), cruise)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        piece = np.where(np.abs(np.diff(steer_path)) > 1e-12,
+                         omega * ds / np.abs(np.diff(steer_path)), np.inf)
+    cap[:-1] = np.minimum(cap[:-1], piece)
+    cap[1:] = np.minimum(cap[1:], piece)
+    v = cap.copy()
+    v[0] = v[-1] = 0.0
+    for j in range(len(s) - 1):  # forward: accelerate at most ``accel``
+        v[j + 1] = min(v[j + 1], math.sqrt(v[j] ** 2 + 2 * accel * ds[j]))
+    for j in range(len(s) - 2, -1, -1):  # backward: brake at most ``accel``
+        v[j] = min(v[j], math.sqrt(v[j + 1] ** 2 + 2 * accel * ds[j]))
+    # time of each piece at constant acceleration; a piece driven at (near) zero speed
+    # takes as long as its steering needs
+    dt = np.zeros(len(ds))
+    moving = v[:-1] + v[1:] > 1e-9
+    dt[moving] = 2 * ds[moving] / (v[:-1] + v[1:])[moving]
+    if math.isfinite(omega):
+        dt = np.maximum(dt, np.abs(np.diff(steer_path)) / omega)
+    # the standstill steering first: a piece of zero length
+    stand = abs(steer_path[0] - steer_in) / omega if math.isfinite(omega) else 0.0
+    t = np.concatenate([[0.0], stand + np.concatenate([[0.0], np.cumsum(dt)])])
+    s_at = np.concatenate([[0.0], s])
+    v_at = np.concatenate([[0.0], v])
+    steer_at = np.concatenate([[steer_in], steer_path])
+    duration = max(float(t[-1]), MIN_SECTION_S)
+    t_nodes = np.linspace(0.0, duration, K)
+    # arc length at the node times: exact for constant acceleration within each piece
+    j = np.clip(np.searchsorted(t, t_nodes, side="right") - 1, 0, len(t) - 2)
+    span = np.diff(t)[j]
+    tau = t_nodes - t[j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(span > 1e-12, (v_at[j + 1] - v_at[j]) / span, 0.0)
+        frac = np.where(span > 1e-12, np.clip(tau / span, 0.0, 1.0), 1.0)
+    tau = np.minimum(tau, span)
+    s_nodes = np.clip(s_at[j] + v_at[j] * tau + 0.5 * a * tau ** 2, 0.0, s[-1])
+    v_nodes = v_at[j] + a * tau
+    steer_nodes = steer_at[j] + frac * (steer_at[j + 1] - steer_at[j])
+    if s[-1] > 1e-9:
+        pose_nodes = np.stack([np.interp(s_nodes, s, poses[:, c]) for c in range(3)], axis=1)
+    else:
+        pose_nodes = np.repeat(poses[:1], K, axis=0)
+    X = np.column_stack([pose_nodes, direction * v_nodes, steer_nodes])
+    dt_node = duration / (K - 1)
+    U = np.column_stack([np.gradient(X[:, 3], dt_node), np.gradient(X[:, 4], dt_node)])
+    return X, U, duration
