@@ -153,6 +153,19 @@ def binding_rows(sub: ConvexSubproblem) -> np.ndarray:
     return ~sub.prune | (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9)
 
 
+def binding_bound_rows(sub: ConvexSubproblem) -> np.ndarray:
+    """Which rows of ``sub.bound_rows`` (N, R) can bind inside the trust region: as
+    :func:`binding_rows`, a row over one state and one control of a node changes by at
+    most ``radius * max(|gx|, |gu|)`` in the l1 region, ``radius * (|gx| + |gu|)`` in
+    the l-inf box."""
+    held = sub.bound_rows
+    slack = (held.gx * sub.X_ref[:, held.state] + held.gu * sub.U_ref[:, held.control]
+             - held.e)
+    gx, gu = np.abs(held.gx), np.abs(held.gu)
+    reach = np.maximum(gx, gu) if sub.trust_norm == "l1" else gx + gu
+    return ~sub.prune | (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9)
+
+
 def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     """The cone program of ``sub`` and where its variables sit (see the module docstring)."""
     layout = sub.layout
@@ -230,9 +243,10 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     # states within their bounds between nodes (rows over one state and one control)
     held = sub.bound_rows
     if held.count:
-        cols = np.stack([X[:, held.state], U[:, held.control]], axis=2).reshape(-1, 2)
-        vals = np.stack([held.gx, held.gu], axis=2).reshape(-1, 2)
-        nonneg.add(cols, vals, -held.e.reshape(-1))
+        k, r = np.nonzero(binding_bound_rows(sub))
+        cols = np.stack([X[k, held.state[r]], U[k, held.control[r]]], axis=1)
+        vals = np.stack([held.gx[k, r], held.gu[k, r]], axis=1)
+        nonneg.add(cols, vals, -held.e[k, r])
     nonneg.add(np.concatenate([nu_p.ravel(), nu_m.ravel()]))
     if buf is not None:
         nonneg.add(buf)

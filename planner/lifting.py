@@ -20,9 +20,12 @@ Each section is re-timed along its path (arc length s from its nodes):
    the steering rate stays within its limit (``v <= omega_max * ds / |d steer|``).
 
 The section's duration is the time this takes; its nodes are placed at equal times along
-the profile (the planner's nodes are equally spaced in time within a section), their
-poses interpolated on the path, and the controls are the rates of the node speeds and
-steering angles. The limits used are ``LIFT_FRACTION`` of the vehicle's, which leaves the
+the profile (the planner's nodes are equally spaced in time within a section). The
+controls at a node are the profile's mean rates over the half steps either side of it,
+and the node speeds and steering angles their first-order-hold integrals (so these two
+states carry no dynamics defect; the speed is shifted to end exactly at rest); the node
+poses are interpolated on the path at the distance that speed travels. The limits used
+are ``LIFT_FRACTION`` of the vehicle's, which leaves the
 optimiser room inside its bounds. The lifted guess is not dynamically exact (SCvx makes
 it so); it is on the path and within the limits.
 """
@@ -112,27 +115,50 @@ def _lift_section(poses: np.ndarray, steer_path: np.ndarray, direction: int, ste
     # the standstill steering first: a piece of zero length
     stand = abs(steer_path[0] - steer_in) / omega if math.isfinite(omega) else 0.0
     t = np.concatenate([[0.0], stand + np.concatenate([[0.0], np.cumsum(dt)])])
-    s_at = np.concatenate([[0.0], s])
     v_at = np.concatenate([[0.0], v])
     steer_at = np.concatenate([[steer_in], steer_path])
     duration = max(float(t[-1]), MIN_SECTION_S)
+
+    def profile(when: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Speed and steering of the profile at times ``when`` (s), at rest with the end
+        steering outside ``[0, duration]``."""
+        when = np.clip(when, 0.0, t[-1])
+        j = np.clip(np.searchsorted(t, when, side="right") - 1, 0, len(t) - 2)
+        span = np.diff(t)[j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(span > 1e-12, np.clip((when - t[j]) / span, 0.0, 1.0), 1.0)
+        return (v_at[j] + frac * (v_at[j + 1] - v_at[j]),
+                steer_at[j] + frac * (steer_at[j + 1] - steer_at[j]))
+
+    # controls: the profile's mean rates over the half steps either side of each node;
+    # node speeds and steering angles: their first-order-hold integrals, so that these
+    # two states carry no defect (the speed shifted to end at rest exactly)
+    step = duration / (K - 1)
     t_nodes = np.linspace(0.0, duration, K)
-    # arc length at the node times: exact for constant acceleration within each piece
-    j = np.clip(np.searchsorted(t, t_nodes, side="right") - 1, 0, len(t) - 2)
-    span = np.diff(t)[j]
-    tau = t_nodes - t[j]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = np.where(span > 1e-12, (v_at[j + 1] - v_at[j]) / span, 0.0)
-        frac = np.where(span > 1e-12, np.clip(tau / span, 0.0, 1.0), 1.0)
-    tau = np.minimum(tau, span)
-    s_nodes = np.clip(s_at[j] + v_at[j] * tau + 0.5 * a * tau ** 2, 0.0, s[-1])
-    v_nodes = v_at[j] + a * tau
-    steer_nodes = steer_at[j] + frac * (steer_at[j + 1] - steer_at[j])
-    if s[-1] > 1e-9:
+    v_late, steer_late = profile(t_nodes + step / 2)
+    v_early, steer_early = profile(t_nodes - step / 2)
+    v_early[0] = 0.0
+    v_late[-1] = 0.0
+    accel_nodes = (v_late - v_early) / step
+    omega_nodes = (steer_late - steer_early) / step
+
+    def integral(rate: np.ndarray, first: float) -> np.ndarray:
+        return first + np.concatenate([[0.0], np.cumsum(step * (rate[1:] + rate[:-1]) / 2)])
+
+    v_nodes = integral(accel_nodes, 0.0)
+    accel_nodes = accel_nodes - v_nodes[-1] / duration
+    v_nodes = integral(accel_nodes, 0.0)
+    steer_nodes = integral(omega_nodes, steer_in)
+    # arc length: the exact integral of the quadratic speed between nodes, scaled to the
+    # path's length
+    travelled = np.concatenate([[0.0], np.cumsum(
+        step * (v_nodes[1:] + v_nodes[:-1]) / 2
+        + step ** 2 * (accel_nodes[:-1] - accel_nodes[1:]) / 12)])
+    if s[-1] > 1e-9 and travelled[-1] > 1e-9:
+        s_nodes = np.clip(travelled * s[-1] / travelled[-1], 0.0, s[-1])
         pose_nodes = np.stack([np.interp(s_nodes, s, poses[:, c]) for c in range(3)], axis=1)
     else:
         pose_nodes = np.repeat(poses[:1], K, axis=0)
     X = np.column_stack([pose_nodes, direction * v_nodes, steer_nodes])
-    dt_node = duration / (K - 1)
-    U = np.column_stack([np.gradient(X[:, 3], dt_node), np.gradient(X[:, 4], dt_node)])
+    U = np.column_stack([direction * accel_nodes, omega_nodes])
     return X, U, duration

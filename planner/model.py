@@ -329,8 +329,12 @@ class RateLimitedCar:
     steer_join_controls = ()
     limits_kept = ("max_speed", "max_acceleration", "max_steer", "max_steer_rate")
     # the steering angle would overshoot full lock between nodes where the steering rate
-    # changes sign; the speed is not held (its limit is far from binding in a parking
-    # manoeuvre, and the dense check reports it if ever it is broken)
+    # changes sign. The speed is not held: its limit is far from binding in a parking
+    # manoeuvre (the dense check reports it if ever it is broken), and holding its gear
+    # bound (v >= 0 going forward) would force zero acceleration wherever the car
+    # stands, which made SCvx crawl (3/60 bay and kerb plans converged). Between nodes
+    # the speed may dip below zero by a few cm/s next to a stop (at most 0.025 m/s over
+    # 60 bay and kerb plans: a millimetre of creep).
     held_between_nodes = ((4, 1),)
     n_x = 5
     n_u = 2

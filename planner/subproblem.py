@@ -285,22 +285,16 @@ class SubproblemSetup:
     def clip(self, X: np.ndarray, U: np.ndarray,
              sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A guess moved inside the box bounds and the :class:`BoundRows` (a reference
-        outside them cannot be converged to): each held state is pulled in by ``c`` times
-        its rate, and a rate too large for any state is cut first."""
+        outside them cannot be converged to): where a held state is too near its bound
+        for its rate, the rate is cut (the states stay, so joins and rests still hold)."""
         X, U = self.bounds.clip(X, U)
         c = self._half_intervals(sigma)
         for i, j in self.model.held_between_nodes:
             lo, hi = self.bounds.x_lo[:, i], self.bounds.x_hi[:, i]
             if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
                 continue
-            reach = np.minimum(c * np.abs(U[:, j]), (hi - lo) / 2)
-            U[:, j] = np.sign(U[:, j]) * reach / np.maximum(c, 1e-12)
-            # the two nodes of a join are one state: pulled in alike
-            K = self.layout.nodes_per_section
-            ends = np.arange(1, self.layout.sections) * K
-            pulled = np.maximum(reach[ends - 1], reach[ends])
-            reach[ends - 1] = reach[ends] = pulled
-            X[:, i] = np.clip(X[:, i], lo + reach, hi - reach)
+            room = np.minimum(hi - X[:, i], X[:, i] - lo)
+            U[:, j] = np.clip(U[:, j], -room / c, room / c)
         return X, U
 
     def unscaled(self, point: ScaledPoint) -> SubproblemSolution:

@@ -11,6 +11,7 @@ import pytest
 from park_env.vehicle import TPCAP_CAR
 from planner.backend import SubproblemSolver
 from planner.discretisation import Layout, discretise
+from planner.lifting import lift_guess
 from planner.model import KinematicCar, RateLimitedCar, integrate_foh
 from planner.scvx import evaluate, run_scvx
 from planner.settings import PlannerSettings
@@ -63,24 +64,20 @@ def test_the_general_rollout_matches_the_kinematic_closed_form() -> None:
 
 def rate_limited_problem():
     """A free query for the TPCAP car: the kinematic Reeds-Shepp guess, lifted to the
-    rate-limited car's states (speed, steering) and controls (their rates), slowed down."""
+    rate-limited car's states (speed, steering) and controls (their rates)."""
     from planner.subproblem import SubproblemSetup
 
     start, goal = np.array([0.0, 0.0, 0.0]), np.array([6.0, 4.0, 1.0])
-    guess = reeds_shepp_guess(Layout(3, 16), start, goal, CAR.min_turning_radius,
-                              CAR.max_speed)
+    guess = lift_guess(reeds_shepp_guess(Layout(3, 16), start, goal, CAR.min_turning_radius,
+                                         CAR.max_speed), CAR)
     layout = Layout(len(guess.directions), 16)
     model = RateLimitedCar(CAR.wheelbase)
-    sigma = 3 * guess.sigma
-    X = np.column_stack([guess.X, guess.U[:, 0] / 3, np.arctan(guess.U[:, 1] * CAR.wheelbase)])
-    dt = np.repeat(sigma / (layout.nodes_per_section - 1), layout.nodes_per_section)
-    U = np.diff(X[:, 3:], axis=0, append=X[-1:, 3:]) / dt[:, None]
     settings = PlannerSettings(max_iterations=60)
     setup = SubproblemSetup.for_guess(model, layout, CAR, (-5, -5, 12, 12), start, guess.goal,
-                                      guess.directions, float(np.mean(sigma)), 60.0,
+                                      guess.directions, float(np.mean(guess.sigma)), 60.0,
                                       settings.weights)
-    X, U = setup.bounds.clip(X, U)
-    return setup, settings, X, U, sigma
+    X, U = setup.clip(guess.X, guess.U, guess.sigma)
+    return setup, settings, X, U, guess.sigma
 
 
 def test_a_rate_limited_car_plans_within_its_limits() -> None:

@@ -20,7 +20,7 @@ from park_env.scenario import Scenario
 from park_env.scenes import make_scene
 from planner import Plan, Planner, PlannerSettings
 from planner.discretisation import Layout
-from planner.model import KinematicCar
+from planner.model import car_model
 
 SCENES = ("paper_reverse", "paper_parallel", "bay")
 TRAJECTORY_KEYS = ("t", "x", "y", "heading", "v", "steer")
@@ -70,14 +70,16 @@ def check_converged_plan(plan: Plan, name: str) -> None:
     assert chord.max() <= 0.1
     travel = 0.5 * (np.abs(traj.v[1:]) + np.abs(traj.v[:-1])) * dt
     assert travel.max() <= 0.1 + 1e-9
-    # the car is at rest at both ends
-    assert traj.v[0] == pytest.approx(0.0, abs=1e-6) and traj.v[-1] == pytest.approx(0.0, abs=1e-6)
+    # the car is at rest at both ends (the rate-limited car's speed is a state: its
+    # re-simulated end is as close to rest as the end check demands)
+    rest = 1e-6 if plan.model == "kinematic" else PlannerSettings().end_tolerance_m
+    assert traj.v[0] == pytest.approx(0.0, abs=1e-6) and traj.v[-1] == pytest.approx(0.0, abs=rest)
     # speeds and steering within the vehicle's limits; each section in its own gear
     vehicle = scene.vehicle
     assert np.abs(traj.v).max() <= vehicle.max_speed + 1e-6
     assert np.abs(traj.steer).max() <= vehicle.max_steer + 1e-6
     directions = np.array(plan.directions)[traj.section]
-    assert np.all(traj.v * directions >= -1e-6)
+    assert np.all(traj.v * directions >= -max(rest, 1e-6))
     assert plan.path_length_m == pytest.approx(chord.sum())
 
 
@@ -116,16 +118,19 @@ def test_dense_trajectory_is_resimulated_from_the_controls(plans, name) -> None:
     plan = plans[name]
     layout = layout_of(plan)
     K = layout.nodes_per_section
-    x = np.array(make_scene(name).start, dtype=float)
+    scene = make_scene(name)
+    model = car_model(plan.model, scene.vehicle)
+    x = np.zeros(model.n_x)  # at rest, wheels straight
+    x[:3] = scene.start
     for k, s in zip(layout.interval_start, layout.interval_section, strict=True):
         u0, u1, sg = plan.U[k], plan.U[k + 1], plan.sigma[s]
 
         def rhs(tau, x, u0=u0, u1=u1, sg=sg):
             lam = tau * (K - 1)
-            return sg * KinematicCar().dynamics(x[None], ((1 - lam) * u0 + lam * u1)[None])[0]
+            return sg * model.dynamics(x[None], ((1 - lam) * u0 + lam * u1)[None])[0]
 
         x = solve_ivp(rhs, (0.0, 1.0 / (K - 1)), x, rtol=1e-10, atol=1e-10).y[:, -1]
-    np.testing.assert_allclose(plan.trajectory.poses[-1], x, atol=1e-3)
+    np.testing.assert_allclose(plan.trajectory.poses[-1], x[:3], atol=1e-3)
     assert plan.trajectory.t[-1] == pytest.approx(plan.sigma.sum())
 
 
