@@ -19,6 +19,7 @@ from tqdm import tqdm
 from park_env.scenario import Scenario, ScenarioError
 from park_env.scenario_io import load_scenario
 from park_env.scenes import SCENES, make_scene
+from planner.model import MODEL_CHOICES
 from planner.planner import Planner
 from planner.result import Plan
 from planner.settings import PlannerSettings
@@ -104,11 +105,20 @@ def _unique_names(specs: list[str]) -> list[str]:
     return names
 
 
+def _limits_text(plan: Plan) -> str:
+    """The limit check in a few words: ``within limits`` or what is exceeded."""
+    if plan.limits is None:
+        return "limits not checked"
+    if plan.limits.ok:
+        return "within the vehicle's limits"
+    return "exceeds " + ", ".join(plan.limits.violations)
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
         settings = PlannerSettings(init=args.init, backend=args.backend, solver=args.solver,
                                    sections=args.sections, nodes_per_section=args.nodes,
-                                   time_budget_s=args.time_budget)
+                                   time_budget_s=args.time_budget, model=args.model)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -143,9 +153,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if failed:
             print(f"error: {failed}", file=sys.stderr)
             return 2
-        print(f"{plan.scenario_name}: {plan.status} ({plan.reason}); {len(plan.iterations)} "
-              f"iterations, {plan.timings.total_s * 1e3:.0f} ms, {plan.path_length_m:.2f} m, "
-              f"{plan.cusps} cusps -> {out}")
+        print(f"{plan.scenario_name}: {plan.status} ({plan.reason}); {plan.model or '-'} "
+              f"model, {len(plan.iterations)} iterations, {plan.timings.total_s * 1e3:.0f} ms, "
+              f"{plan.path_length_m:.2f} m, {plan.cusps} cusps, {_limits_text(plan)} -> {out}")
         return 0 if plan.converged else 1
 
     try:
@@ -166,7 +176,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                         "iterations": len(plan.iterations),
                         "planning_time_s": plan.timings.total_s,
                         "path_length_m": length if math.isfinite(length) else None,
-                        "cusps": plan.cusps})
+                        "cusps": plan.cusps, "model": plan.model,
+                        "limits_ok": plan.limits.ok if plan.limits is not None else None})
     path = out / "summary.json"
     failed = _failure(path, _write_atomic, path, json.dumps(summary, indent=2))
     ok = sum(s["status"] == "converged" for s in summary)
@@ -199,6 +210,11 @@ def main(argv: list[str] | None = None) -> int:
                    "cvxpy: the cvxpy specification (compiles per problem shape)")
     p.add_argument("--solver", choices=("clarabel", "qoco", "ecos"), default=defaults.solver,
                    help="conic solver of the subproblems")
+    p.add_argument("--model", choices=MODEL_CHOICES, default=defaults.model,
+                   help="car model: kinematic (speed and curvature as controls), "
+                   "rate_limited (acceleration and steering rate as controls, within the "
+                   "vehicle's limits), auto (rate_limited when the vehicle has a "
+                   "max_steer_rate)")
     p.add_argument("--sections", type=int, default=defaults.sections,
                    help="curve sections (cusps happen where they join)")
     p.add_argument("--nodes", type=int, default=defaults.nodes_per_section,

@@ -184,8 +184,9 @@ class Planner:
                     totals["solve"] += r.solve_s
                 plan = self._finish(model, scenario, current, result, lay, guess, init,
                                     checker, attempts, totals, t_start)
-                log.info("attempt %d (%s, directions %s): %s — %s", attempts, init,
-                         guess.directions, plan.status, plan.reason)
+                log.info("attempt %d (%s, directions %s, %s car, %d nodes a section): %s — %s",
+                         attempts, init, guess.directions, model.name,
+                         lay.nodes_per_section, plan.status, plan.reason)
                 if plan.status != "collision":
                     break
                 if time.perf_counter() > deadline:
@@ -266,7 +267,13 @@ def _start_state(model: CarModel, scenario: Scenario, X: np.ndarray) -> np.ndarr
 
 
 def _for_model(model: CarModel, guess: Guess, scenario: Scenario) -> Guess:
-    """A warm start (always the kinematic car's) in ``model``'s states and controls."""
+    """A warm start (always the kinematic car's, X (N, 3)) in ``model``'s states and
+    controls, with as many nodes.
+
+    The lifted guess is re-timed, so its nodes bunch where the car is slow or stands to
+    steer and spread where it cruises. Choosing the node count from the largest step
+    instead of the mean (no collision repairs in 60 bay and kerb plans instead of 11)
+    cost more time in the larger subproblems than the repairs do: the count stays."""
     if isinstance(model, RateLimitedCar) and guess.X.shape[1] == 3:
         return lift_guess(guess, scenario.vehicle)
     return guess
