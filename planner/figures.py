@@ -7,7 +7,9 @@
 each with the paper's initialisation (straight lines, zero controls); and beyond the
 paper, the whole car planned into
 5. a perpendicular bay between parked cars and
-6. a parallel gap at a kerb, with the Reeds-Shepp warm start.
+6. a parallel gap at a kerb, with the Reeds-Shepp warm start and the car model the
+   vehicle calls for (the TPCAP car: rate-limited), each with its speed and steering
+   against the vehicle's limits.
 """
 
 from __future__ import annotations
@@ -82,11 +84,15 @@ def main(args) -> int:
         plan = warm.plan(scene)
         plan_figure(scene, plan, footprints_every=12).savefig(
             out / f"{number}_{name}_whole_car.png", dpi=120)
+        controls_figure(plan, f"{name}: speed and steering ({plan.model} car; dashed: the "
+                        "vehicle's limits)", scene.vehicle).savefig(
+            out / f"{number}_{name}_controls.png", dpi=120)
         report[f"{name}_whole_car"] = plan.to_dict()
     plt.close("all")
 
     summary = {k: {f: v[f] for f in ("status", "iterations", "planning_time_s", "path_length_m",
-                                      "cusps", "min_clearance_m")} for k, v in report.items()}
+                                      "cusps", "min_clearance_m", "model", "limits")}
+               for k, v in report.items()}
     (out / "figures.json").write_text(json.dumps(summary, indent=2))
     for name, s in summary.items():
         print(f"{name:14s} {s['status']:10s} {s['iterations']:3d} it  "

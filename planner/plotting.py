@@ -13,6 +13,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from park_env.kinematics import footprint_corners  # noqa: E402
 from park_env.scenario import Scenario  # noqa: E402
+from park_env.vehicle import Vehicle  # noqa: E402
 from planner.result import Plan  # noqa: E402
 
 SECTION_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -64,26 +65,49 @@ def plan_figure(scenario: Scenario, plan: Plan, reference: np.ndarray | None = N
     draw_plan(ax, scenario, plan, footprints_every)
     built = (f" incl. {plan.timings.build_s * 1e3:.0f} ms building the subproblem"
              if plan.timings.build_s > 0 else "")
-    ax.set_title(title or f"{scenario.name}: {plan.status}, {plan.path_length_m:.2f} m, "
-                 f"{plan.cusps} cusps, {plan.timings.total_s * 1e3:.0f} ms{built}")
+    limits = ""
+    if plan.limits is not None:
+        limits = (", within limits" if plan.limits.ok
+                  else f", exceeds {', '.join(plan.limits.violations)}")
+    ax.set_title(title or f"{scenario.name}: {plan.status} ({plan.model or '-'} car), "
+                 f"{plan.path_length_m:.2f} m, {plan.cusps} cusps, "
+                 f"{plan.timings.total_s * 1e3:.0f} ms{built}{limits}", fontsize=9)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     return fig
 
 
-def controls_figure(plan: Plan, title: str = "control signals") -> Figure:
-    """Speed and steering angle against time, coloured by section."""
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+def controls_figure(plan: Plan, title: str = "control signals",
+                    vehicle: Vehicle | None = None) -> Figure:
+    """Speed, steering angle and steering rate against time, coloured by section; with a
+    ``vehicle``, its limits dashed."""
+    fig, (top, middle, bottom) = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
     traj = plan.trajectory
     if traj is not None:
+        dt = np.diff(traj.t)
+        moving = dt > 1e-9
+        rate = np.full(len(dt), np.nan)
+        rate[moving] = np.diff(traj.steer)[moving] / dt[moving]
+        middle_t = 0.5 * (traj.t[1:] + traj.t[:-1])
         for sec in np.unique(traj.section):
             mask = traj.section == sec
             colour = SECTION_COLOURS[sec % len(SECTION_COLOURS)]
             top.plot(traj.t[mask], traj.v[mask], color=colour, label=f"section {sec + 1}")
-            bottom.plot(traj.t[mask], np.degrees(traj.steer[mask]), color=colour)
+            middle.plot(traj.t[mask], np.degrees(traj.steer[mask]), color=colour)
+            inside = mask[1:] & mask[:-1]
+            bottom.plot(middle_t[inside], np.degrees(rate[inside]), color=colour)
+    if vehicle is not None:
+        limits = ((top, vehicle.max_speed), (middle, np.degrees(vehicle.max_steer)),
+                  (bottom, None if vehicle.max_steer_rate is None
+                   else np.degrees(vehicle.max_steer_rate)))
+        for ax, limit in limits:
+            if limit is not None:
+                for sign in (1, -1):
+                    ax.axhline(sign * limit, color="0.3", lw=0.8, ls="--")
     top.axhline(0.0, color="0.5", lw=0.5)
     top.set_ylabel("speed [m/s]")
-    bottom.set_ylabel("steering [deg]")
+    middle.set_ylabel("steering [deg]")
+    bottom.set_ylabel("steering rate [deg/s]")
     bottom.set_xlabel("time [s]")
     top.legend(fontsize=7)
     top.set_title(title)
