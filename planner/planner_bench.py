@@ -1,7 +1,9 @@
 """``python -m planner bench``: timing and quality over seeded scenes.
 
 Each suite plans the same seeded scenes with one setting. Reported per suite: success
-(converged, collision-free on the dense re-simulation, ending within 1 cm of the goal),
+(converged, collision-free on the dense re-simulation, ending within 1 cm of the goal;
+converged also means within the limits the car model keeps), the share of successful
+plans within all the vehicle's limits (speed, acceleration, steering, steering rate),
 the planning time **cold** (a fresh ``Planner`` for the scene) and **warm** (the
 worker's ``Planner`` that has planned other scenes before), median and p95, each
 iteration split into assembly, solve, discretisation and the rest, iterations, cusps,
@@ -97,6 +99,10 @@ SUITES = (
     Suite("parallel_paper_rs", "paper_parallel", "paper parallel parking, Reeds-Shepp"),
     Suite("bay_rs", "bay", "perpendicular bay between parked cars, whole car"),
     Suite("parallel_kerb_rs", "parallel", "parallel gap 1.35-1.6 car lengths, whole car"),
+    Suite("bay_rs_kinematic", "bay", "bay_rs with the kinematic car (no acceleration or "
+          "steering-rate limit)", {"model": "kinematic"}),
+    Suite("parallel_kerb_rs_kinematic", "parallel", "parallel_kerb_rs with the kinematic car",
+          {"model": "kinematic"}),
     Suite("free_rs", "free", "obstacle-free queries, TPCAP car"),
     # references on the first seeds of the same scenes: the cvxpy backend, other solvers,
     # and the l-inf trust region
@@ -130,6 +136,9 @@ def _plan_row(suite: Suite, seed: int, plan, scenario: Scenario) -> dict:
         "cusps": plan.cusps, "path_length_m": plan.path_length_m, "rs_length_m": rs,
         "length_ratio": plan.path_length_m / rs if rs > 0 else math.nan,
         "goal_error_m": plan.goal_error_m, "min_clearance_m": plan.min_clearance_m,
+        "model": plan.model,
+        "limits_ok": bool(plan.limits is not None and plan.limits.ok),
+        "limit_violations": list(plan.limits.violations) if plan.limits is not None else [],
     }
 
 
@@ -198,6 +207,7 @@ def summarise(rows: list[dict]) -> dict:
         "max_goal_error_mm": float(max(r["goal_error_m"] for r in ok) * 1e3) if ok else math.nan,
         "converged_colliding": sum(r["status"] == "converged" and not r["collision_free"]
                                    for r in rows),
+        "within_limits": sum(r["limits_ok"] for r in ok) / len(ok) if ok else math.nan,
         "cold_differs_from_warm": sum(not r["identical"] for r in rows),
         "statuses": {s: sum(r["status"] == s for r in rows) for s in {r["status"] for r in rows}},
     }
@@ -228,7 +238,7 @@ def fresh_process_times(scenes: tuple[str, ...], seeds: int) -> list[dict]:
 def _table(summary: dict[str, dict]) -> str:
     head = ("| suite | cases | success | cold median / p95 ms | warm median / p95 ms | "
             "ms per iteration: assembly / solve / discretise / rest | iterations | cusps | "
-            "length / RS |\n|---|---|---|---|---|---|---|---|---|\n")
+            "length / RS | within limits |\n|---|---|---|---|---|---|---|---|---|---|\n")
     lines = []
     for name, s in summary.items():
         it = s["iteration_ms"]
@@ -238,7 +248,7 @@ def _table(summary: dict[str, dict]) -> str:
             f"{s['warm_median_ms']:.0f} / {s['warm_p95_ms']:.0f} | "
             f"{it['assembly']:.2f} / {it['solve']:.2f} / {it['discretise']:.2f} / "
             f"{it['rest']:.2f} | {s['median_iterations']:.0f} | {s['median_cusps']:.0f} | "
-            f"{s['median_length_ratio']:.4f} |")
+            f"{s['median_length_ratio']:.4f} | {100 * s['within_limits']:.0f} % |")
     return head + "\n".join(lines) + "\n"
 
 
