@@ -21,13 +21,14 @@ Each section is re-timed along its path (arc length s from its nodes):
 
 The section's duration is the time this takes; its nodes are placed at equal times along
 the profile (the planner's nodes are equally spaced in time within a section). The
-controls at a node are the profile's mean rates over the half steps either side of it,
-and the node speeds and steering angles their first-order-hold integrals (so these two
-states carry no dynamics defect; the speed is shifted to end exactly at rest); the node
-poses are interpolated on the path at the distance that speed travels. The limits used
-are ``LIFT_FRACTION`` of the vehicle's, which leaves the
-optimiser room inside its bounds. The lifted guess is not dynamically exact (SCvx makes
-it so); it is on the path and within the limits.
+controls at a node are the profile's mean rates over the half steps either side of it
+(one side at the section's ends), and the node speeds and steering angles are their
+first-order-hold integrals: these two states carry no dynamics defect, and they are the
+profile's values averaged over the half steps either side of each node, so within the
+limits and at rest at the ends. The node poses are interpolated on the path at the
+distance that speed travels. The limits used are ``LIFT_FRACTION`` of the vehicle's,
+which leaves the optimiser room inside its bounds. The lifted guess is not dynamically
+exact (SCvx makes it so); it is on the path and within the limits.
 """
 
 from __future__ import annotations
@@ -130,24 +131,23 @@ def _lift_section(poses: np.ndarray, steer_path: np.ndarray, direction: int, ste
         return (v_at[j] + frac * (v_at[j + 1] - v_at[j]),
                 steer_at[j] + frac * (steer_at[j + 1] - steer_at[j]))
 
-    # controls: the profile's mean rates over the half steps either side of each node;
-    # node speeds and steering angles: their first-order-hold integrals, so that these
-    # two states carry no defect (the speed shifted to end at rest exactly)
+    # controls: the profile's mean rates over the half steps either side of each node
+    # (one side at the section's ends); node speeds and steering angles: their
+    # first-order-hold integrals, so that these two states carry no defect. The sums
+    # telescope: node k gets the mean of the profile half a step either side of it, and
+    # the last node the profile's end (at rest, the path's last steering angle).
     step = duration / (K - 1)
     t_nodes = np.linspace(0.0, duration, K)
-    v_late, steer_late = profile(t_nodes + step / 2)
-    v_early, steer_early = profile(t_nodes - step / 2)
-    v_early[0] = 0.0
-    v_late[-1] = 0.0
-    accel_nodes = (v_late - v_early) / step
-    omega_nodes = (steer_late - steer_early) / step
+    late, early = np.minimum(t_nodes + step / 2, duration), np.maximum(t_nodes - step / 2, 0.0)
+    (v_late, steer_late), (v_early, steer_early) = profile(late), profile(early)
+    accel_nodes = (v_late - v_early) / (late - early)
+    omega_nodes = (steer_late - steer_early) / (late - early)
 
     def integral(rate: np.ndarray, first: float) -> np.ndarray:
         return first + np.concatenate([[0.0], np.cumsum(step * (rate[1:] + rate[:-1]) / 2)])
 
     v_nodes = integral(accel_nodes, 0.0)
-    accel_nodes = accel_nodes - v_nodes[-1] / duration
-    v_nodes = integral(accel_nodes, 0.0)
+    v_nodes[-1] = 0.0  # round-off
     steer_nodes = integral(omega_nodes, steer_in)
     # arc length: the exact integral of the quadratic speed between nodes, scaled to the
     # path's length
