@@ -144,6 +144,12 @@ class EnvAdapter(ABC):
         :class:`~agents.expert.tracking.TrackingController`); 0 for exact integration."""
         return 0.0
 
+    @property
+    def steer_rate(self) -> float | None:
+        """The rate (rad/s) at which the env turns the wheels towards the commanded angle,
+        or ``None`` where it sets them at once."""
+        return None
+
     def is_parked(self) -> bool:
         """The strict parking test (0.1 m, 3 deg, stopped) on the current state."""
         return strict_parking(self.state(), self.goal())
@@ -169,6 +175,11 @@ class ParkEnvAdapter(EnvAdapter):
     @property
     def vehicle(self) -> Vehicle:
         return self.unwrapped.vehicle
+
+    @property
+    def steer_rate(self) -> float | None:
+        u = self.unwrapped
+        return u.vehicle.max_steer_rate if u.config.steer_rate_limited else None
 
     def state(self) -> VehicleState:
         u = self.unwrapped

@@ -316,7 +316,8 @@ class ExpertPolicy:
             return False
         try:
             ep.tracker = TrackingController.from_plan(plan, adapter.vehicle, adapter.dt,
-                                                      self.tracker_settings, adapter.lead_time_s)
+                                                      self.tracker_settings, adapter.lead_time_s,
+                                                      adapter.steer_rate)
         except ValueError as error:
             self._give_up(f"plan cannot be tracked: {error}")
             return False

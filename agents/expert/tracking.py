@@ -53,6 +53,8 @@ from park_env.vehicle import Vehicle
 
 LateralLaw = Literal["lqr", "rear_feedback", "pure_pursuit"]
 LATERAL_LAWS: tuple[str, ...] = ("lqr", "rear_feedback", "pure_pursuit")
+PlanTiming = Literal["auto", "on", "off"]
+PLAN_TIMINGS: tuple[str, ...] = ("auto", "on", "off")
 
 
 @dataclass(frozen=True)
@@ -102,6 +104,13 @@ class TrackerSettings:
         stop_speed: speeds below this count as stopped (m/s).
         search_back_m / search_ahead_m: window of the nearest-point search along the
             segment around the last match (m); the window also grows with speed.
+        plan_timing: follow the plan's own timing as well as its path (see "Timing" in
+            the module doc): ``"auto"`` for plans of the rate-limited car (whose speed
+            and steering keep the vehicle's acceleration and steering-rate limits),
+            ``"on"``, or ``"off"``.
+        timing_lead_m: with plan timing, the plan's clock may run ahead of the car's
+            position by as much as the plan takes to cover this distance (m): the time
+            it stands or creeps there to turn the wheels.
     """
 
     lateral_law: LateralLaw = "lqr"
@@ -119,15 +128,22 @@ class TrackerSettings:
     stop_speed: float = 0.01
     search_back_m: float = 0.5
     search_ahead_m: float = 1.0
+    plan_timing: PlanTiming = "auto"
+    timing_lead_m: float = 0.05
 
     def __post_init__(self) -> None:
+        if self.plan_timing not in PLAN_TIMINGS:
+            raise ValueError(
+                f"plan_timing must be one of {PLAN_TIMINGS}, got {self.plan_timing!r}"
+            )
         if self.lateral_law not in LATERAL_LAWS:
             raise ValueError(
                 f"lateral_law must be one of {LATERAL_LAWS}, got {self.lateral_law!r}"
             )
         check_positive(self, ("bandwidth", "speed_fraction", "accel_fraction",
                               "lookahead_min_m", "cusp_tolerance_m", "goal_tolerance_m",
-                              "stop_speed", "search_back_m", "search_ahead_m"))
+                              "stop_speed", "search_back_m", "search_ahead_m",
+                              "timing_lead_m"))
         check_non_negative(self, ("damping", "lookahead_gain", "min_speed_fraction"))
         if self.lateral_law == "lqr" and self.damping < 1 / math.sqrt(2):
             raise ValueError(f"the LQR weights need damping >= 0.71, got {self.damping!r}")
@@ -147,6 +163,10 @@ class Segment:
         curvature: path curvature (1/m), ``heading' = direction * curvature`` per metre.
         speed: the plan's ``|v|`` (m/s), a guide for the cruise speed.
         direction: +1 forward, -1 reverse.
+        time: the plan's time at each sample (s), or ``None`` (a path without timing);
+            where the plan stands (turning the wheels) only its last sample is kept, so
+            the time jumps there.
+        steer: the plan's steering angle at each sample (rad), with ``time``.
     """
 
     s: np.ndarray
@@ -156,6 +176,8 @@ class Segment:
     curvature: np.ndarray
     speed: np.ndarray
     direction: int
+    time: np.ndarray | None = None
+    steer: np.ndarray | None = None
 
     @property
     def length(self) -> float:
@@ -209,6 +231,8 @@ class Reference:
         v: Sequence[float] | np.ndarray,
         curvature: Sequence[float] | np.ndarray | None = None,
         min_travel_m: float = 1e-3,
+        t: Sequence[float] | np.ndarray | None = None,
+        steer: Sequence[float] | np.ndarray | None = None,
     ) -> Reference:
         """Split dense samples of the rear-axle centre at the sign changes of ``v``.
 
@@ -221,6 +245,8 @@ class Reference:
                 when ``None``.
             min_travel_m: stretches shorter than this merge into their neighbours (the
                 segments to track; :attr:`cusps` counts gear changes as everywhere).
+            t, steer: the plan's time (s) and steering angle (rad) at each sample, both
+                or neither (see :attr:`Segment.time`).
 
         Raises:
             ValueError: fewer than two samples, non-finite values, or no motion.
@@ -238,6 +264,16 @@ class Reference:
             if len(K) != n:
                 raise ValueError("curvature must have one value per sample")
             arrays.append(K)
+        if (t is None) != (steer is None):
+            raise ValueError("t and steer go together: give both or neither")
+        timing = None
+        if t is not None:
+            timing = (np.asarray(t, dtype=float), np.asarray(steer, dtype=float))
+            if any(len(a) != n for a in timing):
+                raise ValueError("t and steer must have one value per sample")
+            if np.any(np.diff(timing[0]) < 0):
+                raise ValueError("t must not decrease")
+            arrays.extend(timing)
         if not all(np.all(np.isfinite(a)) for a in arrays):
             raise ValueError("reference samples contain NaN or inf")
 
@@ -283,7 +319,10 @@ class Reference:
         segments = []
         for g, i0, i1 in merged:
             idx = np.arange(i0, i1 + 2)  # samples i0 .. i1 + 1
-            keep = np.concatenate([[True], ds[i0:i1 + 1] > 1e-9])
+            if timing is None:  # of samples at one place, the first
+                keep = np.concatenate([[True], ds[i0:i1 + 1] > 1e-9])
+            else:  # the last: when the plan, its wheels turned, moves on
+                keep = np.concatenate([ds[i0:i1 + 1] > 1e-9, [True]])
             idx = idx[keep]
             if len(idx) < 2:
                 continue
@@ -297,16 +336,21 @@ class Reference:
             segments.append(Segment(
                 s=s, x=X[idx], y=Y[idx], heading=H[idx], curvature=kappa,
                 speed=np.abs(V[idx]), direction=g,
+                time=None if timing is None else timing[0][idx],
+                steer=None if timing is None else timing[1][idx],
             ))
         if not segments:
             raise ValueError("reference does not move far enough to track")
         return cls(tuple(segments))
 
     @classmethod
-    def from_trajectory(cls, trajectory) -> Reference:
-        """Build from a planner :class:`~planner.result.Trajectory` (dense, rear-axle)."""
+    def from_trajectory(cls, trajectory, timed: bool = False) -> Reference:
+        """Build from a planner :class:`~planner.result.Trajectory` (dense, rear-axle);
+        ``timed`` keeps the plan's times and steering angles too."""
         return cls.from_samples(trajectory.x, trajectory.y, trajectory.heading, trajectory.v,
-                                trajectory.curvature)
+                                trajectory.curvature,
+                                t=trajectory.t if timed else None,
+                                steer=trajectory.steer if timed else None)
 
     @classmethod
     def from_arcs(
@@ -401,6 +445,19 @@ def _lqr_gain(h: float, q_e: float, q_theta: float, r: float) -> tuple[float, fl
     return float(G[0, 0]), float(G[0, 1])
 
 
+def _ramp_command(mean: float, current: float, reach: float) -> float:
+    """The steering command (rad) whose ramp gives the wheel angle ``mean`` on average
+    over a step, from ``current``, in an env that turns the wheels towards the command
+    by at most ``reach`` (rad) a step and then holds: ``D = c - current`` with
+    ``|D| <= reach`` averages ``current + D - D |D| / (2 reach)``. A mean beyond
+    ``reach / 2`` away is out of reach; the whole step's ramp is commanded."""
+    wanted = mean - current
+    if abs(wanted) >= reach / 2:
+        return current + math.copysign(reach, wanted)
+    return current + math.copysign(reach - math.sqrt(reach * reach - 2 * reach * abs(wanted)),
+                                   wanted)
+
+
 @dataclass
 class _SegmentCursor:
     index: int = 0
@@ -423,6 +480,7 @@ class TrackingController:
         dt: float,
         settings: TrackerSettings | None = None,
         lead_time_s: float = 0.0,
+        steer_rate: float | None = None,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite positive number of seconds, got {dt!r}")
@@ -433,12 +491,21 @@ class TrackingController:
         if not (math.isfinite(lead_time_s) and lead_time_s >= 0):
             raise ValueError(f"lead_time_s must be a finite number >= 0, got {lead_time_s!r}")
         self.lead_time_s = float(lead_time_s)
+        if steer_rate is not None and not (math.isfinite(steer_rate) and steer_rate > 0):
+            raise ValueError(f"steer_rate must be None or a finite positive number of rad/s, "
+                             f"got {steer_rate!r}")
+        self.steer_rate = None if steer_rate is None else float(steer_rate)
         s = self.settings
         r_min = vehicle.min_turning_radius
         self._omega = s.bandwidth / r_min  # natural frequency per metre of travel (1/m)
         self._lookahead = s.lookahead_min_m * (r_min if s.lookahead_relative else 1.0)
         self._cap = s.speed_fraction * vehicle.max_speed
-        self._accel = s.accel_fraction * vehicle.max_acceleration
+        self._timed = s.plan_timing != "off" and all(
+            seg.time is not None for seg in reference.segments)
+        self._clock: tuple[int, float] | None = None  # (segment, plan time) with timing
+        # a timed plan's speed keeps the vehicle's acceleration limit: the stopping law
+        # may brake as hard as the plan does, so that the car keeps to its schedule
+        self._accel = (1.0 if self._timed else s.accel_fraction) * vehicle.max_acceleration
         self._cruise = tuple(self._cruise_speed(seg) for seg in reference.segments)
         self._cursor = _SegmentCursor()
         self.error = TrackingError()
@@ -449,12 +516,17 @@ class TrackingController:
     @classmethod
     def from_plan(cls, plan, vehicle: Vehicle, dt: float,
                   settings: TrackerSettings | None = None,
-                  lead_time_s: float = 0.0) -> TrackingController:
-        """A controller for a :class:`~planner.result.Plan` (its dense trajectory)."""
+                  lead_time_s: float = 0.0,
+                  steer_rate: float | None = None) -> TrackingController:
+        """A controller for a :class:`~planner.result.Plan` (its dense trajectory), with
+        the plan's timing where ``settings.plan_timing`` asks for it."""
         if plan.trajectory is None:
             raise ValueError(f"plan has no trajectory (status {plan.status!r}: {plan.reason})")
-        return cls(Reference.from_trajectory(plan.trajectory), vehicle, dt, settings,
-                   lead_time_s)
+        timing = (settings or TrackerSettings()).plan_timing
+        timed = timing == "on" or (timing == "auto"
+                                    and getattr(plan, "model", "") == "rate_limited")
+        return cls(Reference.from_trajectory(plan.trajectory, timed=timed), vehicle, dt,
+                   settings, lead_time_s, steer_rate)
 
     @property
     def last_steer(self) -> float:
@@ -471,6 +543,7 @@ class TrackingController:
         self._cursor = _SegmentCursor()
         self.error = TrackingError()
         self.finished = False
+        self._clock = None
 
     def command(self, state: VehicleState) -> TrackingCommand:
         """The acceleration (m/s^2) and steering (rad) for the next ``dt`` seconds."""
@@ -498,15 +571,30 @@ class TrackingController:
         if self.finished:
             return self._hold(state)
         target = self._target_speed(seg, error, state, last)
+        if self._timed:
+            target = math.copysign(min(abs(target), self._timed_speed(seg, error, state)),
+                                   target)
         accel = (target - state.speed) / self.dt
         a_max = self.vehicle.max_acceleration
         accel = min(a_max, max(-a_max, accel))
         v_end = state.speed + accel * self.dt
         travel = abs(self._step_distance(state.speed, v_end))  # distance of this step (m)
-        kappa = self._curvature(seg, error, state, travel, v_end)
+        L = self.vehicle.wheelbase
+        standing = abs(state.speed) <= self.settings.stop_speed and travel <= 1e-3
+        if self._timed and standing:
+            # the car stands: the wheels go where the plan's are (no motion to correct)
+            kappa = self._planned_curvature(seg, error, state, travel)
+        else:
+            kappa = self._curvature(seg, error, state, travel, v_end)
         k_max = self.vehicle.max_curvature
         kappa = min(k_max, max(-k_max, kappa))
-        steer = math.atan(kappa * self.vehicle.wheelbase)
+        steer = math.atan(kappa * L)
+        if self.steer_rate is not None and not standing:
+            # ``kappa`` is the curvature wanted over the step: the command that gives it
+            # as the mean of the wheels' ramp, which runs at the rate and then holds
+            steer = min(self.vehicle.max_steer, max(-self.vehicle.max_steer, _ramp_command(
+                steer, math.atan(state.curvature * L), self.steer_rate * self.dt)))
+            kappa = math.tan(steer) / L
         self._last_steer = steer
         return TrackingCommand(accel, steer, kappa, target)
 
@@ -555,6 +643,45 @@ class TrackingController:
         remaining = max(remaining, 0.0)
         v1 = min(self._cruise[self._cursor.index], self._brake_speed(remaining, max(v_along, 0.0)))
         return d * sign * v1
+
+    def _timed_speed(self, seg: Segment, error: TrackingError, state: VehicleState) -> float:
+        """The plan's speed (m/s) where its clock will be at the end of this step.
+
+        The clock advances by ``dt`` a step, but no farther than the plan's time
+        ``timing_lead_m`` ahead of the car's position and no less than its time at the
+        position. While the wheels are more than one step's steering (at the vehicle's
+        rate) away from the plan's, the clock waits and the car stops for them. Where
+        the plan stands to turn the wheels the car so waits for them, and where it
+        creeps the car creeps."""
+        assert seg.time is not None and seg.steer is not None
+        index = self._cursor.index
+        if self._clock is None or self._clock[0] != index:
+            self._clock = (index, float(seg.time[0]))
+        clock = self._clock[1]
+        here = float(np.interp(error.progress_m, seg.s, seg.time))
+        ahead = float(np.interp(error.progress_m + self.settings.timing_lead_m, seg.s,
+                                seg.time))
+        rate = self.vehicle.max_steer_rate
+        wheels = math.atan(state.curvature * self.vehicle.wheelbase)
+        # where the plan's wheels are now: at the car's place when it moves, at the clock
+        # when it stands (the plan may stand there turning them)
+        now = clock if abs(state.speed) <= self.settings.stop_speed else min(clock, here)
+        planned = float(np.interp(now, seg.time, seg.steer))
+        ready = rate is None or abs(wheels - planned) <= rate * self.dt + 1e-3
+        if not ready:  # wait for the wheels
+            self._clock = (index, max(clock, here))
+            return 0.0
+        clock = max(min(clock + self.dt, ahead), here)
+        self._clock = (index, clock)
+        return float(np.interp(clock, seg.time, seg.speed))
+
+    def _planned_curvature(self, seg: Segment, error: TrackingError, state: VehicleState,
+                           travel: float) -> float:
+        """The curvature (1/m) of the plan's steering at its clock (where it may stand
+        turning the wheels)."""
+        assert self._clock is not None and seg.time is not None and seg.steer is not None
+        return (math.tan(float(np.interp(self._clock[1], seg.time, seg.steer)))
+                / self.vehicle.wheelbase)
 
     def _hold(self, state: VehicleState) -> TrackingCommand:
         a_max = self.vehicle.max_acceleration
