@@ -31,6 +31,19 @@ segment is tracked by path (nearest point), not by time:
   The two feedback laws share the linearisation; ``lqr`` is the default for its
   step-length-aware gain and its prediction (the README's Agents section compares the
   three laws, measured).
+* **Timing** (plans of the rate-limited car, ``TrackerSettings.plan_timing``). Such a
+  plan stands or creeps where it turns the wheels, and slows where the steering must
+  change fast; its path alone does not say so. A plan clock runs with the car: it
+  advances ``dt`` a step, never behind the plan's time at the car's position nor more
+  than ``timing_lead_m`` of the plan's travel ahead of it, and the car's speed is capped
+  by the plan's at the clock. While the car stands its wheels go where the plan's are at
+  the clock; while they are more than one step's turn (at the vehicle's rate) from the
+  plan's, the clock waits and the car stops for them. The stopping law may then brake as
+  hard as the vehicle allows (the plan's speed keeps that limit).
+* **Rate-limited wheels** (``steer_rate``: an env that turns the wheels towards the
+  command at a bounded rate and then holds them, as park_env's ``steer_rate_limited``).
+  The wheels then lead a plan's smooth ramp when the command is its end value; the
+  command is chosen so that the wheels' ramp averages the wanted curvature over the step.
 
 The controller works in physical units (m/s^2 and rad); an adapter of
 :mod:`agents.expert.adapters` maps them to an env's normalised actions.
@@ -66,7 +79,8 @@ class VehicleState:
         heading: heading of the car body (rad).
         speed: signed speed of the rear-axle centre (m/s, negative when reversing).
         curvature: path curvature of the current steering (1/m); only needed with a
-            ``lead_time_s`` (see :class:`TrackingController`).
+            ``lead_time_s``, plan timing or a ``steer_rate`` (see
+            :class:`TrackingController`).
     """
 
     x: float
@@ -470,7 +484,8 @@ class TrackingController:
     Call :meth:`command` once per policy step with the current state; it returns a
     :class:`TrackingCommand` and updates :attr:`error`, :attr:`segment_index` and
     :attr:`finished`. The controller assumes the command is held for ``dt`` seconds and
-    that steering takes effect at once (as in park_env and highway-env).
+    that steering takes effect at once (as in park_env and highway-env), or, with
+    ``steer_rate`` (rad/s), that the env turns the wheels towards it at that rate.
     """
 
     def __init__(

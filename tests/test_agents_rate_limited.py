@@ -1,0 +1,101 @@
+"""The expert with a steering-rate-limited car: plans of the rate-limited model tracked by
+their timing, and steering commands for an env that turns the wheels at a bounded rate."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import park_env  # noqa: F401  (registers the ids)
+from agents.expert.adapters import make_adapter
+from agents.expert.policy import ExpertPolicy
+from agents.expert.tracking import (
+    Reference,
+    TrackerSettings,
+    TrackingController,
+    _ramp_command,
+)
+from park_env.scenes import make_scene
+from park_env.vehicle import TPCAP_CAR
+from planner import Planner, PlannerSettings
+
+
+@pytest.mark.parametrize("current, mean", [(0.0, 0.02), (0.3, 0.25), (-0.2, -0.2),
+                                           (0.1, 0.1 + 0.049)])
+def test_the_ramp_command_averages_the_wanted_angle(current, mean) -> None:
+    """An env that turns the wheels by at most ``reach`` a step and then holds them: the
+    command's ramp, integrated finely, averages the wanted angle."""
+    reach = 0.1
+    command = _ramp_command(mean, current, reach)
+    assert abs(command - current) <= reach + 1e-12
+    t = np.linspace(0.0, 1.0, 100_001)
+    wheels = current + np.clip(t * reach, 0.0, abs(command - current)) * np.sign(
+        command - current)
+    assert np.mean(wheels) == pytest.approx(mean, abs=1e-5)
+
+
+def test_a_mean_out_of_reach_gets_the_whole_ramp() -> None:
+    assert _ramp_command(0.5, 0.0, 0.1) == pytest.approx(0.1)
+    assert _ramp_command(-0.5, 0.2, 0.1) == pytest.approx(0.1)
+
+
+def test_plans_of_the_rate_limited_car_are_tracked_by_their_timing() -> None:
+    planner = Planner()
+    rate_limited = planner.plan(make_scene("bay"))
+    kinematic = planner.plan(make_scene("bay"), PlannerSettings(model="kinematic"))
+    timed = TrackingController.from_plan(rate_limited, TPCAP_CAR, 0.2)
+    assert all(seg.time is not None and seg.steer is not None
+               for seg in timed.reference.segments)
+    assert timed._timed
+    untimed = TrackingController.from_plan(kinematic, TPCAP_CAR, 0.2)
+    assert not untimed._timed and untimed.reference.segments[0].time is None
+    off = TrackingController.from_plan(rate_limited, TPCAP_CAR, 0.2,
+                                       TrackerSettings(plan_timing="off"))
+    assert not off._timed
+    # the plan turns its wheels from straight before it has moved a centimetre: seconds
+    # the path alone does not show
+    first = timed.reference.segments[0]
+    assert np.interp(0.01, first.s, first.time) > 1.0
+    assert abs(np.interp(0.01, first.s, first.steer)) > 0.5
+
+
+def test_timing_settings_and_samples_are_checked() -> None:
+    with pytest.raises(ValueError, match="plan_timing"):
+        TrackerSettings(plan_timing="sometimes")
+    with pytest.raises(ValueError, match="both or neither"):
+        Reference.from_samples([0, 1], [0, 0], [0, 0], [1, 1], t=[0, 1])
+    with pytest.raises(ValueError, match="must not decrease"):
+        Reference.from_samples([0, 1], [0, 0], [0, 0], [1, 1], t=[1, 0], steer=[0, 0])
+    with pytest.raises(ValueError, match="steer_rate"):
+        TrackingController(Reference.from_arcs((0, 0, 0), [(1.0, 0.0)]), TPCAP_CAR, 0.2,
+                           steer_rate=0.0)
+
+
+def test_the_park_env_adapter_knows_when_the_env_limits_the_steering_rate() -> None:
+    limited = gym.make("ParkEnv/Bay-v0", steer_rate_limited=True)
+    limited.reset(seed=0)
+    assert make_adapter(limited).steer_rate == TPCAP_CAR.max_steer_rate
+    free = gym.make("ParkEnv/Bay-v0")
+    free.reset(seed=0)
+    assert make_adapter(free).steer_rate is None
+
+
+@pytest.mark.parametrize("env_id, seed", [("ParkEnv/Bay-v0", 9), ("ParkEnv/Parallel-v0", 0)])
+def test_the_expert_parks_a_steer_rate_limited_car(env_id: str, seed: int) -> None:
+    """Bay seed 9 crashed before: the car drove off at once where the plan stands to turn
+    the wheels, and the env's wheels lead a ramp the tracker commanded as a jump."""
+    env = gym.make(env_id, steer_rate_limited=True, success_termination="none")
+    policy = ExpertPolicy(env)
+    obs, info = env.reset(seed=seed)
+    rate = TPCAP_CAR.max_steer_rate * env.unwrapped.config.policy_dt
+    steer = env.unwrapped.steer
+    for _ in range(300):
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        assert abs(env.unwrapped.steer - steer) <= rate + 1e-9  # the env's own limit
+        steer = env.unwrapped.steer
+        if terminated or truncated or (policy.done and abs(env.unwrapped.speed) < 0.05):
+            break
+    assert info["is_parked"] and not info["crashed"], policy.info
+    assert policy.plan.model == "rate_limited" and policy.plan.limits.ok
+    assert policy.info.replans == 0
