@@ -154,15 +154,22 @@ def binding_rows(sub: ConvexSubproblem) -> np.ndarray:
 
 
 def binding_bound_rows(sub: ConvexSubproblem) -> np.ndarray:
-    """Which rows of ``sub.bound_rows`` (N, R) can bind inside the trust region: as
-    :func:`binding_rows`, a row over one state and one control of a node changes by at
-    most ``radius * max(|gx|, |gu|)`` in the l1 region, ``radius * (|gx| + |gu|)`` in
-    the l-inf box."""
+    """Which rows of ``sub.bound_rows`` (M, R) can bind inside the trust region: as
+    :func:`binding_rows`, a row over one state of a node and one control at each end of
+    an interval changes by at most ``radius * (|gx| + max(|ga|, |gb|) + ...)``: per node
+    by the largest coefficient there in the l1 region, by their sum in the l-inf box."""
     held = sub.bound_rows
-    slack = (held.gx * sub.X_ref[:, held.state] + held.gu * sub.U_ref[:, held.control]
-             - held.e)
-    gx, gu = np.abs(held.gx), np.abs(held.gu)
-    reach = np.maximum(gx, gu) if sub.trust_norm == "l1" else gx + gu
+    a, b = sub.layout.interval_start, sub.layout.interval_end
+    node = np.where(held.at_end[None, :], b[:, None], a[:, None])  # (M, R)
+    x = sub.X_ref[node, held.state[None, :]]
+    slack = (held.gx * x + held.ga * sub.U_ref[a][:, held.control]
+             + held.gb * sub.U_ref[b][:, held.control] - held.e)
+    gx, ga, gb = np.abs(held.gx), np.abs(held.ga), np.abs(held.gb)
+    if sub.trust_norm == "l1":  # the state shares its node with one of the two controls
+        at_b = held.at_end[None, :]
+        reach = np.where(at_b, np.maximum(gx, gb) + ga, np.maximum(gx, ga) + gb)
+    else:
+        reach = gx + ga + gb
     return ~sub.prune | (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9)
 
 
@@ -243,10 +250,12 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     # states within their bounds between nodes (rows over one state and one control)
     held = sub.bound_rows
     if held.count:
-        k, r = np.nonzero(binding_bound_rows(sub))
-        cols = np.stack([X[k, held.state[r]], U[k, held.control[r]]], axis=1)
-        vals = np.stack([held.gx[k, r], held.gu[k, r]], axis=1)
-        nonneg.add(cols, vals, -held.e[k, r])
+        m, r = np.nonzero(binding_bound_rows(sub))
+        node = np.where(held.at_end[r], k1[m], k0[m])
+        cols = np.stack([X[node, held.state[r]], U[k0[m], held.control[r]],
+                         U[k1[m], held.control[r]]], axis=1)
+        vals = np.stack([held.gx[m, r], held.ga[m, r], held.gb[m, r]], axis=1)
+        nonneg.add(cols, vals, -held.e[m, r])
     nonneg.add(np.concatenate([nu_p.ravel(), nu_m.ravel()]))
     if buf is not None:
         nonneg.add(buf)

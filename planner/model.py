@@ -328,14 +328,11 @@ class RateLimitedCar:
     join_controls = ()  # speed and steering are states: continuous at joins already
     steer_join_controls = ()
     limits_kept = ("max_speed", "max_acceleration", "max_steer", "max_steer_rate")
-    # the steering angle would overshoot full lock between nodes where the steering rate
-    # changes sign. The speed is not held: its limit is far from binding in a parking
-    # manoeuvre (the dense check reports it if ever it is broken), and holding its gear
-    # bound (v >= 0 going forward) would force zero acceleration wherever the car
-    # stands, which made SCvx crawl (3/60 bay and kerb plans converged). Between nodes
-    # the speed may dip below zero by a few cm/s next to a stop (at most 0.025 m/s over
-    # 60 bay and kerb plans: a millimetre of creep).
-    held_between_nodes = ((4, 1),)
+    # Between nodes the steering angle would overshoot full lock where the steering rate
+    # falls, and the speed would cross zero next to a stop (up to 0.025 m/s the wrong
+    # way over 60 bay and kerb plans, a few mm of creep: a false cusp to a tracker). Both
+    # are held; holding the speed cost 4.6 -> 6.1 mean SCvx iterations on those plans.
+    held_between_nodes = ((4, 1), (3, 0))
     n_x = 5
     n_u = 2
 

@@ -9,7 +9,7 @@ Around a reference ``(X, U, sigma)`` the subproblem is the SOCP
                 at joins,
                 box bounds on states, controls and durations,
                 G [pose_a, pose_b] + buffer >= e                            (path rows)
-                lo <= x_i +- c u_j <= hi   (state bounds between nodes, BoundRows)
+                lo <= x_i -+ c (u_j,a - u_j,b) <= hi   (bounds between nodes, BoundRows)
                 ||step of each node|| <= trust radius                        (l1 or l-inf)
 
 in scaled variables ``x = Dx x_hat + Cx`` (the car model chooses the scales).
@@ -41,30 +41,35 @@ class SubproblemError(RuntimeError):
     """The convex solver failed or returned no usable point."""
 
 
-#: The rows of :class:`BoundRows` take ``c`` as this many half intervals of the
-#: reference: above 1, so that they still suffice when the step lengthens the sections.
+#: The rows of :class:`BoundRows` use the reference's interval durations times this: above
+#: 1, so that they still suffice when the step lengthens the sections a little.
 BETWEEN_NODES_FACTOR = 1.1
 
 
 @dataclass(frozen=True)
 class BoundRows:
     """Rows that keep a state within its bounds between nodes, where its rate (a control,
-    first-order hold) changes: ``gx[k, r] * x[k, state[r]] + gu[k, r] * u[k, control[r]]
-    >= e[k, r]`` at every node k.
+    first-order hold) changes within the interval: for every interval m from node a to
+    node b, ``gx[m, r] * x[n, state[r]] + ga[m, r] * u[a, control[r]] + gb[m, r] *
+    u[b, control[r]] >= e[m, r]``, with n = b where ``at_end[r]`` and n = a otherwise.
 
-    Between nodes k and k+1 a state whose rate is linear in time peaks at most
-    ``dt * |rate_k| / 2`` beyond its value at node k (and likewise from node k+1), so
-    ``lo <= x_k +- c u_k <= hi`` with ``c >= dt / 2`` keeps it within ``[lo, hi]`` all
-    along: four rows per node and pair. ``c`` is taken from the reference's section
-    durations (:data:`BETWEEN_NODES_FACTOR`).
+    Over an interval of ``dt`` the state is a quadratic of time; where its rate falls
+    (``u_a > u_b``) it rises above the chord between its two node values by at most
+    ``dt (u_a - u_b) / 8``, so ``x_n + c (u_a - u_b) <= hi`` at both nodes with
+    ``c >= dt / 8`` keeps it below ``hi`` all along (and likewise above ``lo`` where the
+    rate rises): four rows per interval and pair. A rate that does not change costs
+    nothing; ``c`` is taken from the reference's section durations
+    (:data:`BETWEEN_NODES_FACTOR`).
 
-    Attributes: state, control (R,) column indices; gx, gu, e (N, R).
+    Attributes: state, control (R,) column indices, at_end (R,) bool; gx, ga, gb, e (M, R).
     """
 
     state: np.ndarray
     control: np.ndarray
+    at_end: np.ndarray
     gx: np.ndarray
-    gu: np.ndarray
+    ga: np.ndarray
+    gb: np.ndarray
     e: np.ndarray
 
     @property
@@ -248,53 +253,65 @@ class SubproblemSetup:
             prune=self.prune,
         )
 
-    def _half_intervals(self, sigma: np.ndarray) -> np.ndarray:
-        """``c`` of :class:`BoundRows` at every node (s)."""
-        dt = sigma[self.layout.node_section] / (self.layout.nodes_per_section - 1)
-        return BETWEEN_NODES_FACTOR * dt / 2
+    def _reach(self, sigma: np.ndarray) -> np.ndarray:
+        """``c`` of :class:`BoundRows` for every interval (s)."""
+        dt = sigma[self.layout.interval_section] / (self.layout.nodes_per_section - 1)
+        return BETWEEN_NODES_FACTOR * dt / 8
+
+    def _held_pairs(self) -> list[tuple[int, int]]:
+        return [(i, j) for i, j in self.model.held_between_nodes
+                if np.all(np.isfinite(self.bounds.x_lo[:, i]))
+                and np.all(np.isfinite(self.bounds.x_hi[:, i]))]
 
     def bound_rows(self, sigma: np.ndarray) -> BoundRows:
         """The rows of :class:`BoundRows` (physical units) for the model's
         ``held_between_nodes`` pairs, with the section durations ``sigma`` (s)."""
-        pairs = [(i, j) for i, j in self.model.held_between_nodes
-                 if np.all(np.isfinite(self.bounds.x_lo[:, i]))
-                 and np.all(np.isfinite(self.bounds.x_hi[:, i]))]
-        N = self.layout.nodes
-        c = self._half_intervals(sigma)
-        gx, gu, e, state, control = [], [], [], [], []
-        for i, j in pairs:
+        a, b = self.layout.interval_start, self.layout.interval_end
+        c = self._reach(sigma)
+        rows: list[tuple[int, int, bool, float, np.ndarray, np.ndarray]] = []
+        for i, j in self._held_pairs():
             lo, hi = self.bounds.x_lo[:, i], self.bounds.x_hi[:, i]
-            for sign_x, sign_u, bound in ((-1, -1, -hi), (-1, 1, -hi), (1, 1, lo), (1, -1, lo)):
-                gx.append(np.full(N, float(sign_x)))
-                gu.append(sign_u * c)
-                e.append(bound)
-                state.append(i)
-                control.append(j)
-        if not pairs:
-            empty = np.zeros((N, 0))
-            return BoundRows(np.zeros(0, int), np.zeros(0, int), empty, empty, empty)
-        return BoundRows(np.array(state), np.array(control), np.stack(gx, 1), np.stack(gu, 1),
-                         np.stack(e, 1))
+            for at_end in (False, True):
+                node = b if at_end else a
+                # below hi where the rate falls, above lo where it rises
+                rows.append((i, j, at_end, -1.0, -hi[node], -c))
+                rows.append((i, j, at_end, 1.0, lo[node], c))
+        M = self.layout.intervals
+        if not rows:
+            empty = np.zeros((M, 0))
+            return BoundRows(np.zeros(0, int), np.zeros(0, int), np.zeros(0, bool), empty,
+                             empty, empty, empty)
+        state, control, at_end, sign, e, ga = zip(*rows, strict=True)
+        return BoundRows(np.array(state), np.array(control), np.array(at_end),
+                         np.tile(np.array(sign), (M, 1)), np.stack(ga, 1),
+                         -np.stack(ga, 1), np.stack(e, 1))
 
     def _scaled(self, rows: BoundRows) -> BoundRows:
         sc = self.scaling
         s, c = rows.state, rows.control
-        return BoundRows(s, c, rows.gx * sc.Dx[s], rows.gu * sc.Du[c],
-                         rows.e - rows.gx * sc.Cx[s] - rows.gu * sc.Cu[c])
+        return BoundRows(s, c, rows.at_end, rows.gx * sc.Dx[s], rows.ga * sc.Du[c],
+                         rows.gb * sc.Du[c],
+                         rows.e - rows.gx * sc.Cx[s] - (rows.ga + rows.gb) * sc.Cu[c])
 
     def clip(self, X: np.ndarray, U: np.ndarray,
              sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A guess moved inside the box bounds and the :class:`BoundRows` (a reference
         outside them cannot be converged to): where a held state is too near its bound
-        for its rate, the rate is cut (the states stay, so joins and rests still hold)."""
+        for the change of its rate over an interval, the change is cut (the rates meet
+        half way; the states stay, so joins and rests still hold)."""
         X, U = self.bounds.clip(X, U)
-        c = self._half_intervals(sigma)
-        for i, j in self.model.held_between_nodes:
+        c = self._reach(sigma)
+        a, b = self.layout.interval_start, self.layout.interval_end
+        for i, j in self._held_pairs():
             lo, hi = self.bounds.x_lo[:, i], self.bounds.x_hi[:, i]
-            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-                continue
-            room = np.minimum(hi - X[:, i], X[:, i] - lo)
-            U[:, j] = np.clip(U[:, j], -room / c, room / c)
+            room = np.minimum(hi - X[:, i], X[:, i] - lo)  # (N,) m, rad, ...
+            for m in np.tile(np.arange(len(a)), 2):  # two sweeps: a cut moves the neighbours
+                allowed = min(room[a[m]], room[b[m]]) / c[m]
+                change = U[a[m], j] - U[b[m], j]
+                if abs(change) > allowed:
+                    middle = (U[a[m], j] + U[b[m], j]) / 2
+                    half = np.copysign(allowed / 2, change)
+                    U[a[m], j], U[b[m], j] = middle + half, middle - half
         return X, U
 
     def unscaled(self, point: ScaledPoint) -> SubproblemSolution:

@@ -34,7 +34,7 @@ class Shape:
     join_controls: tuple[int, ...]
     trust_norm: str
     finite: tuple[bytes, ...]
-    held: tuple[tuple[int, int], ...]
+    held: tuple[tuple[int, int, bool], ...]
 
     @classmethod
     def of(cls, sub: ConvexSubproblem) -> Shape:
@@ -44,7 +44,7 @@ class Shape:
                    sub.rows_per_interval, sub.rest, sub.rest_at_start, sub.join_controls,
                    sub.trust_norm, finite,
                    tuple(zip(sub.bound_rows.state.tolist(), sub.bound_rows.control.tolist(),
-                             strict=True)))
+                             sub.bound_rows.at_end.tolist(), strict=True)))
 
 
 class CvxpySubproblem:
@@ -121,10 +121,14 @@ class CvxpySubproblem:
         cons += [sh >= self.sigma_lo, sh <= self.sigma_hi, buf >= 0]
         # states within their bounds between nodes
         held = sub.bound_rows
-        self.held = [tuple(P(N, name=f"{name}{r}") for name in ("held_gx", "held_gu", "held_e"))
+        self.held = [tuple(P(M, name=f"{name}{r}") for name in
+                           ("held_gx", "held_ga", "held_gb", "held_e"))
                      for r in range(held.count)]
-        for (gx, gu, e), i, j in zip(self.held, held.state, held.control, strict=True):
-            cons.append(cp.multiply(gx, Xh[:, int(i)]) + cp.multiply(gu, Uh[:, int(j)]) >= e)
+        for (gx, ga, gb, e), i, j, at_end in zip(self.held, held.state, held.control,
+                                                 held.at_end, strict=True):
+            node = k1 if at_end else k0
+            cons.append(cp.multiply(gx, Xh[node, int(i)]) + cp.multiply(ga, Uh[k0, int(j)])
+                        + cp.multiply(gb, Uh[k1, int(j)]) >= e)
         # path rows over both nodes of each interval, with a virtual buffer per interval
         if R:
             rep = np.repeat(np.arange(Q), R)
@@ -175,8 +179,9 @@ class CvxpySubproblem:
             p.value = bound[mask]
         self.sigma_lo.value, self.sigma_hi.value = sub.sigma_lo, sub.sigma_hi
         rows = sub.bound_rows
-        for r, (gx, gu, e) in enumerate(self.held):
-            gx.value, gu.value, e.value = rows.gx[:, r], rows.gu[:, r], rows.e[:, r]
+        for r, (gx, ga, gb, e) in enumerate(self.held):
+            gx.value, ga.value, gb.value = rows.gx[:, r], rows.ga[:, r], rows.gb[:, r]
+            e.value = rows.e[:, r]
         if sub.rows_per_interval:
             self.G.value = sub.G.reshape(-1, 6)
             self.e.value = sub.e.reshape(-1)

@@ -141,6 +141,9 @@ def test_bay_and_kerb_plans_keep_the_tpcap_cars_limits(plans, name) -> None:
     assert plan.X.shape[1] == 5 and plan.U.shape[1] == 2
     # the steering is the model's state, and the curvature it gives
     np.testing.assert_allclose(traj.curvature, np.tan(traj.steer) / TPCAP_CAR.wheelbase)
+    # each section in its gear between nodes too
+    gear = np.array(plan.directions)[traj.section]
+    assert np.all(traj.v * gear >= -1e-3)
 
 
 @pytest.mark.parametrize("name", ["bay", "parallel"])
@@ -190,3 +193,41 @@ def test_the_cvxpy_backend_plans_the_same_rate_limited_car() -> None:
     cvx = Planner(PlannerSettings(backend="cvxpy")).plan(scene)
     assert cvx.status == "converged" and cvx.limits.ok
     assert cvx.path_length_m == pytest.approx(direct.path_length_m, rel=1e-2)
+
+
+# ---------------------------------------------------------------------------- bound rows
+def test_the_between_node_rows_keep_the_dense_steering_and_gear_within_bounds() -> None:
+    """Random first-order-hold steering rates and accelerations: whenever a trajectory
+    meets the rows at its nodes, its dense steering stays within full lock and its speed
+    in its gear; some that do not meet them overshoot (the rows are needed)."""
+    from planner.subproblem import SubproblemSetup
+
+    model = RateLimitedCar(TPCAP_CAR.wheelbase)
+    layout = Layout(1, 6)
+    setup = SubproblemSetup.for_guess(model, layout, TPCAP_CAR, (-20, -20, 20, 20),
+                                      np.zeros(3), np.zeros(3), (1,), 5.0, 60.0,
+                                      PlannerSettings().weights)
+    rng = np.random.default_rng(3)
+    a, b = layout.interval_start, layout.interval_end
+    held = overshot = 0
+    for _ in range(400):
+        sigma = np.array([rng.uniform(1.0, 8.0)])
+        U = np.column_stack([rng.uniform(-1, 1, 6), rng.uniform(-0.5, 0.5, 6)])
+        start = np.array([0.0, 0.0, 0.0, rng.uniform(0.0, 1.0), rng.uniform(-0.7, 0.7)])
+        dense = model.rollout(layout, start, U, sigma, 0.01)
+        nodes = np.searchsorted(dense.t, np.linspace(0, sigma[0], 6) - 1e-9)
+        X = dense.states[nodes]
+        if np.any(np.abs(X[:, 4]) > TPCAP_CAR.max_steer) or np.any(X[:, 3] < 0):
+            continue  # the node bounds themselves are broken
+        rows = setup.bound_rows(sigma)
+        node = np.where(rows.at_end[None, :], b[:, None], a[:, None])
+        value = (rows.gx * X[node, rows.state[None, :]] + rows.ga * U[a][:, rows.control]
+                 + rows.gb * U[b][:, rows.control])
+        outside = (np.abs(dense.states[:, 4]).max() > TPCAP_CAR.max_steer + 1e-9
+                   or dense.states[:, 3].min() < -1e-9)
+        if np.all(value >= rows.e - 1e-12):
+            held += 1
+            assert not outside
+        else:
+            overshot += outside
+    assert held > 50 and overshot >= 5
