@@ -210,7 +210,11 @@ class Planner:
             margin, current = settings.margin, settings
             plan: Plan | None = None
             if scenario.collision_model == "footprint":
-                nodes = _nodes_for(guess, settings)
+                nodes = _nodes_for(guess, settings, settings.node_spacing_m)
+                tight = _nodes_for(guess, settings, settings.tight_node_spacing_m)
+                if (tight * len(guess.directions) <= settings.tight_max_nodes and
+                        np.min(checker.clearance(guess.X[:, :3])) < settings.tight_clearance_m):
+                    nodes = tight
                 if nodes != settings.nodes_per_section:
                     current = settings.with_(nodes_per_section=nodes)
                     guess = _refine(guess.X, guess.U, guess.sigma, guess, nodes)
@@ -319,8 +323,8 @@ def _refine(X: np.ndarray, U: np.ndarray, sigma: np.ndarray, guess: Guess,
 NODE_COUNTS = (12, 18, 24)
 
 
-def _nodes_for(guess: Guess, settings: PlannerSettings) -> int:
-    """Nodes per section so that nodes lie at most ``node_spacing_m`` apart along the guess.
+def _nodes_for(guess: Guess, settings: PlannerSettings, spacing_m: float) -> int:
+    """Nodes per section so that nodes lie at most ``spacing_m`` apart along the guess.
 
     Constraints hold at nodes only; a whole car moving far between two nodes can cut an
     obstacle's corner, so long sections get more nodes (rounded up to NODE_COUNTS).
@@ -328,7 +332,7 @@ def _nodes_for(guess: Guess, settings: PlannerSettings) -> int:
     S = len(guess.directions)
     K = len(guess.X) // S
     steps = np.hypot(*np.diff(guess.X[:, :2].reshape(S, K, 2), axis=1).transpose(2, 0, 1))
-    needed = math.ceil(steps.sum(axis=1).max() / settings.node_spacing_m) + 1
+    needed = math.ceil(steps.sum(axis=1).max() / spacing_m) + 1
     needed = max(needed, settings.nodes_per_section)
     return min(next((k for k in NODE_COUNTS if k >= needed), max(NODE_COUNTS[-1], needed)),
                MAX_NODES_PER_SECTION)

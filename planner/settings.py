@@ -81,6 +81,12 @@ class PlannerSettings:
         nodes_per_section: discretisation nodes in each section (K), at least.
         node_spacing_m: for the whole-car model, sections get more nodes (up to 24) so
             that nodes of the first guess lie at most this far apart (m).
+        tight_node_spacing_m, tight_clearance_m, tight_max_nodes: ... and at most
+            ``tight_node_spacing_m`` apart when the guess passes closer than
+            ``tight_clearance_m`` to an obstacle (m), unless that makes more than
+            ``tight_max_nodes`` nodes in all. Each interval's body must keep to one side
+            of a line at both its ends, which is conservative for a car turning between
+            distant nodes in a tight gap.
         init: ``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"``
             (warm start on a route that also fixes each section's driving direction: the
             shortest clear Reeds-Shepp word, else the global search's route).
@@ -133,6 +139,9 @@ class PlannerSettings:
     max_sections: int = 5
     nodes_per_section: int = 12
     node_spacing_m: float = 0.5
+    tight_node_spacing_m: float = 0.25
+    tight_clearance_m: float = 0.15
+    tight_max_nodes: int = 400
     init: Init = "rs"
     search: SearchSettings = field(default_factory=SearchSettings)
     search_levels: int = 2
