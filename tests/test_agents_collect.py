@@ -199,11 +199,11 @@ def test_failed_write_keeps_the_old_dataset(root: Path, monkeypatch: pytest.Monk
     before = episodes_of("keep-v0")
     files = leftovers(root)
 
-    def interrupted(staged: Path, final: Path) -> None:
+    def interrupted(staged: Path, final: Path, overwrite: bool) -> None:
         assert (staged / "data" / "main_data.hdf5").exists()  # the new one was complete
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(collect_mod, "_move_into_place", interrupted)
+    monkeypatch.setattr(collect_mod, "move_into_place", interrupted)
     with pytest.raises(KeyboardInterrupt):
         collect(CollectSettings(ENV_ID, episodes=1, seed=4), "keep-v0", workers=1,
                 progress=False, overwrite=True)

@@ -26,11 +26,30 @@ writes the episodes in seed order: the same seed gives the same dataset whatever
 number of workers (unless a planning call hits the planner's ``time_budget_s`` safety
 net, whose firing the plan's status reports).
 
-Nothing half-written is left behind: episodes are kept in memory until all are done,
-then written into a staging directory under the Minari datasets root
-(``MINARI_DATASETS_PATH``, default ``~/.minari/datasets``) and renamed into place. A
-crash of a worker, Ctrl-C or an error while writing removes the staging directory, and
-an existing dataset (replaced only with ``--overwrite``) stays as it was.
+Nothing is lost, nothing half-written is left behind (:mod:`agents.learning.claims`):
+
+* A run *claims* its dataset id (an exclusive ``flock`` in the datasets root,
+  ``MINARI_DATASETS_PATH``, default ``~/.minari/datasets``) before any episode runs and
+  holds it to the end: a second run for the same id is refused at once (exit 2), and
+  the final rename never replaces a dataset (only ``--overwrite`` does, once the new one
+  is complete).
+* Episodes are kept in memory until all are done, then written into the claim's staging
+  folder and renamed into place. A crash of a worker, an error or Ctrl-C removes the
+  staging folder, and an existing dataset stays as it was.
+* Ctrl-C is honoured at every phase (:class:`agents.common.interrupts.Interrupts`: a
+  Ctrl-C that h5py's finalisers swallow is still seen): exit 130, nothing under the id.
+  The rename is the commit: a Ctrl-C during it or after it says the dataset is complete.
+* Staging folders left by a killed run (SIGKILL, power loss) are removed by the next run,
+  only those whose owner is dead (its lock is free), with a warning.
+* Worker processes die with this process (:mod:`agents.common.processes`).
+
+Test hook: with ``PARK_COLLECT_PAUSE_AT=PHASE`` and ``PARK_COLLECT_PAUSE_FILE=PATH`` in
+the environment, the run writes ``PATH`` (its pid) when it reaches ``PHASE`` and waits
+until ``PATH`` is removed or a Ctrl-C comes (at most :data:`PAUSE_LIMIT_S`), so tests can
+interrupt or kill it at a known point. Phases, in order (:data:`PAUSE_PHASES`):
+``claimed`` (before any episode), ``results`` (the first episode is back), ``write``
+(the staging folder holds part of the dataset), ``move`` (just before the rename) and
+``moved`` (just after it).
 
 Metadata: ``algorithm_name``, a ``description`` that ends with the settings as JSON,
 ``requirements``, and the custom key ``scvx_parking`` (the same settings JSON: env id
@@ -53,9 +72,7 @@ import json
 import logging
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -69,11 +86,18 @@ from tqdm import tqdm
 
 from agents.common import cli
 from agents.common.envs import make_env
+from agents.common.interrupts import Interrupts
 from agents.common.processes import results_as_completed
 from agents.common.provenance import git_commit, package_versions
 from agents.expert.adapters import make_adapter
 from agents.expert.policy import ExpertSettings
 from agents.expert.tracking import TrackerSettings
+from agents.learning.claims import (
+    DatasetBusyError,
+    DatasetClaim,
+    move_into_place,
+    remove_stale_staging,
+)
 from agents.policies.contract import ParkingPolicy, PolicyInfo
 from agents.policies.factory import EXPERT, make_policy
 from planner import PlannerSettings
@@ -85,6 +109,14 @@ ALGORITHM_NAME = "scvx-parking expert: SCvx planner + LQR tracking controller"
 #: (it is in ``actions``), and at reset it is a sample of an action space that
 #: highway-env re-creates unseeded on every reset, so it would make datasets differ.
 SKIPPED_INFO_KEYS = frozenset({"action"})
+#: Episodes per Minari write call; a Ctrl-C during the write is acted on between calls.
+WRITE_CHUNK_EPISODES = 20
+#: The test hook's environment variables and phases (see the module doc).
+PAUSE_AT_ENV = "PARK_COLLECT_PAUSE_AT"
+PAUSE_FILE_ENV = "PARK_COLLECT_PAUSE_FILE"
+PAUSE_PHASES = ("claimed", "results", "write", "move", "moved")
+#: The longest the test hook waits (s).
+PAUSE_LIMIT_S = 60.0
 
 
 class CollectError(RuntimeError):
@@ -94,6 +126,28 @@ class CollectError(RuntimeError):
 
 class DatasetExistsError(CollectError):
     """The output dataset exists and ``overwrite`` was not given."""
+
+
+class InterruptedAfterWrite(KeyboardInterrupt):
+    """Ctrl-C came as (or after) the dataset was renamed into place: it is complete, at
+    :attr:`path`, and kept."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(str(path))
+        self.path = path
+
+
+def pause_at(phase: str, interrupts: Interrupts | None = None) -> None:
+    """The test hook (see the module doc): wait at ``phase`` if the environment asks to."""
+    if os.environ.get(PAUSE_AT_ENV) != phase or not os.environ.get(PAUSE_FILE_ENV):
+        return
+    marker = Path(os.environ[PAUSE_FILE_ENV])
+    marker.write_text(str(os.getpid()))
+    deadline = time.monotonic() + PAUSE_LIMIT_S
+    while marker.exists() and time.monotonic() < deadline:
+        if interrupts is not None and interrupts.received:
+            break
+        time.sleep(0.01)
 
 
 @dataclass(frozen=True)
@@ -429,74 +483,104 @@ def settings_record(settings: CollectSettings) -> dict[str, Any]:
     return json.loads(json.dumps(record, default=str))
 
 
-def _buffers(records: Sequence[EpisodeRecord]) -> list[Any]:
+def _buffers(records: Sequence[EpisodeRecord], first_id: int = 0) -> list[Any]:
     from minari.data_collector import EpisodeBuffer
 
-    return [EpisodeBuffer(id=k, seed=r.seed, observations=r.observations,
+    return [EpisodeBuffer(id=first_id + k, seed=r.seed, observations=r.observations,
                           actions=r.actions, rewards=r.rewards, terminations=r.terminations,
                           truncations=r.truncations, infos=r.infos)
             for k, r in enumerate(records)]
-
-
-def _move_into_place(staged: Path, final: Path) -> None:
-    """Rename the staged dataset to ``final``, replacing an existing one last."""
-    final.parent.mkdir(parents=True, exist_ok=True)
-    if not final.exists():
-        os.replace(staged, final)
-        return
-    old = final.with_name(f".{final.name}.old-{os.getpid()}")
-    os.replace(final, old)
-    try:
-        os.replace(staged, final)
-    except BaseException:
-        os.replace(old, final)  # put the previous dataset back
-        raise
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def write_dataset(dataset_id: str, records: Sequence[EpisodeRecord], env: gym.Env,
                   settings: CollectSettings, overwrite: bool = False,
                   author: str | None = None, author_email: str | None = None,
                   code_permalink: str | None = None, description: str | None = None,
-                  record: dict[str, Any] | None = None) -> Path:
+                  record: dict[str, Any] | None = None, claim: DatasetClaim | None = None,
+                  interrupts: Interrupts | None = None) -> Path:
     """Write ``records`` (in seed order) as the Minari dataset ``dataset_id``; atomic.
 
-    The dataset is created in a staging directory under the datasets root and renamed
-    into place; on any error (or Ctrl-C) the staging directory is removed. ``record`` is
-    :func:`settings_record` of ``settings`` (computed here if not given).
+    The dataset is written into the staging folder of ``claim`` (the caller's claim on
+    ``dataset_id``; claimed here and released at the end if not given) and renamed into
+    place, never over an existing dataset unless ``overwrite``. ``interrupts`` is the
+    caller's Ctrl-C handling (set up here if not given): a Ctrl-C during the write is
+    acted on between chunks of :data:`WRITE_CHUNK_EPISODES` episodes, and never breaks
+    into the rename. ``record`` is :func:`settings_record` of ``settings`` (computed here
+    if not given).
 
     Returns the dataset's directory.
-    """
-    import minari
-    from minari.namespace import create_namespace, list_local_namespaces
 
+    Raises:
+        DatasetExistsError: the dataset exists (and not ``overwrite``); it is untouched.
+        DatasetBusyError: another run holds the claim (only when ``claim`` is not given).
+        KeyboardInterrupt: Ctrl-C before the rename; nothing was written.
+        InterruptedAfterWrite: Ctrl-C during or after the rename; the dataset is complete.
+    """
     final = check_dataset_id(dataset_id, overwrite)
-    root = datasets_root()
-    root.mkdir(parents=True, exist_ok=True)
     record = record if record is not None else settings_record(settings)
     settings_json = json.dumps(record, sort_keys=True)
     text = (description or f"Expert rollouts of {ALGORITHM_NAME} in {settings.env_id}, "
             f"{settings.episodes} episodes, seeds {settings.seed}..."
             f"{settings.seed + settings.episodes - 1}.")
     text += f"\n\nsettings: {settings_json}"
-    staging = Path(tempfile.mkdtemp(prefix=".collect-", dir=root))
-    try:
-        with _datasets_path(staging), warnings.catch_warnings():
-            warnings.filterwarnings("ignore", category=UserWarning, module=r"minari\..*")
-            dataset = minari.create_dataset_from_buffers(
-                dataset_id, _buffers(records), env=env, algorithm_name=ALGORITHM_NAME,
-                author=author, author_email=author_email, code_permalink=code_permalink,
-                description=text, requirements=_requirements(settings.env_id),
-            )
-            dataset.storage.update_metadata({"scvx_parking": settings_json})
-            dataset.storage.update_episode_metadata([dict(r.outcome) for r in records])
-        namespace = dataset_id.rpartition("/")[0]
-        if namespace and namespace not in list_local_namespaces():
-            create_namespace(namespace)
-        _move_into_place(staging / dataset_id, final)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+    with contextlib.ExitStack() as stack:
+        if interrupts is None:
+            interrupts = stack.enter_context(Interrupts())
+        if claim is None:
+            claim = DatasetClaim.acquire(datasets_root(), dataset_id)
+            stack.callback(_release, claim, interrupts)
+        with interrupts.deferred():
+            _write_staged(claim.staging, dataset_id, records, env, settings, text,
+                          settings_json, author, author_email, code_permalink, interrupts)
+            pause_at("move", interrupts)
+            interrupts.check()
+            try:
+                move_into_place(claim.staging / dataset_id, final, overwrite)
+            except FileExistsError:
+                raise DatasetExistsError(
+                    f"dataset {dataset_id!r} appeared at {final} while this run wrote "
+                    "it; it is left as it is") from None
+            pause_at("moved", interrupts)
+        if interrupts.received:
+            raise InterruptedAfterWrite(final)
     return final
+
+
+def _write_staged(staging: Path, dataset_id: str, records: Sequence[EpisodeRecord],
+                  env: gym.Env, settings: CollectSettings, text: str, settings_json: str,
+                  author: str | None, author_email: str | None, code_permalink: str | None,
+                  interrupts: Interrupts) -> None:
+    """Write the dataset under ``staging`` (as Minari's datasets root), in chunks; a
+    Ctrl-C (remembered by ``interrupts``) stops it between chunks."""
+    import minari
+    from minari.namespace import create_namespace, list_local_namespaces
+
+    chunks = [records[i:i + WRITE_CHUNK_EPISODES]
+              for i in range(0, len(records), WRITE_CHUNK_EPISODES)]
+    with _datasets_path(staging), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=UserWarning, module=r"minari\..*")
+        dataset = minari.create_dataset_from_buffers(
+            dataset_id, _buffers(chunks[0]), env=env, algorithm_name=ALGORITHM_NAME,
+            author=author, author_email=author_email, code_permalink=code_permalink,
+            description=text, requirements=_requirements(settings.env_id),
+        )
+        pause_at("write", interrupts)
+        for k, chunk in enumerate(chunks[1:], start=1):
+            interrupts.check()
+            dataset.update_dataset_from_buffer(_buffers(chunk, k * WRITE_CHUNK_EPISODES))
+        interrupts.check()
+        dataset.storage.update_metadata({"scvx_parking": settings_json})
+        dataset.storage.update_episode_metadata([dict(r.outcome) for r in records])
+    interrupts.check()
+    namespace = dataset_id.rpartition("/")[0]
+    if namespace and namespace not in list_local_namespaces():
+        create_namespace(namespace)
+
+
+def _release(claim: DatasetClaim, interrupts: Interrupts) -> None:
+    """Give up ``claim`` (removing its staging folder) without a Ctrl-C breaking in."""
+    with interrupts.deferred():
+        claim.release()
 
 
 def _requirements(env_id: str) -> list[str]:
@@ -538,11 +622,39 @@ def collect(settings: CollectSettings, dataset_id: str, workers: int | None = No
         DatasetExistsError: the dataset exists (checked before any episode runs).
         ValueError, TypeError: bad planner / tracker / expert settings (also checked
             before any episode runs).
+        DatasetBusyError: another live run is writing ``dataset_id`` (checked before any
+            episode runs); its files are untouched.
         CollectError: a worker failed or died; nothing was written.
         KeyboardInterrupt: interrupted; nothing was written.
+        InterruptedAfterWrite: interrupted as the dataset was renamed into place; it is
+            complete and kept.
     """
     check_dataset_id(dataset_id, overwrite)
     meta = settings_record(settings)  # also checks the settings before any worker starts
+    root = datasets_root()
+    remove_stale_staging(root)  # leftovers of killed runs (a warning each)
+    with Interrupts() as interrupts:
+        claim = DatasetClaim.acquire(root, dataset_id)
+        try:
+            check_dataset_id(dataset_id, overwrite)  # again, now that no one else can write it
+            pause_at("claimed", interrupts)
+            report = _collect_claimed(settings, dataset_id, workers, ray_address, overwrite,
+                                      progress, author, author_email, code_permalink,
+                                      description, meta, claim, interrupts)
+        finally:
+            _release(claim, interrupts)
+        if interrupts.received:  # after the rename: the dataset is complete
+            raise InterruptedAfterWrite(Path(report["path"]))
+    return report
+
+
+def _collect_claimed(settings: CollectSettings, dataset_id: str, workers: int | None,
+                     ray_address: str | None, overwrite: bool, progress: bool,
+                     author: str | None, author_email: str | None,
+                     code_permalink: str | None, description: str | None,
+                     meta: dict[str, Any], claim: DatasetClaim, interrupts: Interrupts
+                     ) -> dict[str, Any]:
+    """:func:`collect` once ``dataset_id`` is claimed: the episodes, then the write."""
     n_workers = workers if workers is not None else (None if ray_address else os.cpu_count())
     if n_workers is not None:
         n_workers = max(1, min(int(n_workers), settings.episodes))
@@ -563,6 +675,7 @@ def collect(settings: CollectSettings, dataset_id: str, workers: int | None = No
     startup_s = math.nan
     try:
         for record in stream:
+            interrupts.check()  # a Ctrl-C that a finaliser swallowed
             if not records:  # worker start-up: imports, env and expert construction
                 startup_s = max(0.0, time.perf_counter() - t0 - record.wall_s)
             records[record.index] = record
@@ -570,23 +683,37 @@ def collect(settings: CollectSettings, dataset_id: str, workers: int | None = No
             k = len(records)
             bar.set_postfix(parked=f"{sum(r.outcome['parked'] for r in records.values()) / k:.0%}",
                             crash=f"{sum(r.outcome['crashed'] for r in records.values()) / k:.0%}")
+            if k == 1:
+                pause_at("results", interrupts)
     finally:
-        bar.close()
-        with contextlib.suppress(Exception):
-            stream.close()
+        with interrupts.deferred():  # stop the workers, whatever comes
+            bar.close()
+            with contextlib.suppress(Exception):
+                stream.close()
+    interrupts.check()
     rollout_s = time.perf_counter() - t0
     missing = [i for i in range(settings.episodes) if i not in records]
     if missing:  # pragma: no cover - the runners raise before this
         raise CollectError(f"episodes {missing[:5]}... were not collected")
     ordered = [records[i] for i in range(settings.episodes)]
-    env = make_env(settings.env_id, settings.config)
-    try:
-        t1 = time.perf_counter()
-        path = write_dataset(dataset_id, ordered, env, settings, overwrite, author,
-                             author_email, code_permalink, description, meta)
-        write_s = time.perf_counter() - t1
-    finally:
-        env.close()
+    with interrupts.deferred():  # from here on, a Ctrl-C is acted on at the checks only
+        env = make_env(settings.env_id, settings.config)
+        try:
+            t1 = time.perf_counter()
+            path = write_dataset(dataset_id, ordered, env, settings, overwrite, author,
+                                 author_email, code_permalink, description, meta, claim,
+                                 interrupts)
+            write_s = time.perf_counter() - t1
+        finally:
+            env.close()
+        return _report(settings, dataset_id, path, ordered, backend, n_workers, rollout_s,
+                       startup_s, write_s)
+
+
+def _report(settings: CollectSettings, dataset_id: str, path: Path,
+            ordered: Sequence[EpisodeRecord], backend: str, n_workers: int | None,
+            rollout_s: float, startup_s: float, write_s: float) -> dict[str, Any]:
+    """The run's report (see :func:`collect`)."""
     steps = sum(r.steps for r in ordered)
     n = len(ordered)
     return {
@@ -660,14 +787,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, TypeError) as error:  # a malformed dataset id or bad settings
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except DatasetBusyError as error:
+        print(f"error: {error}; no dataset written", file=sys.stderr)
+        return 2
     except CollectError as error:
         print(f"error: {error}; no dataset written", file=sys.stderr)
         return 2 if isinstance(error, DatasetExistsError) else 1
+    except InterruptedAfterWrite as error:
+        print(f"interrupted after the dataset was complete: {args.out} kept at {error.path}",
+              file=sys.stderr)
+        return 130
     except KeyboardInterrupt:
         print("interrupted: no dataset written", file=sys.stderr)
         return 130
-    print(format_report(report))
-    if args.report is not None:
-        args.report.parent.mkdir(parents=True, exist_ok=True)
-        args.report.write_text(json.dumps(report, indent=2) + "\n")
+    try:
+        print(format_report(report))
+        if args.report is not None:
+            args.report.parent.mkdir(parents=True, exist_ok=True)
+            args.report.write_text(json.dumps(report, indent=2) + "\n")
+    except KeyboardInterrupt:
+        print(f"interrupted after the dataset was complete: {args.out} kept at "
+              f"{report['path']}", file=sys.stderr)
+        return 130
     return 0
