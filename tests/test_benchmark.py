@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 from dataclasses import replace
 from pathlib import Path
 
@@ -101,6 +102,48 @@ def test_interrupted_run_keeps_finished_episodes_and_resumes(tmp_path: Path,
     assert [r["method"] for r in rows] == ["scvx_rs", "rs_blind"]
     assert len(read_csv(tmp_path / "episodes.csv")) == 4  # only rs_blind's two were run
     assert "INCOMPLETE" not in (tmp_path / "results.md").read_text()
+
+
+@pytest.mark.parametrize("cut", ["fields", "last_value"])
+def test_resume_drops_a_torn_last_row_and_runs_it_again(tmp_path: Path, caplog,
+                                                       cut: str) -> None:
+    """A run killed while writing a row leaves a partial last line: --resume drops it
+    (warning), redoes that episode, and appends on a line of its own."""
+    settings = small(tmp_path / "run", methods=("rs_blind",))
+    clean = run_benchmark(small(tmp_path / "clean", methods=("rs_blind",)))
+    run_benchmark(settings)
+    path = tmp_path / "run" / "episodes.csv"
+    text = path.read_bytes()
+    last = text.rstrip(b"\r\n").rfind(b"\n") + 1  # where the last row starts
+    end = len(text.rstrip(b"\r\n"))
+    torn = text[:(last + end) // 2] if cut == "fields" else text[:end - 2]
+    path.write_bytes(torn)
+    with caplog.at_level(logging.WARNING, logger="agents.benchmark.run"):
+        rows = run_benchmark(replace(settings, resume=True))
+    assert any("torn last row" in r.getMessage() for r in caplog.records)
+    episodes = read_csv(path)
+    assert [e["seed"] for e in episodes] == ["2000", "2001"]  # 2001 run again
+    assert all(None not in e.values() and None not in e for e in episodes)
+    assert path.read_bytes().count(b"\n") == 3 and path.read_bytes().endswith(b"\r\n")
+    drop = ("policy_ms_per_step",)  # wall time
+    assert [{k: v for k, v in r.items() if k not in drop} for r in rows] == \
+        [{k: v for k, v in r.items() if k not in drop} for r in clean]
+
+
+def test_resume_repairs_a_torn_header_and_refuses_a_broken_file(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    path = out / "episodes.csv"
+    path.write_text("scene,meth")  # killed as the header was written
+    assert benchmark.read_episodes(path) == []
+    assert path.read_bytes() == (",".join(benchmark.EPISODE_COLUMNS) + "\r\n").encode()
+    row = ",".join(["paper_reverse", "rs_blind", *"0" * (len(benchmark.EPISODE_COLUMNS) - 2)])
+    path.write_text(path.read_text() + "paper_reverse,rs_blind,2000\n" + row + "\n")
+    with pytest.raises(benchmark.BenchmarkError, match="row 2 has 3 fields"):
+        benchmark.read_episodes(path)
+    path.write_text("a,b,c\n1,2,3\n")
+    with pytest.raises(benchmark.BenchmarkError, match="--overwrite"):
+        run_benchmark(small(out, resume=True))
 
 
 def test_same_seed_gives_the_same_episodes(tmp_path: Path) -> None:

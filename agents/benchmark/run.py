@@ -33,14 +33,16 @@ done; ``--resume`` continues a run, skipping the episodes already in ``episodes.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import logging
 import math
 import multiprocessing as mp
+import os
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Generator, Sequence
+from collections.abc import Generator, Iterable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -229,11 +231,9 @@ class Output:
         self.episodes: list[dict[str, Any]] = []
         self.traces: dict[str, Any] = {}
         if self.episodes_csv.exists():
-            with self.episodes_csv.open(newline="") as f:
-                self.episodes = [_parse_episode(r) for r in csv.DictReader(f)]
+            self.episodes = read_episodes(self.episodes_csv)
         else:
-            with self.episodes_csv.open("w", newline="") as f:
-                csv.writer(f).writerow(EPISODE_COLUMNS)
+            _write_atomic(self.episodes_csv, _csv_text([EPISODE_COLUMNS]))
         if self.traces_json.exists():
             self.traces = json.loads(self.traces_json.read_text())
 
@@ -244,9 +244,10 @@ class Output:
     def add(self, result: TaskResult) -> None:
         rows = [{"scene": result.task.scene.name, "method": result.task.method, **asdict(e)}
                 for e in result.episodes]
-        with self.episodes_csv.open("a", newline="") as f:
-            writer = csv.DictWriter(f, EPISODE_COLUMNS)
-            writer.writerows(rows)
+        with self.episodes_csv.open("a", newline="") as f:  # whole rows, on disk now
+            f.write(_csv_text([[row[k] for k in EPISODE_COLUMNS] for row in rows]))
+            f.flush()
+            os.fsync(f.fileno())
         self.episodes += rows
         if result.traces:
             key = f"{result.task.scene.name}/{result.task.method}"
@@ -256,11 +257,61 @@ class Output:
             tmp.replace(self.traces_json)
 
     def write_tables(self, rows: Sequence[dict[str, Any]], header: str) -> None:
-        with (self.out / "results.csv").open("w", newline="") as f:
-            writer = csv.DictWriter(f, SUMMARY_COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
-        (self.out / "results.md").write_text(header + "\n\n" + markdown_table(rows))
+        _write_atomic(self.out / "results.csv", _csv_text(
+            [SUMMARY_COLUMNS, *([row[k] for k in SUMMARY_COLUMNS] for row in rows)]))
+        _write_atomic(self.out / "results.md", header + "\n\n" + markdown_table(rows))
+
+
+def _csv_text(rows: Iterable[Sequence[Any]]) -> str:
+    """``rows`` as CSV text (the csv module's dialect: quoted as needed, CRLF ends)."""
+    buffer = io.StringIO()
+    csv.writer(buffer).writerows(rows)
+    return buffer.getvalue()
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` all at once (a temporary file, fsync, rename)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    tmp.replace(path)
+
+
+def read_episodes(path: Path) -> list[dict[str, Any]]:
+    """The episode rows of an ``episodes.csv``.
+
+    A torn last row (a run killed while writing it: no line end, or too few fields) is
+    dropped with a warning, and the file rewritten without it, so that its episode runs
+    again and later rows start on a line of their own; a torn header is written again.
+
+    Raises:
+        BenchmarkError: the file is not an episodes.csv of this version, or a row
+            before the last is malformed.
+    """
+    with path.open(newline="") as f:
+        text = f.read()
+    records = list(csv.reader(io.StringIO(text)))
+    torn = bool(text) and not text.endswith("\n")
+    header, rows = (records[0], records[1:]) if records else ([], [])
+    if rows and (torn or len(rows[-1]) != len(EPISODE_COLUMNS)):
+        log.warning("%s: dropped its torn last row (a run was stopped while writing it): "
+                    "%.60r; that episode runs again", path, text.splitlines()[-1])
+        rows = rows[:-1]
+        torn = True
+    elif header != list(EPISODE_COLUMNS) and (torn or not header):  # killed while writing it
+        header, torn = list(EPISODE_COLUMNS), True
+    if header != list(EPISODE_COLUMNS):
+        raise BenchmarkError(f"{path} is not an episodes.csv of this version (columns "
+                             f"{header[:4]}...); pass --overwrite to start again")
+    for line, row in enumerate(rows, start=2):
+        if len(row) != len(EPISODE_COLUMNS):
+            raise BenchmarkError(f"{path}: row {line} has {len(row)} fields, not "
+                                 f"{len(EPISODE_COLUMNS)}; pass --overwrite to start again")
+    if torn:
+        _write_atomic(path, _csv_text([EPISODE_COLUMNS, *rows]))
+    return [_parse_episode(dict(zip(EPISODE_COLUMNS, row, strict=True))) for row in rows]
 
 
 _BOOL = {"True": True, "False": False}
@@ -453,6 +504,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-plots", action="store_true")
     add_logging_flags(parser, "ERROR")
     args = parse_command_line(parser, argv)
+    if logging.getLogger().getEffectiveLevel() > logging.WARNING:
+        # the benchmark's own warnings are about the user's files (a torn row dropped):
+        # shown even at the default level, which quiets the libraries' warnings
+        logging.getLogger("agents.benchmark").setLevel(logging.WARNING)
     episodes = args.episodes or (QUICK_EPISODES if args.quick else DEFAULT_EPISODES)
     try:
         settings = BenchmarkSettings(

@@ -574,7 +574,11 @@ def _write_staged(staging: Path, dataset_id: str, records: Sequence[EpisodeRecor
     interrupts.check()
     namespace = dataset_id.rpartition("/")[0]
     if namespace and namespace not in list_local_namespaces():
-        create_namespace(namespace)
+        try:
+            create_namespace(namespace)
+        except ValueError:  # made meanwhile by a run writing another id in it
+            if namespace not in list_local_namespaces():
+                raise
 
 
 def _release(claim: DatasetClaim, interrupts: Interrupts) -> None:
