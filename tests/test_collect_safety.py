@@ -339,3 +339,31 @@ def test_workers_and_resource_tracker_die_with_a_killed_parent(root: Path,
     for pid in left:  # do not leave them behind even when the test fails
         os.kill(pid, signal.SIGKILL)
     assert left == []
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_the_watchdog_fallback_ends_a_process_whose_parent_died() -> None:
+    """Where prctl is missing, a thread watches the parent pid (run here on Linux too)."""
+    grandchild = ("import os, threading, time\n"
+                  "from agents.common.processes import _watch_parent\n"
+                  "threading.Thread(target=_watch_parent, args=(os.getppid(),),"
+                  " daemon=True).start()\n"
+                  "print(os.getpid(), flush=True)\n"
+                  "time.sleep(60)\n")
+    middle = subprocess.Popen(
+        [sys.executable, "-c", "import subprocess, sys, time\n"
+         f"subprocess.Popen([sys.executable, '-c', {grandchild!r}])\ntime.sleep(60)\n"],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert middle.stdout is not None
+        pid = int(middle.stdout.readline())
+        assert _alive(pid)
+    finally:
+        middle.kill()
+        middle.communicate(timeout=TIMEOUT_S)
+    deadline = time.monotonic() + 10.0
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    if _alive(pid):  # pragma: no cover - do not leave it behind
+        os.kill(pid, signal.SIGKILL)
+        pytest.fail("the watchdog did not end the orphan")

@@ -21,7 +21,8 @@ from typing import Any
 
 class Interrupts:
     """SIGINT for the duration of a ``with`` block (main thread only; elsewhere the
-    handler cannot be set, and only :meth:`check` of a flag never set is left).
+    handler cannot be set, and only :meth:`check` of a flag never set is left). A SIGINT
+    that is ignored (``SIG_IGN``, e.g. a background job of a script) stays ignored.
 
     Outside :meth:`deferred` a SIGINT raises :class:`KeyboardInterrupt` at once, as
     Python's default handler does; in every case :attr:`received` turns true.
@@ -34,7 +35,8 @@ class Interrupts:
         self._installed = False
 
     def __enter__(self) -> Interrupts:
-        if threading.current_thread() is threading.main_thread():
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN):
             self._previous = signal.signal(signal.SIGINT, self._handle)
             self._installed = True
         return self
