@@ -557,6 +557,7 @@ def _write_staged(staging: Path, dataset_id: str, records: Sequence[EpisodeRecor
 
     chunks = [records[i:i + WRITE_CHUNK_EPISODES]
               for i in range(0, len(records), WRITE_CHUNK_EPISODES)]
+    interrupts.check()
     with _datasets_path(staging), warnings.catch_warnings():
         warnings.filterwarnings("ignore", category=UserWarning, module=r"minari\..*")
         dataset = minari.create_dataset_from_buffers(
