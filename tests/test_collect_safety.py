@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 minari = pytest.importorskip("minari")
@@ -173,6 +174,27 @@ def test_a_dataset_appearing_during_the_run_is_kept(root: Path,
         collect(CollectSettings(ENV_ID, episodes=1), "late-v0", workers=1, progress=False)
     assert (root / "late-v0" / "data" / "theirs").read_text() == "theirs"
     assert hidden(root) == []
+
+
+def test_a_dataset_written_in_chunks_equals_one_written_at_once(
+        root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Chunks (between which a Ctrl-C is acted on) change nothing in the dataset."""
+    settings = CollectSettings(ENV_ID, episodes=3, seed=3)
+    collect(settings, "whole-v0", workers=1, progress=False)
+    monkeypatch.setattr(collect_mod, "WRITE_CHUNK_EPISODES", 1)
+    collect(settings, "chunks-v0", workers=1, progress=False)
+    whole, chunks = minari.load_dataset("whole-v0"), minari.load_dataset("chunks-v0")
+    assert (chunks.total_episodes, chunks.total_steps) == (whole.total_episodes,
+                                                          whole.total_steps)
+    assert seeds_of("chunks-v0") == seeds_of("whole-v0") == [3, 4, 5]
+    for a, b in zip(whole.iterate_episodes(), chunks.iterate_episodes(), strict=True):
+        assert a.id == b.id
+        np.testing.assert_array_equal(a.actions, b.actions)
+        np.testing.assert_array_equal(a.observations["observation"],
+                                      b.observations["observation"])
+    meta_a, meta_b = whole.storage.metadata, chunks.storage.metadata
+    assert {k: v for k, v in meta_a.items() if k != "dataset_id"} == \
+        {k: v for k, v in meta_b.items() if k != "dataset_id"}
 
 
 # ---------------------------------------------------------------------------- Ctrl-C
