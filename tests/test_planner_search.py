@@ -104,4 +104,5 @@ def test_search_exhausts_when_the_body_cannot_fit_and_the_planner_says_infeasibl
 def test_expansion_limit_is_a_count_not_a_clock() -> None:
     scene = wall_scene()
     result = search_route(scene, SearchSettings(max_expansions=3), levels=1)
-    assert result.status == "expansion_limit" and result.expansions == 3
+    assert result.status == "expansion_limit"
+    assert result.expansions == 2 * 3  # searched from each end
