@@ -32,7 +32,7 @@ from planner.constraints.rows import Rows, corner_rows, pair_of, world_points
 _FAR = 1e3  # offset of a padding row that can never bind (m)
 #: Pieces whose bounding circle stays this far (m) from the car's at a node get no
 #: exact separation test there: they are far, and rows of theirs could not bind.
-_NEAR_M = 5.0
+_NEAR_M = 2.0
 
 
 def body_points(scenario: Scenario) -> np.ndarray:
