@@ -61,8 +61,8 @@ def test_distance_field_bounds_the_true_distance() -> None:
     true = shapely.distance(walls, shapely.points(points))
     inside = shapely.contains_xy(shapely.Polygon(scene.obstacles[0]), points[:, 0], points[:, 1])
     true[inside] = 0.0
-    assert np.all(field.lower_bound(points) <= true + 1e-9)
-    assert np.all(field.upper_bound(points) >= true - 1e-9)
+    low, high = field.distance_bounds(points)
+    assert np.all(low <= true + 1e-9) and np.all(high >= true - 1e-9)
 
 
 def test_search_finds_a_clear_route_through_the_opening() -> None:

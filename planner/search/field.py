@@ -76,52 +76,47 @@ class DistanceField:
         distance = distance_transform_edt(~blocked) * resolution
         return cls(origin, float(resolution), distance)
 
-    def lower_bound(self, points: np.ndarray) -> np.ndarray:
-        """A lower bound (m) on the distance from each point (..., 2) to anything blocked:
-        the cell's distance less one cell diagonal (quantisation of the point and of the
-        obstacles). Points off the grid get -inf."""
+    def distance_bounds(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds (m) on the distance from each point (..., 2) to anything
+        blocked: the cell's distance less / plus one cell diagonal (quantisation of the
+        point, and a blocked cell centre lies within half a diagonal of what blocks it).
+        Off the grid: (-inf, +inf)."""
         ij = np.floor((points - np.asarray(self.origin)) / self.resolution).astype(int)
         nx, ny = self.distance.shape
         on = (ij[..., 0] >= 0) & (ij[..., 0] < nx) & (ij[..., 1] >= 0) & (ij[..., 1] < ny)
-        out = np.full(points.shape[:-1], -np.inf)
-        out[on] = self.distance[ij[..., 0][on], ij[..., 1][on]]
-        return out - self.resolution * math.sqrt(2.0)
-
-    def upper_bound(self, points: np.ndarray) -> np.ndarray:
-        """An upper bound (m) on the same distance: the cell's distance plus one cell
-        diagonal (a blocked cell centre lies within half a diagonal of what blocks it).
-        Points off the grid get +inf."""
-        return self.lower_bound(points) + 2 * self.resolution * math.sqrt(2.0)
+        cell = np.full(points.shape[:-1], np.nan)
+        cell[on] = self.distance[ij[..., 0][on], ij[..., 1][on]]
+        slack = self.resolution * math.sqrt(2.0)
+        return (np.where(on, cell - slack, -np.inf), np.where(on, cell + slack, np.inf))
 
 
-def covering_discs(scenario: Scenario, overhang_m: float = 0.15) -> tuple[np.ndarray, float]:
-    """Disc centres (n, 2) in the body frame and one radius (m) whose union covers the
-    car's body, sticking out sideways by at most ``overhang_m``; for the point model, one
-    disc of radius 0 at the rear axle."""
-    if scenario.collision_model == "point":
-        return np.zeros((1, 2)), 0.0
-    v = scenario.vehicle
-    half_width = v.width / 2
-    radius = half_width + overhang_m
-    half_span = math.sqrt(radius**2 - half_width**2)  # each disc covers 2 * this of length
-    count = max(1, math.ceil(v.length / (2 * half_span)))
-    half_span = v.length / (2 * count)
-    radius = math.hypot(half_span, half_width)
-    xs = -v.rear_overhang + half_span * (2 * np.arange(count) + 1)
-    return np.column_stack([xs, np.zeros(count)]), float(radius)
+@dataclass(frozen=True)
+class BodyDiscs:
+    """Discs on the car's axis (body frame, m): their union with radius ``cover``
+    covers the body, and each disc of its radius in ``inside`` lies within the body.
+    Free if every covering disc clears the obstacles; colliding if any inner disc
+    touches one. The point model: one disc of radius 0 at the rear axle."""
 
+    centres: np.ndarray  # (n, 2)
+    cover: float
+    inside: np.ndarray  # (n,)
 
-def inscribed_discs(scenario: Scenario) -> tuple[np.ndarray, float]:
-    """Disc centres (n, 2) in the body frame and one radius (m), every disc inside the
-    body, spaced along its axis at most a radius apart: a disc that touches an obstacle
-    proves that the body does. None (radius 0) for the point model."""
-    if scenario.collision_model == "point":
-        return np.zeros((0, 2)), 0.0
-    v = scenario.vehicle
-    radius = min(v.width / 2, v.length / 2)
-    lo, hi = -v.rear_overhang + radius, v.wheelbase + v.front_overhang - radius
-    xs = np.linspace(lo, hi, max(1, math.ceil((hi - lo) / radius) + 1))
-    return np.column_stack([xs, np.zeros(len(xs))]), float(radius)
+    @classmethod
+    def of(cls, scenario: Scenario, overhang_m: float = 0.05) -> BodyDiscs:
+        """Discs sticking out sideways by at most ``overhang_m`` beyond the body."""
+        if scenario.collision_model == "point":
+            return cls(np.zeros((1, 2)), 0.0, np.zeros(1))
+        v = scenario.vehicle
+        half_width = v.width / 2
+        radius = half_width + overhang_m
+        half_span = math.sqrt(radius**2 - half_width**2)  # each disc covers 2 * this
+        count = max(1, math.ceil(v.length / (2 * half_span)))
+        half_span = v.length / (2 * count)
+        xs = -v.rear_overhang + half_span * (2 * np.arange(count) + 1)
+        front = v.wheelbase + v.front_overhang
+        inside = np.minimum(half_width, np.minimum(xs + v.rear_overhang, front - xs))
+        return cls(np.column_stack([xs, np.zeros(count)]), math.hypot(half_span, half_width),
+                   inside)
 
 
 def _centres(poses: np.ndarray, body: np.ndarray) -> np.ndarray:
@@ -138,24 +133,22 @@ class FastCollisionChecker:
                  resolution: float = 0.1, disc_overhang_m: float = 0.05) -> None:
         self.exact = checker or CollisionChecker(scenario)
         self.field = DistanceField.of(scenario, resolution)
-        self.discs, self.radius = covering_discs(scenario, disc_overhang_m)
-        self.inner_discs, self.inner_radius = inscribed_discs(scenario)
+        self.discs = BodyDiscs.of(scenario, disc_overhang_m)
         self.exact_checks = 0  # poses the field could not decide (a statistic only)
 
     def room(self, poses: np.ndarray) -> np.ndarray:
         """A lower bound (m) on each pose's (n, 3) clearance from the field alone (it may be
         negative near obstacles, where it says nothing)."""
-        return np.min(self.field.lower_bound(_centres(poses, self.discs)), axis=1) - self.radius
+        low, _ = self.field.distance_bounds(_centres(poses, self.discs.centres))
+        return np.min(low, axis=1) - self.discs.cover
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
         """Boolean per pose (..., 3): the body touches an obstacle or leaves the bounds."""
         poses = np.asarray(poses, dtype=float)
         flat = poses.reshape(-1, 3)
-        clear = np.all(self.field.lower_bound(_centres(flat, self.discs)) >= self.radius, axis=1)
-        hit = np.zeros(len(flat), dtype=bool)
-        if self.inner_radius > 0:
-            inner = self.field.upper_bound(_centres(flat, self.inner_discs))
-            hit = np.any(inner < self.inner_radius, axis=1) & ~clear
+        low, high = self.field.distance_bounds(_centres(flat, self.discs.centres))
+        clear = np.all(low >= self.discs.cover, axis=1)
+        hit = np.any(high < self.discs.inside, axis=1) & ~clear
         unsure = ~clear & ~hit
         if np.any(unsure):
             self.exact_checks += int(unsure.sum())

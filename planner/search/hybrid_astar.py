@@ -53,7 +53,10 @@ class SearchSettings:
             room): routes keep clear of obstacles where they can, which gives SCvx room to
             move its nodes.
         analytic_every: try the Reeds-Shepp shot every this many expansions ...
-        analytic_near_m: ... and at every expansion this close to the goal (m).
+        analytic_near_m: ... and at every expansion this close to the goal (m) with
+            nothing between the two in 2-D.
+        heuristic_weight: the cost-to-go counts this many times (above 1: fewer
+            expansions, a route up to that factor longer; SCvx shortens it after).
         max_expansions: the search stops, without a result, after this many expansions.
         field_resolution_m, heuristic_resolution_m: grid sides of the distance field and
             of the 2-D cost-to-go (m).
@@ -72,6 +75,7 @@ class SearchSettings:
     proximity_cost_m: float = 1.0
     analytic_every: int = 5
     analytic_near_m: float = 8.0
+    heuristic_weight: float = 1.0
     max_expansions: int = 5_000
     field_resolution_m: float = 0.1
     heuristic_resolution_m: float = 0.5
@@ -170,8 +174,7 @@ class HybridAStar:
             if expansions > s.max_expansions:
                 return SearchResult("expansion_limit", f"no route within {s.max_expansions} "
                                     "expansions", None, expansions - 1)
-            near = float(heuristic.planar(node.pose[None, :2])[0]) <= s.analytic_near_m
-            if near or expansions % s.analytic_every == 1:
+            if expansions % s.analytic_every == 1 or self._in_sight(node.pose, goal, heuristic):
                 tail = self._shot(node.pose, goal)
                 if tail is not None:
                     return SearchResult("found", f"found after {expansions} expansions",
@@ -183,7 +186,7 @@ class HybridAStar:
                     continue
                 best_g[key] = g
                 nodes.append(_Node(motion[-1], g, index, motion, direction, curvature))
-                heapq.heappush(open_list, (g + h, tie, len(nodes) - 1))
+                heapq.heappush(open_list, (g + s.heuristic_weight * h, tie, len(nodes) - 1))
                 tie += 1
         return SearchResult("exhausted", f"every cell reachable at {s.xy_resolution_m} m / "
                             f"{360 / s.heading_bins:.1f} deg visited ({expansions} expansions) "
@@ -227,6 +230,13 @@ class HybridAStar:
         h[clear] = heuristic(ends[clear])
         return [(float(g[p]), float(h[p]), world[p], int(self.directions[p]),
                  float(self.curvatures[p])) for p in np.flatnonzero(clear & np.isfinite(h))]
+
+    def _in_sight(self, pose: np.ndarray, goal: np.ndarray, heuristic: GoalDistance) -> bool:
+        """Near the target with nothing in between in 2-D: the grid distance is about the
+        straight-line one. Only then is a Reeds-Shepp shot likely to be clear."""
+        planar = float(heuristic.planar(pose[None, :2])[0])
+        straight = math.hypot(pose[0] - goal[0], pose[1] - goal[1])
+        return planar <= self.settings.analytic_near_m and planar <= 1.2 * straight + 0.5
 
     def _shot(self, pose: np.ndarray, goal: np.ndarray) -> Route | None:
         """The shortest Reeds-Shepp route from ``pose`` to the goal, if it is clear."""
