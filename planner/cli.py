@@ -177,6 +177,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0 if ok == len(summary) else 1
 
 
+def _bench(args: argparse.Namespace) -> int:
+    if args.suite == "planner":
+        from planner import planner_bench
+
+        args.out = args.out or "out/bench"
+        return planner_bench.main(args)
+    from planner import tpcap_bench
+
+    return tpcap_bench.main(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m planner", description=__doc__)
     verbose = argparse.ArgumentParser(add_help=False)
@@ -215,10 +226,19 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("outdir", help="folder for the PNG figures")
     f.set_defaults(func=lambda a: __import__("planner.figures", fromlist=["main"]).main(a))
 
-    b = sub.add_parser("bench", help="timing and quality table over seeded scenes",
-                       formatter_class=formatter)
+    b = sub.add_parser("bench", help="timing and quality table over seeded scenes, or "
+                       "against OMPL on TPCAP cases or lots (--suite)", formatter_class=formatter)
+    b.add_argument("--suite", choices=("planner", "tpcap", "lot"), default="planner",
+                   help="planner: this planner's suites of seeded scenes (--suites); tpcap: "
+                   "the TPCAP cases of --tpcap DIR, and lot: --seeds lot scenes, each planned "
+                   "cold in a fresh process beside OMPL RRT-Connect and BIT* (needs ompl)")
+    b.add_argument("--tpcap", metavar="DIR", help="folder of TPCAP CaseN.csv (--suite tpcap)")
+    b.add_argument("--figures", metavar="DIR", help="one PNG per case (--suite tpcap "
+                   "default: docs/figures/tpcap; --suite lot: none)")
+    b.add_argument("--peer-seed", type=int, default=1, help="OMPL's random seed (>= 1)")
     b.add_argument("--seeds", type=int, default=200, help="seeded scenes per suite")
-    b.add_argument("--out", default="out/bench", help="folder for bench.md and bench.json")
+    b.add_argument("--out", help="folder for bench.md and bench.json (default: out/bench; "
+                   "tpcap: benchmarks/results/tpcap_bench; lot: benchmarks/results/lot_bench)")
     b.add_argument("--quick", action="store_true", help="10 seeds per suite (CI smoke)")
     b.add_argument("--workers", type=int, default=0, help="processes (0 = all cores)")
     b.add_argument("--suites", nargs="*", help="only these suites (default: all)")
@@ -230,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"),
                    help="instead of running: list the cases whose status or path length "
                    "differ between two bench.json files")
-    b.set_defaults(func=lambda a: __import__("planner.planner_bench", fromlist=["main"]).main(a))
+    b.set_defaults(func=_bench)
 
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
