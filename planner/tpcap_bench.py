@@ -426,9 +426,12 @@ def run(suite: str, cases: list[BenchCase], out: Path, figures: Path | None = No
 
 
 def main(args: argparse.Namespace) -> int:
-    """The ``bench --suite tpcap|lot`` command: 0 when every case ran, 1 when none of
-    this planner's plans was verified, 2 on bad input, 130 when interrupted."""
+    """The ``bench --suite tpcap|lot`` command. Exit 0 when the run finished with at
+    least one of this planner's plans verified, 1 when none was, 2 on bad input (one
+    line), 130 when interrupted (the cases done are written)."""
     try:
+        settings = BenchSettings(rrt_connect=replace(RRT_CONNECT, seed=args.peer_seed),
+                                 bit_star=replace(BIT_STAR, seed=args.peer_seed))
         if args.suite == "tpcap":
             if not args.tpcap:
                 raise ValueError("--suite tpcap needs --tpcap DIR (the folder of CaseN.csv)")
@@ -441,8 +444,6 @@ def main(args: argparse.Namespace) -> int:
             cases = scene_cases(LOT_SCENE, 10 if args.quick else args.seeds)
             figures = Path(args.figures) if args.figures else None
         out = Path(args.out) if args.out else DEFAULT_OUT[args.suite]
-        seed = replace(RRT_CONNECT, seed=args.peer_seed)
-        settings = BenchSettings(rrt_connect=seed, bit_star=replace(BIT_STAR, seed=args.peer_seed))
         result = run(args.suite, cases, out, figures, settings)
     except (ValueError, ScenarioError, OmplMissingError, OSError) as error:
         print(f"error: {error}", file=sys.stderr)
