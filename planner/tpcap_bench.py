@@ -50,8 +50,8 @@ from tqdm import tqdm
 
 from park_env.geometry import CollisionChecker
 from park_env.scenario import Scenario, ScenarioError
-from park_env.scenes import SCENES
-from planner.cli import load_any
+from park_env.scenario_io import load_scenario
+from park_env.scenes import SCENES, make_scene
 from planner.limits import check_limits
 from planner.peers.ompl_peer import (
     BIT_STAR,
@@ -83,6 +83,18 @@ class BenchCase:
 
     name: str
     spec: str
+
+    def load(self) -> Scenario:
+        """The case's scenario as ``python -m planner plan`` reads it (a CSV file
+        unvalidated, the planner reports bad input itself; a scene by name and seed).
+
+        Raises:
+            ScenarioError: the file cannot be read; ValueError: no such scene.
+        """
+        if self.spec.lower().endswith(".csv"):
+            return load_scenario(self.spec, validate=False)
+        name, _, seed = self.spec.partition(":")
+        return make_scene(name, int(seed) if seed else None)
 
 
 @dataclass(frozen=True)
@@ -398,7 +410,7 @@ def run(suite: str, cases: list[BenchCase], out: Path, figures: Path | None = No
         raise OmplMissingError("the OMPL peers need the 'ompl' package: pip install "
                                "'scvx-parking[bench]' (or pip install ompl)")
     settings = settings or BenchSettings()
-    scenarios = [load_any(case.spec) for case in cases]  # a bad case fails before the run
+    scenarios = [case.load() for case in cases]  # a bad case fails before the run
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
     interrupted = False
