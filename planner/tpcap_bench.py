@@ -70,6 +70,9 @@ GOAL_TOLERANCE_M = 0.01
 DEFAULT_OUT = {"tpcap": Path("benchmarks/results/tpcap_bench"),
                "lot": Path("benchmarks/results/lot_bench")}
 DEFAULT_FIGURES = Path("docs/figures/tpcap")
+#: A path at most this much longer than BIT*'s (m) is reported as a tie: the plans reach
+#: the goal to within 1 cm, and BIT*'s length is the exact Reeds-Shepp one.
+LENGTH_TIE_M = 0.01
 #: The scene family of the ``lot`` suite.
 LOT_SCENE = "lot"
 #: Car outlines drawn along this planner's path in a case picture.
@@ -207,7 +210,7 @@ def run_peer(scenario: Scenario, settings: PeerSettings) -> PeerResult | dict:
         return plan_with_ompl(scenario, settings)
     except ValueError as error:
         return {"planner": settings.planner, "found": False, "status": f"refused: {error}",
-                "time_s": math.nan, "solve_s": math.nan, "length_m": None,
+                "time_s": math.nan, "solve_s": math.nan, "cpu_s": math.nan, "length_m": None,
                 "raw_length_m": None, "cusps": 0, "verified": False}
 
 
@@ -219,11 +222,12 @@ def _length(value: float | None) -> float:
     return math.nan if value is None else float(value)
 
 
-def no_longer(ours: dict, bit_star: dict) -> bool | None:
-    """Whether this planner's path is no longer than BIT*'s; None unless both verified."""
+def length_excess(ours: dict, bit_star: dict) -> float | None:
+    """How much longer this planner's path is than BIT*'s (m; negative: shorter); None
+    unless both are verified."""
     if not (ours["verified"] and bit_star["verified"]):
         return None
-    return bool(ours["path_length_m"] <= _length(bit_star["length_m"]))
+    return float(ours["path_length_m"] - _length(bit_star["length_m"]))
 
 
 def case_picture(scenario: Scenario, plan: dict, bit_star: PeerResult | dict, path: Path,
@@ -272,7 +276,7 @@ def run_case(case: BenchCase, scenario: Scenario, settings: BenchSettings, folde
     bit = run_peer(scenario, settings.bit_star)
     row = {"case": case.name, "ours": ours, "rrt_connect": _peer_dict(rrt),
            "bit_star": _peer_dict(bit)}
-    row["no_longer_than_bit_star"] = no_longer(ours, row["bit_star"])
+    row["excess_over_bit_star_m"] = length_excess(ours, row["bit_star"])
     if figures is not None:
         case_picture(scenario, plan, bit, figures / f"{case.name}.png", ours)
     return row
@@ -310,13 +314,15 @@ def summarise(rows: list[dict]) -> dict:
             "found": sum(p["found"] for p in results),
             "verified": sum(p["verified"] for p in results),
             "time_s": _stats([p["time_s"] for p in results]),
+            "cpu_s": _stats([p["cpu_s"] for p in results]),
             "length_m": _stats([_length(p["length_m"]) for p in results if p["verified"]]),
         }
-    both = [r for r in rows if r["no_longer_than_bit_star"] is not None]
+    both = [r for r in rows if r["excess_over_bit_star_m"] is not None]
     ratios = [r["ours"]["path_length_m"] / _length(r["bit_star"]["length_m"]) for r in both]
     summary["vs_bit_star"] = {
         "both_verified": len(both),
-        "ours_no_longer": sum(r["no_longer_than_bit_star"] for r in both),
+        "ours_no_longer": sum(r["excess_over_bit_star_m"] <= 0.0 for r in both),
+        "ours_within_tie": sum(r["excess_over_bit_star_m"] <= LENGTH_TIE_M for r in both),
         "median_length_ratio": float(np.median(ratios)) if ratios else math.nan,
     }
     return summary
@@ -341,6 +347,14 @@ def _num(value: float | None, digits: int = 2) -> str:
     return "–" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
+def _versus(excess: float | None) -> str:
+    if excess is None:
+        return "–"
+    if excess <= 0.0:
+        return "yes"
+    return f"tie (+{excess * 1e3:.1f} mm)" if excess <= LENGTH_TIE_M else "no"
+
+
 def _peer_cell(peer: dict) -> str:
     if not peer["found"]:
         return f"no ({peer['status']})"
@@ -360,12 +374,12 @@ def markdown(rows: list[dict], summary: dict, meta: dict) -> str:
         for name in ("rrt_connect", "bit_star"):
             cell = _peer_cell(r[name])
             peers.append(cell if " | " in cell else f"{cell} | – | –")
-        flag = r["no_longer_than_bit_star"]
+        excess = r["excess_over_bit_star_m"]
         lines.append(
             f"| {r['case']} | {o['status']} | {'yes' if o['verified'] else 'no'} | "
             f"{_limits_cell(o)} | {_num(o['path_length_m'])} | {o['cusps']} | "
             f"{_num(o['planning_time_s'])} | {_num(o['process_s'])} | {peers[0]} | "
-            f"{peers[1]} | {'–' if flag is None else ('yes' if flag else 'no')} |")
+            f"{peers[1]} | {_versus(excess)} |")
     s, n = summary, summary["cases"]
     o, rc, bs, vs = s["ours"], s["rrt_connect"], s["bit_star"], s["vs_bit_star"]
     text = head + "\n".join(lines) + "\n\n"
@@ -381,10 +395,13 @@ def markdown(rows: list[dict], summary: dict, meta: dict) -> str:
         f"**OMPL RRT-Connect** (first solution, simplified): {rc['found']}/{n} found, "
         f"{rc['verified']}/{n} verified, time median {rc['time_s']['median']:.2f} s, max "
         f"{rc['time_s']['max']:.2f} s.\n\n"
-        f"**OMPL BIT*** (2 s CPU): {bs['found']}/{n} found, {bs['verified']}/{n} verified.\n\n"
+        f"**OMPL BIT*** (2 s CPU, pruning off): {bs['found']}/{n} found, {bs['verified']}/{n} "
+        f"verified, search CPU max {bs['cpu_s']['max']:.2f} s, time median "
+        f"{bs['time_s']['median']:.2f} s, max {bs['time_s']['max']:.2f} s.\n\n"
         f"**Ours no longer than BIT***: {vs['ours_no_longer']}/{vs['both_verified']} of the "
-        f"cases both verified (median length ours / BIT* "
-        f"{_num(vs['median_length_ratio'], 3)}).\n\n"
+        f"cases both verified, {vs['ours_within_tie']}/{vs['both_verified']} counting ties "
+        f"(at most {LENGTH_TIE_M * 100:.0f} cm longer); median length ours / BIT* "
+        f"{_num(vs['median_length_ratio'], 3)}.\n\n"
         f"Verified: converged (peers: an exact solution), every dense sample clear by "
         f"CollisionChecker, within {GOAL_TOLERANCE_M * 100:.0f} cm of the goal. plan s = "
         f"the plan's planning_time_s; process s = the wall time of `python -m planner plan` "

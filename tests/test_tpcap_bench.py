@@ -51,8 +51,7 @@ def test_tpcap_suite_plans_each_case_beside_the_peers(tmp_path: Path) -> None:
     for peer in ("rrt_connect", "bit_star"):
         assert row[peer]["found"] and row[peer]["verified"], row[peer]
         assert row[peer]["length_m"] > 0
-    assert row["no_longer_than_bit_star"] == (
-        ours["path_length_m"] <= row["bit_star"]["length_m"])
+    assert row["excess_over_bit_star_m"] == ours["path_length_m"] - row["bit_star"]["length_m"]
     summary = result["summary"]
     assert summary["cases"] == 1 and summary["ours"]["verified"] == 1
     assert summary["vs_bit_star"]["both_verified"] == 1
@@ -128,3 +127,35 @@ def test_command_errors_are_one_line(tmp_path: Path) -> None:
         done = _bench_cli(*args, cwd=tmp_path)
         assert done.returncode == 2, (args, done.stderr)
         assert done.stderr.startswith("error: ") and done.stderr.count("\n") == 1, done.stderr
+
+
+def _row(case: str, ours_m: float, bit_m: float | None, verified: bool = True) -> dict:
+    ours = {"status": "converged" if verified else "infeasible", "verified": verified,
+            "within_limits": False, "path_length_m": ours_m, "cusps": 1,
+            "planning_time_s": 0.5, "process_s": 1.5, "exit": 0,
+            "limits": {"max_speed": 1.0, "max_acceleration": 3.0, "max_steer": 0.5,
+                       "max_steer_rate": 9.0, "violations": ["max_acceleration",
+                                                             "max_steer_rate"]}}
+    bit = {"planner": "bit_star", "found": bit_m is not None, "verified": bit_m is not None,
+           "status": "Exact solution" if bit_m else "Timeout", "time_s": 2.1, "cpu_s": 2.0,
+           "length_m": bit_m}
+    rrt = dict(bit, planner="rrt_connect", time_s=0.1, cpu_s=0.1,
+               length_m=None if bit_m is None else 1.5 * bit_m)
+    return {"case": case, "ours": ours, "rrt_connect": rrt, "bit_star": bit,
+            "excess_over_bit_star_m": bench.length_excess(ours, bit)}
+
+
+def test_summary_counts_shorter_ties_and_longer_against_bit_star() -> None:
+    rows = [_row("A", 10.0, 10.5), _row("B", 10.004, 10.0), _row("C", 11.0, 10.0),
+            _row("D", 9.0, None), _row("E", 9.0, 12.0, verified=False)]
+    summary = bench.summarise(rows)
+    vs = summary["vs_bit_star"]
+    assert (vs["both_verified"], vs["ours_no_longer"], vs["ours_within_tie"]) == (3, 1, 2)
+    assert summary["ours"]["verified"] == 4 and summary["ours"]["verified_within_limits"] == 0
+    assert summary["ours"]["limit_violations"]["max_steer_rate"] == 5
+    assert summary["bit_star"]["found"] == 4
+    meta = {"ompl": "2.0.1", "peer_seed": 1, "cpus": 2, "wall_s": 1.0, "interrupted": False}
+    text = bench.markdown(rows, summary, meta)
+    assert "| yes |" in text and "tie (+4.0 mm)" in text and "| no |" in text
+    assert "accel 3 m/s², steer rate 9 rad/s" in text
+    assert "1/3 of the cases both verified, 2/3 counting ties" in text

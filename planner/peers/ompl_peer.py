@@ -13,9 +13,13 @@ Two peers, each as its users run it:
   ``SimpleSetup.simplifySolution()`` (shortcutting and smoothing to its own fixed point,
   no time limit), as OMPL's demos do; ``length_m`` is the simplified path's,
   ``raw_length_m`` the planner's own.
-* :data:`BIT_STAR`: BIT* with the path-length objective for exactly ``budget_s`` = 2 s
-  of its own CPU time (the thread's, so other processes on the machine do not shorten
-  it), unsimplified.
+* :data:`BIT_STAR`: BIT* with the path-length objective for ``budget_s`` = 2 s of its
+  own CPU time (the thread's, so other processes on the machine do not shorten it),
+  unsimplified, with its graph pruning off: on this Reeds-Shepp space a pruning step
+  can run for seconds without looking at the termination condition (7.3 s of CPU in
+  one step on TPCAP Case20, 4x the budget), while without it the budget holds to
+  within 0.05 s and the paths came out as short or shorter on the 9 TPCAP cases
+  tried (e.g. Case1 12.12 m against 12.21 m).
 
 OMPL's random numbers are seeded (``ou.RNG.setSeed``) at the start of every call, so a
 call with the same scenario and seed returns the same RRT-Connect path. BIT*'s result
@@ -71,6 +75,8 @@ class PeerSettings:
             time; it stops at the first solution); BIT*: its exact run time (s of the
             planning thread's CPU time).
         simplify: run ``simplifySolution()`` on the solution (no time limit).
+        pruning: BIT*'s graph pruning (``setPruning``; BIT* only, see the module
+            docstring).
         seed: OMPL's random seed (>= 1; OMPL maps 0 to 1).
         check_step_m: motion validation resolution, m of Reeds-Shepp length.
         dense_step_m: spacing (m of path length) of the dense poses returned and verified.
@@ -79,6 +85,7 @@ class PeerSettings:
     planner: PeerName
     budget_s: float
     simplify: bool
+    pruning: bool = False
     seed: int = 1
     check_step_m: float = 0.05
     dense_step_m: float = 0.05
@@ -109,6 +116,7 @@ class PeerResult:
         time_s: wall time of the whole call (s): setup, search, simplification, dense
             interpolation and the verification.
         solve_s: OMPL's own search time (s of wall time, ``getLastPlanComputationTime``).
+        cpu_s: CPU time of the search (s, the planning thread's).
         length_m: Reeds-Shepp length of the reported path (m; after simplification when
             ``simplify``); NaN when nothing was found.
         raw_length_m: the planner's path length before simplification (m).
@@ -124,6 +132,7 @@ class PeerResult:
     status: str
     time_s: float
     solve_s: float
+    cpu_s: float
     length_m: float
     raw_length_m: float
     cusps: int
@@ -137,7 +146,8 @@ class PeerResult:
 
         data: dict[str, Any] = {
             "planner": self.planner, "found": self.found, "status": self.status,
-            "time_s": self.time_s, "solve_s": self.solve_s, "length_m": num(self.length_m),
+            "time_s": self.time_s, "solve_s": self.solve_s, "cpu_s": self.cpu_s,
+            "length_m": num(self.length_m),
             "raw_length_m": num(self.raw_length_m), "cusps": self.cusps,
             "verified": self.verified,
         }
@@ -304,15 +314,18 @@ def plan_with_ompl(scenario: Scenario, settings: PeerSettings = RRT_CONNECT) -> 
         info = setup.getSpaceInformation()
         info.setStateValidityCheckingResolution(settings.check_step_m / space.getMaximumExtent())
         setup.setStartAndGoalStates(state_of(scenario.start), state_of(scenario.goal))
+        t_cpu = time.thread_time()
         if settings.planner == "rrt_connect":
             setup.setPlanner(og.RRTConnect(info))
             status = setup.solve(settings.budget_s)
         else:
             setup.setOptimizationObjective(ob.PathLengthOptimizationObjective(info))
-            setup.setPlanner(og.BITstar(info))
-            t_cpu = time.thread_time()
+            planner = og.BITstar(info)
+            planner.setPruning(settings.pruning)
+            setup.setPlanner(planner)
             status = setup.solve(ob.PlannerTerminationCondition(
                 lambda: time.thread_time() - t_cpu >= settings.budget_s))
+        cpu_s = time.thread_time() - t_cpu
         solve_s = float(setup.getLastPlanComputationTime())
         found = bool(setup.haveExactSolutionPath())
         poses = np.zeros((0, 3))
@@ -328,6 +341,6 @@ def plan_with_ompl(scenario: Scenario, settings: PeerSettings = RRT_CONNECT) -> 
                     and _reaches(poses, scenario.goal))
     return PeerResult(
         planner=settings.planner, found=found, status=str(status),
-        time_s=time.perf_counter() - t_start, solve_s=solve_s, length_m=length,
+        time_s=time.perf_counter() - t_start, solve_s=solve_s, cpu_s=cpu_s, length_m=length,
         raw_length_m=raw_length, cusps=_gear_cusps(poses) if found else 0, poses=poses,
         verified=verified)
