@@ -17,9 +17,10 @@ Two peers, each as its users run it:
   own CPU time (the thread's, so other processes on the machine do not shorten it),
   unsimplified, with its graph pruning off: on this Reeds-Shepp space a pruning step
   can run for seconds without looking at the termination condition (7.3 s of CPU in
-  one step on TPCAP Case20, 4x the budget), while without it the budget holds to
-  within 0.05 s and the paths came out as short or shorter on the 9 TPCAP cases
-  tried (e.g. Case1 12.12 m against 12.21 m).
+  one step on TPCAP Case20, 4x the budget). Without pruning the budget held to within
+  0.05 s on all 20 TPCAP cases, and against the pruning runs (which got up to 8 s of
+  CPU) the paths were shorter on 5 cases (up to 2.3 %), longer on 3 (up to 2.3 %) and
+  the same on 10 (measured once, seed 1).
 
 OMPL's random numbers are seeded (``ou.RNG.setSeed``) at the start of every call, so a
 call with the same scenario and seed returns the same RRT-Connect path. BIT*'s result
