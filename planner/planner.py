@@ -261,7 +261,9 @@ class Planner:
             best = replace(best, status="time_limit",
                            reason=f"{safety_net_reason(settings)}; best attempt: {best.status}"
                                   f" ({best.reason})")
-        return best
+        # the best attempt was stamped when it finished; the call went on after it
+        return replace(best, timings=replace(best.timings,
+                                             total_s=time.perf_counter() - t_start))
 
     def _finish(self, scenario, settings, result: ScvxResult, layout: Layout, guess: Guess,
                 init: str, checker: CollisionChecker, attempts: int, totals, t_start) -> Plan:

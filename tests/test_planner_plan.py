@@ -301,3 +301,13 @@ def test_the_safety_net_says_when_it_fired() -> None:
     plan = Planner().plan(make_scene("bay", 0), PlannerSettings(time_budget_s=1e-9))
     assert plan.status == "time_limit"
     assert "safety net" in plan.reason
+
+
+def test_planning_time_covers_the_whole_call_when_no_attempt_converges(planner) -> None:
+    """The returned best attempt is stamped with the call's time, not its own."""
+    settings = PlannerSettings(init="linear", max_iterations=2, repair_attempts=0)
+    t0 = time.perf_counter()
+    plan = planner.plan(make_scene("bay"), settings)
+    elapsed = time.perf_counter() - t0
+    assert not plan.converged and plan.attempts >= 2
+    assert plan.timings.total_s == pytest.approx(elapsed, rel=0.2, abs=0.05)
