@@ -73,7 +73,7 @@ class SearchSettings:
     steer_change_cost_m: float = 0.2
     proximity_m: float = 0.5
     proximity_cost_m: float = 1.0
-    analytic_every: int = 5
+    analytic_every: int = 10
     analytic_near_m: float = 8.0
     heuristic_weight: float = 1.0
     max_expansions: int = 5_000
