@@ -239,8 +239,12 @@ class HybridAStar:
         return planar <= self.settings.analytic_near_m and planar <= 1.2 * straight + 0.5
 
     def _shot(self, pose: np.ndarray, goal: np.ndarray) -> Route | None:
-        """The shortest Reeds-Shepp route from ``pose`` to the goal, if it is clear."""
-        route = Route.from_rs(reeds_shepp_path(pose, goal, self.turn_radius, 0.1))
+        """The shortest Reeds-Shepp route from ``pose`` to the goal, if it is clear:
+        checked every 0.5 m first (most shots collide), then every 0.1 m."""
+        path = reeds_shepp_path(pose, goal, self.turn_radius, 0.5)
+        if np.any(self.checker.collides(Route.from_rs(path, step=0.5).poses[1:])):
+            return None
+        route = Route.from_rs(path, step=0.1)
         if np.any(self.checker.collides(route.poses[1:])):
             return None
         return route
