@@ -5,7 +5,7 @@ the benchmark that compares them.
 * :mod:`agents.expert` — the tracking controller, env adapters and the expert policy.
 * :mod:`agents.policies` — the policy contract (:class:`ParkingPolicy`,
   :class:`PolicyInfo`), the policy factory, SB3 / BC model loading, standardisation.
-* :mod:`agents.evaluation` — the rollout, the evaluate command, videos.
+* :mod:`agents.evaluation` — the rollout, episode summaries, the evaluate command, videos.
 * :mod:`agents.learning` — dataset collection, RL and BC training.
 * :mod:`agents.benchmark` — scenes, the method registry, the run, the plots.
 
@@ -34,6 +34,7 @@ _EXPORTS = {
     "make_policy": "agents.policies.factory",
     "make_env": "agents.common.envs",
     "run_episode": "agents.evaluation.rollout",
+    "summarise": "agents.evaluation.summary",
     "CollectSettings": "agents.learning.collect",
     "VideoSettings": "agents.evaluation.video",
 }

@@ -11,7 +11,8 @@ import pytest
 import park_env  # noqa: F401  (registers the ids)
 from agents.common.envs import rollout_config
 from agents.evaluation.evaluate import main
-from agents.evaluation.rollout import EpisodeResult, run_episode, summarise
+from agents.evaluation.rollout import EpisodeResult, run_episode
+from agents.evaluation.summary import summarise
 from park_env.scenario import Scenario
 from park_env.vehicle import TPCAP_CAR
 
@@ -50,18 +51,43 @@ def test_evaluate_rejects_bad_json() -> None:
 
 def test_summarise_counts_failures() -> None:
     base = dict(seed=0, success=True, parked=True, crashed=False, steps=10,
-                time_to_park_s=2.0, time_to_success_s=1.0, path_length_m=5.0, cusps=1,
+                episode_return=-3.0, time_to_park_s=2.0, time_to_success_s=1.0,
+                path_length_m=5.0, cusps=1,
                 final_position_error_m=0.01, final_heading_error_deg=0.1,
                 plan_status="converged", plan_path_length_m=5.0, plan_cusps=1,
                 planning_time_s=0.5, first_planning_time_s=0.5, planner_calls=1,
                 policy_time_s=0.6, replans=0, corrections=0, gave_up=False, failure="", reason="")
     failed = dict(base, seed=1, success=False, parked=False, time_to_park_s=float("nan"),
                   failure="planner", gave_up=True, plan_status="infeasible")
-    report = summarise([EpisodeResult(**base), EpisodeResult(**failed)])
-    assert report["success_rate"] == 0.5 and report["parked_rate"] == 0.5
-    assert report["planner_failure_rate"] == 0.5
-    assert report["failures"] == {"planner": 1}
-    assert report["mean_time_to_park_s"] == 2.0
+    failed.update(path_length_m=1.0, cusps=0, episode_return=-5.0, steps=30)
+    summary = summarise([EpisodeResult(**base), EpisodeResult(**failed)])
+    assert summary.success_rate == 0.5 and summary.parked_rate == 0.5
+    assert summary.planner_failure_rate == 0.5
+    assert summary.failures == {"planner": 1}
+    assert summary.mean_time_to_park_s == 2.0
+    # plain means over every episode, success_ means over the successful ones
+    assert (summary.mean_path_length_m, summary.mean_success_path_length_m) == (3.0, 5.0)
+    assert (summary.mean_cusps, summary.mean_success_cusps) == (0.5, 1.0)
+    assert (summary.mean_return, summary.mean_episode_steps) == (-4.0, 20.0)
+    assert summary.policy_ms_per_step == pytest.approx(1e3 * 1.2 / 40)
+    report = summary.to_report()
+    assert report["mean_time_to_success_s"] == 1.0 and report["failures"] == {"planner": 1}
+
+
+def test_summary_report_has_none_for_missing_means() -> None:
+    base = dict(seed=0, success=False, parked=False, crashed=True, steps=3,
+                episode_return=0.0, time_to_park_s=float("nan"),
+                time_to_success_s=float("nan"), path_length_m=0.5, cusps=0,
+                final_position_error_m=4.0, final_heading_error_deg=10.0, plan_status="",
+                plan_path_length_m=float("nan"), plan_cusps=0, planning_time_s=0.0,
+                first_planning_time_s=0.0, planner_calls=0, policy_time_s=0.01, replans=0,
+                corrections=0, gave_up=False, failure="crash", reason="")
+    report = summarise([EpisodeResult(**base)]).to_report()
+    assert report["mean_time_to_park_s"] is None and report["mean_success_cusps"] is None
+    assert report["mean_first_planning_time_s"] is None and report["crash_rate"] == 1.0
+    json.dumps(report, allow_nan=False)  # JSON-ready: no NaN
+    with pytest.raises(ValueError, match="no episodes"):
+        summarise([])
 
 
 # ---------------------------------------------------------------------------- episode end

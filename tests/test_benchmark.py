@@ -150,16 +150,20 @@ def test_training_record_reads_rl_and_bc_runs(tmp_path: Path) -> None:
 
 def test_summary_means_count_successful_episodes_only() -> None:
     scene = benchmark.SCENE_BY_NAME["bay"]
-    base = {"steps": 10, "policy_time_s": 0.01, "cusps": 1, "time_to_park_s": float("nan")}
+    nan = float("nan")
+    base = {name: 0 for name in benchmark.EPISODE_FIELDS}
+    base.update(steps=10, policy_time_s=0.01, cusps=1, time_to_park_s=nan, plan_status="",
+                failure="", reason="")
     episodes = [
         {**base, "success": True, "parked": True, "crashed": False, "path_length_m": 10.0,
          "time_to_success_s": 4.0, "time_to_park_s": 5.0},
         {**base, "success": False, "parked": False, "crashed": True, "path_length_m": 2.0,
-         "time_to_success_s": float("nan")},
+         "time_to_success_s": nan, "cusps": 3, "failure": "crash"},
     ]
     row = benchmark.summarise_cell(scene, "scvx_rs", episodes, None)
     assert (row["success_rate"], row["parked_rate"], row["crash_rate"]) == (0.5, 0.5, 0.5)
     assert row["path_length_m"] == 10.0 and row["time_to_park_s"] == 5.0
+    assert row["cusps"] == 1.0 and row["time_to_success_s"] == 4.0
     assert row["policy_ms_per_step"] == pytest.approx(1.0)
 
 

@@ -84,6 +84,24 @@ def test_smoke_run_writes_model_eval_and_run_json(tmp_path, capsys) -> None:
     assert model.num_timesteps == 300
 
 
+def test_training_evaluations_are_agents_evaluate_numbers(tmp_path) -> None:
+    """The one evaluation path: agents.evaluate gives the saved model the numbers of the
+    final evaluation (with --eval-freq 0 it runs after the last gradient step)."""
+    from agents.evaluation.evaluate import evaluate
+
+    config = {"max_episode_steps": 20}
+    run = RunSettings(algo="sac", env_id=ENV, out=tmp_path, steps=30, seed=2, config=config,
+                      eval_freq=0, eval_episodes=2, eval_seed=50, checkpoint_freq=0,
+                      progress=False, tensorboard=False)
+    result = train(run, HyperParams(net_arch=(8,), batch_size=4))
+    final = json.loads(result.run_json.read_text())["final_eval"]
+    report = evaluate(ENV, 2, seed=50, config=config, policy=str(tmp_path),
+                      stop_at_success=True, progress=False)
+    for key in EVAL_COLUMNS[2:]:
+        assert report[key] == final[key], key
+    assert _rows(result.eval_csv)[-1]["mean_return"] == str(final["mean_return"])
+
+
 def test_same_seed_gives_the_same_training(tmp_path) -> None:
     hyper = HyperParams(net_arch=(16, 16), batch_size=16)
     results = []

@@ -59,7 +59,8 @@ from agents.common.cli import add_logging_flags, command_parser, parse_command_l
 from agents.common.envs import make_env, rollout_config
 from agents.common.extras import MissingExtraError, require
 from agents.common.processes import results_as_completed
-from agents.evaluation.rollout import EpisodeResult, finite_mean, run_episode
+from agents.evaluation.rollout import EpisodeResult, run_episode
+from agents.evaluation.summary import summarise
 from agents.expert.adapters import make_adapter
 from agents.policies.sb3 import resolve_policy_path
 
@@ -78,7 +79,8 @@ SUMMARY_COLUMNS = (
     "path_length_m", "cusps", "time_to_success_s", "time_to_park_s", "policy_ms_per_step",
     "train_env_steps", "expert_episodes", "note",
 )
-EPISODE_COLUMNS = ("scene", "method", *(f.name for f in fields(EpisodeResult)))
+EPISODE_FIELDS = tuple(f.name for f in fields(EpisodeResult))
+EPISODE_COLUMNS = ("scene", "method", *EPISODE_FIELDS)
 
 
 class BenchmarkError(RuntimeError):
@@ -158,24 +160,27 @@ def check_requirements(settings: BenchmarkSettings) -> None:
 
 
 # --------------------------------------------------------------------------- tables
+def episode_result(row: dict[str, Any]) -> EpisodeResult:
+    """The :class:`EpisodeResult` of an ``episodes.csv`` row (its ``scene`` and ``method``
+    left out)."""
+    return EpisodeResult(**{name: row[name] for name in EPISODE_FIELDS})
+
+
 def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]],
                    model: Path | None) -> dict[str, Any]:
-    """One table row from the episode rows of a scene and method."""
-    n = len(episodes)
-    ok = [e for e in episodes if e["success"]]
-    parked = [e for e in episodes if e["parked"]]
-    steps = sum(int(e["steps"]) for e in episodes)
+    """One table row from the episode rows of a scene and method: the
+    :func:`~agents.evaluation.summary.summarise` of the episodes (path length, cusps and
+    time to success over the successful ones) and the model's training record."""
+    summary = summarise([episode_result(e) for e in episodes])
     row: dict[str, Any] = {
-        "scene": scene.name, "method": method, "episodes": n,
-        "success_rate": sum(bool(e["success"]) for e in episodes) / n,
-        "parked_rate": len(parked) / n,
-        "crash_rate": sum(bool(e["crashed"]) for e in episodes) / n,
-        "path_length_m": finite_mean(float(e["path_length_m"]) for e in ok),
-        "cusps": finite_mean(float(e["cusps"]) for e in ok),
-        "time_to_success_s": finite_mean(float(e["time_to_success_s"]) for e in ok),
-        "time_to_park_s": finite_mean(float(e["time_to_park_s"]) for e in parked),
-        "policy_ms_per_step": 1e3 * sum(float(e["policy_time_s"]) for e in episodes)
-        / max(steps, 1),
+        "scene": scene.name, "method": method, "episodes": summary.episodes,
+        "success_rate": summary.success_rate, "parked_rate": summary.parked_rate,
+        "crash_rate": summary.crash_rate,
+        "path_length_m": summary.mean_success_path_length_m,
+        "cusps": summary.mean_success_cusps,
+        "time_to_success_s": summary.mean_time_to_success_s,
+        "time_to_park_s": summary.mean_time_to_park_s,
+        "policy_ms_per_step": summary.policy_ms_per_step,
         "train_env_steps": 0, "expert_episodes": 0, "note": "",
     }
     if model is not None:

@@ -46,7 +46,8 @@ from agents.common.cli import (
 from agents.common.envs import EnvIdError, make_env, rollout_config
 from agents.common.extras import MissingExtraError
 from agents.evaluation import video as video_files
-from agents.evaluation.rollout import EpisodeResult, run_episode, summarise
+from agents.evaluation.rollout import EpisodeResult, run_episode
+from agents.evaluation.summary import summarise
 from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
 from agents.policies.factory import EXPERT, make_policy
 from agents.policies.sb3 import PolicyLoadError
@@ -113,7 +114,7 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
         wall = time.perf_counter() - t0
     finally:
         env.close()
-    report: dict[str, Any] = summarise(results)
+    report: dict[str, Any] = summarise(results).to_report()
     report.update({
         "env": env_id, "config": dict(config or {}), "seed": seed, "policy": policy,
         "planner_settings": dict(planner or {}), "tracker_settings": dict(tracker or {}),

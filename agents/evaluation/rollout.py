@@ -1,4 +1,4 @@
-"""One seeded episode of a policy in an env, and the summary of many.
+"""One seeded episode of a policy in an env (summaries: :mod:`agents.evaluation.summary`).
 
 Episode ``i`` is ``env.reset(seed=S + i)``. Per episode :class:`EpisodeResult` holds:
 
@@ -8,6 +8,7 @@ Episode ``i`` is ``env.reset(seed=S + i)``. Per episode :class:`EpisodeResult` h
   goal (rear axle) and stopped (|v| <= 0.05 m/s): park_env's ``info["is_parked"]``, the
   same test computed from the car's state in highway-env.
 * ``crashed`` — ``info["crashed"]`` at any step.
+* ``episode_return`` — the sum of the env's rewards over the episode's steps.
 * driven path length of the rear axle (m), cusps driven (gear changes between
   stretches of at least :data:`~park_env.kinematics.CUSP_MIN_TRAVEL_M`, the definition
   the planner's ``Plan.cusps`` uses too), time to park (s), the first plan's length and
@@ -34,13 +35,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
-from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 from agents.evaluation.video import FrameRecorder, render_frame
 from agents.expert.adapters import EnvAdapter, make_adapter
@@ -67,6 +64,7 @@ class EpisodeResult:
     parked: bool
     crashed: bool
     steps: int
+    episode_return: float
     time_to_park_s: float
     time_to_success_s: float
     path_length_m: float
@@ -116,13 +114,15 @@ def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success:
     gears: list[int] = []  # per step: +1 forward, -1 reverse, 0 standing
     travel: list[float] = []  # per step: distance moved (m)
     steps = 0
+    episode_return = 0.0
     policy_time = 0.0
     while True:
         t_call = time.perf_counter()
         action = policy(obs)
         policy_time += time.perf_counter() - t_call
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         steps += 1
+        episode_return += float(reward)
         new = adapter.state()
         if trace is not None:
             trace.append((new.x, new.y, new.heading))
@@ -177,6 +177,7 @@ def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success:
         reason = report.plans[-1].reason
     return EpisodeResult(
         seed=seed, success=success, parked=parked, crashed=crashed, steps=steps,
+        episode_return=episode_return,
         time_to_park_s=t_park, time_to_success_s=t_success,
         path_length_m=length, cusps=count_cusps(gears, travel),
         final_position_error_m=math.hypot(state.x - goal[0], state.y - goal[1]),
@@ -192,50 +193,3 @@ def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success:
         corrections=report.corrections,
         gave_up=report.gave_up, failure=failure, reason=reason,
     )
-
-
-def finite_mean(values: Iterable[float | None]) -> float:
-    """The mean of the finite values (NaN when there are none)."""
-    finite = [v for v in values if v is not None and math.isfinite(v)]
-    return float(np.mean(finite)) if finite else math.nan
-
-
-def _mean(values: Iterable[float | None]) -> float | None:
-    """:func:`finite_mean`, ``None`` instead of NaN (for JSON reports)."""
-    mean = finite_mean(values)
-    return None if math.isnan(mean) else mean
-
-
-def summarise(results: Sequence[EpisodeResult]) -> dict[str, Any]:
-    """Rates and means over episodes (means of times over the episodes that have them)."""
-    n = len(results)
-    if n == 0:
-        raise ValueError("no episodes to summarise")
-    planning = [r.planning_time_s for r in results]
-    first = [r.first_planning_time_s for r in results if r.planner_calls]
-    parked = [r for r in results if r.parked]
-    return {
-        "episodes": n,
-        "success_rate": sum(r.success for r in results) / n,
-        "parked_rate": len(parked) / n,
-        "crash_rate": sum(r.crashed for r in results) / n,
-        "mean_path_length_m": _mean([r.path_length_m for r in results]),
-        "mean_plan_path_length_m": _mean([r.plan_path_length_m for r in results]),
-        "mean_time_to_park_s": _mean([r.time_to_park_s for r in parked]),
-        "mean_time_to_success_s": _mean([r.time_to_success_s for r in results]),
-        "mean_cusps": _mean([float(r.cusps) for r in results]),
-        "mean_plan_cusps": _mean([float(r.plan_cusps) for r in results]),
-        "mean_planning_time_s": _mean(planning),
-        "max_planning_time_s": float(max(planning)),
-        "mean_first_planning_time_s": _mean(first),
-        "mean_final_position_error_m": _mean([r.final_position_error_m for r in results]),
-        "max_final_position_error_m": float(max(r.final_position_error_m for r in results)),
-        "mean_final_heading_error_deg": _mean([r.final_heading_error_deg for r in results]),
-        "max_final_heading_error_deg": float(max(r.final_heading_error_deg for r in results)),
-        "planner_failure_rate": sum(r.failure == "planner" for r in results) / n,
-        "replan_rate": sum(r.replans > 0 for r in results) / n,
-        "correction_rate": sum(r.corrections > 0 for r in results) / n,
-        "failures": dict(Counter(r.failure for r in results if r.failure)),
-    }
-
-

@@ -34,7 +34,10 @@ Writes into ``--out``:
 * ``eval.csv`` — success, strict-parking and crash rates, mean return and episode length
   of ``--eval-episodes`` deterministic episodes (seeds ``--eval-seed + i``, the same every
   time) at 0 steps, every ``--eval-freq`` env steps and at the end; ``eval.png`` plots
-  the rates against env steps.
+  the rates against env steps. The episodes run through the one evaluation path that
+  ``agents.evaluate`` and the benchmark use (:func:`agents.evaluation.rollout.run_episode`
+  to the env's own termination, :func:`agents.evaluation.summary.summarise`), so the
+  rates mean the same there and here.
 * ``tb/`` — TensorBoard logs (SB3's ``rollout/`` and ``train/`` plus ``eval/``).
 * ``checkpoints/model_<steps>_steps.zip`` — every ``--checkpoint-freq`` env steps.
 * ``run.json`` — the command, seed, steps, hyperparameters, wall time (s; with and
@@ -62,7 +65,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
-import numpy as np
 
 from agents.common.cli import (
     add_logging_flags,
@@ -75,8 +77,11 @@ from agents.common.cli import (
 from agents.common.envs import EnvIdError, make_env
 from agents.common.extras import MissingExtraError, require
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
+from agents.evaluation.rollout import run_episode
+from agents.evaluation.summary import EpisodeSummary, summarise
 from agents.policies.sb3 import (
     ALGOS,
+    SB3Policy,
     algo_class,
     check_spaces,
     copy_actor,
@@ -213,18 +218,19 @@ class RunSettings:
 
 
 @dataclass(frozen=True)
-class EvalSummary:
-    """One evaluation (rates in [0, 1]; ``parked_rate`` is NaN when the env has no
-    ``is_parked``)."""
+class Evaluation:
+    """One evaluation during training: the summary of the seeded episodes after
+    ``env_steps`` env steps, ``wall_time_s`` (s) after the training started."""
 
     env_steps: int
     wall_time_s: float
-    episodes: int
-    success_rate: float
-    parked_rate: float
-    crash_rate: float
-    mean_return: float
-    mean_episode_steps: float
+    summary: EpisodeSummary
+
+    def row(self) -> dict[str, Any]:
+        """The ``eval.csv`` row (:data:`EVAL_COLUMNS`; NaN rates as ``None``)."""
+        report = self.summary.to_report()
+        return {"env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
+                **{key: report[key] for key in EVAL_COLUMNS[2:]}}
 
 
 @dataclass(frozen=True)
@@ -236,7 +242,7 @@ class TrainResult:
     run_json: Path
     steps_done: int
     wall_time_s: float
-    final_eval: EvalSummary | None
+    final_eval: Evaluation | None
     status: str
 
 
@@ -309,47 +315,22 @@ def make_model(algo: str, env: gym.Env, hyper: HyperParams, learning_starts: int
     )
 
 
-def evaluate_model(model: Any, env: gym.Env, episodes: int, seed: int,
-                   env_steps: int = 0, wall_time_s: float = 0.0) -> EvalSummary:
-    """Run ``episodes`` deterministic episodes (``reset(seed=seed + i)``) to their end.
+def evaluate_model(model: OffPolicyAlgorithm, algo: str, env: gym.Env, episodes: int,
+                   seed: int) -> EpisodeSummary:
+    """The summary of ``episodes`` deterministic episodes (``reset(seed=seed + i)``).
 
-    ``success``: ``info["is_success"]`` at some step before any crash; ``parked``: the
-    last step's ``info["is_parked"]`` (park_env) without a crash; ``crashed``:
-    ``info["crashed"]`` at any step.
+    The one evaluation path: :func:`~agents.evaluation.rollout.run_episode` drives the
+    model as an :class:`~agents.policies.sb3.SB3Policy` to the env's own termination (as
+    ``agents.evaluate`` and the benchmark run learned policies), and
+    :func:`~agents.evaluation.summary.summarise` takes the rates and means.
     """
-    successes = crashes = 0
-    parked: list[bool] = []
-    returns: list[float] = []
-    lengths: list[int] = []
-    for i in range(episodes):
-        obs, info = env.reset(seed=seed + i)
-        done = success = crashed = False
-        total, steps = 0.0, 0
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += float(reward)
-            steps += 1
-            crashed = crashed or bool(info.get("crashed", False))
-            success = success or (bool(info.get("is_success", False)) and not crashed)
-            done = terminated or truncated
-        successes += success
-        crashes += crashed
-        if "is_parked" in info:
-            parked.append(bool(info["is_parked"]) and not crashed)
-        returns.append(total)
-        lengths.append(steps)
-    return EvalSummary(
-        env_steps=env_steps, wall_time_s=wall_time_s, episodes=episodes,
-        success_rate=successes / episodes,
-        parked_rate=float(np.mean(parked)) if parked else math.nan,
-        crash_rate=crashes / episodes, mean_return=float(np.mean(returns)),
-        mean_episode_steps=float(np.mean(lengths)),
-    )
+    policy = SB3Policy(model, None, algo)
+    return summarise([run_episode(env, policy, seed + i, stop_at_success=True)
+                      for i in range(episodes)])
 
 
-def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: Path,
-                   t0: float) -> Any:
+def _eval_callback(algo: str, env: gym.Env, freq: int, episodes: int, seed: int,
+                   csv_path: Path, t0: float) -> Any:
     """An SB3 callback evaluating at the start, every ``freq`` steps and at the end."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -358,7 +339,7 @@ def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: 
 
         def __init__(self) -> None:
             super().__init__()
-            self.last: EvalSummary | None = None
+            self.last: Evaluation | None = None
             self.eval_time_s = 0.0  # wall time spent evaluating (s)
             self._last_step = -1
 
@@ -367,21 +348,19 @@ def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: 
                 return
             self._last_step = self.num_timesteps
             start = time.perf_counter()
-            summary = evaluate_model(self.model, env, episodes, seed, self.num_timesteps,
-                                     start - t0)
+            summary = evaluate_model(self.model, algo, env, episodes, seed)
             self.eval_time_s += time.perf_counter() - start
-            self.last = summary
+            self.last = evaluation = Evaluation(self.num_timesteps, start - t0, summary)
+            row = evaluation.row()
             with csv_path.open("a", newline="") as f:
-                csv.writer(f).writerow(_csv_row(summary))
-            for key in ("success_rate", "parked_rate", "crash_rate", "mean_return",
-                        "mean_episode_steps"):
-                value = getattr(summary, key)
-                if math.isfinite(value):
-                    self.logger.record(f"eval/{key}", value)
+                csv.writer(f).writerow(["" if row[k] is None else row[k] for k in EVAL_COLUMNS])
+            for key in EVAL_COLUMNS[3:]:
+                if row[key] is not None:
+                    self.logger.record(f"eval/{key}", row[key])
             self.logger.dump(self.num_timesteps)
             log.info("eval at %d steps: success %.0f%%, crashes %.0f%%, return %.1f",
-                     summary.env_steps, 100 * summary.success_rate, 100 * summary.crash_rate,
-                     summary.mean_return)
+                     evaluation.env_steps, 100 * summary.success_rate,
+                     100 * summary.crash_rate, summary.mean_return)
 
         def _on_training_start(self) -> None:
             self._evaluate()
@@ -395,14 +374,6 @@ def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: 
             self._evaluate()
 
     return SeededEvalCallback()
-
-
-def _csv_row(summary: EvalSummary) -> list[Any]:
-    row = []
-    for key in EVAL_COLUMNS:
-        value = getattr(summary, key)
-        row.append("" if isinstance(value, float) and not math.isfinite(value) else value)
-    return row
 
 
 def plot_learning_curve(eval_csv: Path, png: Path, title: str = "") -> Path:
@@ -507,8 +478,8 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
         write_json(run_json, info)
 
         t0 = time.perf_counter()
-        eval_cb = _eval_callback(eval_env, run.eval_freq, run.eval_episodes, run.eval_seed,
-                                 eval_csv, t0)
+        eval_cb = _eval_callback(run.algo, eval_env, run.eval_freq, run.eval_episodes,
+                                 run.eval_seed, eval_csv, t0)
         callbacks: list[Any] = [eval_cb]
         if run.checkpoint_freq > 0:
             callbacks.append(CheckpointCallback(save_freq=run.checkpoint_freq,
@@ -535,7 +506,7 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
             "steps_per_s": model.num_timesteps / max(wall, 1e-9),
             "train_steps_per_s": model.num_timesteps / max(wall - eval_cb.eval_time_s, 1e-9),
             "finished": datetime.now(UTC).isoformat(timespec="seconds"),
-            "final_eval": asdict(final) if final is not None else None,
+            "final_eval": final.row() if final is not None else None,
             "files": {"model": "model.zip", "eval": "eval.csv", "plot": "eval.png",
                       "tensorboard": "tb" if run.tensorboard else None,
                       "checkpoints": "checkpoints" if run.checkpoint_freq else None},
@@ -642,7 +613,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{result.status}: {result.steps_done} steps in {result.wall_time_s:.0f} s "
           f"({result.steps_done / max(result.wall_time_s, 1e-9):.1f} steps/s)")
     if final is not None:
-        print(f"final eval ({final.episodes} episodes): success {final.success_rate:.0%}, "
-              f"crashes {final.crash_rate:.0%}, mean return {final.mean_return:.1f}")
+        summary = final.summary
+        print(f"final eval ({summary.episodes} episodes): success {summary.success_rate:.0%}, "
+              f"crashes {summary.crash_rate:.0%}, mean return {summary.mean_return:.1f}")
     print(f"wrote {result.model_path}, {result.eval_csv}, {result.run_json}")
     return 130 if result.status == "interrupted" else 0

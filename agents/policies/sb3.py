@@ -183,7 +183,7 @@ class SB3Policy:
 
     Attributes:
         model: the SB3 model (SAC or TQC).
-        path: the zip it was loaded from.
+        path: the zip it was loaded from (``None``: a model in training, not loaded).
         algo: ``"sac"`` or ``"tqc"``.
 
     A learned policy never declares itself finished (``done`` is always ``False``), plans
@@ -195,7 +195,7 @@ class SB3Policy:
     info = PolicyInfo()
     planned_poses = None
 
-    def __init__(self, model: OffPolicyAlgorithm, path: Path, algo: str) -> None:
+    def __init__(self, model: OffPolicyAlgorithm, path: Path | None, algo: str) -> None:
         self.model = model
         self.path = path
         self.algo = algo
@@ -215,7 +215,7 @@ class SB3Policy:
         return action
 
     def __repr__(self) -> str:
-        return f"SB3Policy({self.algo.upper()}, {str(self.path)!r})"
+        return f"SB3Policy({self.algo.upper()}, {str(self.path) if self.path else None!r})"
 
 
 def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu") -> SB3Policy:
