@@ -77,13 +77,26 @@ def check_in_range(owner: Any, names: Iterable[str], low: float, high: float,
             )
 
 
+def _int_at_least(value: Any, minimum: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+
+
 def check_count(owner: Any, names: Iterable[str], minimum: int = 1,
                 maximum: int | None = None) -> None:
     """Every field in ``names`` of ``owner`` is an int >= ``minimum`` (and <= ``maximum``)."""
     for name in names:
         value = getattr(owner, name)
-        if not (isinstance(value, int) and not isinstance(value, bool) and value >= minimum):
+        if not _int_at_least(value, minimum):
             bound = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
             raise ValueError(f"{name} must be an int {bound}, got {value!r}")
         if maximum is not None and value > maximum:
             raise ValueError(f"{name} must be an int in [{minimum}, {maximum}], got {value!r}")
+
+
+def check_optional_count(owner: Any, names: Iterable[str], minimum: int = 1) -> None:
+    """Every field in ``names`` of ``owner`` is ``None`` (a default chosen later) or an int
+    >= ``minimum``."""
+    for name in names:
+        value = getattr(owner, name)
+        if value is not None and not _int_at_least(value, minimum):
+            raise ValueError(f"{name} must be None or an int >= {minimum}, got {value!r}")

@@ -122,6 +122,10 @@ def test_missing_model_and_unknown_names_are_refused(tmp_path: Path, capsys) -> 
     with pytest.raises(SystemExit):
         benchmark.main(["--out", str(tmp_path / "z"), "--methods", "teleport"])
     assert "teleport" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="workers must be an int >= 1, got 0"):
+        BenchmarkSettings(out=tmp_path, workers=0)
+    with pytest.raises(ValueError, match="traces must be an int >= 0, got -1"):
+        BenchmarkSettings(out=tmp_path, traces=-1)
 
 
 def test_obstacle_blind_planner_plans_the_empty_scene() -> None:

@@ -552,7 +552,12 @@ def test_strict_parking_test_is_one_definition() -> None:
 
 
 def test_settings_checks_name_the_field() -> None:
-    from park_env.checks import check_count, check_non_negative, check_positive
+    from park_env.checks import (
+        check_count,
+        check_non_negative,
+        check_optional_count,
+        check_positive,
+    )
     from park_env.vehicle import PAPER_CAR
 
     with pytest.raises(ValueError, match="vehicle.wheelbase must be a finite positive"):
@@ -566,3 +571,13 @@ def test_settings_checks_name_the_field() -> None:
         check_non_negative(Owner(), ("a", "b"))
     with pytest.raises(ValueError, match="n must be an int >= 1"):
         check_count(Owner(), ("n",))  # a bool is no count
+
+    class Optional:
+        none, zero, flag = None, 0, False
+
+    check_optional_count(Optional(), ("none",))
+    check_optional_count(Optional(), ("zero",), minimum=0)
+    with pytest.raises(ValueError, match="zero must be None or an int >= 1, got 0"):
+        check_optional_count(Optional(), ("none", "zero"))
+    with pytest.raises(ValueError, match="flag must be None or an int >= 0"):
+        check_optional_count(Optional(), ("flag",), minimum=0)

@@ -153,6 +153,19 @@ def test_validation_split() -> None:
     assert len(train) == 3 and len(val) == 0
 
 
+@pytest.mark.parametrize("field, value, message", [
+    ("net_arch", (), "net_arch must be positive layer widths"),
+    ("episodes", 0, "episodes must be None or an int >= 1, got 0"),
+    ("threads", 0, "threads must be None or an int >= 1, got 0"),
+    ("learning_rate", float("nan"), "learning_rate must be a finite positive number"),
+    ("weight_decay", -1.0, "weight_decay must be a finite number >= 0"),
+    ("val_fraction", 1.0, r"val_fraction must be in \[0, 1\)"),
+])
+def test_bad_settings_name_the_field(tmp_path, field, value, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        _settings(tmp_path, **{field: value})
+
+
 def test_missing_dataset_is_named(datasets_path, tmp_path, capsys) -> None:
     with pytest.raises(DatasetNotFoundError, match="test/no-such-dataset-v0"):
         train_bc(_settings(tmp_path, dataset_id="test/no-such-dataset-v0"))

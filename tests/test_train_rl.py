@@ -174,6 +174,14 @@ def test_bad_settings_are_rejected() -> None:
         RunSettings(algo="ppo", env_id=ENV, out="x", steps=10)
     with pytest.raises(ValueError, match="net_arch"):
         HyperParams(net_arch=())
+    with pytest.raises(ValueError, match="eval_freq must be an int >= 0, got -1"):
+        RunSettings(algo="sac", env_id=ENV, out="x", steps=10, eval_freq=-1)
+    with pytest.raises(ValueError, match="threads must be None or an int >= 1, got 0"):
+        RunSettings(algo="sac", env_id=ENV, out="x", steps=10, threads=0)
+    with pytest.raises(ValueError, match="gamma must be a finite number in"):
+        HyperParams(gamma=1.5)
+    with pytest.raises(ValueError, match="learning_starts must be None or an int >= 0"):
+        HyperParams(learning_starts=-1)
     with pytest.raises(SystemExit):
         main(["--algo", "sac", "--env", ENV, "--steps", "10", "--out", "x", "--net", "a,b"])
 

@@ -63,6 +63,7 @@ from agents.evaluation.rollout import EpisodeResult, run_episode
 from agents.evaluation.summary import summarise
 from agents.expert.adapters import make_adapter
 from agents.policies.sb3 import resolve_policy_path
+from park_env.checks import check_count
 
 log = logging.getLogger(__name__)
 
@@ -330,10 +331,8 @@ class BenchmarkSettings:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        if self.episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
-        if self.workers < 1:
-            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        check_count(self, ("episodes", "workers"))
+        check_count(self, ("traces",), minimum=0)
         unknown = [s for s in self.scenes if s not in SCENE_BY_NAME]
         if unknown:
             raise ValueError(f"unknown scene(s) {', '.join(unknown)}; choose from "

@@ -42,7 +42,7 @@ import numpy as np
 from agents.expert.adapters import EnvAdapter, EnvReadError, make_adapter
 from agents.expert.tracking import TrackerSettings, TrackingController, TrackingError, VehicleState
 from agents.policies.contract import PlanRecord, PolicyInfo
-from park_env.checks import check_positive
+from park_env.checks import check_count, check_positive
 from park_env.scenario import Scenario
 from planner import Plan, Planner, PlannerSettings
 
@@ -106,8 +106,7 @@ class ExpertSettings:
                               "unconverged_goal_error_m", "max_planning_time_s"))
         if not (0.0 <= self.curvature_margin < 1.0):
             raise ValueError(f"curvature_margin must be in [0, 1), got {self.curvature_margin!r}")
-        if self.max_replans < 0 or self.goal_corrections < 0:
-            raise ValueError("max_replans and goal_corrections must be >= 0")
+        check_count(self, ("max_replans", "goal_corrections"), minimum=0)
         if not self.fallbacks:
             raise ValueError("fallbacks must hold at least one entry ({} = settings as given)")
         object.__setattr__(self, "fallbacks", tuple(dict(f) for f in self.fallbacks))

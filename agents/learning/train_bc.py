@@ -55,8 +55,19 @@ from agents.common import cli
 from agents.common.envs import EnvIdError, make_env
 from agents.common.extras import MissingExtraError, require
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
-from agents.policies.sb3 import ALGOS, PolicyLoadError, make_offline_model, space_signature
-from park_env.checks import check_count
+from agents.policies.sb3 import (
+    ALGOS,
+    PolicyLoadError,
+    layer_widths,
+    make_offline_model,
+    space_signature,
+)
+from park_env.checks import (
+    check_count,
+    check_non_negative,
+    check_optional_count,
+    check_positive,
+)
 
 if TYPE_CHECKING:
     from minari import MinariDataset
@@ -123,23 +134,15 @@ class BCSettings:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
-        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
-        if not self.net_arch or any(n < 1 for n in self.net_arch):
-            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
         check_count(self, ("epochs", "batch_size"))
-        if self.episodes is not None and not (isinstance(self.episodes, int)
-                                              and self.episodes >= 1):
-            raise ValueError(f"episodes must be None or an int >= 1, got {self.episodes!r}")
-        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
-            raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
-        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
-            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
+        check_optional_count(self, ("episodes", "threads"))
+        check_positive(self, ("learning_rate",))
+        check_non_negative(self, ("weight_decay",))
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
-        if self.threads is not None and self.threads < 1:
-            raise ValueError(f"threads must be >= 1, got {self.threads}")
 
 
 @dataclass(frozen=True)

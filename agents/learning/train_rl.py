@@ -86,9 +86,10 @@ from agents.policies.sb3 import (
     check_spaces,
     copy_actor,
     extractor_kwargs,
+    layer_widths,
     load_sb3_model,
 )
-from park_env.checks import check_count, check_positive
+from park_env.checks import check_count, check_in_range, check_optional_count, check_positive
 
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -140,23 +141,18 @@ class HyperParams:
     top_quantiles_to_drop_per_net: int = 2
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
-        if not self.net_arch or any(n < 1 for n in self.net_arch):
-            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
+        object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
         check_count(self, ("batch_size", "buffer_size", "n_critics", "train_freq",
                            "gradient_steps", "n_quantiles"))
-        if self.n_sampled_goal < 0 or self.top_quantiles_to_drop_per_net < 0:
-            raise ValueError("n_sampled_goal and top_quantiles_to_drop_per_net must be >= 0")
+        check_count(self, ("n_sampled_goal", "top_quantiles_to_drop_per_net"), minimum=0)
+        check_optional_count(self, ("learning_starts",), minimum=0)
         if self.goal_selection_strategy not in ("future", "final", "episode"):
             raise ValueError(
                 f"goal_selection_strategy must be future, final or episode, "
                 f"got {self.goal_selection_strategy!r}"
             )
         check_positive(self, ("learning_rate", "tau"))
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
-        if self.learning_starts is not None and self.learning_starts < 0:
-            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        check_in_range(self, ("gamma",), 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -207,14 +203,9 @@ class RunSettings:
         object.__setattr__(self, "out", Path(self.out))
         if self.init is not None:
             object.__setattr__(self, "init", Path(self.init))
-        check_count(self, ("steps",))
-        for name in ("eval_freq", "checkpoint_freq"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.eval_episodes < 1:
-            raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
-        if self.threads is not None and self.threads < 1:
-            raise ValueError(f"threads must be >= 1, got {self.threads}")
+        check_count(self, ("steps", "eval_episodes"))
+        check_count(self, ("eval_freq", "checkpoint_freq"), minimum=0)
+        check_optional_count(self, ("threads",))
 
 
 @dataclass(frozen=True)

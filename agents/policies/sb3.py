@@ -275,6 +275,18 @@ class SpacesEnv(gym.Env):
         raise NotImplementedError("SpacesEnv has no dynamics; train with a real env")
 
 
+def layer_widths(net_arch: Sequence[int]) -> tuple[int, ...]:
+    """``net_arch`` as a tuple of hidden layer widths (ints >= 1), for a settings record.
+
+    Raises:
+        ValueError: no layers, or a width below 1.
+    """
+    widths = tuple(int(n) for n in net_arch)
+    if not widths or any(n < 1 for n in widths):
+        raise ValueError(f"net_arch must be positive layer widths, got {widths}")
+    return widths
+
+
 def make_offline_model(observation_space: gym.Space, action_space: gym.Space, algo: str = "sac",
                        net_arch: Sequence[int] = (256, 256), seed: int = 0,
                        device: str = "cpu", extractor: dict[str, Any] | None = None,

@@ -23,7 +23,14 @@ import shapely
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from park_env.checks import check_count, check_in_range, check_positive, is_real, unknown_names
+from park_env.checks import (
+    check_count,
+    check_in_range,
+    check_optional_count,
+    check_positive,
+    is_real,
+    unknown_names,
+)
 from park_env.geometry import CollisionChecker
 from park_env.goal import STRICT_PARKING, ParkingTolerance, heading_error
 from park_env.kinematics import body_to_world, body_to_world_at, wrap_angle
@@ -112,13 +119,7 @@ class ParkingEnvConfig:
             raise ValueError(f"reward_weights must be >= 0, got {self.reward_weights}")
         check_in_range(self, ("policy_dt",), *_POLICY_DT_RANGE, unit=" s")
         check_count(self, ("simulation_substeps",), minimum=1, maximum=_MAX_SUBSTEPS)
-        if self.max_episode_steps is not None and not (
-            isinstance(self.max_episode_steps, int) and not isinstance(self.max_episode_steps, bool)
-            and self.max_episode_steps >= 1
-        ):
-            raise ValueError(
-                f"max_episode_steps must be None or an int >= 1, got {self.max_episode_steps!r}"
-            )
+        check_optional_count(self, ("max_episode_steps",))
         check_count(self, ("range_sensor_beams",), minimum=0, maximum=_MAX_BEAMS)
         if self.range_sensor_max_range is not None:
             check_positive(self, ("range_sensor_max_range",))
