@@ -319,3 +319,67 @@ def test_a_run_that_fails_before_any_episode_draws_no_plots(tmp_path, monkeypatc
     assert (tmp_path / "b" / "results.md").is_file()
     assert not list((tmp_path / "b").glob("*.png"))
     assert "could not draw the plots" not in caplog.text
+
+
+def test_field_flags_take_defaults_and_names_from_the_settings() -> None:
+    import argparse
+    from dataclasses import dataclass
+
+    from agents.common.cli import FieldFlag, add_field_flags, field_values, parse_net
+
+    @dataclass(frozen=True)
+    class Net:
+        net_arch: tuple[int, ...] = (64, 64)
+        gamma: float = 0.9
+
+    @dataclass(frozen=True)
+    class Run:
+        out: str
+        seed: int = 3
+
+    flags = (FieldFlag("--net", "net_arch", parse_net, "widths"),
+             FieldFlag("--gamma", "gamma", float, "discount"),
+             FieldFlag("--seed", "seed", int, "seed"))
+    parser = argparse.ArgumentParser()
+    add_field_flags(parser, flags, Net, Run)
+    args = parser.parse_args(["--seed", "7"])
+    assert Net(**field_values(args, flags, Net)) == Net()  # the defaults, the tuple parsed
+    assert Run(out="x", **field_values(args, flags, Run)) == Run(out="x", seed=7)
+    args = parser.parse_args(["--net", "8,8", "--gamma", "0.5"])
+    assert field_values(args, flags, Net) == {"net_arch": (8, 8), "gamma": 0.5}
+    with pytest.raises(ValueError, match="--out: no default for field 'out'"):
+        add_field_flags(argparse.ArgumentParser(), (FieldFlag("--out", "out", str, ""),), Run)
+
+
+def test_training_commands_map_every_flag_to_its_setting(monkeypatch) -> None:
+    from agents.learning import train_bc, train_rl
+
+    seen: dict[str, tuple] = {}
+
+    def capture(key: str) -> Callable[..., object]:
+        def stop(*args: object, **kwargs: object) -> object:
+            seen[key] = args
+            raise ValueError("stop")  # main reports it in one line and exits 2
+        return stop
+
+    monkeypatch.setattr(train_rl, "train", capture("rl"))
+    argv = ["--algo", "tqc", "--env", "ParkEnv/Bay-v0", "--steps", "9", "--out", "o",
+            "--net", "4,4", "--batch", "2", "--lr", "0.5", "--gamma", "0.7", "--tau", "0.2",
+            "--buffer-size", "99", "--n-sampled-goal", "1", "--learning-starts", "5",
+            "--seed", "6", "--eval-freq", "3", "--eval-episodes", "4", "--eval-seed", "8",
+            "--checkpoint-freq", "0", "--threads", "1", "--verbose", "2"]
+    assert train_rl.main(argv) == 2
+    run, hyper = seen["rl"]
+    assert (hyper.net_arch, hyper.batch_size, hyper.learning_rate, hyper.gamma, hyper.tau,
+            hyper.buffer_size, hyper.n_sampled_goal, hyper.learning_starts) == \
+        ((4, 4), 2, 0.5, 0.7, 0.2, 99, 1, 5)
+    assert (run.seed, run.eval_freq, run.eval_episodes, run.eval_seed, run.checkpoint_freq,
+            run.threads, run.verbose, run.device) == (6, 3, 4, 8, 0, 1, 2, "cpu")
+
+    monkeypatch.setattr(train_bc, "train_bc", capture("bc"))
+    assert train_bc.main(["--dataset", "d", "--out", "o", "--epochs", "2", "--episodes",
+                          "3", "--algo", "tqc", "--weight-decay", "0.1", "--val-fraction",
+                          "0.2", "--seed", "4", "--net", "8"]) == 2
+    (bc,) = seen["bc"]
+    assert (bc.epochs, bc.episodes, bc.algo, bc.weight_decay, bc.val_fraction, bc.seed,
+            bc.net_arch, bc.batch_size) == (2, 3, "tqc", 0.1, 0.2, 4, (8,), 256)

@@ -1,14 +1,17 @@
 """Command-line helpers every ``python -m agents ...`` command uses: the logging flags,
-the progress flag and JSON-object arguments."""
+the progress flag, JSON-object arguments and options that set fields of a settings
+dataclass (:class:`FieldFlag`)."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import shlex
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 #: The format of every command's log lines.
@@ -113,3 +116,64 @@ def parse_net(text: str) -> tuple[int, ...]:
     if not widths or any(w < 1 for w in widths):
         raise argparse.ArgumentTypeError(f"--net: expected positive widths, got {text!r}")
     return widths
+
+
+@dataclass(frozen=True)
+class FieldFlag:
+    """A command-line option that sets one field of a settings dataclass.
+
+    Attributes:
+        flag: the option (``"--batch"``).
+        field: the dataclass field it sets (``"batch_size"``); also the parsed
+            namespace's attribute.
+        type: argparse's ``type``: parses the option's text.
+        help: the help text (argparse adds the default: the field's own).
+        choices: the values allowed, listed in ``--help`` (``None``: any).
+    """
+
+    flag: str
+    field: str
+    type: Callable[[str], Any]
+    help: str
+    choices: tuple[str, ...] | None = None
+
+    @property
+    def metavar(self) -> str:
+        """The value's name in ``--help``: the flag in capitals (``--eval-freq EVAL_FREQ``)."""
+        return self.flag.lstrip("-").replace("-", "_").upper()
+
+
+def _field_defaults(settings: type) -> dict[str, Any]:
+    return {f.name: f.default for f in dataclasses.fields(settings)
+            if f.default is not dataclasses.MISSING}
+
+
+def add_field_flags(parser: argparse.ArgumentParser, flags: Sequence[FieldFlag],
+                    *settings: type) -> None:
+    """Add each of ``flags`` to ``parser``, its default the field's default in the first of
+    the ``settings`` dataclasses that has the field (a tuple default is given as the text
+    one would type, ``256,256``, which the flag's ``type`` parses).
+
+    Raises:
+        ValueError: no dataclass of ``settings`` has a default for a flag's field.
+    """
+    defaults = [_field_defaults(s) for s in settings]
+    for f in flags:
+        owner = next((d for d in defaults if f.field in d), None)
+        if owner is None:
+            raise ValueError(f"{f.flag}: no default for field {f.field!r} in "
+                             f"{', '.join(s.__name__ for s in settings)}")
+        default = owner[f.field]
+        if isinstance(default, tuple):
+            default = ",".join(map(str, default))
+        parser.add_argument(f.flag, dest=f.field, type=f.type, default=default,
+                            choices=f.choices, metavar=None if f.choices else f.metavar,
+                            help=f.help)
+
+
+def field_values(args: argparse.Namespace, flags: Sequence[FieldFlag],
+                 settings: type) -> dict[str, Any]:
+    """The parsed values of those ``flags`` whose field the dataclass ``settings`` has, by
+    field name: keyword arguments of ``settings``."""
+    names = {f.name for f in dataclasses.fields(settings)}
+    return {f.field: getattr(args, f.field) for f in flags if f.field in names}

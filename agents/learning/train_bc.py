@@ -52,9 +52,11 @@ from gymnasium import spaces
 from tqdm import tqdm
 
 from agents.common import cli
+from agents.common.cli import FieldFlag
 from agents.common.envs import EnvIdError, make_env
 from agents.common.extras import MissingExtraError, require
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
+from agents.learning.flags import TRAINING_FLAGS
 from agents.policies.sb3 import (
     ALGOS,
     PolicyLoadError,
@@ -423,37 +425,33 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
                     wall_time_s=wall)
 
 
+#: Options that set a field of :class:`BCSettings`.
+BC_FLAGS = (
+    *TRAINING_FLAGS,
+    FieldFlag("--seed", "seed", int, "seed of torch, NumPy (shuffling) and the model"),
+    FieldFlag("--epochs", "epochs", int, "passes over the training transitions"),
+    FieldFlag("--episodes", "episodes", int,
+              "use only the first N episodes (None: all but the validation ones)"),
+    FieldFlag("--algo", "algo", str, "SB3 class of the saved model", choices=ALGOS),
+    FieldFlag("--weight-decay", "weight_decay", float, "Adam L2 penalty"),
+    FieldFlag("--val-fraction", "val_fraction", float,
+              "fraction of the episodes (the last ones) held out for validation"),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
-    d = BCSettings(dataset_id="", out=Path("."))
     p = cli.command_parser("agents.train_bc", __doc__)
     p.add_argument("--dataset", required=True, default=argparse.SUPPRESS,
                    help="Minari dataset id (in MINARI_DATASETS_PATH)")
     p.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
                    help="output directory")
-    p.add_argument("--epochs", type=int, default=d.epochs,
-                   help="passes over the training transitions")
-    p.add_argument("--episodes", type=int,
-                   help="use only the first N episodes (None: all but the validation ones)")
     p.add_argument("--env", help="env id the policy is for, checked against the dataset "
                                  "(None: the dataset's env)")
     p.add_argument("--config", default="{}", help="JSON object: env config for --env")
-    p.add_argument("--algo", choices=ALGOS, default=d.algo, help="SB3 class of the saved model")
-    p.add_argument("--net", type=cli.parse_net, default=",".join(map(str, d.net_arch)),
-                   help="hidden widths")
-    p.add_argument("--batch", type=int, default=d.batch_size,
-                   help="transitions per gradient step")
-    p.add_argument("--lr", type=float, default=d.learning_rate, help="Adam step size")
-    p.add_argument("--weight-decay", type=float, default=d.weight_decay,
-                   help="Adam L2 penalty")
-    p.add_argument("--val-fraction", type=float, default=d.val_fraction,
-                   help="fraction of the episodes (the last ones) held out for validation")
+    cli.add_field_flags(p, BC_FLAGS, BCSettings)
     p.add_argument("--no-standardise", action="store_true",
                    help="feed the raw observations (without it: standardised in the policy)")
-    p.add_argument("--seed", type=int, default=d.seed,
-                   help="seed of torch, NumPy (shuffling) and the model")
-    p.add_argument("--threads", type=int, help="torch CPU threads (None: torch's default)")
-    p.add_argument("--device", default=d.device, help="torch device")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     cli.add_logging_flags(p, "INFO")
     return p
@@ -464,13 +462,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = cli.parse_command_line(parser, argv)
     try:
         settings = BCSettings(
-            dataset_id=args.dataset, out=args.out, epochs=args.epochs, episodes=args.episodes,
-            env_id=args.env, config=cli.json_object(args.config, "config"), algo=args.algo,
-            net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
-            weight_decay=args.weight_decay, val_fraction=args.val_fraction,
-            standardise=not args.no_standardise, seed=args.seed,
-            device=args.device, threads=args.threads, progress=not args.quiet,
-            overwrite=args.overwrite,
+            dataset_id=args.dataset, out=args.out, env_id=args.env,
+            config=cli.json_object(args.config, "config"),
+            standardise=not args.no_standardise, progress=not args.quiet,
+            overwrite=args.overwrite, **cli.field_values(args, BC_FLAGS, BCSettings),
         )
     except ValueError as error:
         parser.error(str(error))

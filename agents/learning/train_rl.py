@@ -67,18 +67,21 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 
 from agents.common.cli import (
+    FieldFlag,
+    add_field_flags,
     add_logging_flags,
     command_line,
     command_parser,
+    field_values,
     json_object,
     parse_command_line,
-    parse_net,
 )
 from agents.common.envs import EnvIdError, make_env
 from agents.common.extras import MissingExtraError, require
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.evaluation.rollout import run_episode
 from agents.evaluation.summary import EpisodeSummary, summarise
+from agents.learning.flags import TRAINING_FLAGS
 from agents.policies.sb3 import (
     ALGOS,
     SB3Policy,
@@ -525,9 +528,31 @@ def _this_command() -> str:
     return shlex.join([Path(sys.executable).name, *sys.argv])
 
 
+#: Options that set a field of :class:`HyperParams` or :class:`RunSettings`.
+RL_FLAGS = (
+    *TRAINING_FLAGS,
+    FieldFlag("--seed", "seed", int, "seed of SB3 (Python, NumPy, torch) and the env"),
+    FieldFlag("--buffer-size", "buffer_size", int, "replay buffer size (capped at --steps)"),
+    FieldFlag("--gamma", "gamma", float, "discount factor"),
+    FieldFlag("--tau", "tau", float, "target network update rate"),
+    FieldFlag("--n-sampled-goal", "n_sampled_goal", int,
+              "HER: relabelled goals per transition"),
+    FieldFlag("--learning-starts", "learning_starts", int,
+              "random steps before learning (None: episode length + 1)"),
+    FieldFlag("--eval-freq", "eval_freq", int,
+              "env steps between evaluations (0: start and end only)"),
+    FieldFlag("--eval-episodes", "eval_episodes", int, "episodes per evaluation"),
+    FieldFlag("--eval-seed", "eval_seed", int, "evaluation episode i uses seed EVAL_SEED + i"),
+    FieldFlag("--checkpoint-freq", "checkpoint_freq", int,
+              "env steps between checkpoints (0: none)"),
+    FieldFlag("--init", "init", Path, "SB3 zip (e.g. a BC policy.zip) to start the actor "
+              "from; same --net (None: a fresh actor)"),
+    FieldFlag("--verbose", "verbose", int, "SB3 verbosity 0-2"),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
-    d = HyperParams()
     p = command_parser("agents.train_rl", __doc__)
     p.add_argument("--algo", required=True, default=argparse.SUPPRESS, choices=ALGOS,
                    help="SB3 algorithm")
@@ -538,37 +563,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "its config dict)")
     p.add_argument("--steps", type=int, required=True, default=argparse.SUPPRESS,
                    help="env steps of training")
-    p.add_argument("--seed", type=int, default=RunSettings.seed,
-                   help="seed of SB3 (Python, NumPy, torch) and the env")
     p.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
                    help="output directory")
-    p.add_argument("--net", type=parse_net, default=",".join(map(str, d.net_arch)),
-                   help="hidden widths, e.g. 256,256")
-    p.add_argument("--batch", type=int, default=d.batch_size, help="batch size")
-    p.add_argument("--buffer-size", type=int, default=d.buffer_size,
-                   help="replay buffer size (capped at --steps)")
-    p.add_argument("--lr", type=float, default=d.learning_rate, help="learning rate")
-    p.add_argument("--gamma", type=float, default=d.gamma, help="discount factor")
-    p.add_argument("--tau", type=float, default=d.tau, help="target network update rate")
-    p.add_argument("--n-sampled-goal", type=int, default=d.n_sampled_goal,
-                   help="HER: relabelled goals per transition")
-    p.add_argument("--learning-starts", type=int,
-                   help="random steps before learning (None: episode length + 1)")
-    p.add_argument("--eval-freq", type=int, default=RunSettings.eval_freq,
-                   help="env steps between evaluations (0: start and end only)")
-    p.add_argument("--eval-episodes", type=int, default=RunSettings.eval_episodes,
-                   help="episodes per evaluation")
-    p.add_argument("--eval-seed", type=int, default=RunSettings.eval_seed,
-                   help="evaluation episode i uses seed EVAL_SEED + i")
-    p.add_argument("--checkpoint-freq", type=int, default=RunSettings.checkpoint_freq,
-                   help="env steps between checkpoints (0: none)")
-    p.add_argument("--init", type=Path, help="SB3 zip (e.g. a BC policy.zip) to start the "
-                                             "actor from; same --net (None: a fresh actor)")
-    p.add_argument("--threads", type=int, help="torch CPU threads (None: torch's default)")
-    p.add_argument("--device", default=RunSettings.device, help="torch device")
+    add_field_flags(p, RL_FLAGS, HyperParams, RunSettings)
     p.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
-    p.add_argument("--verbose", type=int, default=RunSettings.verbose, help="SB3 verbosity 0-2")
     add_logging_flags(p, "INFO")
     return p
 
@@ -578,17 +577,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_command_line(parser, argv)
     config = json_object(args.config, "config")
     try:
-        hyper = HyperParams(net_arch=args.net, batch_size=args.batch,
-                            buffer_size=args.buffer_size, learning_rate=args.lr,
-                            gamma=args.gamma, tau=args.tau, n_sampled_goal=args.n_sampled_goal,
-                            learning_starts=args.learning_starts)
+        hyper = HyperParams(**field_values(args, RL_FLAGS, HyperParams))
         run = RunSettings(algo=args.algo, env_id=args.env, out=args.out, steps=args.steps,
-                          seed=args.seed, config=config, eval_freq=args.eval_freq,
-                          eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
-                          checkpoint_freq=args.checkpoint_freq, init=args.init,
-                          progress=not args.quiet, tensorboard=not args.no_tensorboard,
-                          device=args.device, threads=args.threads, overwrite=args.overwrite,
-                          verbose=args.verbose)
+                          config=config, progress=not args.quiet,
+                          tensorboard=not args.no_tensorboard, overwrite=args.overwrite,
+                          **field_values(args, RL_FLAGS, RunSettings))
     except ValueError as error:
         parser.error(str(error))
     command = command_line("agents.train_rl", argv)
