@@ -107,6 +107,15 @@ def body_to_world_at(x: float, y: float, heading: float,
     return [(x + c * bx - s * by, y + s * bx + c * by) for bx, by in body]
 
 
+def along_heading(x: float, y: float, heading: float,
+                  distance: float) -> tuple[float, float]:
+    """The point ``distance`` (m) ahead of ``(x, y)`` (m) along ``heading`` (rad), behind it
+    when negative: the body point ``(distance, 0)`` of the pose (e.g. the rear axle from
+    the body's centre)."""
+    (point,) = body_to_world_at(x, y, heading, [(distance, 0.0)])
+    return point
+
+
 def footprint_corners(vehicle: Vehicle, poses: np.ndarray) -> np.ndarray:
     """World coordinates of the body corners for poses (..., 3): shape (..., 4, 2), CCW."""
     return body_to_world(poses, vehicle.body_corners())

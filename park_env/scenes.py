@@ -38,7 +38,7 @@ from types import MappingProxyType
 import numpy as np
 
 from park_env.geometry import CollisionChecker
-from park_env.kinematics import wrap_angle
+from park_env.kinematics import along_heading, body_to_world_at, wrap_angle
 from park_env.scenario import Pose, Scenario, ScenarioError
 from park_env.vehicle import HIGHWAY_CAR, PAPER_CAR, TPCAP_CAR
 
@@ -286,11 +286,8 @@ HIGHWAY_PARKED_COUNT = 10
 
 def highway_pose_to_rear(x: float, y: float, heading: float) -> Pose:
     """Convert highway-env's centre-referenced pose to our rear-axle pose (m, m, rad)."""
-    return (
-        float(x - HIGHWAY_CENTRE_OFFSET * math.cos(heading)),
-        float(y - HIGHWAY_CENTRE_OFFSET * math.sin(heading)),
-        float(heading),
-    )
+    rear_x, rear_y = along_heading(x, y, heading, -HIGHWAY_CENTRE_OFFSET)
+    return float(rear_x), float(rear_y), float(heading)
 
 
 def _highway_spot_to_rear(spot: tuple[float, float, float]) -> Pose:
@@ -477,12 +474,10 @@ def _rectangle(centre: tuple[float, float], heading: float, length: float,
                width: float) -> Polygon:
     """A ``length`` x ``width`` rectangle (m) centred at ``centre`` (m), its length along
     ``heading`` (rad), as CCW vertices."""
-    c, s = math.cos(heading), math.sin(heading)
     half_l, half_w = length / 2, width / 2
-    return tuple(
-        (float(centre[0] + u * c - v * s), float(centre[1] + u * s + v * c))
-        for u, v in ((-half_l, -half_w), (half_l, -half_w), (half_l, half_w), (-half_l, half_w))
-    )
+    corners = [(-half_l, -half_w), (half_l, -half_w), (half_l, half_w), (-half_l, half_w)]
+    return tuple((float(x), float(y))
+                 for x, y in body_to_world_at(centre[0], centre[1], heading, corners))
 
 
 def _parked_in_bay(layout: LotLayout, row: int, index: int, yaw: float,
@@ -509,9 +504,8 @@ def _lot_goal(layout: LotLayout, row: int, index: int, reversed_in: bool) -> Pos
     the aisle) or nose in."""
     heading = layout.entry_heading(row) + (0.0 if reversed_in else math.pi)
     x, y = layout.bay_centre(row, index)
-    offset = TPCAP_CAR.centre_offset
-    return (float(x - offset * math.cos(heading)), float(y - offset * math.sin(heading)),
-            _heading(heading))
+    rear_x, rear_y = along_heading(x, y, heading, -TPCAP_CAR.centre_offset)
+    return float(rear_x), float(rear_y), _heading(heading)
 
 
 def _lot(layout: LotLayout, parked: Mapping[tuple[int, int], Polygon], goal_bay: int,

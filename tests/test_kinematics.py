@@ -9,6 +9,7 @@ import pytest
 
 from park_env.kinematics import (
     CUSP_MIN_TRAVEL_M,
+    along_heading,
     arc_step,
     body_to_world,
     body_to_world_at,
@@ -158,6 +159,15 @@ def test_body_to_world_rotates_and_translates() -> None:
     np.testing.assert_array_equal(single, out[0])
     np.testing.assert_array_equal(footprint_corners(PAPER_CAR, np.zeros((2, 3))),
                                   body_to_world(np.zeros((2, 3)), PAPER_CAR.body_corners()))
+
+
+def test_along_heading_moves_a_point_ahead_or_behind() -> None:
+    np.testing.assert_allclose(along_heading(1.0, 2.0, math.pi / 2, 3.0), (1.0, 5.0),
+                               atol=1e-12)
+    np.testing.assert_allclose(along_heading(1.0, 2.0, 0.0, -0.5), (0.5, 2.0))
+    # the rear axle from the body's centre is the same number as written out by hand
+    x, y, h, d = 3.7, -1.2, 2.4, TPCAP_CAR.centre_offset
+    assert along_heading(x, y, h, -d) == (x - d * math.cos(h), y - d * math.sin(h))
 
 
 def test_body_to_world_at_is_the_scalar_form_of_body_to_world() -> None:

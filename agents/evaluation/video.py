@@ -31,6 +31,7 @@ import pygame
 from PIL import Image
 
 from park_env.checks import check_count, check_non_negative, check_positive
+from park_env.kinematics import body_to_world
 
 log = logging.getLogger(__name__)
 
@@ -220,8 +221,7 @@ def render_frame(env: Any, planned_poses: np.ndarray | None = None) -> np.ndarra
         if ego is not None and hasattr(ego, "LENGTH"):
             poses = np.asarray(planned_poses, dtype=float)
             half = 0.5 * float(ego.LENGTH)  # rear axle -> centre (the drawn car's reference)
-            centre = poses[:, :2] + half * np.column_stack([np.cos(poses[:, 2]),
-                                                            np.sin(poses[:, 2])])
+            centre = body_to_world(poses, np.array([[half, 0.0]]))[:, 0]
             frame = _draw_highway_path(env, frame, centre)
     return frame
 

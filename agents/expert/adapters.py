@@ -34,7 +34,7 @@ import shapely
 from agents.expert.tracking import VehicleState
 from park_env.checks import is_real
 from park_env.goal import STRICT_PARKING, ParkingTolerance, is_parked
-from park_env.kinematics import body_to_world, wrap_angle
+from park_env.kinematics import along_heading, body_to_world, wrap_angle
 from park_env.scenario import Pose, Scenario
 from park_env.vehicle import HIGHWAY_CAR, Vehicle
 
@@ -283,8 +283,7 @@ class HighwayEnvAdapter(EnvAdapter):
         return 0.5 * float(self.unwrapped.vehicle.LENGTH)
 
     def _to_rear(self, x: float, y: float, heading: float) -> Pose:
-        offset = self._half_length
-        return (x - offset * math.cos(heading), y - offset * math.sin(heading), heading)
+        return (*along_heading(x, y, heading, -self._half_length), heading)
 
     # ------------------------------------------------------------------ adapter API
     @property
