@@ -34,7 +34,10 @@ Writes into ``--out``:
 * ``eval.csv`` — success, strict-parking and crash rates, mean return and episode length
   of ``--eval-episodes`` deterministic episodes (seeds ``--eval-seed + i``, the same every
   time) at 0 steps, every ``--eval-freq`` env steps and at the end; ``eval.png`` plots
-  the rates against env steps.
+  the rates against env steps. The episodes run through the one evaluation path that
+  ``agents.evaluate`` and the benchmark use (:func:`agents.evaluation.rollout.run_episode`
+  to the env's own termination, :func:`agents.evaluation.summary.summarise`), so the
+  rates mean the same there and here.
 * ``tb/`` — TensorBoard logs (SB3's ``rollout/`` and ``train/`` plus ``eval/``).
 * ``checkpoints/model_<steps>_steps.zip`` — every ``--checkpoint-freq`` env steps.
 * ``run.json`` — the command, seed, steps, hyperparameters, wall time (s; with and
@@ -62,28 +65,34 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
-import numpy as np
 
 from agents.common.cli import (
+    FieldFlag,
+    add_field_flags,
     add_logging_flags,
     command_line,
     command_parser,
+    field_values,
     json_object,
     parse_command_line,
-    parse_net,
 )
 from agents.common.envs import EnvIdError, make_env
 from agents.common.extras import MissingExtraError, require
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
+from agents.evaluation.rollout import run_episode
+from agents.evaluation.summary import EpisodeSummary, summarise
+from agents.learning.flags import TRAINING_FLAGS
 from agents.policies.sb3 import (
     ALGOS,
+    SB3Policy,
     algo_class,
     check_spaces,
     copy_actor,
     extractor_kwargs,
+    layer_widths,
     load_sb3_model,
 )
-from park_env.checks import check_count, check_positive
+from park_env.checks import check_count, check_in_range, check_optional_count, check_positive
 
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -135,23 +144,18 @@ class HyperParams:
     top_quantiles_to_drop_per_net: int = 2
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
-        if not self.net_arch or any(n < 1 for n in self.net_arch):
-            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
+        object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
         check_count(self, ("batch_size", "buffer_size", "n_critics", "train_freq",
                            "gradient_steps", "n_quantiles"))
-        if self.n_sampled_goal < 0 or self.top_quantiles_to_drop_per_net < 0:
-            raise ValueError("n_sampled_goal and top_quantiles_to_drop_per_net must be >= 0")
+        check_count(self, ("n_sampled_goal", "top_quantiles_to_drop_per_net"), minimum=0)
+        check_optional_count(self, ("learning_starts",), minimum=0)
         if self.goal_selection_strategy not in ("future", "final", "episode"):
             raise ValueError(
                 f"goal_selection_strategy must be future, final or episode, "
                 f"got {self.goal_selection_strategy!r}"
             )
         check_positive(self, ("learning_rate", "tau"))
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ValueError(f"gamma must be in [0, 1], got {self.gamma!r}")
-        if self.learning_starts is not None and self.learning_starts < 0:
-            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        check_in_range(self, ("gamma",), 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -202,29 +206,25 @@ class RunSettings:
         object.__setattr__(self, "out", Path(self.out))
         if self.init is not None:
             object.__setattr__(self, "init", Path(self.init))
-        check_count(self, ("steps",))
-        for name in ("eval_freq", "checkpoint_freq"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.eval_episodes < 1:
-            raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
-        if self.threads is not None and self.threads < 1:
-            raise ValueError(f"threads must be >= 1, got {self.threads}")
+        check_count(self, ("steps", "eval_episodes"))
+        check_count(self, ("eval_freq", "checkpoint_freq"), minimum=0)
+        check_optional_count(self, ("threads",))
 
 
 @dataclass(frozen=True)
-class EvalSummary:
-    """One evaluation (rates in [0, 1]; ``parked_rate`` is NaN when the env has no
-    ``is_parked``)."""
+class Evaluation:
+    """One evaluation during training: the summary of the seeded episodes after
+    ``env_steps`` env steps, ``wall_time_s`` (s) after the training started."""
 
     env_steps: int
     wall_time_s: float
-    episodes: int
-    success_rate: float
-    parked_rate: float
-    crash_rate: float
-    mean_return: float
-    mean_episode_steps: float
+    summary: EpisodeSummary
+
+    def row(self) -> dict[str, Any]:
+        """The ``eval.csv`` row (:data:`EVAL_COLUMNS`; NaN rates as ``None``)."""
+        report = self.summary.to_report()
+        return {"env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
+                **{key: report[key] for key in EVAL_COLUMNS[2:]}}
 
 
 @dataclass(frozen=True)
@@ -236,7 +236,7 @@ class TrainResult:
     run_json: Path
     steps_done: int
     wall_time_s: float
-    final_eval: EvalSummary | None
+    final_eval: Evaluation | None
     status: str
 
 
@@ -309,47 +309,22 @@ def make_model(algo: str, env: gym.Env, hyper: HyperParams, learning_starts: int
     )
 
 
-def evaluate_model(model: Any, env: gym.Env, episodes: int, seed: int,
-                   env_steps: int = 0, wall_time_s: float = 0.0) -> EvalSummary:
-    """Run ``episodes`` deterministic episodes (``reset(seed=seed + i)``) to their end.
+def evaluate_model(model: OffPolicyAlgorithm, algo: str, env: gym.Env, episodes: int,
+                   seed: int) -> EpisodeSummary:
+    """The summary of ``episodes`` deterministic episodes (``reset(seed=seed + i)``).
 
-    ``success``: ``info["is_success"]`` at some step before any crash; ``parked``: the
-    last step's ``info["is_parked"]`` (park_env) without a crash; ``crashed``:
-    ``info["crashed"]`` at any step.
+    The one evaluation path: :func:`~agents.evaluation.rollout.run_episode` drives the
+    model as an :class:`~agents.policies.sb3.SB3Policy` to the env's own termination (as
+    ``agents.evaluate`` and the benchmark run learned policies), and
+    :func:`~agents.evaluation.summary.summarise` takes the rates and means.
     """
-    successes = crashes = 0
-    parked: list[bool] = []
-    returns: list[float] = []
-    lengths: list[int] = []
-    for i in range(episodes):
-        obs, info = env.reset(seed=seed + i)
-        done = success = crashed = False
-        total, steps = 0.0, 0
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += float(reward)
-            steps += 1
-            crashed = crashed or bool(info.get("crashed", False))
-            success = success or (bool(info.get("is_success", False)) and not crashed)
-            done = terminated or truncated
-        successes += success
-        crashes += crashed
-        if "is_parked" in info:
-            parked.append(bool(info["is_parked"]) and not crashed)
-        returns.append(total)
-        lengths.append(steps)
-    return EvalSummary(
-        env_steps=env_steps, wall_time_s=wall_time_s, episodes=episodes,
-        success_rate=successes / episodes,
-        parked_rate=float(np.mean(parked)) if parked else math.nan,
-        crash_rate=crashes / episodes, mean_return=float(np.mean(returns)),
-        mean_episode_steps=float(np.mean(lengths)),
-    )
+    policy = SB3Policy(model, None, algo)
+    return summarise([run_episode(env, policy, seed + i, stop_at_success=True)
+                      for i in range(episodes)])
 
 
-def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: Path,
-                   t0: float) -> Any:
+def _eval_callback(algo: str, env: gym.Env, freq: int, episodes: int, seed: int,
+                   csv_path: Path, t0: float) -> Any:
     """An SB3 callback evaluating at the start, every ``freq`` steps and at the end."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -358,7 +333,7 @@ def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: 
 
         def __init__(self) -> None:
             super().__init__()
-            self.last: EvalSummary | None = None
+            self.last: Evaluation | None = None
             self.eval_time_s = 0.0  # wall time spent evaluating (s)
             self._last_step = -1
 
@@ -367,21 +342,19 @@ def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: 
                 return
             self._last_step = self.num_timesteps
             start = time.perf_counter()
-            summary = evaluate_model(self.model, env, episodes, seed, self.num_timesteps,
-                                     start - t0)
+            summary = evaluate_model(self.model, algo, env, episodes, seed)
             self.eval_time_s += time.perf_counter() - start
-            self.last = summary
+            self.last = evaluation = Evaluation(self.num_timesteps, start - t0, summary)
+            row = evaluation.row()
             with csv_path.open("a", newline="") as f:
-                csv.writer(f).writerow(_csv_row(summary))
-            for key in ("success_rate", "parked_rate", "crash_rate", "mean_return",
-                        "mean_episode_steps"):
-                value = getattr(summary, key)
-                if math.isfinite(value):
-                    self.logger.record(f"eval/{key}", value)
+                csv.writer(f).writerow(["" if row[k] is None else row[k] for k in EVAL_COLUMNS])
+            for key in EVAL_COLUMNS[3:]:
+                if row[key] is not None:
+                    self.logger.record(f"eval/{key}", row[key])
             self.logger.dump(self.num_timesteps)
             log.info("eval at %d steps: success %.0f%%, crashes %.0f%%, return %.1f",
-                     summary.env_steps, 100 * summary.success_rate, 100 * summary.crash_rate,
-                     summary.mean_return)
+                     evaluation.env_steps, 100 * summary.success_rate,
+                     100 * summary.crash_rate, summary.mean_return)
 
         def _on_training_start(self) -> None:
             self._evaluate()
@@ -395,14 +368,6 @@ def _eval_callback(env: gym.Env, freq: int, episodes: int, seed: int, csv_path: 
             self._evaluate()
 
     return SeededEvalCallback()
-
-
-def _csv_row(summary: EvalSummary) -> list[Any]:
-    row = []
-    for key in EVAL_COLUMNS:
-        value = getattr(summary, key)
-        row.append("" if isinstance(value, float) and not math.isfinite(value) else value)
-    return row
 
 
 def plot_learning_curve(eval_csv: Path, png: Path, title: str = "") -> Path:
@@ -507,8 +472,8 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
         write_json(run_json, info)
 
         t0 = time.perf_counter()
-        eval_cb = _eval_callback(eval_env, run.eval_freq, run.eval_episodes, run.eval_seed,
-                                 eval_csv, t0)
+        eval_cb = _eval_callback(run.algo, eval_env, run.eval_freq, run.eval_episodes,
+                                 run.eval_seed, eval_csv, t0)
         callbacks: list[Any] = [eval_cb]
         if run.checkpoint_freq > 0:
             callbacks.append(CheckpointCallback(save_freq=run.checkpoint_freq,
@@ -535,7 +500,7 @@ def train(run: RunSettings, hyper: HyperParams | None = None,
             "steps_per_s": model.num_timesteps / max(wall, 1e-9),
             "train_steps_per_s": model.num_timesteps / max(wall - eval_cb.eval_time_s, 1e-9),
             "finished": datetime.now(UTC).isoformat(timespec="seconds"),
-            "final_eval": asdict(final) if final is not None else None,
+            "final_eval": final.row() if final is not None else None,
             "files": {"model": "model.zip", "eval": "eval.csv", "plot": "eval.png",
                       "tensorboard": "tb" if run.tensorboard else None,
                       "checkpoints": "checkpoints" if run.checkpoint_freq else None},
@@ -563,9 +528,31 @@ def _this_command() -> str:
     return shlex.join([Path(sys.executable).name, *sys.argv])
 
 
+#: Options that set a field of :class:`HyperParams` or :class:`RunSettings`.
+RL_FLAGS = (
+    *TRAINING_FLAGS,
+    FieldFlag("--seed", "seed", int, "seed of SB3 (Python, NumPy, torch) and the env"),
+    FieldFlag("--buffer-size", "buffer_size", int, "replay buffer size (capped at --steps)"),
+    FieldFlag("--gamma", "gamma", float, "discount factor"),
+    FieldFlag("--tau", "tau", float, "target network update rate"),
+    FieldFlag("--n-sampled-goal", "n_sampled_goal", int,
+              "HER: relabelled goals per transition"),
+    FieldFlag("--learning-starts", "learning_starts", int,
+              "random steps before learning (None: episode length + 1)"),
+    FieldFlag("--eval-freq", "eval_freq", int,
+              "env steps between evaluations (0: start and end only)"),
+    FieldFlag("--eval-episodes", "eval_episodes", int, "episodes per evaluation"),
+    FieldFlag("--eval-seed", "eval_seed", int, "evaluation episode i uses seed EVAL_SEED + i"),
+    FieldFlag("--checkpoint-freq", "checkpoint_freq", int,
+              "env steps between checkpoints (0: none)"),
+    FieldFlag("--init", "init", Path, "SB3 zip (e.g. a BC policy.zip) to start the actor "
+              "from; same --net (None: a fresh actor)"),
+    FieldFlag("--verbose", "verbose", int, "SB3 verbosity 0-2"),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
-    d = HyperParams()
     p = command_parser("agents.train_rl", __doc__)
     p.add_argument("--algo", required=True, default=argparse.SUPPRESS, choices=ALGOS,
                    help="SB3 algorithm")
@@ -576,37 +563,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "its config dict)")
     p.add_argument("--steps", type=int, required=True, default=argparse.SUPPRESS,
                    help="env steps of training")
-    p.add_argument("--seed", type=int, default=RunSettings.seed,
-                   help="seed of SB3 (Python, NumPy, torch) and the env")
     p.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
                    help="output directory")
-    p.add_argument("--net", type=parse_net, default=",".join(map(str, d.net_arch)),
-                   help="hidden widths, e.g. 256,256")
-    p.add_argument("--batch", type=int, default=d.batch_size, help="batch size")
-    p.add_argument("--buffer-size", type=int, default=d.buffer_size,
-                   help="replay buffer size (capped at --steps)")
-    p.add_argument("--lr", type=float, default=d.learning_rate, help="learning rate")
-    p.add_argument("--gamma", type=float, default=d.gamma, help="discount factor")
-    p.add_argument("--tau", type=float, default=d.tau, help="target network update rate")
-    p.add_argument("--n-sampled-goal", type=int, default=d.n_sampled_goal,
-                   help="HER: relabelled goals per transition")
-    p.add_argument("--learning-starts", type=int,
-                   help="random steps before learning (None: episode length + 1)")
-    p.add_argument("--eval-freq", type=int, default=RunSettings.eval_freq,
-                   help="env steps between evaluations (0: start and end only)")
-    p.add_argument("--eval-episodes", type=int, default=RunSettings.eval_episodes,
-                   help="episodes per evaluation")
-    p.add_argument("--eval-seed", type=int, default=RunSettings.eval_seed,
-                   help="evaluation episode i uses seed EVAL_SEED + i")
-    p.add_argument("--checkpoint-freq", type=int, default=RunSettings.checkpoint_freq,
-                   help="env steps between checkpoints (0: none)")
-    p.add_argument("--init", type=Path, help="SB3 zip (e.g. a BC policy.zip) to start the "
-                                             "actor from; same --net (None: a fresh actor)")
-    p.add_argument("--threads", type=int, help="torch CPU threads (None: torch's default)")
-    p.add_argument("--device", default=RunSettings.device, help="torch device")
+    add_field_flags(p, RL_FLAGS, HyperParams, RunSettings)
     p.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard logs")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
-    p.add_argument("--verbose", type=int, default=RunSettings.verbose, help="SB3 verbosity 0-2")
     add_logging_flags(p, "INFO")
     return p
 
@@ -616,17 +577,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_command_line(parser, argv)
     config = json_object(args.config, "config")
     try:
-        hyper = HyperParams(net_arch=args.net, batch_size=args.batch,
-                            buffer_size=args.buffer_size, learning_rate=args.lr,
-                            gamma=args.gamma, tau=args.tau, n_sampled_goal=args.n_sampled_goal,
-                            learning_starts=args.learning_starts)
+        hyper = HyperParams(**field_values(args, RL_FLAGS, HyperParams))
         run = RunSettings(algo=args.algo, env_id=args.env, out=args.out, steps=args.steps,
-                          seed=args.seed, config=config, eval_freq=args.eval_freq,
-                          eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
-                          checkpoint_freq=args.checkpoint_freq, init=args.init,
-                          progress=not args.quiet, tensorboard=not args.no_tensorboard,
-                          device=args.device, threads=args.threads, overwrite=args.overwrite,
-                          verbose=args.verbose)
+                          config=config, progress=not args.quiet,
+                          tensorboard=not args.no_tensorboard, overwrite=args.overwrite,
+                          **field_values(args, RL_FLAGS, RunSettings))
     except ValueError as error:
         parser.error(str(error))
     command = command_line("agents.train_rl", argv)
@@ -642,7 +597,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{result.status}: {result.steps_done} steps in {result.wall_time_s:.0f} s "
           f"({result.steps_done / max(result.wall_time_s, 1e-9):.1f} steps/s)")
     if final is not None:
-        print(f"final eval ({final.episodes} episodes): success {final.success_rate:.0%}, "
-              f"crashes {final.crash_rate:.0%}, mean return {final.mean_return:.1f}")
+        summary = final.summary
+        print(f"final eval ({summary.episodes} episodes): success {summary.success_rate:.0%}, "
+              f"crashes {summary.crash_rate:.0%}, mean return {summary.mean_return:.1f}")
     print(f"wrote {result.model_path}, {result.eval_csv}, {result.run_json}")
     return 130 if result.status == "interrupted" else 0
