@@ -17,6 +17,7 @@ import shapely
 from scipy.ndimage import distance_transform_edt
 
 from park_env.geometry import CollisionChecker
+from park_env.kinematics import body_to_world
 from park_env.scenario import Scenario
 
 #: Metres around the obstacles, the start and the goal searched when a scene has no bounds.
@@ -119,13 +120,6 @@ class BodyDiscs:
                    inside)
 
 
-def _centres(poses: np.ndarray, body: np.ndarray) -> np.ndarray:
-    """World positions (n, m, 2) of body-frame points (m, 2) at poses (n, 3)."""
-    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-    bx, by = body[:, 0], body[:, 1]
-    return np.stack([poses[:, 0:1] + c * bx - s * by, poses[:, 1:2] + s * bx + c * by], -1)
-
-
 class FastCollisionChecker:
     """Exact whole-car collision tests of many poses, most decided by a distance field."""
 
@@ -139,14 +133,14 @@ class FastCollisionChecker:
     def room(self, poses: np.ndarray) -> np.ndarray:
         """A lower bound (m) on each pose's (n, 3) clearance from the field alone (it may be
         negative near obstacles, where it says nothing)."""
-        low, _ = self.field.distance_bounds(_centres(poses, self.discs.centres))
+        low, _ = self.field.distance_bounds(body_to_world(poses, self.discs.centres))
         return np.min(low, axis=1) - self.discs.cover
 
     def collides(self, poses: np.ndarray) -> np.ndarray:
         """Boolean per pose (..., 3): the body touches an obstacle or leaves the bounds."""
         poses = np.asarray(poses, dtype=float)
         flat = poses.reshape(-1, 3)
-        low, high = self.field.distance_bounds(_centres(flat, self.discs.centres))
+        low, high = self.field.distance_bounds(body_to_world(flat, self.discs.centres))
         clear = np.all(low >= self.discs.cover, axis=1)
         hit = np.any(high < self.discs.inside, axis=1) & ~clear
         unsure = ~clear & ~hit
