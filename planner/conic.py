@@ -153,6 +153,19 @@ def binding_rows(sub: ConvexSubproblem) -> np.ndarray:
     return ~sub.prune | (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9)
 
 
+def binding_bound_rows(sub: ConvexSubproblem) -> np.ndarray:
+    """Which rows of ``sub.bound_rows`` (N, R) can bind inside the trust region: as
+    :func:`binding_rows`, a row over one state and one control of a node changes by at
+    most ``radius * max(|gx|, |gu|)`` in the l1 region, ``radius * (|gx| + |gu|)`` in
+    the l-inf box."""
+    held = sub.bound_rows
+    slack = (held.gx * sub.X_ref[:, held.state] + held.gu * sub.U_ref[:, held.control]
+             - held.e)
+    gx, gu = np.abs(held.gx), np.abs(held.gu)
+    reach = np.maximum(gx, gu) if sub.trust_norm == "l1" else gx + gu
+    return ~sub.prune | (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9)
+
+
 def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     """The cone program of ``sub`` and where its variables sit (see the module docstring)."""
     layout = sub.layout
@@ -202,6 +215,8 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     for kind, index in sub.rest:
         var = X if kind == "x" else U
         eq.add(var[[0, N - 1], index])
+    for kind, index in sub.rest_at_start:
+        eq.add((X if kind == "x" else U)[[0], index])
     # joins: states, and the continuous controls, equal across each join
     if S > 1:
         ends, starts = np.arange(S - 1) * K + K - 1, np.arange(1, S) * K
@@ -225,6 +240,13 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
         nonneg.add(var[low], 1.0, -lo[low])
         high = np.isfinite(hi) & (hi <= ref + reach)
         nonneg.add(var[high], -1.0, hi[high])
+    # states within their bounds between nodes (rows over one state and one control)
+    held = sub.bound_rows
+    if held.count:
+        k, r = np.nonzero(binding_bound_rows(sub))
+        cols = np.stack([X[k, held.state[r]], U[k, held.control[r]]], axis=1)
+        vals = np.stack([held.gx[k, r], held.gu[k, r]], axis=1)
+        nonneg.add(cols, vals, -held.e[k, r])
     nonneg.add(np.concatenate([nu_p.ravel(), nu_m.ravel()]))
     if buf is not None:
         nonneg.add(buf)
