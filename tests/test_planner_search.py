@@ -106,3 +106,24 @@ def test_expansion_limit_is_a_count_not_a_clock() -> None:
     result = search_route(scene, SearchSettings(max_expansions=3), levels=1)
     assert result.status == "expansion_limit"
     assert result.expansions == 2 * 3  # searched from each end
+
+
+def test_a_lot_is_planned_for_the_whole_car_within_the_rate_limits() -> None:
+    """A far start at any heading in a lot: the searched route, refined by SCvx with the
+    rate-limited car (the TPCAP car has a steering-rate limit)."""
+    scene = make_scene("lot", 4)
+    plan = Planner().plan(scene)
+    assert plan.status == "converged", plan.reason
+    assert plan.collision_free and plan.goal_error_m < 0.01
+    assert plan.limits is not None and plan.limits.ok, plan.limits
+    assert plan.init in ("search", "rs")
+
+
+@pytest.mark.slow
+def test_forty_lots_converge_clean_within_the_limits() -> None:
+    failures = []
+    for seed in range(40):
+        plan = Planner().plan(make_scene("lot", seed))
+        if not (plan.converged and plan.collision_free and plan.limits.ok):
+            failures.append((seed, plan.status, plan.reason))
+    assert not failures
