@@ -30,16 +30,23 @@ from planner.limits import check_limits
 from planner.model import CarModel, RateLimitedCar, car_model
 from planner.result import Plan, Timings, count_cusps, resimulate
 from planner.scvx import ScvxResult, run_scvx, safety_net_reason
-from planner.settings import MAX_NODES_PER_SECTION, PlannerSettings
+from planner.search import FastCollisionChecker, search_route
+from planner.settings import MAX_NODES_PER_SECTION, MAX_SECTIONS, PlannerSettings
 from planner.subproblem import SubproblemSetup
 from planner.warm_start import (
     Guess,
+    clear_reeds_shepp_route,
     direction_candidates,
     linear_guess,
     reeds_shepp_guesses,
+    route_guess,
 )
 
 log = logging.getLogger(__name__)
+
+
+class NoRouteError(Exception):
+    """The global search proved, at its finest resolution, that no route exists."""
 
 
 def _unreachable_reason(scenario: Scenario) -> str | None:
@@ -101,24 +108,57 @@ class Planner:
 
     # ------------------------------------------------------------------ internals
     def _guesses(self, scenario: Scenario, settings: PlannerSettings, layout: Layout,
-                 checker: CollisionChecker):
-        """Yield (init name, Guess) in the order to try them."""
+                 checker: FastCollisionChecker):
+        """Yield (init name, Guess) in the order to try them.
+
+        With ``init="rs"``: the shortest clear Reeds-Shepp word if there is one, else the
+        route of the global search (Hybrid A*); then Reeds-Shepp detours and other gear
+        patterns; then straight lines. A search that proves there is no route at its
+        finest resolution raises :class:`NoRouteError`.
+        """
         start, goal = np.array(scenario.start), np.array(scenario.goal)
         vehicle = scenario.vehicle
         if settings.directions is not None:
             patterns = [settings.directions]
         else:
             patterns = direction_candidates(start, goal, settings.sections)[:4]
+        tried: set[tuple[int, ...]] = set()
+
+        def wanted(guess: Guess) -> bool:
+            ok = guess.directions not in tried and (settings.directions is None
+                                                    or guess.directions == settings.directions)
+            tried.add(guess.directions)
+            return ok
+
         if settings.init == "rs":
-            for guess in reeds_shepp_guesses(layout, start, goal, vehicle.min_turning_radius,
-                                             vehicle.max_speed, checker.collides,
+            R = vehicle.min_turning_radius
+            direct = clear_reeds_shepp_route(start, goal, R, checker.collides,
+                                             settings.max_sections)
+            if direct is None and scenario.obstacles:
+                found = search_route(scenario, settings.search, settings.search_levels,
+                                     checker)
+                log.info("global search: %s (%s)", found.status, found.reason)
+                if found.status == "exhausted":
+                    raise NoRouteError(f"no route: the global search {found.reason}")
+                direct = found.route
+                init = "search"
+            else:
+                init = "rs"
+            if direct is not None and len(direct.groups) <= MAX_SECTIONS:
+                guess = route_guess(Layout(max(layout.sections, len(direct.groups)),
+                                           layout.nodes_per_section), direct, start, goal,
+                                    R, vehicle.max_speed)
+                if wanted(guess):
+                    yield init, guess
+            for guess in reeds_shepp_guesses(layout, start, goal, R, vehicle.max_speed,
+                                             checker.collides,
                                              max_sections=settings.max_sections,
                                              car_length=vehicle.length):
-                if settings.directions is None or guess.directions == settings.directions:
+                if wanted(guess):
                     yield "rs", guess
-                    patterns = [p for p in patterns if p != guess.directions]
         for pattern in patterns:
-            yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
+            if pattern not in tried:
+                yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
 
     def _providers(self, scenario: Scenario, settings: PlannerSettings,
                    margin: float) -> list[RowProvider]:
@@ -151,20 +191,33 @@ class Planner:
     def _plan_attempts(self, scenario: Scenario, settings: PlannerSettings, t_start: float,
                        deadline: float) -> Plan:
         checker = CollisionChecker(scenario)
+        fast = FastCollisionChecker(scenario, checker, settings.search.field_resolution_m)
         model = car_model(settings.model, scenario.vehicle, settings.obstacle_form)
         layout = Layout(settings.sections, settings.nodes_per_section)
         best: Plan | None = None
         attempts = 0
         totals = {"build": 0.0, "assembly": 0.0, "disc": 0.0, "solve": 0.0}
         fired = False
-        for init, guess in self._guesses(scenario, settings, layout, checker):
+        guesses = self._guesses(scenario, settings, layout, fast)
+        while True:
+            try:
+                init, guess = next(guesses)
+            except StopIteration:
+                break
+            except NoRouteError as proof:
+                return Plan("infeasible", str(proof), scenario.name,
+                            timings=Timings(total_s=time.perf_counter() - t_start))
             if time.perf_counter() > deadline:
                 fired = True
                 break
             margin, current = settings.margin, settings
             plan: Plan | None = None
             if scenario.collision_model == "footprint":
-                nodes = _nodes_for(guess, settings)
+                nodes = _nodes_for(guess, settings, settings.node_spacing_m)
+                tight = _nodes_for(guess, settings, settings.tight_node_spacing_m)
+                if (tight * len(guess.directions) <= settings.tight_max_nodes and
+                        np.min(checker.clearance(guess.X[:, :3])) < settings.tight_clearance_m):
+                    nodes = tight
                 if nodes != settings.nodes_per_section:
                     current = settings.with_(nodes_per_section=nodes)
                     guess = _refine(guess.X, guess.U, guess.sigma, guess, nodes)
@@ -214,7 +267,9 @@ class Planner:
             best = replace(best, status="time_limit",
                            reason=f"{safety_net_reason(settings)}; best attempt: {best.status}"
                                   f" ({best.reason})")
-        return best
+        # the best attempt was stamped when it finished; the call went on after it
+        return replace(best, timings=replace(best.timings,
+                                             total_s=time.perf_counter() - t_start))
 
     def _finish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
                 result: ScvxResult, layout: Layout, guess: Guess, init: str,
@@ -310,8 +365,8 @@ def _refine(X: np.ndarray, U: np.ndarray, sigma: np.ndarray, guess: Guess,
 NODE_COUNTS = (12, 18, 24)
 
 
-def _nodes_for(guess: Guess, settings: PlannerSettings) -> int:
-    """Nodes per section so that nodes lie at most ``node_spacing_m`` apart along the guess.
+def _nodes_for(guess: Guess, settings: PlannerSettings, spacing_m: float) -> int:
+    """Nodes per section so that nodes lie at most ``spacing_m`` apart along the guess.
 
     Constraints hold at nodes only; a whole car moving far between two nodes can cut an
     obstacle's corner, so long sections get more nodes (rounded up to NODE_COUNTS).
@@ -319,7 +374,7 @@ def _nodes_for(guess: Guess, settings: PlannerSettings) -> int:
     S = len(guess.directions)
     K = len(guess.X) // S
     steps = np.hypot(*np.diff(guess.X[:, :2].reshape(S, K, 2), axis=1).transpose(2, 0, 1))
-    needed = math.ceil(steps.sum(axis=1).max() / settings.node_spacing_m) + 1
+    needed = math.ceil(steps.sum(axis=1).max() / spacing_m) + 1
     needed = max(needed, settings.nodes_per_section)
     return min(next((k for k in NODE_COUNTS if k >= needed), max(NODE_COUNTS[-1], needed)),
                MAX_NODES_PER_SECTION)

@@ -16,8 +16,12 @@ from planner.limits import LimitReport
 from planner.model import POSE, CarModel
 from planner.scvx import IterationRecord
 
-STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "solver_error",
-            "bad_input", "collision", "limit_violation")
+#: ``infeasible`` only when proven: the goal is cut off even for a point, or the global
+#: search visited every cell the car reaches at its finest resolution. SCvx stuck where
+#: no step helps is a ``local_minimum``; a plan whose dense trajectory breaks the car's
+#: limits is a ``limit_violation``.
+STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "local_minimum",
+            "solver_error", "bad_input", "collision", "limit_violation")
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
+from planner.search.hybrid_astar import SearchSettings
+
 Init = Literal["linear", "rs"]
 Backend = Literal["direct", "cvxpy"]
 Solver = Literal["clarabel", "qoco", "ecos"]
@@ -80,8 +82,18 @@ class PlannerSettings:
         nodes_per_section: discretisation nodes in each section (K), at least.
         node_spacing_m: for the whole-car model, sections get more nodes (up to 24) so
             that nodes of the first guess lie at most this far apart (m).
+        tight_node_spacing_m, tight_clearance_m, tight_max_nodes: ... and at most
+            ``tight_node_spacing_m`` apart when the guess passes closer than
+            ``tight_clearance_m`` to an obstacle (m), unless that makes more than
+            ``tight_max_nodes`` nodes in all. Each interval's body must keep to one side
+            of a line at both its ends, which is conservative for a car turning between
+            distant nodes in a tight gap.
         init: ``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"``
-            (Reeds-Shepp warm start that also fixes each section's driving direction).
+            (warm start on a route that also fixes each section's driving direction: the
+            shortest clear Reeds-Shepp word, else the global search's route).
+        search: the global search's lattice and costs; search_levels: lattices tried,
+            each twice as fine as the last, before the search gives up. A searched route
+            gets a section per gear run, up to MAX_SECTIONS.
         directions: driving direction per section (+1 forward, -1 reverse); ``None``
             chooses it (from the Reeds-Shepp gear pattern, or by trying a few patterns).
         backend: ``"direct"`` (the subproblem assembled with numpy and handed to the
@@ -133,7 +145,12 @@ class PlannerSettings:
     max_sections: int = 5
     nodes_per_section: int = 12
     node_spacing_m: float = 0.5
+    tight_node_spacing_m: float = 0.25
+    tight_clearance_m: float = 0.15
+    tight_max_nodes: int = 400
     init: Init = "rs"
+    search: SearchSettings = field(default_factory=SearchSettings)
+    search_levels: int = 2
     directions: tuple[int, ...] | None = None
     backend: Backend = "direct"
     solver: Solver = "clarabel"
@@ -165,7 +182,8 @@ class PlannerSettings:
         for name, low, high in (("sections", 1, MAX_SECTIONS),
                                 ("max_sections", 1, MAX_SECTIONS),
                                 ("nodes_per_section", 3, MAX_NODES_PER_SECTION),
-                                ("max_iterations", 1, 10_000)):
+                                ("max_iterations", 1, 10_000),
+                                ("search_levels", 1, 4)):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool)
                     and low <= value <= high):

@@ -148,6 +148,12 @@ class Route:
         return cls(np.concatenate(s_parts), np.vstack(chunks),
                    tuple((d, length) for d, length in groups) or ((1, 0.0),))
 
+    def reversed(self) -> Route:
+        """The same path driven from its end back to its start: poses in reverse order,
+        every gear swapped (what was driven forward is now reversed over)."""
+        return Route(self.length - self.s[::-1], self.poses[::-1].copy(),
+                     tuple((-d, length) for d, length in reversed(self.groups)))
+
     def then(self, other: Route) -> Route:
         """This route followed by ``other`` (which starts where this one ends)."""
         P2 = other.poses[1:].copy()
@@ -182,6 +188,14 @@ def _first_clear_word(start, goal, turn_radius, collides, max_groups: int,
     """The shortest collision-free word of :func:`_words`, or None."""
     return next((r for r in _words(start, goal, turn_radius, max_groups, max_words)
                  if _is_clear(collides, r.poses)), None)
+
+
+def clear_reeds_shepp_route(start: np.ndarray, goal: np.ndarray, turn_radius: float,
+                            collides: Callable[[np.ndarray], np.ndarray], max_groups: int,
+                            max_words: int = 24) -> Route | None:
+    """The shortest collision-free Reeds-Shepp word with at most ``max_groups`` gear
+    groups among the ``max_words`` shortest, or None: the direct route, when there is one."""
+    return _first_clear_word(start, goal, turn_radius, collides, max_groups, max_words)
 
 
 def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: int):
@@ -281,7 +295,7 @@ def reeds_shepp_guesses(
 
     def guess(route: Route) -> Guess:
         sections = max(layout.sections, len(route.groups))
-        return _guess_from_route(Layout(sections, layout.nodes_per_section), route, start, goal,
+        return route_guess(Layout(sections, layout.nodes_per_section), route, start, goal,
                                  turn_radius, max_speed)
 
     route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
@@ -314,7 +328,7 @@ def reeds_shepp_guesses(
             return
 
 
-def _guess_from_route(
+def route_guess(
     layout: Layout, route: Route, start: np.ndarray, goal: np.ndarray, turn_radius: float,
     max_speed: float,
 ) -> Guess:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 from dataclasses import replace
 from pathlib import Path
 
@@ -103,6 +104,48 @@ def test_interrupted_run_keeps_finished_episodes_and_resumes(tmp_path: Path,
     assert "INCOMPLETE" not in (tmp_path / "results.md").read_text()
 
 
+@pytest.mark.parametrize("cut", ["fields", "last_value"])
+def test_resume_drops_a_torn_last_row_and_runs_it_again(tmp_path: Path, caplog,
+                                                       cut: str) -> None:
+    """A run killed while writing a row leaves a partial last line: --resume drops it
+    (warning), redoes that episode, and appends on a line of its own."""
+    settings = small(tmp_path / "run", methods=("rs_blind",))
+    clean = run_benchmark(small(tmp_path / "clean", methods=("rs_blind",)))
+    run_benchmark(settings)
+    path = tmp_path / "run" / "episodes.csv"
+    text = path.read_bytes()
+    last = text.rstrip(b"\r\n").rfind(b"\n") + 1  # where the last row starts
+    end = len(text.rstrip(b"\r\n"))
+    torn = text[:(last + end) // 2] if cut == "fields" else text[:end - 2]
+    path.write_bytes(torn)
+    with caplog.at_level(logging.WARNING, logger="agents.benchmark.run"):
+        rows = run_benchmark(replace(settings, resume=True))
+    assert any("torn last row" in r.getMessage() for r in caplog.records)
+    episodes = read_csv(path)
+    assert [e["seed"] for e in episodes] == ["2000", "2001"]  # 2001 run again
+    assert all(None not in e.values() and None not in e for e in episodes)
+    assert path.read_bytes().count(b"\n") == 3 and path.read_bytes().endswith(b"\r\n")
+    drop = ("policy_ms_per_step",)  # wall time
+    assert [{k: v for k, v in r.items() if k not in drop} for r in rows] == \
+        [{k: v for k, v in r.items() if k not in drop} for r in clean]
+
+
+def test_resume_repairs_a_torn_header_and_refuses_a_broken_file(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    out.mkdir()
+    path = out / "episodes.csv"
+    path.write_text("scene,meth")  # killed as the header was written
+    assert benchmark.read_episodes(path) == []
+    assert path.read_bytes() == (",".join(benchmark.EPISODE_COLUMNS) + "\r\n").encode()
+    row = ",".join(["paper_reverse", "rs_blind", *"0" * (len(benchmark.EPISODE_COLUMNS) - 2)])
+    path.write_text(path.read_text() + "paper_reverse,rs_blind,2000\n" + row + "\n")
+    with pytest.raises(benchmark.BenchmarkError, match="row 2 has 3 fields"):
+        benchmark.read_episodes(path)
+    path.write_text("a,b,c\n1,2,3\n")
+    with pytest.raises(benchmark.BenchmarkError, match="--overwrite"):
+        run_benchmark(small(out, resume=True))
+
+
 def test_same_seed_gives_the_same_episodes(tmp_path: Path) -> None:
     a = run_benchmark(small(tmp_path / "a", methods=("scvx_rs",)))
     b = run_benchmark(small(tmp_path / "b", methods=("scvx_rs",)))
@@ -122,6 +165,10 @@ def test_missing_model_and_unknown_names_are_refused(tmp_path: Path, capsys) -> 
     with pytest.raises(SystemExit):
         benchmark.main(["--out", str(tmp_path / "z"), "--methods", "teleport"])
     assert "teleport" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="workers must be an int >= 1, got 0"):
+        BenchmarkSettings(out=tmp_path, workers=0)
+    with pytest.raises(ValueError, match="traces must be an int >= 0, got -1"):
+        BenchmarkSettings(out=tmp_path, traces=-1)
 
 
 def test_obstacle_blind_planner_plans_the_empty_scene() -> None:
@@ -150,16 +197,20 @@ def test_training_record_reads_rl_and_bc_runs(tmp_path: Path) -> None:
 
 def test_summary_means_count_successful_episodes_only() -> None:
     scene = benchmark.SCENE_BY_NAME["bay"]
-    base = {"steps": 10, "policy_time_s": 0.01, "cusps": 1, "time_to_park_s": float("nan")}
+    nan = float("nan")
+    base = {name: 0 for name in benchmark.EPISODE_FIELDS}
+    base.update(steps=10, policy_time_s=0.01, cusps=1, time_to_park_s=nan, plan_status="",
+                failure="", reason="")
     episodes = [
         {**base, "success": True, "parked": True, "crashed": False, "path_length_m": 10.0,
          "time_to_success_s": 4.0, "time_to_park_s": 5.0},
         {**base, "success": False, "parked": False, "crashed": True, "path_length_m": 2.0,
-         "time_to_success_s": float("nan")},
+         "time_to_success_s": nan, "cusps": 3, "failure": "crash"},
     ]
     row = benchmark.summarise_cell(scene, "scvx_rs", episodes, None)
     assert (row["success_rate"], row["parked_rate"], row["crash_rate"]) == (0.5, 0.5, 0.5)
     assert row["path_length_m"] == 10.0 and row["time_to_park_s"] == 5.0
+    assert row["cusps"] == 1.0 and row["time_to_success_s"] == 4.0
     assert row["policy_ms_per_step"] == pytest.approx(1.0)
 
 

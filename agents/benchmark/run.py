@@ -32,15 +32,18 @@ done; ``--resume`` continues a run, skipping the episodes already in ``episodes.
 
 from __future__ import annotations
 
+import argparse
 import csv
+import io
 import json
 import logging
 import math
 import multiprocessing as mp
+import os
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Generator, Sequence
+from collections.abc import Generator, Iterable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -56,10 +59,13 @@ from agents.benchmark.methods import (
 from agents.benchmark.scenes import SCENE_BY_NAME, SCENES, Scene
 from agents.common.cli import add_logging_flags, command_parser, parse_command_line
 from agents.common.envs import make_env, rollout_config
+from agents.common.extras import MissingExtraError, require
 from agents.common.processes import results_as_completed
-from agents.evaluation.rollout import EpisodeResult, finite_mean, run_episode
+from agents.evaluation.rollout import EpisodeResult, run_episode
+from agents.evaluation.summary import summarise
 from agents.expert.adapters import make_adapter
 from agents.policies.sb3 import resolve_policy_path
+from park_env.checks import check_count
 
 log = logging.getLogger(__name__)
 
@@ -76,7 +82,8 @@ SUMMARY_COLUMNS = (
     "path_length_m", "cusps", "time_to_success_s", "time_to_park_s", "policy_ms_per_step",
     "train_env_steps", "expert_episodes", "note",
 )
-EPISODE_COLUMNS = ("scene", "method", *(f.name for f in fields(EpisodeResult)))
+EPISODE_FIELDS = tuple(f.name for f in fields(EpisodeResult))
+EPISODE_COLUMNS = ("scene", "method", *EPISODE_FIELDS)
 
 
 class BenchmarkError(RuntimeError):
@@ -129,31 +136,54 @@ def run_task(task: Task) -> TaskResult:
     return TaskResult(task, tuple(results), traces)
 
 
-def _init_worker() -> None:
-    import torch  # the rl extra: learned policies run on torch
+def _init_worker(learned: bool) -> None:
+    """Worker start: a worker that runs learned policies gives torch one core."""
+    if learned:
+        import torch  # the rl extra: learned policies run on torch
 
-    torch.set_num_threads(1)  # one core per worker
+        torch.set_num_threads(1)  # one core per worker
+
+
+def check_requirements(settings: BenchmarkSettings) -> None:
+    """Refuse, before any output or worker, methods whose packages are not installed.
+
+    Raises:
+        MissingExtraError: a learned method is selected and the ``rl`` extra is missing
+            (the message names the methods and how to run without them).
+    """
+    learned = [m for m in settings.methods if METHOD_BY_NAME[m].learned]
+    if not learned:
+        return
+    experts = [m for m in settings.methods if not METHOD_BY_NAME[m].learned] or [
+        m for m in METHOD_NAMES if not METHOD_BY_NAME[m].learned]
+    methods = f"method{'s' if len(learned) > 1 else ''} {', '.join(learned)}"
+    require(f"agents.benchmark ({methods})", "torch", "stable_baselines3",
+            *(("sb3_contrib",) if "sb3" in learned else ()),
+            hint=f"or run without them: --methods {','.join(experts)}")
 
 
 # --------------------------------------------------------------------------- tables
+def episode_result(row: dict[str, Any]) -> EpisodeResult:
+    """The :class:`EpisodeResult` of an ``episodes.csv`` row (its ``scene`` and ``method``
+    left out)."""
+    return EpisodeResult(**{name: row[name] for name in EPISODE_FIELDS})
+
+
 def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]],
                    model: Path | None) -> dict[str, Any]:
-    """One table row from the episode rows of a scene and method."""
-    n = len(episodes)
-    ok = [e for e in episodes if e["success"]]
-    parked = [e for e in episodes if e["parked"]]
-    steps = sum(int(e["steps"]) for e in episodes)
+    """One table row from the episode rows of a scene and method: the
+    :func:`~agents.evaluation.summary.summarise` of the episodes (path length, cusps and
+    time to success over the successful ones) and the model's training record."""
+    summary = summarise([episode_result(e) for e in episodes])
     row: dict[str, Any] = {
-        "scene": scene.name, "method": method, "episodes": n,
-        "success_rate": sum(bool(e["success"]) for e in episodes) / n,
-        "parked_rate": len(parked) / n,
-        "crash_rate": sum(bool(e["crashed"]) for e in episodes) / n,
-        "path_length_m": finite_mean(float(e["path_length_m"]) for e in ok),
-        "cusps": finite_mean(float(e["cusps"]) for e in ok),
-        "time_to_success_s": finite_mean(float(e["time_to_success_s"]) for e in ok),
-        "time_to_park_s": finite_mean(float(e["time_to_park_s"]) for e in parked),
-        "policy_ms_per_step": 1e3 * sum(float(e["policy_time_s"]) for e in episodes)
-        / max(steps, 1),
+        "scene": scene.name, "method": method, "episodes": summary.episodes,
+        "success_rate": summary.success_rate, "parked_rate": summary.parked_rate,
+        "crash_rate": summary.crash_rate,
+        "path_length_m": summary.mean_success_path_length_m,
+        "cusps": summary.mean_success_cusps,
+        "time_to_success_s": summary.mean_time_to_success_s,
+        "time_to_park_s": summary.mean_time_to_park_s,
+        "policy_ms_per_step": summary.policy_ms_per_step,
         "train_env_steps": 0, "expert_episodes": 0, "note": "",
     }
     if model is not None:
@@ -229,11 +259,9 @@ class Output:
         self.episodes: list[dict[str, Any]] = []
         self.traces: dict[str, Any] = {}
         if self.episodes_csv.exists():
-            with self.episodes_csv.open(newline="") as f:
-                self.episodes = [_parse_episode(r) for r in csv.DictReader(f)]
+            self.episodes = read_episodes(self.episodes_csv)
         else:
-            with self.episodes_csv.open("w", newline="") as f:
-                csv.writer(f).writerow(EPISODE_COLUMNS)
+            _write_atomic(self.episodes_csv, _csv_text([EPISODE_COLUMNS]))
         if self.traces_json.exists():
             self.traces = json.loads(self.traces_json.read_text())
 
@@ -244,9 +272,10 @@ class Output:
     def add(self, result: TaskResult) -> None:
         rows = [{"scene": result.task.scene.name, "method": result.task.method, **asdict(e)}
                 for e in result.episodes]
-        with self.episodes_csv.open("a", newline="") as f:
-            writer = csv.DictWriter(f, EPISODE_COLUMNS)
-            writer.writerows(rows)
+        with self.episodes_csv.open("a", newline="") as f:  # whole rows, on disk now
+            f.write(_csv_text([[row[k] for k in EPISODE_COLUMNS] for row in rows]))
+            f.flush()
+            os.fsync(f.fileno())
         self.episodes += rows
         if result.traces:
             key = f"{result.task.scene.name}/{result.task.method}"
@@ -256,11 +285,61 @@ class Output:
             tmp.replace(self.traces_json)
 
     def write_tables(self, rows: Sequence[dict[str, Any]], header: str) -> None:
-        with (self.out / "results.csv").open("w", newline="") as f:
-            writer = csv.DictWriter(f, SUMMARY_COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
-        (self.out / "results.md").write_text(header + "\n\n" + markdown_table(rows))
+        _write_atomic(self.out / "results.csv", _csv_text(
+            [SUMMARY_COLUMNS, *([row[k] for k in SUMMARY_COLUMNS] for row in rows)]))
+        _write_atomic(self.out / "results.md", header + "\n\n" + markdown_table(rows))
+
+
+def _csv_text(rows: Iterable[Sequence[Any]]) -> str:
+    """``rows`` as CSV text (the csv module's dialect: quoted as needed, CRLF ends)."""
+    buffer = io.StringIO()
+    csv.writer(buffer).writerows(rows)
+    return buffer.getvalue()
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` all at once (a temporary file, fsync, rename)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    tmp.replace(path)
+
+
+def read_episodes(path: Path) -> list[dict[str, Any]]:
+    """The episode rows of an ``episodes.csv``.
+
+    A torn last row (a run killed while writing it: no line end, or too few fields) is
+    dropped with a warning, and the file rewritten without it, so that its episode runs
+    again and later rows start on a line of their own; a torn header is written again.
+
+    Raises:
+        BenchmarkError: the file is not an episodes.csv of this version, or a row
+            before the last is malformed.
+    """
+    with path.open(newline="") as f:
+        text = f.read()
+    records = list(csv.reader(io.StringIO(text)))
+    torn = bool(text) and not text.endswith("\n")
+    header, rows = (records[0], records[1:]) if records else ([], [])
+    if rows and (torn or len(rows[-1]) != len(EPISODE_COLUMNS)):
+        log.warning("%s: dropped its torn last row (a run was stopped while writing it): "
+                    "%.60r; that episode runs again", path, text.splitlines()[-1])
+        rows = rows[:-1]
+        torn = True
+    elif header != list(EPISODE_COLUMNS) and (torn or not header):  # killed while writing it
+        header, torn = list(EPISODE_COLUMNS), True
+    if header != list(EPISODE_COLUMNS):
+        raise BenchmarkError(f"{path} is not an episodes.csv of this version (columns "
+                             f"{header[:4]}...); pass --overwrite to start again")
+    for line, row in enumerate(rows, start=2):
+        if len(row) != len(EPISODE_COLUMNS):
+            raise BenchmarkError(f"{path}: row {line} has {len(row)} fields, not "
+                                 f"{len(EPISODE_COLUMNS)}; pass --overwrite to start again")
+    if torn:
+        _write_atomic(path, _csv_text([EPISODE_COLUMNS, *rows]))
+    return [_parse_episode(dict(zip(EPISODE_COLUMNS, row, strict=True))) for row in rows]
 
 
 _BOOL = {"True": True, "False": False}
@@ -303,10 +382,8 @@ class BenchmarkSettings:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        if self.episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
-        if self.workers < 1:
-            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        check_count(self, ("episodes", "workers"))
+        check_count(self, ("traces",), minimum=0)
         unknown = [s for s in self.scenes if s not in SCENE_BY_NAME]
         if unknown:
             raise ValueError(f"unknown scene(s) {', '.join(unknown)}; choose from "
@@ -385,8 +462,10 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
         BenchmarkError: the output folder holds a run (without resume / overwrite), or a
             worker failed.
         FileNotFoundError: a learned method's model is missing (the message names it).
+        MissingExtraError: a learned method is selected without the ``rl`` extra.
         KeyboardInterrupt: after writing what was finished.
     """
+    check_requirements(settings)
     output = Output(settings.out, settings.resume, settings.overwrite)
     tasks = plan_tasks(settings, output)
     t0 = time.perf_counter()
@@ -407,7 +486,7 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
         bar.close()
         rows = _rows(settings, output)
         output.write_tables(rows, _header(settings, time.perf_counter() - t0, complete))
-        if settings.plots and rows:
+        if settings.plots and rows and output.episodes:  # nothing to draw without episodes
             from agents.benchmark.plots import write_plots  # matplotlib: only for plots
 
             try:
@@ -422,42 +501,53 @@ def _results(tasks: Sequence[Task], workers: int) -> Generator[TaskResult, None,
     """Task results as they finish: here (one worker) or in spawned processes."""
     if workers == 1 or len(tasks) <= 1:
         return (run_task(task) for task in tasks)
-    return results_as_completed(run_task, tasks, workers, BenchmarkError, _init_worker)
+    learned = any(METHOD_BY_NAME[t.method].learned for t in tasks)
+    return results_as_completed(run_task, tasks, workers, BenchmarkError, _init_worker,
+                                (learned,))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = command_parser("agents.benchmark", __doc__)
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
+                        help="output folder")
     parser.add_argument("--episodes", type=int,
-                        help=f"episodes per scene and method (default {DEFAULT_EPISODES}; "
-                             f"--quick: {QUICK_EPISODES})")
+                        help=f"episodes per scene and method (None: {DEFAULT_EPISODES}; "
+                             f"with --quick: {QUICK_EPISODES})")
     parser.add_argument("--seed", type=int, default=BenchmarkSettings.seed,
                         help="episode i uses seed S + i")
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_EPISODES} episodes per scene and method (CI)")
-    parser.add_argument("--scenes", help=f"comma-separated subset of {','.join(SCENE_BY_NAME)}")
-    parser.add_argument("--methods", help=f"comma-separated subset of {','.join(METHOD_NAMES)} "
-                        "(given, every named method runs on every scene)")
+    parser.add_argument("--scenes", default=",".join(SCENE_BY_NAME),
+                        help="comma-separated subset of the scenes")
+    parser.add_argument("--methods",
+                        help=f"comma-separated subset of {','.join(METHOD_NAMES)}; given, "
+                             "every named method runs on every scene (None: all, without "
+                             "the pairs a scene leaves out)")
     parser.add_argument("--sb3", type=Path, default=DEFAULT_SB3,
                         help="SB3 baseline: model zip or agents.train_rl run folder")
     parser.add_argument("--bc", type=Path, default=DEFAULT_BC,
                         help="folder of agents.train_bc runs, one per scene name "
                              "(parking serves both parking-v0 scenes)")
     parser.add_argument("--workers", type=int,
-                        default=min(BenchmarkSettings.workers, mp.cpu_count()))
+                        default=min(BenchmarkSettings.workers, mp.cpu_count()),
+                        help="worker processes (1: none, episodes run in this process)")
     parser.add_argument("--traces", type=int, default=BenchmarkSettings.traces,
                         help="episodes per scene whose paths are plotted")
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in --out (skip finished episodes)")
     parser.add_argument("--overwrite", action="store_true", help="replace the run in --out")
-    parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--no-plots", action="store_true", help="write the tables only")
     add_logging_flags(parser, "ERROR")
     args = parse_command_line(parser, argv)
+    if logging.getLogger().getEffectiveLevel() > logging.WARNING:
+        # the benchmark's own warnings are about the user's files (a torn row dropped):
+        # shown even at the default level, which quiets the libraries' warnings
+        logging.getLogger("agents.benchmark").setLevel(logging.WARNING)
     episodes = args.episodes or (QUICK_EPISODES if args.quick else DEFAULT_EPISODES)
     try:
         settings = BenchmarkSettings(
             out=args.out, episodes=episodes, seed=args.seed,
-            scenes=tuple(args.scenes.split(",")) if args.scenes else BenchmarkSettings.scenes,
+            scenes=tuple(args.scenes.split(",")),
             methods=tuple(args.methods.split(",")) if args.methods else METHOD_NAMES,
             all_pairs=bool(args.methods),
             sb3=args.sb3, bc=args.bc, workers=args.workers, traces=args.traces,
@@ -468,7 +558,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         rows = run_benchmark(settings)
-    except (BenchmarkError, FileNotFoundError) as error:
+    except (BenchmarkError, FileNotFoundError, MissingExtraError) as error:
         parser.error(str(error))
     except KeyboardInterrupt:
         print(f"interrupted: finished episodes kept in {args.out}", file=sys.stderr)

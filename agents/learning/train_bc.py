@@ -52,10 +52,24 @@ from gymnasium import spaces
 from tqdm import tqdm
 
 from agents.common import cli
+from agents.common.cli import FieldFlag
 from agents.common.envs import EnvIdError, make_env
+from agents.common.extras import MissingExtraError, require
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
-from agents.policies.sb3 import ALGOS, PolicyLoadError, make_offline_model, space_signature
-from park_env.checks import check_count
+from agents.learning.flags import TRAINING_FLAGS
+from agents.policies.sb3 import (
+    ALGOS,
+    PolicyLoadError,
+    layer_widths,
+    make_offline_model,
+    space_signature,
+)
+from park_env.checks import (
+    check_count,
+    check_non_negative,
+    check_optional_count,
+    check_positive,
+)
 
 if TYPE_CHECKING:
     from minari import MinariDataset
@@ -122,23 +136,15 @@ class BCSettings:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
-        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
-        if not self.net_arch or any(n < 1 for n in self.net_arch):
-            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
         check_count(self, ("epochs", "batch_size"))
-        if self.episodes is not None and not (isinstance(self.episodes, int)
-                                              and self.episodes >= 1):
-            raise ValueError(f"episodes must be None or an int >= 1, got {self.episodes!r}")
-        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
-            raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
-        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
-            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
+        check_optional_count(self, ("episodes", "threads"))
+        check_positive(self, ("learning_rate",))
+        check_non_negative(self, ("weight_decay",))
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
-        if self.threads is not None and self.threads < 1:
-            raise ValueError(f"threads must be >= 1, got {self.threads}")
 
 
 @dataclass(frozen=True)
@@ -161,11 +167,10 @@ def load_minari_dataset(dataset_id: str) -> MinariDataset:
 
     Raises:
         DatasetNotFoundError: no such dataset in ``MINARI_DATASETS_PATH``.
+        MissingExtraError: Minari (the ``data`` extra) is not installed.
     """
-    try:
-        import minari
-    except ImportError as error:  # pragma: no cover - minari is in the data extra
-        raise ImportError("behaviour cloning needs minari: pip install -e '.[data]'") from error
+    require("behaviour cloning", "minari")
+    import minari
     from minari.storage import get_dataset_path
 
     try:
@@ -288,7 +293,10 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
             ``settings.env_id``.
         FileExistsError: ``settings.out`` holds a run and ``overwrite`` is false.
         ValueError: bad settings or data.
+        MissingExtraError: the ``rl`` or ``data`` extra is not installed.
     """
+    require("agents.train_bc", "torch", "stable_baselines3", "minari",
+            *(("sb3_contrib",) if settings.algo == "tqc" else ()))
     import torch
 
     out = settings.out
@@ -417,27 +425,33 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
                     wall_time_s=wall)
 
 
+#: Options that set a field of :class:`BCSettings`.
+BC_FLAGS = (
+    *TRAINING_FLAGS,
+    FieldFlag("--seed", "seed", int, "seed of torch, NumPy (shuffling) and the model"),
+    FieldFlag("--epochs", "epochs", int, "passes over the training transitions"),
+    FieldFlag("--episodes", "episodes", int,
+              "use only the first N episodes (None: all but the validation ones)"),
+    FieldFlag("--algo", "algo", str, "SB3 class of the saved model", choices=ALGOS),
+    FieldFlag("--weight-decay", "weight_decay", float, "Adam L2 penalty"),
+    FieldFlag("--val-fraction", "val_fraction", float,
+              "fraction of the episodes (the last ones) held out for validation"),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
-    d = BCSettings(dataset_id="", out=Path("."))
     p = cli.command_parser("agents.train_bc", __doc__)
-    p.add_argument("--dataset", required=True, help="Minari dataset id (in MINARI_DATASETS_PATH)")
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--epochs", type=int, default=d.epochs)
-    p.add_argument("--episodes", type=int, help="use only the first N episodes")
-    p.add_argument("--env", help="env id the policy is for (checked against the dataset)")
-    p.add_argument("--config", help="JSON object: env config for --env")
-    p.add_argument("--algo", choices=ALGOS, default=d.algo, help="SB3 class of the saved model")
-    p.add_argument("--net", type=cli.parse_net, default=d.net_arch, help="hidden widths (256,256)")
-    p.add_argument("--batch", type=int, default=d.batch_size)
-    p.add_argument("--lr", type=float, default=d.learning_rate)
-    p.add_argument("--weight-decay", type=float, default=d.weight_decay)
-    p.add_argument("--val-fraction", type=float, default=d.val_fraction)
+    p.add_argument("--dataset", required=True, default=argparse.SUPPRESS,
+                   help="Minari dataset id (in MINARI_DATASETS_PATH)")
+    p.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
+                   help="output directory")
+    p.add_argument("--env", help="env id the policy is for, checked against the dataset "
+                                 "(None: the dataset's env)")
+    p.add_argument("--config", default="{}", help="JSON object: env config for --env")
+    cli.add_field_flags(p, BC_FLAGS, BCSettings)
     p.add_argument("--no-standardise", action="store_true",
-                   help="feed the raw observations (default: standardised in the policy)")
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--threads", type=int, help="torch CPU threads")
-    p.add_argument("--device", default=d.device)
+                   help="feed the raw observations (without it: standardised in the policy)")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     cli.add_logging_flags(p, "INFO")
     return p
@@ -448,19 +462,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = cli.parse_command_line(parser, argv)
     try:
         settings = BCSettings(
-            dataset_id=args.dataset, out=args.out, epochs=args.epochs, episodes=args.episodes,
-            env_id=args.env, config=cli.json_object(args.config, "config"), algo=args.algo,
-            net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
-            weight_decay=args.weight_decay, val_fraction=args.val_fraction,
-            standardise=not args.no_standardise, seed=args.seed,
-            device=args.device, threads=args.threads, progress=not args.quiet,
-            overwrite=args.overwrite,
+            dataset_id=args.dataset, out=args.out, env_id=args.env,
+            config=cli.json_object(args.config, "config"),
+            standardise=not args.no_standardise, progress=not args.quiet,
+            overwrite=args.overwrite, **cli.field_values(args, BC_FLAGS, BCSettings),
         )
     except ValueError as error:
         parser.error(str(error))
     command = cli.command_line("agents.train_bc", argv)
     try:
         result = train_bc(settings, command=command)
+    except MissingExtraError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     except (DatasetNotFoundError, DatasetEnvMismatchError, EnvIdError, FileExistsError,
             PolicyLoadError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
