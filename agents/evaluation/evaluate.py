@@ -43,7 +43,14 @@ from agents.common.cli import (
     json_object,
     parse_command_line,
 )
-from agents.common.envs import EnvIdError, make_env, rollout_config
+from agents.common.envs import EnvIdError, rollout_config
+from agents.common.perturbations import (
+    PerturbationError,
+    Perturbations,
+    add_perturbation_flags,
+    make_perturbed_env,
+    perturbations_from_args,
+)
 from agents.evaluation import video as video_files
 from agents.evaluation.rollout import EpisodeResult, run_episode, summarise
 from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
@@ -57,20 +64,24 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
              stop_at_success: bool = False, progress: bool = True,
              on_episode: Callable[[EpisodeResult], None] | None = None,
              video: str | Path | None = None,
-             video_settings: VideoSettings | None = None) -> dict[str, Any]:
+             video_settings: VideoSettings | None = None,
+             perturbations: Perturbations | None = None) -> dict[str, Any]:
     """Evaluate ``policy`` on ``episodes`` seeded episodes of ``env_id``; see the module doc.
 
     With ``video`` (a ``.gif`` or ``.mp4`` path) the first episodes, as
     ``video_settings`` says, are recorded into that file (written as soon as they are
-    done); the env is then made with ``render_mode="rgb_array"``.
+    done); the env is then made with ``render_mode="rgb_array"``. ``perturbations``
+    (:mod:`agents.common.perturbations`) make a noisy world, seeded by each episode's seed.
 
     Returns the report: the summary of :func:`summarise` plus ``env``, ``config``,
-    ``seed``, ``policy``, the settings, ``wall_time_s`` and ``per_episode`` (dicts), and
-    ``video`` / ``video_frames`` when a video was written.
+    ``seed``, ``policy``, ``perturbations`` (every field), the expert's settings (for the
+    expert only), ``wall_time_s`` and ``per_episode`` (dicts), and ``video`` /
+    ``video_frames`` when a video was written.
 
     Raises:
         VideoError: ``video`` has a suffix that cannot be written (checked before any
             episode runs).
+        PerturbationError: a perturbation the env cannot simulate.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -80,11 +91,12 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     recorded = vs.recorded_episodes(episodes) if video_path is not None else 0
     frames: list[np.ndarray] = []
     env_config = rollout_config(env_id, config, stop_at_success)
+    perturbations = perturbations or Perturbations()
     if video_path is not None:
         video_files.prepare_headless()
-        env = make_env(env_id, env_config, render_mode="rgb_array")
+        env = make_perturbed_env(env_id, env_config, perturbations, render_mode="rgb_array")
     else:
-        env = make_env(env_id, env_config)
+        env = make_perturbed_env(env_id, env_config, perturbations)
     try:
         env.reset(seed=seed)  # highway-env builds its road on reset
         pol = make_policy(policy, env, planner, tracker, expert)
@@ -115,8 +127,13 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     report: dict[str, Any] = summarise(results)
     report.update({
         "env": env_id, "config": dict(config or {}), "seed": seed, "policy": policy,
-        "planner_settings": dict(planner or {}), "tracker_settings": dict(tracker or {}),
-        "expert_settings": dict(expert or {}), "stop_at_success": stop_at_success,
+        "perturbations": perturbations.to_dict(), "stop_at_success": stop_at_success,
+    })
+    if policy == EXPERT:
+        report.update({"planner_settings": dict(planner or {}),
+                       "tracker_settings": dict(tracker or {}),
+                       "expert_settings": dict(expert or {})})
+    report.update({
         "wall_time_s": wall, "steps_per_s": sum(r.steps for r in results) / max(wall, 1e-9),
         "per_episode": [_jsonable(asdict(r)) for r in results],
     })
@@ -132,24 +149,45 @@ def _jsonable(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def format_report(report: dict[str, Any]) -> str:
-    """A few lines of plain text for the terminal."""
+    """A few lines of plain text for the terminal (planner lines for the expert only)."""
     def num(key: str, fmt: str = ".2f", unit: str = "") -> str:
         value = report.get(key)
         return "n/a" if value is None else f"{value:{fmt}}{unit}"
 
+    expert = report["policy"] == EXPERT
     last_seed = report["seed"] + report["episodes"] - 1
     lines = [
         f"{report['policy']} on {report['env']} config={json.dumps(report['config'])} "
         f"episodes={report['episodes']} seeds={report['seed']}..{last_seed}",
+    ]
+    perturbed = {k: v for k, v in report.get("perturbations", {}).items()
+                 if v != getattr(Perturbations(), k)}
+    if perturbed:
+        lines.append(f"  perturbations {json.dumps(perturbed)}")
+    if not expert and report.get("stop_at_success"):
+        lines.append("  episodes end at the env's own termination (a learned policy never "
+                     "says it is done)")
+    lines += [
         f"  success (env's is_success) {report['success_rate']:.1%}   strict parked "
         f"{report['parked_rate']:.1%}   crashes {report['crash_rate']:.1%}",
-        f"  path length {num('mean_path_length_m', '.1f', ' m')} (plan "
-        f"{num('mean_plan_path_length_m', '.1f', ' m')})   cusps {num('mean_cusps')} (plan "
-        f"{num('mean_plan_cusps')})   time to park {num('mean_time_to_park_s', '.1f', ' s')}",
-        f"  planning {num('mean_planning_time_s', '.2f', ' s')} mean / "
-        f"{num('max_planning_time_s', '.2f', ' s')} max per episode   planner failures "
-        f"{report['planner_failure_rate']:.1%}   replans {report['replan_rate']:.1%}   "
-        f"goal corrections {report['correction_rate']:.1%}",
+    ]
+    if expert:
+        lines += [
+            f"  path length {num('mean_path_length_m', '.1f', ' m')} (plan "
+            f"{num('mean_plan_path_length_m', '.1f', ' m')})   cusps {num('mean_cusps')} "
+            f"(plan {num('mean_plan_cusps')})   time to park "
+            f"{num('mean_time_to_park_s', '.1f', ' s')}",
+            f"  planning {num('mean_planning_time_s', '.2f', ' s')} mean / "
+            f"{num('max_planning_time_s', '.2f', ' s')} max per episode   planner failures "
+            f"{report['planner_failure_rate']:.1%}   replans {report['replan_rate']:.1%}   "
+            f"goal corrections {report['correction_rate']:.1%}",
+        ]
+    else:
+        lines.append(
+            f"  path length {num('mean_path_length_m', '.1f', ' m')}   cusps "
+            f"{num('mean_cusps')}   time to success {num('mean_time_to_success_s', '.1f', ' s')}"
+            f"   time to park {num('mean_time_to_park_s', '.1f', ' s')}")
+    lines += [
         f"  final error {num('mean_final_position_error_m', '.3f', ' m')} mean / "
         f"{num('max_final_position_error_m', '.3f', ' m')} max, "
         f"{num('mean_final_heading_error_deg', '.2f', ' deg')} / "
@@ -159,8 +197,8 @@ def format_report(report: dict[str, Any]) -> str:
     ]
     failed = [e for e in report["per_episode"] if e["failure"]]
     for e in failed[:10]:
-        lines.append(f"    seed {e['seed']}: {e['failure']} (plan {e['plan_status']}) "
-                     f"{e['reason'][:80]}")
+        plan = f" (plan {e['plan_status']}) {e['reason'][:80]}" if expert else ""
+        lines.append(f"    seed {e['seed']}: {e['failure']}{plan}")
     return "\n".join(lines)
 
 
@@ -173,7 +211,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="write the report here")
     add_settings_flags(parser)
     parser.add_argument("--stop-at-success", action="store_true",
-                        help="end episodes at the env's own termination")
+                        help="end the expert's episodes at the env's own termination "
+                             "(learned policies' episodes always end there)")
+    add_perturbation_flags(parser)
     parser.add_argument("--video", type=Path, metavar="OUT.gif|OUT.mp4",
                         help="record the first episode(s) into this file (MP4 needs "
                              "imageio-ffmpeg: the 'video' extra)")
@@ -196,6 +236,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (VideoError, ValueError) as error:
             parser.error(str(error))
     try:
+        perturbations = perturbations_from_args(args)
+    except ValueError as error:
+        parser.error(str(error))
+    try:
         report = evaluate(
             args.env, args.episodes, args.seed, json_object(args.config, "config"), args.policy,
             json_object(args.planner, "planner"), json_object(args.tracker, "tracker"),
@@ -203,9 +247,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             # termination, as training and highway-env do
             json_object(args.expert, "expert"), args.stop_at_success or args.policy != EXPERT,
             progress=not args.quiet,
-            video=args.video, video_settings=video_settings,
+            video=args.video, video_settings=video_settings, perturbations=perturbations,
         )
-    except (FileNotFoundError, PolicyLoadError, EnvIdError) as error:
+    except (FileNotFoundError, PolicyLoadError, EnvIdError, PerturbationError) as error:
         parser.error(str(error))
     if args.json is not None:  # written first: a closed stdout must not lose it
         args.json.parent.mkdir(parents=True, exist_ok=True)

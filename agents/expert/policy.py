@@ -17,7 +17,15 @@ scenario says) and tracks the plan with :class:`~agents.expert.tracking.Tracking
   :attr:`ExpertSettings.fallbacks` (linear warm start, more sections, a larger time
   budget) before the policy gives up.
 * When the tracking error exceeds ``replan_error_m`` / ``replan_heading_rad``, the car
-  brakes to a stop and a new plan starts from where it stands.
+  brakes to a stop (following the plan's path while it brakes) and a new plan starts
+  from where it stands.
+* The expert keeps its margin (:mod:`agents.expert.margin`, ``ExpertSettings.margin``):
+  every plan's body clearance is measured along its dense path, and the car never passes
+  a point faster than the tracking error bound allows there (a speed envelope that also
+  brakes in time for the tight points ahead). Where not even creeping keeps the margin,
+  the plan is made again with the planner's ``margin`` raised to the bound (at planning
+  time, or, when the deviations seen in the episode have grown the bound, after braking
+  to a stop); when no such plan can be had the car creeps past at ``min_speed``.
 * When the car has stopped at the end of the plan but fails the strict parking test
   (0.1 m, 3 deg), one corrective plan from there is tried (``goal_corrections``).
 * After giving up the car brakes and stays stopped.
@@ -40,9 +48,24 @@ import gymnasium as gym
 import numpy as np
 
 from agents.expert.adapters import EnvAdapter, EnvReadError, make_adapter
-from agents.expert.tracking import TrackerSettings, TrackingController, TrackingError, VehicleState
+from agents.expert.margin import (
+    MarginSettings,
+    body_deviation,
+    body_reach,
+    choose,
+    planner_margin,
+    speed_envelope,
+)
+from agents.expert.tracking import (
+    Reference,
+    TrackerSettings,
+    TrackingController,
+    TrackingError,
+    VehicleState,
+)
 from agents.policies.contract import PlanRecord, PolicyInfo
 from park_env.checks import check_positive
+from park_env.geometry import CollisionChecker
 from park_env.scenario import Scenario
 from planner import Plan, Planner, PlannerSettings
 
@@ -87,6 +110,10 @@ class ExpertSettings:
         accept_unconverged: use a non-converged plan that is collision-free and ends
             within ``unconverged_goal_error_m`` of the goal when every fallback failed.
         unconverged_goal_error_m: see ``accept_unconverged`` (m).
+        keep_margin: apply the margin rule (see the module doc); ``False`` drives every
+            plan at the tracker's speed whatever its clearance.
+        margin: the margin rule's settings (:class:`agents.expert.margin.MarginSettings`;
+            a dict of its fields is accepted).
     """
 
     curvature_margin: float = 0.08
@@ -100,8 +127,15 @@ class ExpertSettings:
     compensate_discretisation: bool = True
     accept_unconverged: bool = False
     unconverged_goal_error_m: float = 0.05
+    keep_margin: bool = True
+    margin: MarginSettings = field(default_factory=MarginSettings)
 
     def __post_init__(self) -> None:
+        if isinstance(self.margin, Mapping):
+            object.__setattr__(self, "margin", MarginSettings(**self.margin))
+        if not isinstance(self.margin, MarginSettings):
+            raise TypeError(f"margin must be MarginSettings or a dict of its fields, "
+                            f"got {type(self.margin).__name__}")
         check_positive(self, ("replan_error_m", "replan_heading_rad", "stop_speed",
                               "unconverged_goal_error_m", "max_planning_time_s"))
         if not (0.0 <= self.curvature_margin < 1.0):
@@ -129,6 +163,12 @@ class _Episode:
     pending: str = ""  # why the car is braking: "replan" | "correct"
     gave_up_reason: str | None = None
     plans: list[PlanRecord] = field(default_factory=list)
+    observed_m: float = 0.0  # largest body deviation from the plan seen this episode (m)
+    margin_m: float | None = None  # planner margin asked for by the margin rule (m)
+    margin_failed: bool = False  # a plan with more margin failed: no more such tries
+    checked_at_rest_m: float = 0.0  # the error bound at rest the envelope was made for
+    clearance: tuple[np.ndarray, ...] = ()  # body clearance per segment sample (m)
+    envelope: tuple[np.ndarray, ...] = ()  # allowed speed per segment sample (m/s)
 
 
 class ExpertPolicy:
@@ -277,6 +317,13 @@ class ExpertPolicy:
                     ep.corrections += 1
                     ep.phase, ep.pending = "braking", "correct"
                     return self._brake(adapter, state)
+                return cmd.acceleration, cmd.steer
+            if cfg.keep_margin:
+                if self._margin_needs_replan(adapter, err):
+                    ep.replans += 1
+                    ep.phase, ep.pending = "braking", "replan"
+                    return self._brake(adapter, state)
+                return self._capped(adapter, state, err, cmd.acceleration), cmd.steer
             return cmd.acceleration, cmd.steer
         if ep.phase == "braking":
             if abs(state.speed) > cfg.stop_speed:
@@ -290,14 +337,159 @@ class ExpertPolicy:
         return self._brake(adapter, state)  # done, gave_up
 
     def _brake(self, adapter: EnvAdapter, state: VehicleState) -> tuple[float, float]:
+        """Brake to a stop; before a replan the wheels keep following the plan's path,
+        otherwise they stay where they are."""
         a_max = adapter.vehicle.max_acceleration
         accel = min(a_max, max(-a_max, -state.speed / adapter.dt))
         steer = 0.0
-        tracker = self._episode.tracker
+        ep = self._episode
+        tracker = ep.tracker
         if tracker is not None:
             steer = tracker.last_steer  # keep the wheels where they are
+            if ep.phase == "braking" and ep.pending == "replan" and not tracker.finished \
+                    and abs(state.speed) > self.settings.stop_speed:
+                steer = tracker.command(state).steer  # stay on the path while braking
         return accel, steer
 
+    # ------------------------------------------------------------------ margin
+    def _deceleration(self, adapter: EnvAdapter) -> float:
+        """The tracker's braking deceleration (m/s^2), which the speed envelope uses."""
+        return self.tracker_settings.accel_fraction * adapter.vehicle.max_acceleration
+
+    def _cruise(self, adapter: EnvAdapter, reference: Reference) -> list[float]:
+        """Each segment's cruise speed (m/s), as the tracker chooses it."""
+        s = self.tracker_settings
+        cap = s.speed_fraction * adapter.vehicle.max_speed
+        if not s.use_plan_speed:
+            return [cap] * len(reference.segments)
+        return [min(cap, max(float(np.max(seg.speed)), s.min_speed_fraction * cap))
+                for seg in reference.segments]
+
+    def _profile_speeds(self, adapter: EnvAdapter, reference: Reference) -> list[np.ndarray]:
+        """The speed (m/s) the tracker would pass each segment sample at, unperturbed:
+        accelerating from rest at the largest acceleration, cruising, braking to the
+        segment's end at the tracker's deceleration."""
+        a_up = adapter.vehicle.max_acceleration
+        a_down = self._deceleration(adapter)
+        return [np.minimum.reduce([np.full(len(seg.s), cruise), np.sqrt(2.0 * a_up * seg.s),
+                                   np.sqrt(2.0 * a_down * (seg.length - seg.s))])
+                for seg, cruise in zip(reference.segments, self._cruise(adapter, reference),
+                                       strict=True)]
+
+    def _measure_clearance(self, scenario: Scenario, reference: Reference
+                           ) -> tuple[np.ndarray, ...]:
+        """Body clearance (m) of every sample of every segment of ``reference``."""
+        checker = CollisionChecker(scenario)
+        return tuple(np.asarray(checker.clearance(np.column_stack([seg.x, seg.y, seg.heading])),
+                                dtype=float)
+                     for seg in reference.segments)
+
+    def _margin_wanted(self, adapter: EnvAdapter, reference: Reference,
+                       clearance: tuple[np.ndarray, ...], observed_m: float,
+                       start: tuple[int, float] = (0, 0.0)) -> tuple[float, float] | None:
+        """``(margin wanted m, clearance m of the tightest point that wants it)`` for the
+        samples from ``start`` (segment, arc length) on, or ``None`` when creeping at worst
+        keeps the margin everywhere there."""
+        rule = self.settings.margin
+        bound = rule.bound(observed_m)
+        wanted, tightest = 0.0, math.inf
+        for k, (speeds, clr) in enumerate(zip(self._profile_speeds(adapter, reference),
+                                              clearance, strict=True)):
+            if k < start[0]:
+                continue
+            seg = reference.segments[k]
+            ahead = seg.s >= start[1] if k == start[0] else np.ones(len(seg.s), dtype=bool)
+            for c, v in zip(clr[ahead], speeds[ahead], strict=True):
+                choice = choose(float(c), float(v), bound, rule.min_speed)
+                if choice.replan_margin_m is not None:
+                    wanted = max(wanted, choice.replan_margin_m)
+                    tightest = min(tightest, float(c))
+        return (wanted, tightest) if math.isfinite(tightest) else None
+
+    def _install_envelope(self, adapter: EnvAdapter) -> None:
+        """The speed envelope of the current plan for the bound of the deviations seen."""
+        ep = self._episode
+        assert ep.tracker is not None
+        rule = self.settings.margin
+        bound = rule.bound(ep.observed_m)
+        reference = ep.tracker.reference
+        ep.envelope = tuple(
+            speed_envelope(seg.s, clr, cruise, bound, rule.min_speed, self._deceleration(adapter))
+            for seg, clr, cruise in zip(reference.segments, ep.clearance,
+                                        self._cruise(adapter, reference), strict=True))
+        ep.checked_at_rest_m = bound.at_rest_m
+
+    def _endpoint_clearance(self, scenario: Scenario) -> float:
+        """The smaller body clearance (m) of the scenario's start and goal."""
+        clearance = CollisionChecker(scenario).clearance(np.array([scenario.start,
+                                                                   scenario.goal]))
+        return float(np.min(clearance))
+
+    def _worth_replanning(self, wanted: tuple[float, float] | None,
+                          endpoint_clearance_m: float) -> float | None:
+        """The planner margin (m) to replan with for ``wanted``, or ``None`` when it
+        cannot raise the tight points' clearance by ``margin_step_m``."""
+        if wanted is None or self._episode.margin_failed:
+            return None
+        rule = self.settings.margin
+        margin = planner_margin(wanted[0], endpoint_clearance_m, rule)
+        if margin < wanted[1] + rule.margin_step_m or margin <= self.planner_settings.margin:
+            return None
+        return margin
+
+    def _margin_needs_replan(self, adapter: EnvAdapter, err: TrackingError) -> bool:
+        """Record the body deviation; when the error bound has grown, re-make the speed
+        envelope and say whether the plan ahead now needs more margin (a replan)."""
+        ep = self._episode
+        rule = self.settings.margin
+        ep.observed_m = max(ep.observed_m, body_deviation(err.lateral_m, err.heading_rad,
+                                                          body_reach(adapter.vehicle)))
+        at_rest = rule.bound(ep.observed_m).at_rest_m
+        if at_rest <= ep.checked_at_rest_m * rule.recheck_growth + 1e-12:
+            return False
+        self._install_envelope(adapter)
+        if ep.replans >= self.settings.max_replans or ep.plan is None:
+            return False
+        assert ep.tracker is not None
+        wanted = self._margin_wanted(adapter, ep.tracker.reference, ep.clearance,
+                                     ep.observed_m, (err.segment, err.progress_m))
+        if wanted is None:
+            return False
+        goal = ep.plan.trajectory.poses[-1] if ep.plan.trajectory is not None else None
+        if goal is None:
+            return False
+        try:
+            scenario = adapter.scenario()
+        except Exception:  # noqa: BLE001 - reading fails only in a broken env: drive on
+            return False
+        margin = self._worth_replanning(wanted, self._endpoint_clearance(scenario))
+        if margin is None or (ep.margin_m is not None
+                                  and margin < ep.margin_m + self.settings.margin.margin_step_m):
+            return False
+        log.info("deviations of %.3f m seen: braking to replan with margin %.3f m",
+                 ep.observed_m, margin)
+        ep.margin_m = margin
+        return True
+
+    def _capped(self, adapter: EnvAdapter, state: VehicleState, err: TrackingError,
+                accel: float) -> float:
+        """``accel`` (m/s^2) limited so that the speed at the end of the step stays inside
+        the speed envelope at the point the car reaches."""
+        ep = self._episode
+        if not ep.envelope or err.segment >= len(ep.envelope) or ep.tracker is None:
+            return accel
+        seg = ep.tracker.reference.segments[err.segment]
+        dt = adapter.dt
+        cap = float(np.interp(err.progress_m + abs(state.speed) * dt, seg.s,
+                              ep.envelope[err.segment]))
+        target = state.speed + accel * dt
+        if abs(target) <= cap:
+            return accel
+        a_max = adapter.vehicle.max_acceleration
+        limited = (math.copysign(cap, target) - state.speed) / dt
+        return min(a_max, max(-a_max, limited))
+
+    # ------------------------------------------------------------------ planning
     def _plan_from_here(self, adapter: EnvAdapter, why: str) -> bool:
         """Plan from the car's pose; on success install a tracker and return True."""
         ep = self._episode
@@ -309,42 +501,94 @@ class ExpertPolicy:
             log.exception("cannot build the scenario (%s)", why)
             self._give_up(f"cannot read the scenario: {error}")
             return False
-        plan = self._plan_with_fallbacks(scenario, why)
+        plan = None
+        if ep.margin_m is not None and not ep.margin_failed:
+            plan = self._plan_with_fallbacks(scenario, f"{why} (margin)", ep.margin_m, 1)
+            ep.margin_failed = plan is None  # the margin asked too much: creep instead
+        if plan is None:
+            plan = self._plan_with_fallbacks(scenario, why, None)
         if plan is None:
             if why != "correct":
                 self._give_up(ep.plans[-1].reason if ep.plans else "no plan")
             return False
         try:
-            ep.tracker = TrackingController.from_plan(plan, adapter.vehicle, adapter.dt,
-                                                      self.tracker_settings, adapter.lead_time_s)
+            tracker = TrackingController.from_plan(plan, adapter.vehicle, adapter.dt,
+                                                   self.tracker_settings, adapter.lead_time_s)
         except ValueError as error:
             self._give_up(f"plan cannot be tracked: {error}")
             return False
-        ep.plan = plan
+        clearance: tuple[np.ndarray, ...] = ()
+        if self.settings.keep_margin:
+            tracker, plan, clearance = self._keep_margin(adapter, scenario, why, tracker, plan)
+        ep.tracker, ep.plan, ep.clearance = tracker, plan, clearance
+        if self.settings.keep_margin:
+            self._install_envelope(adapter)
         adapter.show_path(plan.trajectory.poses if plan.trajectory is not None else None)
         return True
 
-    def _plan_with_fallbacks(self, scenario: Scenario, why: str) -> Plan | None:
+    def _keep_margin(self, adapter: EnvAdapter, scenario: Scenario, why: str,
+                     tracker: TrackingController, plan: Plan
+                     ) -> tuple[TrackingController, Plan, tuple[np.ndarray, ...]]:
+        """The plan to drive: ``plan``, or one made with more margin when not even
+        creeping keeps ``plan``'s (and a converged plan with more clearance results)."""
+        ep = self._episode
+        clearance = self._measure_clearance(scenario, tracker.reference)
+        wanted = self._margin_wanted(adapter, tracker.reference, clearance, ep.observed_m)
+        margin = self._worth_replanning(wanted, self._endpoint_clearance(scenario))
+        if margin is None or (ep.margin_m is not None
+                                  and margin < ep.margin_m + self.settings.margin.margin_step_m):
+            return tracker, plan, clearance
+        log.info("plan clearance %.3f m is below the tracking error bound: planning again "
+                 "with margin %.3f m", wanted[1] if wanted else math.nan, margin)
+        ep.margin_m = margin
+        wider = self._plan_with_fallbacks(scenario, f"{why} (margin)", margin, 1)
+        if wider is None:
+            ep.margin_failed = True
+            return tracker, plan, clearance
+        try:
+            wider_tracker = TrackingController.from_plan(
+                wider, adapter.vehicle, adapter.dt, self.tracker_settings, adapter.lead_time_s)
+        except ValueError:
+            return tracker, plan, clearance
+        wider_clearance = self._measure_clearance(scenario, wider_tracker.reference)
+        if min(float(np.min(c)) for c in wider_clearance) <= \
+                min(float(np.min(c)) for c in clearance):
+            return tracker, plan, clearance
+        return wider_tracker, wider, wider_clearance
+
+    def _plan_with_fallbacks(self, scenario: Scenario, why: str,
+                             margin: float | None = None,
+                             attempts: int | None = None) -> Plan | None:
+        """The first converged plan of the fallback chain (its first ``attempts``
+        entries; all by default), with the planner's ``margin`` raised to ``margin`` (m)
+        when that is larger than the settings'."""
         ep = self._episode
         cfg = self.settings
         best: Plan | None = None
         started = time.perf_counter()
-        for index, changes in enumerate(cfg.fallbacks):
+        base = self.planner_settings
+        if margin is not None and margin > base.margin:
+            base = base.with_(margin=float(margin))
+        for index, changes in enumerate(cfg.fallbacks[:attempts]):
             if index > 0 and time.perf_counter() - started > cfg.max_planning_time_s:
                 log.warning("planning budget of %.0f s spent after %d attempts",
                             cfg.max_planning_time_s, index)
                 break
             planner_changes = {k: v for k, v in changes.items() if k != "curvature_margin"}
-            margin = float(changes.get("curvature_margin", cfg.curvature_margin))
+            curvature_margin = float(changes.get("curvature_margin", cfg.curvature_margin))
             try:
-                settings = self.planner_settings.with_(**planner_changes)
+                settings = base.with_(**planner_changes)
             except (TypeError, ValueError) as error:
                 log.warning("fallback %d %s is not valid planner settings: %s",
                             index, changes, error)
                 continue
+            recorded = dict(changes)
+            if settings.margin != self.planner_settings.margin:
+                recorded["margin"] = settings.margin
             t0 = time.perf_counter()
             try:
-                plan = self.planner.plan(_with_curvature_margin(scenario, margin), settings)
+                plan = self.planner.plan(_with_curvature_margin(scenario, curvature_margin),
+                                         settings)
             except Exception as error:  # the planner must never crash the rollout
                 log.exception("planner raised on fallback %d", index)
                 plan = Plan("solver_error", f"planner raised {type(error).__name__}: {error}",
@@ -352,9 +596,9 @@ class ExpertPolicy:
             elapsed = time.perf_counter() - t0
             ep.planner_calls += 1
             ep.planning_time_s += elapsed
-            ep.plans.append(PlanRecord(why, index, dict(changes), plan.status, plan.reason,
+            ep.plans.append(PlanRecord(why, index, recorded, plan.status, plan.reason,
                                        elapsed, plan.path_length_m, plan.cusps))
-            log.info("plan (%s, fallback %d %s): %s — %s in %.2f s", why, index, changes,
+            log.info("plan (%s, fallback %d %s): %s — %s in %.2f s", why, index, recorded,
                      plan.status, plan.reason, elapsed)
             if plan.converged and plan.trajectory is not None:
                 return plan

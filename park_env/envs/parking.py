@@ -41,6 +41,10 @@ _POLICY_DT_RANGE = (0.01, 2.0)  # s: 100 Hz to 0.5 Hz
 _MAX_SUBSTEPS = 100
 _MAX_BEAMS = 1024
 _RESET_OPTIONS = ("scenario",)  # the keys reset(options=...) reads
+_STEER_BIAS_LIMIT = 0.2  # rad: largest |steer_bias_rad| (an 11 deg misalignment)
+_LAG_RANGE = (0.0, 10.0)  # s: steer_lag_s and speed_lag_s
+_WHEELBASE_SCALE_RANGE = (0.5, 2.0)
+_MAX_WHEEL_ANGLE = 1.5  # rad: the wheels never turn further (tan stays finite)
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,25 @@ class ParkingEnvConfig:
         parked_speed_tolerance: ``is_parked`` largest speed (m/s).
         steer_rate_limited: move the steering angle towards the command at no more than
             ``vehicle.max_steer_rate`` (when the vehicle has one) instead of at once.
+
+    Model mismatch (the simulated car differs from ``scenario.vehicle``, which the
+    planner, the expert and the observation's scales know; all off by default, and then
+    the car moves exactly as without these fields):
+
+    Attributes:
+        steer_bias_rad: added to the steering actuator's angle (rad): the wheels turn
+            ``steer + steer_bias_rad`` (a misaligned steering), in [-0.2, 0.2]; applied
+            after the ``max_steer`` limit of the command.
+        steer_lag_s: the steering actuator follows the commanded angle through a
+            first-order lag of this time constant (s), in [0, 10]; 0: at once. With
+            ``steer_rate_limited`` the lagged angle is also rate-limited.
+        dynamics_wheelbase_scale: the simulated car's wheelbase is this times
+            ``vehicle.wheelbase`` (curvature ``tan(wheel angle) / (scale * L)``), in
+            [0.5, 2]; the body (collision footprint) is unchanged.
+        speed_lag_s: the applied acceleration follows the commanded one through a
+            first-order lag of this time constant (s), in [0, 10] (so the speed answers
+            a step of commanded speed with that lag on top of the ramp); 0: at once.
+            Each substep integrates the lag's mean acceleration over the substep.
     """
 
     policy_dt: float = 0.2
@@ -89,6 +112,10 @@ class ParkingEnvConfig:
     parked_heading_tolerance: float = STRICT_PARKING.heading_rad
     parked_speed_tolerance: float = STRICT_PARKING.speed
     steer_rate_limited: bool = False
+    steer_bias_rad: float = 0.0
+    steer_lag_s: float = 0.0
+    dynamics_wheelbase_scale: float = 1.0
+    speed_lag_s: float = 0.0
 
     @property
     def parking_tolerance(self) -> ParkingTolerance:
@@ -130,6 +157,16 @@ class ParkingEnvConfig:
                               "parked_heading_tolerance", "parked_speed_tolerance"))
         if not (is_real(self.collision_reward) and math.isfinite(self.collision_reward)):
             raise ValueError(f"collision_reward must be finite, got {self.collision_reward!r}")
+        check_in_range(self, ("steer_bias_rad",), -_STEER_BIAS_LIMIT, _STEER_BIAS_LIMIT,
+                       unit=" rad")
+        check_in_range(self, ("steer_lag_s", "speed_lag_s"), *_LAG_RANGE, unit=" s")
+        check_in_range(self, ("dynamics_wheelbase_scale",), *_WHEELBASE_SCALE_RANGE)
+
+    @property
+    def model_mismatch(self) -> bool:
+        """Whether any model-mismatch field is set (the simulated car is not the nominal one)."""
+        return (self.steer_bias_rad != 0.0 or self.steer_lag_s > 0.0
+                or self.dynamics_wheelbase_scale != 1.0 or self.speed_lag_s > 0.0)
 
 
 def _float_tuple(values: Sequence[float], name: str) -> tuple[float, ...]:
@@ -399,7 +436,8 @@ class ParkingEnv(gym.Env):
 
     @property
     def steer(self) -> float:
-        """Front-wheel steering angle (rad)."""
+        """Steering actuator's angle (rad): the front-wheel angle, less the config's
+        ``steer_bias_rad`` (0 by default)."""
         return self._steer
 
     @property
@@ -465,6 +503,7 @@ class ParkingEnv(gym.Env):
         self._h = wrap_angle(float(scenario.start[2]))
         self._v = 0.0
         self._steer = 0.0
+        self._accel = 0.0  # applied acceleration (m/s^2); lags the command with speed_lag_s
         self._steps = 0
         self._crashed = False
         self._ended: str | None = None  # why the episode terminated; None while it runs
@@ -677,18 +716,21 @@ class ParkingEnv(gym.Env):
         x, y, h, v, steer = self._x, self._y, self._h, self._v, self._steer
         poses: list[tuple[float, float, float]] = []
         speeds: list[float] = []
-        for _ in range(self.config.simulation_substeps):
-            if rate_limited:
-                new_steer = steer + min(max_change, max(-max_change, steer_cmd - steer))
-                kappa = math.tan(0.5 * (steer + new_steer)) / wheelbase
-                steer = new_steer
-            else:
-                steer = steer_cmd
-                kappa = math.tan(steer) / wheelbase
-            ds, v = _distance_and_speed(v, accel, vmax, dt)
-            x, y, h = _arc(x, y, h, ds, kappa)
-            poses.append((x, y, h))
-            speeds.append(v)
+        if self.config.model_mismatch:
+            steer = self._mismatched_substeps(poses, speeds, accel, steer_cmd, max_change)
+        else:
+            for _ in range(self.config.simulation_substeps):
+                if rate_limited:
+                    new_steer = steer + min(max_change, max(-max_change, steer_cmd - steer))
+                    kappa = math.tan(0.5 * (steer + new_steer)) / wheelbase
+                    steer = new_steer
+                else:
+                    steer = steer_cmd
+                    kappa = math.tan(steer) / wheelbase
+                ds, v = _distance_and_speed(v, accel, vmax, dt)
+                x, y, h = _arc(x, y, h, ds, kappa)
+                poses.append((x, y, h))
+                speeds.append(v)
 
         last = self._first_collision(poses)
         if last is None:
@@ -698,6 +740,8 @@ class ParkingEnv(gym.Env):
         self._x, self._y, h = poses[last]
         self._h = wrap_angle(h)
         self._v = 0.0 if self._crashed else speeds[last]
+        if self._crashed:
+            self._accel = 0.0
         self._steer = steer
         self._steps += 1
         self._trace.append((self._x, self._y))
@@ -716,6 +760,47 @@ class ParkingEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
+
+    def _mismatched_substeps(self, poses: list[tuple[float, float, float]],
+                             speeds: list[float], accel_cmd: float, steer_cmd: float,
+                             max_change: float) -> float:
+        """The substeps of one action with the model-mismatch fields of the config
+        (see :class:`ParkingEnvConfig`): appends each substep's pose and speed, updates
+        the applied acceleration and returns the actuator's steering angle at the end.
+
+        Each substep's curvature is that of the mean wheel angle over the substep
+        (``steer + steer_bias_rad``, the actuator's angle lagged and rate-limited), and
+        its acceleration the mean of the lagged acceleration; both integrated exactly.
+        """
+        cfg = self.config
+        vehicle = self._scenario.vehicle
+        dt = self._dt
+        wheelbase = cfg.dynamics_wheelbase_scale * vehicle.wheelbase
+        rate_limited = cfg.steer_rate_limited and vehicle.max_steer_rate is not None
+        steer_decay = math.exp(-dt / cfg.steer_lag_s) if cfg.steer_lag_s > 0.0 else 0.0
+        if cfg.speed_lag_s > 0.0:
+            accel_decay = math.exp(-dt / cfg.speed_lag_s)
+            accel_mean_share = cfg.speed_lag_s / dt * (1.0 - accel_decay)
+        else:
+            accel_decay, accel_mean_share = 0.0, 0.0
+        bias = cfg.steer_bias_rad
+        x, y, h, v, steer, accel = self._x, self._y, self._h, self._v, self._steer, self._accel
+        for _ in range(cfg.simulation_substeps):
+            target = steer_cmd + (steer - steer_cmd) * steer_decay  # the lag, exactly
+            if rate_limited:
+                target = steer + min(max_change, max(-max_change, target - steer))
+            wheel = 0.5 * (steer + target) + bias
+            wheel = min(_MAX_WHEEL_ANGLE, max(-_MAX_WHEEL_ANGLE, wheel))
+            kappa = math.tan(wheel) / wheelbase
+            steer = target
+            mean_accel = accel_cmd + (accel - accel_cmd) * accel_mean_share
+            accel = accel_cmd + (accel - accel_cmd) * accel_decay
+            ds, v = _distance_and_speed(v, mean_accel, vehicle.max_speed, dt)
+            x, y, h = _arc(x, y, h, ds, kappa)
+            poses.append((x, y, h))
+            speeds.append(v)
+        self._accel = accel
+        return steer
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any, p: float = 0.5
