@@ -123,10 +123,6 @@ class MarginChoice:
     speed_cap: float
     replan_margin_m: float | None = None
 
-    @property
-    def slows_down(self) -> bool:
-        return self.replan_margin_m is None and math.isfinite(self.speed_cap)
-
 
 def choose(clearance_m: float, planned_speed: float, bound: ErrorBound,
            min_speed: float) -> MarginChoice:

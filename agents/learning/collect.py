@@ -16,6 +16,14 @@ action, reward, termination, truncation and the env's ``info`` (numbers, boolean
 arrays; the reset's info is the first entry, as Minari's ``DataCollector`` does;
 highway-env's ``info["action"]`` is left out, see :data:`SKIPPED_INFO_KEYS`).
 
+A noisy world: ``--action-noise``, ``--obs-noise``, ``--obs-delay``, ``--steer-bias``,
+``--steer-lag``, ``--wheelbase-error`` and ``--speed-lag``
+(:mod:`agents.common.perturbations`, seeded by each episode's seed) perturb the env the
+episodes are recorded in. The recorded observations are the perturbed ones the policy saw;
+the recorded actions are the policy's commands (before the action noise), so that a
+policy learned from them imitates the expert's correction of the noise, not the noise.
+The perturbations are in the metadata (``perturbations``, every field).
+
 Parallelism: episodes run in ``--workers`` worker processes (default: all cores; ``1``
 runs in this process), or as Ray actors with ``--ray ADDRESS`` (``local`` starts a
 local Ray instance, ``auto`` joins the cluster this machine belongs to; cluster nodes
@@ -69,6 +77,13 @@ from tqdm import tqdm
 
 from agents.common import cli
 from agents.common.envs import make_env
+from agents.common.perturbations import (
+    Perturbations,
+    add_perturbation_flags,
+    make_perturbed_env,
+    perturbations_from_args,
+    perturbed_config,
+)
 from agents.common.processes import results_as_completed
 from agents.common.provenance import git_commit, package_versions
 from agents.expert.adapters import make_adapter
@@ -111,6 +126,8 @@ class CollectSettings:
         policy_factory: ``"module:callable"`` building the policy from the env instead
             of the expert (``callable(env) -> policy``; the policy is called as
             ``policy(obs)``); ``None``: the expert with the settings above.
+        perturbations: :class:`agents.common.perturbations.Perturbations` fields that
+            differ from the defaults (nothing perturbed).
     """
 
     env_id: str
@@ -121,12 +138,15 @@ class CollectSettings:
     tracker: Mapping[str, Any] = field(default_factory=dict)
     expert: Mapping[str, Any] = field(default_factory=dict)
     policy_factory: str | None = None
+    perturbations: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
-        for name in ("config", "planner", "tracker", "expert"):
+        for name in ("config", "planner", "tracker", "expert", "perturbations"):
             object.__setattr__(self, name, dict(getattr(self, name) or {}))
+        # refuses unknown or bad fields, and what the env cannot simulate (ValueError)
+        perturbed_config(self.env_id, self.config, Perturbations.from_dict(self.perturbations))
 
     def seeds(self) -> range:
         """Seed of every episode, in dataset order."""
@@ -214,7 +234,8 @@ class Worker:
 
     def __init__(self, settings: CollectSettings) -> None:
         self.settings = settings
-        self.env = make_env(settings.env_id, settings.config)
+        self.env = make_perturbed_env(settings.env_id, settings.config,
+                                      Perturbations.from_dict(settings.perturbations))
         self.env.reset(seed=settings.seed)  # highway-env builds its road on reset
         if settings.policy_factory:
             self.policy = _load_factory(settings.policy_factory)(self.env)
@@ -414,6 +435,7 @@ def settings_record(settings: CollectSettings) -> dict[str, Any]:
         "env_id": settings.env_id, "env_config": dict(settings.config),
         "episodes": settings.episodes, "seed": settings.seed,
         "seeds": f"episode i uses env.reset(seed={settings.seed} + i)",
+        "perturbations": Perturbations.from_dict(settings.perturbations).to_dict(),
     }
     if settings.policy_factory:
         record["policy_factory"] = settings.policy_factory
@@ -621,6 +643,16 @@ def format_report(report: dict[str, Any]) -> str:
     ])
 
 
+def _perturbation_changes(parser: Any, args: Any) -> dict[str, Any]:
+    """The perturbation flags' fields that differ from the defaults (parser error if bad)."""
+    try:
+        chosen = perturbations_from_args(args).to_dict()
+    except ValueError as error:
+        parser.error(str(error))
+    default = Perturbations().to_dict()
+    return {k: v for k, v in chosen.items() if v != default[k]}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = cli.command_parser("agents.collect", __doc__)
     cli.add_episode_flags(parser)
@@ -628,6 +660,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="Minari dataset id, (namespace/)name-vN, written under "
                              "MINARI_DATASETS_PATH (default ~/.minari/datasets)")
     cli.add_settings_flags(parser)
+    add_perturbation_flags(parser)
     parser.add_argument("--policy-factory", metavar="MODULE:CALLABLE",
                         help="record this policy instead of the expert: CALLABLE(env) -> "
                              "agents.policies.contract.ParkingPolicy")
@@ -647,11 +680,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = cli.parse_command_line(parser, argv)
     if args.workers is not None and args.workers < 1:
         parser.error("--workers must be >= 1")
-    settings = CollectSettings(
-        args.env, args.episodes, args.seed, cli.json_object(args.config, "config"),
-        cli.json_object(args.planner, "planner"), cli.json_object(args.tracker, "tracker"),
-        cli.json_object(args.expert, "expert"), args.policy_factory,
-    )
+    try:
+        settings = CollectSettings(
+            args.env, args.episodes, args.seed, cli.json_object(args.config, "config"),
+            cli.json_object(args.planner, "planner"), cli.json_object(args.tracker, "tracker"),
+            cli.json_object(args.expert, "expert"), args.policy_factory,
+            perturbations=_perturbation_changes(parser, args),
+        )
+    except ValueError as error:  # a perturbation the env cannot simulate
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     try:
         report = collect(settings, args.out, args.workers, args.ray, args.overwrite,
                          progress=not args.quiet, author=args.author,
