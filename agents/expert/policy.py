@@ -165,7 +165,7 @@ class _Episode:
     plans: list[PlanRecord] = field(default_factory=list)
     observed_m: float = 0.0  # largest body deviation from the plan seen this episode (m)
     margin_m: float | None = None  # planner margin asked for by the margin rule (m)
-    margin_failed: bool = False  # a plan with more margin failed: no more such tries
+    margin_ceiling_m: float = math.inf  # planner margins this large have failed (m)
     checked_at_rest_m: float = 0.0  # the error bound at rest the envelope was made for
     clearance: tuple[np.ndarray, ...] = ()  # body clearance per segment sample (m)
     envelope: tuple[np.ndarray, ...] = ()  # allowed speed per segment sample (m/s)
@@ -429,10 +429,11 @@ class ExpertPolicy:
                           endpoint_clearance_m: float) -> float | None:
         """The planner margin (m) to replan with for ``wanted``, or ``None`` when it
         cannot raise the tight points' clearance by ``margin_step_m``."""
-        if wanted is None or self._episode.margin_failed:
+        if wanted is None:
             return None
         rule = self.settings.margin
-        margin = planner_margin(wanted[0], endpoint_clearance_m, rule)
+        margin = min(planner_margin(wanted[0], endpoint_clearance_m, rule),
+                     self._episode.margin_ceiling_m)
         if margin < wanted[1] + rule.margin_step_m or margin <= self.planner_settings.margin:
             return None
         return margin
@@ -502,10 +503,10 @@ class ExpertPolicy:
             self._give_up(f"cannot read the scenario: {error}")
             return False
         plan = None
-        if ep.margin_m is not None and not ep.margin_failed:
-            plan = self._plan_with_fallbacks(scenario, f"{why} (margin)", ep.margin_m, 1)
-            ep.margin_failed = plan is None  # the margin asked too much: creep instead
-        if plan is None:
+        tried: list[float] = []  # planner margins tried in this planning event (m)
+        if ep.margin_m is not None:
+            plan = self._plan_with_margin(scenario, why, ep.margin_m, tried)
+        if plan is None:  # no margin asked for, or none to be had: the settings' margin
             plan = self._plan_with_fallbacks(scenario, why, None)
         if plan is None:
             if why != "correct":
@@ -519,7 +520,8 @@ class ExpertPolicy:
             return False
         clearance: tuple[np.ndarray, ...] = ()
         if self.settings.keep_margin:
-            tracker, plan, clearance = self._keep_margin(adapter, scenario, why, tracker, plan)
+            tracker, plan, clearance = self._keep_margin(adapter, scenario, why, tracker, plan,
+                                                         tried)
         ep.tracker, ep.plan, ep.clearance = tracker, plan, clearance
         if self.settings.keep_margin:
             self._install_envelope(adapter)
@@ -527,7 +529,7 @@ class ExpertPolicy:
         return True
 
     def _keep_margin(self, adapter: EnvAdapter, scenario: Scenario, why: str,
-                     tracker: TrackingController, plan: Plan
+                     tracker: TrackingController, plan: Plan, tried: list[float]
                      ) -> tuple[TrackingController, Plan, tuple[np.ndarray, ...]]:
         """The plan to drive: ``plan``, or one made with more margin when not even
         creeping keeps ``plan``'s (and a converged plan with more clearance results)."""
@@ -540,10 +542,8 @@ class ExpertPolicy:
             return tracker, plan, clearance
         log.info("plan clearance %.3f m is below the tracking error bound: planning again "
                  "with margin %.3f m", wanted[1] if wanted else math.nan, margin)
-        ep.margin_m = margin
-        wider = self._plan_with_fallbacks(scenario, f"{why} (margin)", margin, 1)
+        wider = self._plan_with_margin(scenario, why, margin, tried)
         if wider is None:
-            ep.margin_failed = True
             return tracker, plan, clearance
         try:
             wider_tracker = TrackingController.from_plan(
@@ -555,6 +555,27 @@ class ExpertPolicy:
                 min(float(np.min(c)) for c in clearance):
             return tracker, plan, clearance
         return wider_tracker, wider, wider_clearance
+
+    def _plan_with_margin(self, scenario: Scenario, why: str, margin: float,
+                          tried: list[float]) -> Plan | None:
+        """A converged plan with the planner's margin ``margin`` (m), else half of it (one
+        planning attempt each; margins within ``margin_step_m`` of one in ``tried`` are
+        not tried again, and each one tried is added), or ``None``. Remembers the margin
+        that worked (``margin_m``) and lowers the episode's ceiling to those that failed."""
+        ep = self._episode
+        step = self.settings.margin.margin_step_m
+        floor = self.planner_settings.margin + step
+        for attempt in (margin, 0.5 * margin):
+            if attempt < floor or attempt >= ep.margin_ceiling_m \
+                    or any(abs(attempt - t) < step for t in tried):
+                continue
+            tried.append(attempt)
+            plan = self._plan_with_fallbacks(scenario, f"{why} (margin)", attempt, 1)
+            if plan is not None:
+                ep.margin_m = attempt
+                return plan
+            ep.margin_ceiling_m = attempt
+        return None
 
     def _plan_with_fallbacks(self, scenario: Scenario, why: str,
                              margin: float | None = None,
