@@ -111,3 +111,28 @@ def test_rollout_config_turns_success_termination_off_only_when_driving_on() -> 
     assert rollout_config("ParkEnv/Bay-v0", kept, False) == kept  # the user's choice stays
     assert rollout_config("ParkEnv/Bay-v0", None, True) == {}  # stop_at_success: unchanged
     assert rollout_config("parking-v0", {"vehicles_count": 2}, False) == {"vehicles_count": 2}
+
+
+def _report(policy: str) -> dict:
+    result = EpisodeResult(
+        seed=0, success=True, parked=False, crashed=False, steps=10, time_to_park_s=np.nan,
+        time_to_success_s=2.0, path_length_m=3.0, cusps=0, final_position_error_m=1.0,
+        final_heading_error_deg=2.0, plan_status="", plan_path_length_m=np.nan,
+        plan_cusps=0, planning_time_s=0.0, first_planning_time_s=0.0, planner_calls=0,
+        policy_time_s=0.01, replans=0, corrections=0, gave_up=False, failure="", reason="")
+    report = summarise([result])
+    report.update({"env": "parking-v0", "config": {}, "seed": 0, "policy": policy,
+                   "perturbations": {"action_noise": 0.1}, "stop_at_success": True,
+                   "wall_time_s": 1.0, "steps_per_s": 10.0, "per_episode": [vars(result)]})
+    return report
+
+
+def test_format_report_prints_planner_fields_for_the_expert_only() -> None:
+    from agents.evaluation.evaluate import format_report
+
+    learned = format_report(_report("runs/bc/model.zip"))
+    assert "planning" not in learned and "planner failures" not in learned
+    assert "(plan" not in learned and "env's own termination" in learned
+    assert '"action_noise": 0.1' in learned
+    expert = format_report(_report("expert"))
+    assert "planner failures" in expert and "(plan" in expert

@@ -14,6 +14,11 @@ The report holds, per episode and summarised, what
 cusps, planning, failure class); learned policies' episodes end at the env's own
 termination (``--stop-at-success``), since they never say they are done.
 
+A noisy world: ``--action-noise``, ``--obs-noise``, ``--obs-delay``, ``--steer-bias``,
+``--steer-lag``, ``--wheelbase-error``, ``--speed-lag`` (see
+:mod:`agents.common.perturbations`), seeded by each episode's seed and recorded in the
+report (``perturbations``).
+
 ``--video OUT.gif|OUT.mp4`` renders the first episode (``--video-episodes K``: the first
 K, ``0``: all, one after another in one file) with the env's ``rgb_array`` rendering and
 the planned path drawn on top (see :mod:`agents.evaluation.video`); frames are subsampled to at
