@@ -130,3 +130,20 @@ def test_the_expert_creeps_where_the_bound_leaves_no_clearance() -> None:
     creep = MarginSettings(error_at_rest_m=2.0, min_speed=0.2)
     top, parked = _top_speed(ExpertSettings(margin=creep))
     assert parked and top <= 0.2 + 1e-9
+
+
+def test_steering_noise_sees_noise_but_neither_nominal_actuator() -> None:
+    from agents.expert.margin import SteeringNoise
+
+    noise = SteeringNoise(TPCAP_CAR, dt=0.2)
+    assert noise.rms == 0.0
+    noise.record(0.0, 0.3, 0.3)  # applied at once
+    noise.record(0.0, 0.3, 0.1)  # rate-limited: 0.5 rad/s for 0.2 s
+    noise.record(0.0, 2.0, TPCAP_CAR.max_steer)  # a command beyond the limit, clipped
+    assert noise.samples == 3 and noise.rms == pytest.approx(0.0, abs=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        noise.record(0.0, 0.0, float(rng.normal(0.0, 0.07)))
+    assert noise.rms == pytest.approx(0.07 / TPCAP_CAR.wheelbase, rel=0.1)
+    # and the bound follows: about 8 m^2 x 0.025 1/m = 0.2 m at rest
+    assert MarginSettings().bound(0.0, noise.rms).at_rest_m == pytest.approx(0.2, rel=0.1)

@@ -5,13 +5,15 @@ The car's body strays from the plan's body by at most the tracking error bound
 
     bound(v) = at_rest_m + per_speed_s * |v|          (m, with v in m/s)
 
-where ``at_rest_m`` is the larger of :attr:`MarginSettings.error_at_rest_m` (the
-tracker's own error, measured without perturbations) and
+where ``at_rest_m`` is the largest of :attr:`MarginSettings.error_at_rest_m` (the
+tracker's own error, measured without perturbations),
 :attr:`MarginSettings.observed_factor` times the largest deviation seen in the episode
 (``|lateral error| + reach * |heading error|``, ``reach`` being the farthest body corner
-from the rear axle: what a noisy world adds). A point of the plan whose body clearance is
-``c`` (m) may be passed at speed ``v`` only if ``c >= bound(v)``. :func:`choose` is that
-rule for one point:
+from the rear axle), and :attr:`MarginSettings.curvature_noise_gain_m2` times the RMS
+error of the applied steering's curvature against the commanded one (1/m): what a noisy
+world adds, the first seen as it builds up, the second from the first steps on. A point
+of the plan whose body clearance is ``c`` (m) may be passed at speed ``v`` only if
+``c >= bound(v)``. :func:`choose` is that rule for one point:
 
 * ``c >= bound(planned speed)``: drive at the planned speed;
 * else, if ``c >= bound(min_speed)``: slow down to the speed whose bound is ``c``
@@ -54,6 +56,11 @@ class MarginSettings:
             clearance of the tight points by at least this much (m).
         recheck_growth: the plan ahead is re-checked when the bound at rest has grown by
             this factor since the last check.
+        curvature_noise_gain_m2: the bound at rest is at least this times the RMS
+            curvature error of the steering (m^2 = m per 1/m). Measured: with Gaussian
+            action noise of σ = 0.1 (a curvature error of 0.025 1/m RMS for park_env's
+            bay car) the 99th percentile of the body deviation is 0.17-0.29 m.
+        min_noise_samples: steps of steering error needed before its RMS counts.
     """
 
     error_at_rest_m: float = 0.02
@@ -64,10 +71,15 @@ class MarginSettings:
     endpoint_share: float = 0.8
     margin_step_m: float = 0.02
     recheck_growth: float = 1.1
+    curvature_noise_gain_m2: float = 8.0
+    min_noise_samples: int = 3
 
     def __post_init__(self) -> None:
         check_non_negative(self, ("error_at_rest_m", "error_per_speed_s", "observed_factor",
-                                  "margin_step_m"))
+                                  "margin_step_m", "curvature_noise_gain_m2"))
+        if not (isinstance(self.min_noise_samples, int) and self.min_noise_samples >= 1):
+            raise ValueError(f"min_noise_samples must be an int >= 1, "
+                             f"got {self.min_noise_samples!r}")
         check_positive(self, ("min_speed", "max_margin_m", "endpoint_share"))
         if self.endpoint_share > 1.0:
             raise ValueError(f"endpoint_share must be <= 1, got {self.endpoint_share!r}")
@@ -75,9 +87,11 @@ class MarginSettings:
             raise ValueError(f"recheck_growth must be a finite number >= 1, "
                              f"got {self.recheck_growth!r}")
 
-    def bound(self, observed_m: float = 0.0) -> ErrorBound:
-        """The error bound after a largest observed body deviation of ``observed_m`` (m)."""
-        return ErrorBound(max(self.error_at_rest_m, self.observed_factor * observed_m),
+    def bound(self, observed_m: float = 0.0, curvature_noise: float = 0.0) -> ErrorBound:
+        """The error bound after a largest observed body deviation of ``observed_m`` (m)
+        and a steering curvature error of ``curvature_noise`` RMS (1/m)."""
+        return ErrorBound(max(self.error_at_rest_m, self.observed_factor * observed_m,
+                              self.curvature_noise_gain_m2 * curvature_noise),
                           self.error_per_speed_s)
 
 
@@ -191,6 +205,48 @@ def body_reach(vehicle: Vehicle) -> float:
     heading error of 1 rad moves the body, at most."""
     corners = vehicle.body_corners()
     return float(np.max(np.hypot(corners[:, 0], corners[:, 1])))
+
+
+class SteeringNoise:
+    """The RMS error (1/m) of the curvature a car's steering applies against the one
+    commanded, step by step.
+
+    A step's error is the smaller of its errors against the two nominal actuators: the
+    command applied at once, and the command reached at ``max_steer_rate`` (when the car
+    has one), so that neither kind of nominal env counts as noisy. Steering angles are
+    turned into curvatures with the nominal wheelbase.
+
+    Args:
+        vehicle: the nominal car.
+        dt: the policy step (s).
+    """
+
+    def __init__(self, vehicle: Vehicle, dt: float) -> None:
+        self.vehicle = vehicle
+        self.dt = float(dt)
+        self.samples = 0
+        self._sum_sq = 0.0
+
+    def record(self, previous_steer: float, commanded_steer: float,
+               applied_steer: float) -> None:
+        """One step: the steering angle before it, the command (clipped to the car's
+        limit) and the angle applied after it (rad)."""
+        limit = self.vehicle.max_steer
+        command = min(limit, max(-limit, commanded_steer))
+        nominal = [command]
+        rate = self.vehicle.max_steer_rate
+        if rate is not None:
+            step = rate * self.dt
+            nominal.append(previous_steer + min(step, max(-step, command - previous_steer)))
+        applied = math.tan(applied_steer)
+        error = min(abs(applied - math.tan(angle)) for angle in nominal)
+        self._sum_sq += (error / self.vehicle.wheelbase) ** 2
+        self.samples += 1
+
+    @property
+    def rms(self) -> float:
+        """The RMS curvature error (1/m); 0 before the first step."""
+        return math.sqrt(self._sum_sq / self.samples) if self.samples else 0.0
 
 
 def body_deviation(lateral_m: float, heading_rad: float, reach_m: float) -> float:

@@ -49,7 +49,9 @@ import numpy as np
 
 from agents.expert.adapters import EnvAdapter, EnvReadError, make_adapter
 from agents.expert.margin import (
+    ErrorBound,
     MarginSettings,
+    SteeringNoise,
     body_deviation,
     body_reach,
     choose,
@@ -164,6 +166,8 @@ class _Episode:
     gave_up_reason: str | None = None
     plans: list[PlanRecord] = field(default_factory=list)
     observed_m: float = 0.0  # largest body deviation from the plan seen this episode (m)
+    steering: SteeringNoise | None = None  # the applied steering against the commands
+    commanded: tuple[float, float] | None = None  # (steer before, steer commanded) (rad)
     margin_m: float | None = None  # planner margin asked for by the margin rule (m)
     margin_ceiling_m: float = math.inf  # planner margins this large have failed (m)
     checked_at_rest_m: float = 0.0  # the error bound at rest the envelope was made for
@@ -286,7 +290,14 @@ class ExpertPolicy:
             self._start(adapter)
         ep.steps = steps
         state = adapter.state()
+        applied = math.atan(state.curvature * adapter.vehicle.wheelbase)
+        if self.settings.keep_margin:
+            if ep.steering is None:
+                ep.steering = SteeringNoise(adapter.vehicle, adapter.dt)
+            if ep.commanded is not None:
+                ep.steering.record(ep.commanded[0], ep.commanded[1], applied)
         accel, steer = self._control(adapter, state)
+        self._episode.commanded = (applied, steer)
         return adapter.action(accel, steer)
 
     def _start(self, adapter: EnvAdapter) -> None:
@@ -384,14 +395,22 @@ class ExpertPolicy:
                                 dtype=float)
                      for seg in reference.segments)
 
+    def _bound(self) -> ErrorBound:
+        """The tracking error bound after what this episode has shown: the body
+        deviations and the steering's curvature error (see :mod:`agents.expert.margin`)."""
+        ep = self._episode
+        rule = self.settings.margin
+        noise = ep.steering.rms if ep.steering is not None \
+            and ep.steering.samples >= rule.min_noise_samples else 0.0
+        return rule.bound(ep.observed_m, noise)
+
     def _margin_wanted(self, adapter: EnvAdapter, reference: Reference,
-                       clearance: tuple[np.ndarray, ...], observed_m: float,
+                       clearance: tuple[np.ndarray, ...], bound: ErrorBound,
                        start: tuple[int, float] = (0, 0.0)) -> tuple[float, float] | None:
         """``(margin wanted m, clearance m of the tightest point that wants it)`` for the
         samples from ``start`` (segment, arc length) on, or ``None`` when creeping at worst
         keeps the margin everywhere there."""
         rule = self.settings.margin
-        bound = rule.bound(observed_m)
         wanted, tightest = 0.0, math.inf
         for k, (speeds, clr) in enumerate(zip(self._profile_speeds(adapter, reference),
                                               clearance, strict=True)):
@@ -411,7 +430,7 @@ class ExpertPolicy:
         ep = self._episode
         assert ep.tracker is not None
         rule = self.settings.margin
-        bound = rule.bound(ep.observed_m)
+        bound = self._bound()
         reference = ep.tracker.reference
         ep.envelope = tuple(
             speed_envelope(seg.s, clr, cruise, bound, rule.min_speed, self._deceleration(adapter))
@@ -445,7 +464,7 @@ class ExpertPolicy:
         rule = self.settings.margin
         ep.observed_m = max(ep.observed_m, body_deviation(err.lateral_m, err.heading_rad,
                                                           body_reach(adapter.vehicle)))
-        at_rest = rule.bound(ep.observed_m).at_rest_m
+        at_rest = self._bound().at_rest_m
         if at_rest <= ep.checked_at_rest_m * rule.recheck_growth + 1e-12:
             return False
         self._install_envelope(adapter)
@@ -453,7 +472,7 @@ class ExpertPolicy:
             return False
         assert ep.tracker is not None
         wanted = self._margin_wanted(adapter, ep.tracker.reference, ep.clearance,
-                                     ep.observed_m, (err.segment, err.progress_m))
+                                     self._bound(), (err.segment, err.progress_m))
         if wanted is None:
             return False
         goal = ep.plan.trajectory.poses[-1] if ep.plan.trajectory is not None else None
@@ -467,8 +486,8 @@ class ExpertPolicy:
         if margin is None or (ep.margin_m is not None
                                   and margin < ep.margin_m + self.settings.margin.margin_step_m):
             return False
-        log.info("deviations of %.3f m seen: braking to replan with margin %.3f m",
-                 ep.observed_m, margin)
+        log.info("deviations of %.3f m seen (error bound %.3f m at rest): braking to "
+                 "replan with margin %.3f m", ep.observed_m, at_rest, margin)
         ep.margin_m = margin
         return True
 
@@ -535,7 +554,7 @@ class ExpertPolicy:
         creeping keeps ``plan``'s (and a converged plan with more clearance results)."""
         ep = self._episode
         clearance = self._measure_clearance(scenario, tracker.reference)
-        wanted = self._margin_wanted(adapter, tracker.reference, clearance, ep.observed_m)
+        wanted = self._margin_wanted(adapter, tracker.reference, clearance, self._bound())
         margin = self._worth_replanning(wanted, self._endpoint_clearance(scenario))
         if margin is None or (ep.margin_m is not None
                                   and margin < ep.margin_m + self.settings.margin.margin_step_m):
