@@ -145,8 +145,9 @@ def _report(policy: str) -> dict:
         time_to_success_s=2.0, path_length_m=3.0, cusps=0, final_position_error_m=1.0,
         final_heading_error_deg=2.0, plan_status="", plan_path_length_m=np.nan,
         plan_cusps=0, planning_time_s=0.0, first_planning_time_s=0.0, planner_calls=0,
-        policy_time_s=0.01, replans=0, corrections=0, gave_up=False, failure="", reason="")
-    report = summarise([result])
+        policy_time_s=0.01, replans=0, corrections=0, gave_up=False, failure="", reason="",
+        episode_return=-1.0)
+    report = summarise([result]).to_report()
     report.update({"env": "parking-v0", "config": {}, "seed": 0, "policy": policy,
                    "perturbations": {"action_noise": 0.1}, "stop_at_success": True,
                    "wall_time_s": 1.0, "steps_per_s": 10.0, "per_episode": [vars(result)]})

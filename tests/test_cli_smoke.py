@@ -111,7 +111,7 @@ def test_main_job_runs_headless_end_to_end(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stdout + result.stderr
     figures = json.loads((tmp_path / "demo" / "figures" / "figures.json").read_text())
     assert all(s["status"] == "converged" for s in figures.values())
-    assert len(list((tmp_path / "demo" / "figures").glob("*.png"))) == 6
+    assert len(list((tmp_path / "demo" / "figures").glob("*.png"))) == 8  # 3 with controls
     for name in ("paper_reverse", "paper_parallel", "parking_v0"):
         report = json.loads((tmp_path / "demo" / "expert" / f"{name}.json").read_text())
         assert report["success_rate"] == 1.0 and report["crash_rate"] == 0.0

@@ -46,7 +46,7 @@ def test_tpcap_suite_plans_each_case_beside_the_peers(tmp_path: Path) -> None:
     # The rate limits are measured on the plan and reported.
     limits = ours["limits"]
     assert set(limits) == {"max_speed", "max_acceleration", "max_steer", "max_steer_rate",
-                           "violations"}
+                           "violations", "ok"}
     assert ours["within_limits"] == (not limits["violations"])
     for peer in ("rrt_connect", "bit_star"):
         assert row[peer]["found"] and row[peer]["verified"], row[peer]
