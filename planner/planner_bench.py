@@ -104,6 +104,7 @@ SUITES = (
     Suite("parallel_kerb_rs_kinematic", "parallel", "parallel_kerb_rs with the kinematic car",
           {"model": "kinematic"}),
     Suite("free_rs", "free", "obstacle-free queries, TPCAP car"),
+    Suite("lot_rs", "lot", "a parking lot, start 8-30 m away at any heading, whole car"),
     # references on the first seeds of the same scenes: the cvxpy backend, other solvers,
     # and the l-inf trust region
     *(Suite(f"{base}_{tag}", scene, f"reference: {base} with {what}", extra | changes,
