@@ -24,8 +24,10 @@ scenario says) and tracks the plan with :class:`~agents.expert.tracking.Tracking
   a point faster than the tracking error bound allows there (a speed envelope that also
   brakes in time for the tight points ahead). Where not even creeping keeps the margin,
   the plan is made again with the planner's ``margin`` raised to the bound (at planning
-  time, or, when the deviations seen in the episode have grown the bound, after braking
-  to a stop); when no such plan can be had the car creeps past at ``min_speed``.
+  time, or, when the perturbations seen in the episode have grown the bound, after
+  braking to a stop along the path); the margin is halved, then quartered, when no plan
+  keeps it. When no such plan can be had the car creeps on along the plan it has, at
+  ``min_speed`` where the margin is short.
 * When the car has stopped at the end of the plan but fails the strict parking test
   (0.1 m, 3 deg), one corrective plan from there is tried (``goal_corrections``).
 * After giving up the car brakes and stays stopped.
@@ -162,7 +164,7 @@ class _Episode:
     corrections: int = 0
     planner_calls: int = 0
     planning_time_s: float = 0.0
-    pending: str = ""  # why the car is braking: "replan" | "correct"
+    pending: str = ""  # why the car is braking: "replan" | "margin" | "correct"
     gave_up_reason: str | None = None
     plans: list[PlanRecord] = field(default_factory=list)
     observed_m: float = 0.0  # largest body deviation from the plan seen this episode (m)
@@ -332,14 +334,21 @@ class ExpertPolicy:
             if cfg.keep_margin:
                 if self._margin_needs_replan(adapter, err):
                     ep.replans += 1
-                    ep.phase, ep.pending = "braking", "replan"
+                    ep.phase, ep.pending = "braking", "margin"
                     return self._brake(adapter, state)
                 return self._capped(adapter, state, err, cmd.acceleration), cmd.steer
             return cmd.acceleration, cmd.steer
         if ep.phase == "braking":
             if abs(state.speed) > cfg.stop_speed:
                 return self._brake(adapter, state)
-            if self._plan_from_here(adapter, ep.pending):
+            margin = ep.pending == "margin"
+            if self._plan_from_here(adapter, "replan" if margin else ep.pending,
+                                    give_up=not margin):
+                ep.phase = "tracking"
+                return self._control(adapter, state)
+            if margin:  # no plan with more margin from here: creep on along the old one
+                log.info("no plan from here: creeping on along the current plan")
+                self._install_envelope(adapter)
                 ep.phase = "tracking"
                 return self._control(adapter, state)
             if ep.pending == "correct":  # a failed correction keeps the car where it is
@@ -357,7 +366,8 @@ class ExpertPolicy:
         tracker = ep.tracker
         if tracker is not None:
             steer = tracker.last_steer  # keep the wheels where they are
-            if ep.phase == "braking" and ep.pending == "replan" and not tracker.finished \
+            if ep.phase == "braking" and ep.pending in ("replan", "margin") \
+                    and not tracker.finished \
                     and abs(state.speed) > self.settings.stop_speed:
                 steer = tracker.command(state).steer  # stay on the path while braking
         return accel, steer
@@ -510,8 +520,10 @@ class ExpertPolicy:
         return min(a_max, max(-a_max, limited))
 
     # ------------------------------------------------------------------ planning
-    def _plan_from_here(self, adapter: EnvAdapter, why: str) -> bool:
-        """Plan from the car's pose; on success install a tracker and return True."""
+    def _plan_from_here(self, adapter: EnvAdapter, why: str, give_up: bool = True) -> bool:
+        """Plan from the car's pose; on success install a tracker and return True. When
+        no plan converges the expert gives up (unless ``why`` is ``"correct"`` or not
+        ``give_up``: then the current plan and tracker stay as they were)."""
         ep = self._episode
         try:
             scenario = adapter.scenario()
@@ -528,7 +540,7 @@ class ExpertPolicy:
         if plan is None:  # no margin asked for, or none to be had: the settings' margin
             plan = self._plan_with_fallbacks(scenario, why, None)
         if plan is None:
-            if why != "correct":
+            if why != "correct" and give_up:
                 self._give_up(ep.plans[-1].reason if ep.plans else "no plan")
             return False
         try:
@@ -577,14 +589,15 @@ class ExpertPolicy:
 
     def _plan_with_margin(self, scenario: Scenario, why: str, margin: float,
                           tried: list[float]) -> Plan | None:
-        """A converged plan with the planner's margin ``margin`` (m), else half of it (one
-        planning attempt each; margins within ``margin_step_m`` of one in ``tried`` are
-        not tried again, and each one tried is added), or ``None``. Remembers the margin
-        that worked (``margin_m``) and lowers the episode's ceiling to those that failed."""
+        """A converged plan with the planner's margin ``margin`` (m), else a half or a
+        quarter of it (one planning attempt each; margins within ``margin_step_m`` of one
+        in ``tried`` are not tried again, and each one tried is added), or ``None``.
+        Remembers the margin that worked (``margin_m``) and lowers the episode's ceiling
+        to those that failed."""
         ep = self._episode
         step = self.settings.margin.margin_step_m
         floor = self.planner_settings.margin + step
-        for attempt in (margin, 0.5 * margin):
+        for attempt in (margin, 0.5 * margin, 0.25 * margin):
             if attempt < floor or attempt >= ep.margin_ceiling_m \
                     or any(abs(attempt - t) < step for t in tried):
                 continue
