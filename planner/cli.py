@@ -19,6 +19,7 @@ from tqdm import tqdm
 from park_env.scenario import Scenario, ScenarioError
 from park_env.scenario_io import load_scenario
 from park_env.scenes import SCENES, make_scene
+from planner.model import MODEL_CHOICES
 from planner.planner import Planner
 from planner.result import Plan
 from planner.settings import PlannerSettings
@@ -104,11 +105,20 @@ def _unique_names(specs: list[str]) -> list[str]:
     return names
 
 
+def _limits_text(plan: Plan) -> str:
+    """The limit check in a few words: ``within limits`` or what is exceeded."""
+    if plan.limits is None:
+        return "limits not checked"
+    if plan.limits.ok:
+        return "within the vehicle's limits"
+    return "exceeds " + ", ".join(plan.limits.violations)
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
         settings = PlannerSettings(init=args.init, backend=args.backend, solver=args.solver,
                                    sections=args.sections, nodes_per_section=args.nodes,
-                                   time_budget_s=args.time_budget)
+                                   time_budget_s=args.time_budget, model=args.model)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -143,9 +153,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if failed:
             print(f"error: {failed}", file=sys.stderr)
             return 2
-        print(f"{plan.scenario_name}: {plan.status} ({plan.reason}); {len(plan.iterations)} "
-              f"iterations, {plan.timings.total_s * 1e3:.0f} ms, {plan.path_length_m:.2f} m, "
-              f"{plan.cusps} cusps -> {out}")
+        print(f"{plan.scenario_name}: {plan.status} ({plan.reason}); {plan.model or '-'} "
+              f"model, {len(plan.iterations)} iterations, {plan.timings.total_s * 1e3:.0f} ms, "
+              f"{plan.path_length_m:.2f} m, {plan.cusps} cusps, {_limits_text(plan)} -> {out}")
         return 0 if plan.converged else 1
 
     try:
@@ -166,7 +176,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                         "iterations": len(plan.iterations),
                         "planning_time_s": plan.timings.total_s,
                         "path_length_m": length if math.isfinite(length) else None,
-                        "cusps": plan.cusps})
+                        "cusps": plan.cusps, "model": plan.model,
+                        "limits_ok": plan.limits.ok if plan.limits is not None else None})
     path = out / "summary.json"
     failed = _failure(path, _write_atomic, path, json.dumps(summary, indent=2))
     ok = sum(s["status"] == "converged" for s in summary)
@@ -175,6 +186,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(f"error: {failed}", file=sys.stderr)
         return 2
     return 0 if ok == len(summary) else 1
+
+
+def _bench(args: argparse.Namespace) -> int:
+    if args.suite == "planner":
+        from planner import planner_bench
+
+        args.out = args.out or "out/bench"
+        return planner_bench.main(args)
+    from planner import tpcap_bench
+
+    return tpcap_bench.main(args)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -199,6 +221,11 @@ def main(argv: list[str] | None = None) -> int:
                    "cvxpy: the cvxpy specification (compiles per problem shape)")
     p.add_argument("--solver", choices=("clarabel", "qoco", "ecos"), default=defaults.solver,
                    help="conic solver of the subproblems")
+    p.add_argument("--model", choices=MODEL_CHOICES, default=defaults.model,
+                   help="car model: kinematic (speed and curvature as controls), "
+                   "rate_limited (acceleration and steering rate as controls, within the "
+                   "vehicle's limits), auto (rate_limited when the vehicle has a "
+                   "max_steer_rate)")
     p.add_argument("--sections", type=int, default=defaults.sections,
                    help="curve sections (cusps happen where they join)")
     p.add_argument("--nodes", type=int, default=defaults.nodes_per_section,
@@ -215,10 +242,19 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("outdir", help="folder for the PNG figures")
     f.set_defaults(func=lambda a: __import__("planner.figures", fromlist=["main"]).main(a))
 
-    b = sub.add_parser("bench", help="timing and quality table over seeded scenes",
-                       formatter_class=formatter)
+    b = sub.add_parser("bench", help="timing and quality table over seeded scenes, or "
+                       "against OMPL on TPCAP cases or lots (--suite)", formatter_class=formatter)
+    b.add_argument("--suite", choices=("planner", "tpcap", "lot"), default="planner",
+                   help="planner: this planner's suites of seeded scenes (--suites); tpcap: "
+                   "the TPCAP cases of --tpcap DIR, and lot: --seeds lot scenes, each planned "
+                   "cold in a fresh process beside OMPL RRT-Connect and BIT* (needs ompl)")
+    b.add_argument("--tpcap", metavar="DIR", help="folder of TPCAP CaseN.csv (--suite tpcap)")
+    b.add_argument("--figures", metavar="DIR", help="one PNG per case (--suite tpcap "
+                   "default: docs/figures/tpcap; --suite lot: none)")
+    b.add_argument("--peer-seed", type=int, default=1, help="OMPL's random seed (>= 1)")
     b.add_argument("--seeds", type=int, default=200, help="seeded scenes per suite")
-    b.add_argument("--out", default="out/bench", help="folder for bench.md and bench.json")
+    b.add_argument("--out", help="folder for bench.md and bench.json (default: out/bench; "
+                   "tpcap: benchmarks/results/tpcap_bench; lot: benchmarks/results/lot_bench)")
     b.add_argument("--quick", action="store_true", help="10 seeds per suite (CI smoke)")
     b.add_argument("--workers", type=int, default=0, help="processes (0 = all cores)")
     b.add_argument("--suites", nargs="*", help="only these suites (default: all)")
@@ -230,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"),
                    help="instead of running: list the cases whose status or path length "
                    "differ between two bench.json files")
-    b.set_defaults(func=lambda a: __import__("planner.planner_bench", fromlist=["main"]).main(a))
+    b.set_defaults(func=_bench)
 
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,

@@ -12,6 +12,7 @@ Backend = Literal["direct", "cvxpy"]
 Solver = Literal["clarabel", "qoco", "ecos"]
 TrustNorm = Literal["l1", "inf"]
 ObstacleForm = Literal["keepout", "paper_trigger"]
+ModelChoice = Literal["auto", "kinematic", "rate_limited"]
 
 
 #: Most sections and nodes per section a plan may have: far beyond any manoeuvre (a
@@ -81,6 +82,12 @@ class PlannerSettings:
         nodes_per_section: discretisation nodes in each section (K), at least.
         node_spacing_m: for the whole-car model, sections get more nodes (up to 24) so
             that nodes of the first guess lie at most this far apart (m).
+        tight_node_spacing_m, tight_clearance_m, tight_max_nodes: ... and at most
+            ``tight_node_spacing_m`` apart when the guess passes closer than
+            ``tight_clearance_m`` to an obstacle (m), unless that makes more than
+            ``tight_max_nodes`` nodes in all. Each interval's body must keep to one side
+            of a line at both its ends, which is conservative for a car turning between
+            distant nodes in a tight gap.
         init: ``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"``
             (warm start on a route that also fixes each section's driving direction: the
             shortest clear Reeds-Shepp word, else the global search's route).
@@ -99,6 +106,11 @@ class PlannerSettings:
             region keeps from binding (exact: the optimum is the same; fewer rows).
         obstacle_form: ``"keepout"`` (compound-trigger keep-out zones of any polygon) or
             ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only).
+        model: the car model (:mod:`planner.model`): ``"kinematic"`` (speed and
+            curvature as controls, no acceleration or steering-rate limit),
+            ``"rate_limited"`` (speed and steering as states, acceleration and steering
+            rate as bounded controls), or ``"auto"``: rate-limited whenever the vehicle
+            has a ``max_steer_rate``, except with the paper's trigger.
         weights: cost weights; trust_region: the radius schedule.
         max_iterations: SCvx iterations per attempt (no converged plan of the 200-seed
             bench needed more than 21; an attempt still going at 30 is crawling in a
@@ -133,6 +145,9 @@ class PlannerSettings:
     max_sections: int = 5
     nodes_per_section: int = 12
     node_spacing_m: float = 0.5
+    tight_node_spacing_m: float = 0.25
+    tight_clearance_m: float = 0.15
+    tight_max_nodes: int = 400
     init: Init = "rs"
     search: SearchSettings = field(default_factory=SearchSettings)
     search_levels: int = 2
@@ -142,6 +157,7 @@ class PlannerSettings:
     trust_norm: TrustNorm = "l1"
     prune_rows: bool = True
     obstacle_form: ObstacleForm = "keepout"
+    model: ModelChoice = "auto"
     weights: CostWeights = field(default_factory=CostWeights)
     trust_region: TrustRegion = field(default_factory=TrustRegion)
     max_iterations: int = 30
@@ -177,7 +193,8 @@ class PlannerSettings:
             raise ValueError(f"init must be 'linear' or 'rs', got {self.init!r}")
         for name, allowed in (("backend", ("direct", "cvxpy")),
                               ("solver", ("clarabel", "qoco", "ecos")),
-                              ("trust_norm", ("l1", "inf"))):
+                              ("trust_norm", ("l1", "inf")),
+                              ("model", ("auto", "kinematic", "rate_limited"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if not self.time_budget_s > 0:  # also refuses NaN

@@ -5,9 +5,11 @@ Around a reference ``(X, U, sigma)`` the subproblem is the SOCP
     minimise    w_d sum(sigma) + w_nu ||nu||_1 + w_j sum_sections ||dU||_2
                 + w_l sum ||dP||_2 + w_b sum(buffer)
     subject to  x_{k+1} = A x_k + Bm u_k + Bp u_{k+1} + S sigma + z + nu   (FOH dynamics)
-                start and goal poses, rest at both ends, continuity at joins,
+                start and goal poses, rest at both ends (and at the start), continuity
+                at joins,
                 box bounds on states, controls and durations,
                 G [pose_a, pose_b] + buffer >= e                            (path rows)
+                lo <= x_i -+ c (u_j,a - u_j,b) <= hi   (bounds between nodes, BoundRows)
                 ||step of each node|| <= trust radius                        (l1 or l-inf)
 
 in scaled variables ``x = Dx x_hat + Cx`` (the car model chooses the scales).
@@ -39,6 +41,42 @@ class SubproblemError(RuntimeError):
     """The convex solver failed or returned no usable point."""
 
 
+#: The rows of :class:`BoundRows` use the reference's interval durations times this: above
+#: 1, so that they still suffice when the step lengthens the sections a little.
+BETWEEN_NODES_FACTOR = 1.1
+
+
+@dataclass(frozen=True)
+class BoundRows:
+    """Rows that keep a state within its bounds between nodes, where its rate (a control,
+    first-order hold) changes within the interval: for every interval m from node a to
+    node b, ``gx[m, r] * x[n, state[r]] + ga[m, r] * u[a, control[r]] + gb[m, r] *
+    u[b, control[r]] >= e[m, r]``, with n = b where ``at_end[r]`` and n = a otherwise.
+
+    Over an interval of ``dt`` the state is a quadratic of time; where its rate falls
+    (``u_a > u_b``) it rises above the chord between its two node values by at most
+    ``dt (u_a - u_b) / 8``, so ``x_n + c (u_a - u_b) <= hi`` at both nodes with
+    ``c >= dt / 8`` keeps it below ``hi`` all along (and likewise above ``lo`` where the
+    rate rises): four rows per interval and pair. A rate that does not change costs
+    nothing; ``c`` is taken from the reference's section durations
+    (:data:`BETWEEN_NODES_FACTOR`).
+
+    Attributes: state, control (R,) column indices, at_end (R,) bool; gx, ga, gb, e (M, R).
+    """
+
+    state: np.ndarray
+    control: np.ndarray
+    at_end: np.ndarray
+    gx: np.ndarray
+    ga: np.ndarray
+    gb: np.ndarray
+    e: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return len(self.state)
+
+
 @dataclass(frozen=True)
 class ConvexSubproblem:
     """One subproblem in scaled variables (hat quantities; see the module docstring).
@@ -47,7 +85,9 @@ class ConvexSubproblem:
         layout: sections and nodes; n_x, n_u: state and control sizes.
         A, Bm, Bp, S, z: the scaled FOH model of every interval (M, n_x, ...).
         start, goal: scaled start and goal poses (3,).
-        rest: ``("x" | "u", index)`` entries that are zero at the first and last node.
+        rest: ``("x" | "u", index)`` entries that are zero at the first and last node;
+            rest_at_start: entries that are zero at the first node only.
+        bound_rows: scaled rows keeping states within bounds between nodes.
         join_controls: control indices continuous at joins (states always are).
         x_lo, x_hi (N, n_x), u_lo, u_hi (N, n_u), sigma_lo, sigma_hi (S,): scaled box
             bounds, ``inf`` where unconstrained.
@@ -72,11 +112,13 @@ class ConvexSubproblem:
     start: np.ndarray
     goal: np.ndarray
     rest: tuple[tuple[str, int], ...]
+    rest_at_start: tuple[tuple[str, int], ...]
     join_controls: tuple[int, ...]
     x_lo: np.ndarray
     x_hi: np.ndarray
     u_lo: np.ndarray
     u_hi: np.ndarray
+    bound_rows: BoundRows
     sigma_lo: np.ndarray
     sigma_hi: np.ndarray
     G: np.ndarray
@@ -194,11 +236,12 @@ class SubproblemSetup:
             Bp=disc.Bp * Du[None, None, :] / Dx[None, :, None],
             S=disc.S * sc.Ds / Dx, z=z,
             start=(self.start - Cx[POSE]) / Dx[POSE], goal=(self.goal - Cx[POSE]) / Dx[POSE],
-            rest=model.rest,
+            rest=model.rest, rest_at_start=model.rest_at_start,
             join_controls=tuple(model.join_controls)
             + (tuple(model.steer_join_controls) if self.steer_continuous else ()),
             x_lo=sc.scale_x(bounds.x_lo), x_hi=sc.scale_x(bounds.x_hi),
             u_lo=sc.scale_u(bounds.u_lo), u_hi=sc.scale_u(bounds.u_hi),
+            bound_rows=self._scaled(self.bound_rows(sigma)),
             sigma_lo=np.full(S, self.sigma_bounds[0] / sc.Ds),
             sigma_hi=np.full(S, self.sigma_bounds[1] / sc.Ds),
             G=rows.G * pose_D, e=rows.e - rows.G @ pose_C,
@@ -209,6 +252,67 @@ class SubproblemSetup:
                                 w.length * float(Dx[0]), w.buffer),
             prune=self.prune,
         )
+
+    def _reach(self, sigma: np.ndarray) -> np.ndarray:
+        """``c`` of :class:`BoundRows` for every interval (s)."""
+        dt = sigma[self.layout.interval_section] / (self.layout.nodes_per_section - 1)
+        return BETWEEN_NODES_FACTOR * dt / 8
+
+    def _held_pairs(self) -> list[tuple[int, int]]:
+        return [(i, j) for i, j in self.model.held_between_nodes
+                if np.all(np.isfinite(self.bounds.x_lo[:, i]))
+                and np.all(np.isfinite(self.bounds.x_hi[:, i]))]
+
+    def bound_rows(self, sigma: np.ndarray) -> BoundRows:
+        """The rows of :class:`BoundRows` (physical units) for the model's
+        ``held_between_nodes`` pairs, with the section durations ``sigma`` (s)."""
+        a, b = self.layout.interval_start, self.layout.interval_end
+        c = self._reach(sigma)
+        rows: list[tuple[int, int, bool, float, np.ndarray, np.ndarray]] = []
+        for i, j in self._held_pairs():
+            lo, hi = self.bounds.x_lo[:, i], self.bounds.x_hi[:, i]
+            for at_end in (False, True):
+                node = b if at_end else a
+                # below hi where the rate falls, above lo where it rises
+                rows.append((i, j, at_end, -1.0, -hi[node], -c))
+                rows.append((i, j, at_end, 1.0, lo[node], c))
+        M = self.layout.intervals
+        if not rows:
+            empty = np.zeros((M, 0))
+            return BoundRows(np.zeros(0, int), np.zeros(0, int), np.zeros(0, bool), empty,
+                             empty, empty, empty)
+        state, control, at_end, sign, e, ga = zip(*rows, strict=True)
+        return BoundRows(np.array(state), np.array(control), np.array(at_end),
+                         np.tile(np.array(sign), (M, 1)), np.stack(ga, 1),
+                         -np.stack(ga, 1), np.stack(e, 1))
+
+    def _scaled(self, rows: BoundRows) -> BoundRows:
+        sc = self.scaling
+        s, c = rows.state, rows.control
+        return BoundRows(s, c, rows.at_end, rows.gx * sc.Dx[s], rows.ga * sc.Du[c],
+                         rows.gb * sc.Du[c],
+                         rows.e - rows.gx * sc.Cx[s] - (rows.ga + rows.gb) * sc.Cu[c])
+
+    def clip(self, X: np.ndarray, U: np.ndarray,
+             sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A guess moved inside the box bounds and the :class:`BoundRows` (a reference
+        outside them cannot be converged to): where a held state is too near its bound
+        for the change of its rate over an interval, the change is cut (the rates meet
+        half way; the states stay, so joins and rests still hold)."""
+        X, U = self.bounds.clip(X, U)
+        c = self._reach(sigma)
+        a, b = self.layout.interval_start, self.layout.interval_end
+        for i, j in self._held_pairs():
+            lo, hi = self.bounds.x_lo[:, i], self.bounds.x_hi[:, i]
+            room = np.minimum(hi - X[:, i], X[:, i] - lo)  # (N,) m, rad, ...
+            for m in np.tile(np.arange(len(a)), 2):  # two sweeps: a cut moves the neighbours
+                allowed = min(room[a[m]], room[b[m]]) / c[m]
+                change = U[a[m], j] - U[b[m], j]
+                if abs(change) > allowed:
+                    middle = (U[a[m], j] + U[b[m], j]) / 2
+                    half = np.copysign(allowed / 2, change)
+                    U[a[m], j], U[b[m], j] = middle + half, middle - half
+        return X, U
 
     def unscaled(self, point: ScaledPoint) -> SubproblemSolution:
         """The solver's point in physical units, with the penalties taken off its cost."""

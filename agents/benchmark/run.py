@@ -34,14 +34,16 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import logging
 import math
 import multiprocessing as mp
+import os
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Generator, Sequence
+from collections.abc import Generator, Iterable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -60,9 +62,11 @@ from agents.common.envs import rollout_config
 from agents.common.extras import MissingExtraError, require
 from agents.common.observations import Observation, policy_observation
 from agents.common.processes import results_as_completed
-from agents.evaluation.rollout import EpisodeResult, finite_mean, run_episode
+from agents.evaluation.rollout import EpisodeResult, run_episode
+from agents.evaluation.summary import summarise
 from agents.expert.adapters import make_adapter
 from agents.policies.sb3 import resolve_policy_path
+from park_env.checks import check_count
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +85,8 @@ SUMMARY_COLUMNS = (
     "path_length_m", "cusps", "time_to_success_s", "time_to_park_s", "policy_ms_per_step",
     "train_env_steps", "expert_episodes", "expert_labels", "note",
 )
-EPISODE_COLUMNS = ("scene", "method", *(f.name for f in fields(EpisodeResult)))
+EPISODE_FIELDS = tuple(f.name for f in fields(EpisodeResult))
+EPISODE_COLUMNS = ("scene", "method", *EPISODE_FIELDS)
 
 
 class BenchmarkError(RuntimeError):
@@ -163,24 +168,27 @@ def check_requirements(settings: BenchmarkSettings) -> None:
 
 
 # --------------------------------------------------------------------------- tables
+def episode_result(row: dict[str, Any]) -> EpisodeResult:
+    """The :class:`EpisodeResult` of an ``episodes.csv`` row (its ``scene`` and ``method``
+    left out)."""
+    return EpisodeResult(**{name: row[name] for name in EPISODE_FIELDS})
+
+
 def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]],
                    model: Path | None) -> dict[str, Any]:
-    """One table row from the episode rows of a scene and method."""
-    n = len(episodes)
-    ok = [e for e in episodes if e["success"]]
-    parked = [e for e in episodes if e["parked"]]
-    steps = sum(int(e["steps"]) for e in episodes)
+    """One table row from the episode rows of a scene and method: the
+    :func:`~agents.evaluation.summary.summarise` of the episodes (path length, cusps and
+    time to success over the successful ones) and the model's training record."""
+    summary = summarise([episode_result(e) for e in episodes])
     row: dict[str, Any] = {
-        "scene": scene.name, "method": method, "episodes": n,
-        "success_rate": sum(bool(e["success"]) for e in episodes) / n,
-        "parked_rate": len(parked) / n,
-        "crash_rate": sum(bool(e["crashed"]) for e in episodes) / n,
-        "path_length_m": finite_mean(float(e["path_length_m"]) for e in ok),
-        "cusps": finite_mean(float(e["cusps"]) for e in ok),
-        "time_to_success_s": finite_mean(float(e["time_to_success_s"]) for e in ok),
-        "time_to_park_s": finite_mean(float(e["time_to_park_s"]) for e in parked),
-        "policy_ms_per_step": 1e3 * sum(float(e["policy_time_s"]) for e in episodes)
-        / max(steps, 1),
+        "scene": scene.name, "method": method, "episodes": summary.episodes,
+        "success_rate": summary.success_rate, "parked_rate": summary.parked_rate,
+        "crash_rate": summary.crash_rate,
+        "path_length_m": summary.mean_success_path_length_m,
+        "cusps": summary.mean_success_cusps,
+        "time_to_success_s": summary.mean_time_to_success_s,
+        "time_to_park_s": summary.mean_time_to_park_s,
+        "policy_ms_per_step": summary.policy_ms_per_step,
         "train_env_steps": 0, "expert_episodes": 0, "expert_labels": 0, "note": "",
     }
     if model is not None:
@@ -258,11 +266,9 @@ class Output:
         self.episodes: list[dict[str, Any]] = []
         self.traces: dict[str, Any] = {}
         if self.episodes_csv.exists():
-            with self.episodes_csv.open(newline="") as f:
-                self.episodes = [_parse_episode(r) for r in csv.DictReader(f)]
+            self.episodes = read_episodes(self.episodes_csv)
         else:
-            with self.episodes_csv.open("w", newline="") as f:
-                csv.writer(f).writerow(EPISODE_COLUMNS)
+            _write_atomic(self.episodes_csv, _csv_text([EPISODE_COLUMNS]))
         if self.traces_json.exists():
             self.traces = json.loads(self.traces_json.read_text())
 
@@ -273,9 +279,10 @@ class Output:
     def add(self, result: TaskResult) -> None:
         rows = [{"scene": result.task.scene.name, "method": result.task.method, **asdict(e)}
                 for e in result.episodes]
-        with self.episodes_csv.open("a", newline="") as f:
-            writer = csv.DictWriter(f, EPISODE_COLUMNS)
-            writer.writerows(rows)
+        with self.episodes_csv.open("a", newline="") as f:  # whole rows, on disk now
+            f.write(_csv_text([[row[k] for k in EPISODE_COLUMNS] for row in rows]))
+            f.flush()
+            os.fsync(f.fileno())
         self.episodes += rows
         if result.traces:
             key = f"{result.task.scene.name}/{result.task.method}"
@@ -285,11 +292,61 @@ class Output:
             tmp.replace(self.traces_json)
 
     def write_tables(self, rows: Sequence[dict[str, Any]], header: str) -> None:
-        with (self.out / "results.csv").open("w", newline="") as f:
-            writer = csv.DictWriter(f, SUMMARY_COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
-        (self.out / "results.md").write_text(header + "\n\n" + markdown_table(rows))
+        _write_atomic(self.out / "results.csv", _csv_text(
+            [SUMMARY_COLUMNS, *([row[k] for k in SUMMARY_COLUMNS] for row in rows)]))
+        _write_atomic(self.out / "results.md", header + "\n\n" + markdown_table(rows))
+
+
+def _csv_text(rows: Iterable[Sequence[Any]]) -> str:
+    """``rows`` as CSV text (the csv module's dialect: quoted as needed, CRLF ends)."""
+    buffer = io.StringIO()
+    csv.writer(buffer).writerows(rows)
+    return buffer.getvalue()
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` all at once (a temporary file, fsync, rename)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    tmp.replace(path)
+
+
+def read_episodes(path: Path) -> list[dict[str, Any]]:
+    """The episode rows of an ``episodes.csv``.
+
+    A torn last row (a run killed while writing it: no line end, or too few fields) is
+    dropped with a warning, and the file rewritten without it, so that its episode runs
+    again and later rows start on a line of their own; a torn header is written again.
+
+    Raises:
+        BenchmarkError: the file is not an episodes.csv of this version, or a row
+            before the last is malformed.
+    """
+    with path.open(newline="") as f:
+        text = f.read()
+    records = list(csv.reader(io.StringIO(text)))
+    torn = bool(text) and not text.endswith("\n")
+    header, rows = (records[0], records[1:]) if records else ([], [])
+    if rows and (torn or len(rows[-1]) != len(EPISODE_COLUMNS)):
+        log.warning("%s: dropped its torn last row (a run was stopped while writing it): "
+                    "%.60r; that episode runs again", path, text.splitlines()[-1])
+        rows = rows[:-1]
+        torn = True
+    elif header != list(EPISODE_COLUMNS) and (torn or not header):  # killed while writing it
+        header, torn = list(EPISODE_COLUMNS), True
+    if header != list(EPISODE_COLUMNS):
+        raise BenchmarkError(f"{path} is not an episodes.csv of this version (columns "
+                             f"{header[:4]}...); pass --overwrite to start again")
+    for line, row in enumerate(rows, start=2):
+        if len(row) != len(EPISODE_COLUMNS):
+            raise BenchmarkError(f"{path}: row {line} has {len(row)} fields, not "
+                                 f"{len(EPISODE_COLUMNS)}; pass --overwrite to start again")
+    if torn:
+        _write_atomic(path, _csv_text([EPISODE_COLUMNS, *rows]))
+    return [_parse_episode(dict(zip(EPISODE_COLUMNS, row, strict=True))) for row in rows]
 
 
 _BOOL = {"True": True, "False": False}
@@ -334,10 +391,8 @@ class BenchmarkSettings:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        if self.episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
-        if self.workers < 1:
-            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        check_count(self, ("episodes", "workers"))
+        check_count(self, ("traces",), minimum=0)
         unknown = [s for s in self.scenes if s not in SCENE_BY_NAME]
         if unknown:
             raise ValueError(f"unknown scene(s) {', '.join(unknown)}; choose from "
@@ -501,6 +556,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-plots", action="store_true", help="write the tables only")
     add_logging_flags(parser, "ERROR")
     args = parse_command_line(parser, argv)
+    if logging.getLogger().getEffectiveLevel() > logging.WARNING:
+        # the benchmark's own warnings are about the user's files (a torn row dropped):
+        # shown even at the default level, which quiets the libraries' warnings
+        logging.getLogger("agents.benchmark").setLevel(logging.WARNING)
     episodes = args.episodes or (QUICK_EPISODES if args.quick else DEFAULT_EPISODES)
     try:
         settings = BenchmarkSettings(

@@ -42,19 +42,24 @@ class Scene:
 #: Why the lidar learners do not run on the paper's scenes.
 _NO_LIDAR_POLICY = ("not in the default run: no lidar policy is trained for the paper's "
                     "scenes (the targets are parking-v0, Bay-v0 and Parallel-v0)")
+#: Why the lidar learners do not run on a target scene yet.
+_LIDAR_NOT_COMMITTED = ("not in the default run: no lidar policy for this scene is committed "
+                        "in benchmarks/baselines yet")
+_NO_LIDAR_RUN = {"bc_lidar": _LIDAR_NOT_COMMITTED, "dagger": _LIDAR_NOT_COMMITTED}
 
 
 SCENES = (
-    Scene("parking", "parking-v0 (walls)", "parking-v0"),
+    Scene("parking", "parking-v0 (walls)", "parking-v0", skipped=_NO_LIDAR_RUN),
     Scene("parking_cars", "parking-v0, 10 parked cars", "parking-v0", {"vehicles_count": 10},
-          bc_run="parking"),
+          bc_run="parking", skipped=_NO_LIDAR_RUN),
     Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0",
           skipped={"bc_lidar": _NO_LIDAR_POLICY, "dagger": _NO_LIDAR_POLICY}),
     Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0",
           skipped={"bc_lidar": _NO_LIDAR_POLICY, "dagger": _NO_LIDAR_POLICY}),
-    Scene("bay", "bay between cars", "ParkEnv/Bay-v0"),
+    Scene("bay", "bay between cars", "ParkEnv/Bay-v0", skipped=_NO_LIDAR_RUN),
     Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0",
-          skipped={"scvx_linear": "not in the default run: from a straight line through the "
+          skipped={**_NO_LIDAR_RUN,
+                   "scvx_linear": "not in the default run: from a straight line through the "
                                   "parked cars the expert plans 1-33 s an episode (16 s mean "
                                   "over 50 measured episodes)"}),
 )

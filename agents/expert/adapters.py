@@ -34,7 +34,7 @@ import shapely
 from agents.expert.tracking import VehicleState
 from park_env.checks import is_real
 from park_env.goal import STRICT_PARKING, ParkingTolerance, is_parked
-from park_env.kinematics import body_to_world, wrap_angle
+from park_env.kinematics import along_heading, body_to_world, wrap_angle
 from park_env.scenario import Pose, Scenario
 from park_env.vehicle import HIGHWAY_CAR, Vehicle
 
@@ -144,6 +144,12 @@ class EnvAdapter(ABC):
         :class:`~agents.expert.tracking.TrackingController`); 0 for exact integration."""
         return 0.0
 
+    @property
+    def steer_rate(self) -> float | None:
+        """The rate (rad/s) at which the env turns the wheels towards the commanded angle,
+        or ``None`` where it sets them at once."""
+        return None
+
     def is_parked(self) -> bool:
         """The strict parking test (0.1 m, 3 deg, stopped) on the current state."""
         return strict_parking(self.state(), self.goal())
@@ -169,6 +175,11 @@ class ParkEnvAdapter(EnvAdapter):
     @property
     def vehicle(self) -> Vehicle:
         return self.unwrapped.vehicle
+
+    @property
+    def steer_rate(self) -> float | None:
+        u = self.unwrapped
+        return u.vehicle.max_steer_rate if u.config.steer_rate_limited else None
 
     def state(self) -> VehicleState:
         u = self.unwrapped
@@ -283,8 +294,7 @@ class HighwayEnvAdapter(EnvAdapter):
         return 0.5 * float(self.unwrapped.vehicle.LENGTH)
 
     def _to_rear(self, x: float, y: float, heading: float) -> Pose:
-        offset = self._half_length
-        return (x - offset * math.cos(heading), y - offset * math.sin(heading), heading)
+        return (*along_heading(x, y, heading, -self._half_length), heading)
 
     # ------------------------------------------------------------------ adapter API
     @property

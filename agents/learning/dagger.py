@@ -89,6 +89,7 @@ from agents.common.provenance import git_commit, machine_info, package_versions,
 from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, LabelSettings
 from agents.expert.policy import ExpertSettings
 from agents.expert.tracking import TrackerSettings
+from agents.learning.flags import TRAINING_FLAGS
 from agents.learning.train_bc import FitSettings, fit_policy, load_transitions
 from agents.policies.sb3 import ALGOS, PolicyLoadError
 from planner import PlannerSettings
@@ -736,6 +737,18 @@ def format_results(result: DaggerResult) -> str:
     return "\n".join(lines)
 
 
+#: Options that set a field of each round's :class:`~agents.learning.train_bc.FitSettings`
+#: (``--fit-seed`` is its own option: ``--seed`` seeds the rollouts).
+FIT_FLAGS = (
+    *TRAINING_FLAGS,
+    cli.FieldFlag("--epochs", "epochs", int, "passes over the aggregated labels per round"),
+    cli.FieldFlag("--gradient-steps", "gradient_steps", int,
+                  "minibatches per round's fit instead of --epochs (rounded up to whole "
+                  "epochs; None: --epochs)"),
+    cli.FieldFlag("--algo", "algo", str, "SB3 class of the policy", choices=ALGOS),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
     d = DaggerSettings(env_id="", out=Path("."))
@@ -766,23 +779,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lateral distance from the expert's plan (m) beyond which it replans")
     p.add_argument("--tube-deg", type=float, default=math.degrees(lab.tube_rad),
                    help="heading error (deg) beyond which it replans")
-    p.add_argument("--epochs", type=cli.positive_int, default=f.epochs,
-                   help="passes over the aggregated labels per round")
-    p.add_argument("--gradient-steps", type=cli.positive_int, default=f.gradient_steps,
-                   help="minibatches per round's fit instead of --epochs (rounded up to "
-                        "whole epochs)")
-    p.add_argument("--algo", choices=ALGOS, default=f.algo, help="SB3 class of the policy")
-    p.add_argument("--net", type=cli.parse_net, default=",".join(map(str, f.net_arch)),
-                   help="hidden widths")
-    p.add_argument("--batch", type=cli.positive_int, default=f.batch_size,
-                   help="transitions per gradient step")
-    p.add_argument("--lr", type=float, default=f.learning_rate, help="Adam step size")
+    cli.add_field_flags(p, FIT_FLAGS, FitSettings)
+    p.set_defaults(threads=f.threads)  # DAgger's own default: one core per process
     p.add_argument("--fit-seed", type=int, default=f.seed, help="seed of each round's fit")
     p.add_argument("--no-ego-goal", action="store_true",
                    help="feed the network the observation only (without it: also the goal "
                         "and velocity in the car's frame, computed in the network)")
-    p.add_argument("--threads", type=cli.positive_int, default=f.threads,
-                   help="torch CPU threads of the fit")
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
                    help="episodes each round's policy is evaluated on (0: none)")
     p.add_argument("--eval-seed", type=int, default=d.eval_seed,
@@ -804,10 +806,8 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         tracker=cli.json_object(args.tracker, "tracker"),
         expert=cli.json_object(args.expert, "expert"),
         label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg)),
-        fit=FitSettings(epochs=args.epochs, gradient_steps=args.gradient_steps,
-                        algo=args.algo, net_arch=args.net,
-                        batch_size=args.batch, learning_rate=args.lr, seed=args.fit_seed,
-                        ego_goal=not args.no_ego_goal, threads=args.threads),
+        fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
+                        **cli.field_values(args, FIT_FLAGS, FitSettings)),
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, workers=args.workers,
         progress=not args.quiet)
 

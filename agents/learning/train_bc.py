@@ -53,12 +53,25 @@ from gymnasium import spaces
 from tqdm import tqdm
 
 from agents.common import cli
+from agents.common.cli import FieldFlag
 from agents.common.envs import EnvIdError
 from agents.common.extras import MissingExtraError, require
 from agents.common.observations import OBSERVATIONS, Observation
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
-from agents.policies.sb3 import ALGOS, PolicyLoadError, make_offline_model, space_signature
-from park_env.checks import check_count
+from agents.learning.flags import TRAINING_FLAGS
+from agents.policies.sb3 import (
+    ALGOS,
+    PolicyLoadError,
+    layer_widths,
+    make_offline_model,
+    space_signature,
+)
+from park_env.checks import (
+    check_count,
+    check_non_negative,
+    check_optional_count,
+    check_positive,
+)
 
 if TYPE_CHECKING:
     from minari import MinariDataset
@@ -122,22 +135,15 @@ class FitSettings:
         return max(1, math.ceil(self.gradient_steps / batches))
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
         if self.ego_goal and not self.standardise:
             raise ValueError("ego_goal needs standardise")
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
-        if not self.net_arch or any(n < 1 for n in self.net_arch):
-            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
         check_count(self, ("epochs", "batch_size"))
-        if self.gradient_steps is not None:
-            check_count(self, ("gradient_steps",))
-        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
-            raise ValueError(f"learning_rate must be positive, got {self.learning_rate!r}")
-        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
-            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
-        if self.threads is not None and self.threads < 1:
-            raise ValueError(f"threads must be >= 1, got {self.threads}")
+        check_optional_count(self, ("gradient_steps", "threads"))
+        check_positive(self, ("learning_rate",))
+        check_non_negative(self, ("weight_decay",))
 
 
 @dataclass(frozen=True)
@@ -165,9 +171,9 @@ class BCSettings:
             dataset's own env, unchecked.
         config: env config for ``env_id`` (highway-env ``config`` / park_env keywords).
         observation: the observation option the dataset was recorded with
-            (:class:`agents.common.observations.Observation`; ``None``: the one its
-            metadata names, else ``"goal"``); written to ``run.json``, so evaluation
-            makes the same env.
+            (:class:`agents.common.observations.Observation` or its name; ``None``: the
+            one its metadata names, else ``"goal"``); written to ``run.json``, so
+            evaluation makes the same env.
         algo: SB3 class of the saved model (``"sac"`` or ``"tqc"``).
         net_arch: hidden layer widths of the actor (and of the untrained critics).
         batch_size: transitions per gradient step.
@@ -191,7 +197,7 @@ class BCSettings:
     episodes: int | None = None
     env_id: str | None = None
     config: dict[str, Any] = field(default_factory=dict)
-    observation: Observation | None = None
+    observation: Observation | str | None = None
     algo: str = "sac"
     net_arch: tuple[int, ...] = (256, 256)
     batch_size: int = 256
@@ -208,11 +214,11 @@ class BCSettings:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
-        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
+        object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
+        if isinstance(self.observation, str):
+            object.__setattr__(self, "observation", Observation.from_record(self.observation))
         self.fit  # noqa: B018 - checks the fitting fields
-        if self.episodes is not None and not (isinstance(self.episodes, int)
-                                              and self.episodes >= 1):
-            raise ValueError(f"episodes must be None or an int >= 1, got {self.episodes!r}")
+        check_optional_count(self, ("episodes",))
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
 
@@ -569,43 +575,39 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
                     train_losses=train_losses, val_losses=val_losses, wall_time_s=wall)
 
 
+#: Options that set a field of :class:`BCSettings`.
+BC_FLAGS = (
+    *TRAINING_FLAGS,
+    FieldFlag("--seed", "seed", int, "seed of torch, NumPy (shuffling) and the model"),
+    FieldFlag("--epochs", "epochs", int, "passes over the training transitions"),
+    FieldFlag("--episodes", "episodes", int,
+              "use only the first N episodes (None: all but the validation ones)"),
+    FieldFlag("--algo", "algo", str, "SB3 class of the saved model", choices=ALGOS),
+    FieldFlag("--weight-decay", "weight_decay", float, "Adam L2 penalty"),
+    FieldFlag("--val-fraction", "val_fraction", float,
+              "fraction of the episodes (the last ones) held out for validation"),
+    FieldFlag("--observation", "observation", str,
+              "observation option the dataset was recorded with (agents.common.observations; "
+              "None: the dataset's metadata says)", choices=OBSERVATIONS),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (see the module doc)."""
-    d = BCSettings(dataset_id="", out=Path("."))
     p = cli.command_parser("agents.train_bc", __doc__)
     p.add_argument("--dataset", required=True, default=argparse.SUPPRESS,
                    help="Minari dataset id (in MINARI_DATASETS_PATH)")
     p.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS,
                    help="output directory")
-    p.add_argument("--epochs", type=int, default=d.epochs,
-                   help="passes over the training transitions")
-    p.add_argument("--episodes", type=int,
-                   help="use only the first N episodes (None: all but the validation ones)")
     p.add_argument("--env", help="env id the policy is for, checked against the dataset "
                                  "(None: the dataset's env)")
     p.add_argument("--config", default="{}", help="JSON object: env config for --env")
-    p.add_argument("--observation", choices=OBSERVATIONS,
-                   help="observation option the dataset was recorded with "
-                        "(agents.common.observations; None: the dataset's metadata says)")
-    p.add_argument("--algo", choices=ALGOS, default=d.algo, help="SB3 class of the saved model")
-    p.add_argument("--net", type=cli.parse_net, default=",".join(map(str, d.net_arch)),
-                   help="hidden widths")
-    p.add_argument("--batch", type=int, default=d.batch_size,
-                   help="transitions per gradient step")
-    p.add_argument("--lr", type=float, default=d.learning_rate, help="Adam step size")
-    p.add_argument("--weight-decay", type=float, default=d.weight_decay,
-                   help="Adam L2 penalty")
-    p.add_argument("--val-fraction", type=float, default=d.val_fraction,
-                   help="fraction of the episodes (the last ones) held out for validation")
+    cli.add_field_flags(p, BC_FLAGS, BCSettings)
     p.add_argument("--no-standardise", action="store_true",
                    help="feed the raw observations (without it: standardised in the policy)")
     p.add_argument("--ego-goal", action="store_true",
                    help="also feed the goal and velocity in the car's frame (computed in "
                         "the network from the goal keys)")
-    p.add_argument("--seed", type=int, default=d.seed,
-                   help="seed of torch, NumPy (shuffling) and the model")
-    p.add_argument("--threads", type=int, help="torch CPU threads (None: torch's default)")
-    p.add_argument("--device", default=d.device, help="torch device")
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     cli.add_logging_flags(p, "INFO")
     return p
@@ -616,15 +618,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = cli.parse_command_line(parser, argv)
     try:
         settings = BCSettings(
-            dataset_id=args.dataset, out=args.out, epochs=args.epochs, episodes=args.episodes,
-            env_id=args.env, config=cli.json_object(args.config, "config"),
-            observation=Observation(args.observation) if args.observation else None,
-            algo=args.algo,
-            net_arch=args.net, batch_size=args.batch, learning_rate=args.lr,
-            weight_decay=args.weight_decay, val_fraction=args.val_fraction,
-            standardise=not args.no_standardise, ego_goal=args.ego_goal, seed=args.seed,
-            device=args.device, threads=args.threads, progress=not args.quiet,
-            overwrite=args.overwrite,
+            dataset_id=args.dataset, out=args.out, env_id=args.env,
+            config=cli.json_object(args.config, "config"),
+            standardise=not args.no_standardise, ego_goal=args.ego_goal,
+            progress=not args.quiet, overwrite=args.overwrite,
+            **cli.field_values(args, BC_FLAGS, BCSettings),
         )
     except ValueError as error:
         parser.error(str(error))
