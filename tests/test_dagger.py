@@ -216,3 +216,14 @@ def test_gradient_steps_set_the_epochs() -> None:
     assert FitSettings(epochs=7).epochs_for(10) == 7
     with pytest.raises(ValueError, match="gradient_steps"):
         FitSettings(gradient_steps=0)
+
+
+def test_lidar_range_sets_the_range_of_the_env_family() -> None:
+    from agents.learning.dagger import lidar_observation
+
+    assert lidar_observation("parking-v0", "lidar", 16, 15.0).highway_range_m == 15.0
+    bay = lidar_observation("ParkEnv/Bay-v0", "lidar", 16, 12.0)
+    assert bay.park_env_range_m == 12.0 and bay.beams == 16
+    assert lidar_observation("parking-v0", "lidar", 32, None) == Observation("lidar")
+    with pytest.raises(ValueError, match="highway_range_m"):
+        lidar_observation("parking-v0", "lidar", 32, -1.0)

@@ -83,7 +83,7 @@ from tqdm import tqdm
 from agents.common import cli
 from agents.common.envs import EnvIdError, check_env_config
 from agents.common.extras import MissingExtraError, require
-from agents.common.observations import OBSERVATIONS, Observation
+from agents.common.observations import OBSERVATIONS, Observation, is_park_env
 from agents.common.processes import results_as_completed
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, LabelSettings
@@ -762,6 +762,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what the learner observes (agents.common.observations)")
     p.add_argument("--beams", type=int, default=d.observation.beams,
                    help="beams of the lidar observation")
+    p.add_argument("--lidar-range", type=float,
+                   help="range of the lidar beams (m; None: park_env's 4 car lengths, "
+                        f"highway-env's {d.observation.highway_range_m:g} m)")
     p.add_argument("--rounds", type=cli.positive_int, default=d.rounds, help="rounds in all")
     p.add_argument("--episodes", type=cli.positive_int, default=d.episodes,
                    help="episodes per round")
@@ -795,11 +798,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def lidar_observation(env_id: str, name: str, beams: int, range_m: float | None
+                      ) -> Observation:
+    """The observation option ``name`` with ``beams`` beams of ``range_m`` (m; ``None``:
+    the option's default) for ``env_id``'s family."""
+    if range_m is None:
+        return Observation(name, beams=beams)
+    if is_park_env(env_id):
+        return Observation(name, beams=beams, park_env_range_m=range_m)
+    return Observation(name, beams=beams, highway_range_m=range_m)
+
+
 def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
     """:class:`DaggerSettings` from parsed arguments (ValueError on a bad value)."""
     return DaggerSettings(
         env_id=args.env, out=args.out, config=cli.json_object(args.config, "config"),
-        observation=Observation(args.observation, beams=args.beams), rounds=args.rounds,
+        observation=lidar_observation(args.env, args.observation, args.beams,
+                                      args.lidar_range),
+        rounds=args.rounds,
         episodes=args.episodes, seed=args.seed, beta=BetaSchedule(args.beta_decay),
         label_budget=args.label_budget, max_steps=args.max_steps or None,
         planner=cli.json_object(args.planner, "planner"),
