@@ -241,3 +241,21 @@ def test_collect_records_the_perturbations_in_the_dataset_metadata(tmp_path, mon
                  "--workers", "1", "--quiet", "--wheelbase-error", "0.05"]) == 2
     err = capsys.readouterr().err
     assert "wheelbase-error is not supported" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("env_id", [BAY, "parking-v0"])
+def test_perturbations_wrap_the_lidar_observation(env_id: str) -> None:
+    from agents.common.observations import GEAR_KEY, RANGES_KEY, Observation
+
+    p = Perturbations(obs_noise=0.01, obs_delay=1)
+    clean = make_perturbed_env(env_id, {}, None, Observation("lidar", beams=8))
+    noisy = make_perturbed_env(env_id, {}, p, Observation("lidar", beams=8))
+    try:
+        a, _ = clean.reset(seed=3)
+        b, _ = noisy.reset(seed=3)
+        assert set(b) == set(a) >= {RANGES_KEY, GEAR_KEY, "observation"}
+        assert np.array_equal(a[RANGES_KEY], b[RANGES_KEY])  # the beams are measured clean
+        assert not np.array_equal(a["observation"], b["observation"])
+    finally:
+        clean.close()
+        noisy.close()

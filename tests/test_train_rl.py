@@ -136,6 +136,24 @@ def test_highway_parking_smoke_run(tmp_path) -> None:
     assert policy(obs).shape == (2,)
 
 
+def test_lidar_observation_trains_with_her_and_travels_to_evaluation(tmp_path) -> None:
+    from agents.common.observations import RANGES_KEY, Observation, policy_observation
+
+    out = tmp_path / "lidar"
+    argv = ["--algo", "sac", "--env", "parking-v0", "--config", '{"duration": 8}',
+            "--observation", "lidar", "--steps", "60", "--out", str(out), "--eval-freq", "0",
+            "--eval-episodes", "1", "--checkpoint-freq", "0", "--no-tensorboard", *TINY]
+    assert main(argv) == 0
+    assert policy_observation(out / "model.zip") == Observation("lidar")
+    env = Observation("lidar").make_env("parking-v0")
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs[RANGES_KEY].shape == (32,)
+        assert load_policy(out / "model.zip", env)(obs).shape == (2,)
+    finally:
+        env.close()
+
+
 def test_episode_length_and_learning_starts() -> None:
     assert episode_length(make_env("parking-v0")) == 500  # 100 s at 5 Hz
     assert episode_length(make_env(ENV)) == 300
