@@ -35,7 +35,7 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 
 
 #: (scene, method) of the lidar learners whose policies are committed in benchmarks/baselines.
-LIDAR_POLICIES: set[tuple[str, str]] = set()
+LIDAR_POLICIES = {("parking_cars", "bc_lidar"), ("parking_cars", "dagger")}
 
 
 def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None:
@@ -238,3 +238,19 @@ def test_method_registry_has_one_entry_per_method() -> None:
     assert len({m.colour for m in METHODS}) == len(METHODS)
     with pytest.raises(ValueError, match="teleport"):
         method("teleport")
+
+
+def test_imitation_curve_draws_dagger_rounds_and_the_bc_point(tmp_path: Path) -> None:
+    from agents.benchmark.plots import imitation_curve_figure
+
+    header = "round,labels,episodes,eval_episodes,success_rate,crash_rate,mean_policy_ms_per_step\n"
+    dagger, bc = tmp_path / "dagger", tmp_path / "bc"
+    for folder, rows in ((dagger, ["0,100,2,2,0.5,0.5,1.0", "1,200,2,2,1.0,0.0,1.0"]),
+                         (bc, ["0,200,6,2,0.5,0.0,1.0"])):
+        folder.mkdir()
+        (folder / "curve.csv").write_text(header + "\n".join(rows) + "\n")
+    out = tmp_path / "curve.png"
+    assert imitation_curve_figure({"parking_cars": dagger}, None, out, {"parking_cars": bc})
+    assert out.stat().st_size > 1000
+    assert not imitation_curve_figure({"parking_cars": tmp_path / "none"}, None,
+                                      tmp_path / "no.png")

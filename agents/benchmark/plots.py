@@ -183,9 +183,11 @@ def _read_curve(run: Path) -> list[tuple[int, float, float]]:
 
 
 def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None,
-                           path: Path) -> bool:
+                           path: Path, bc_runs: Mapping[str, Path] | None = None) -> bool:
     """DAgger's success against expert labels beside SB3's against env steps; ``False``
-    when no DAgger run has an evaluated round."""
+    when no DAgger run has an evaluated round. ``bc_runs`` (scene -> a BC run of
+    :mod:`agents.learning.dagger` with ``beta = 1``, same observation) add their evaluated
+    points, drawn as squares in the scene's colour."""
     curves: dict[str, list[tuple[int, float, float]]] = {}
     seen: set[Path] = set()
     for scene, run in dagger_runs.items():  # scenes sharing a run draw it once
@@ -201,12 +203,18 @@ def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None
         colour = colours[k % len(colours)]
         left.plot(labels, success, "o-", color=colour, label=f"{_label(scene)}: success")
         left.plot(labels, crashes, "x:", color=colour, lw=1, label=f"{_label(scene)}: crashes")
+        bc = (bc_runs or {}).get(scene)
+        if bc is not None and (points := _read_curve(bc)):
+            left.plot([p[0] for p in points], [p[1] for p in points], "s", color=colour,
+                      mfc="none", label=f"{_label(scene)}: BC, same labels: success")
+            left.plot([p[0] for p in points], [p[2] for p in points], "+", color=colour,
+                      label=f"{_label(scene)}: BC, same labels: crashes")
     left.set_xlabel("expert labels (states) used")
     left.set_ylabel("evaluation rate [%]")
     left.set_title("DAgger, lidar observation (one point per round)", fontsize=9)
     left.set_ylim(-3, 103)
     left.grid(alpha=0.3)
-    left.legend(fontsize=7, loc="center right")
+    left.legend(fontsize=7, loc="best")
     run = None if sb3_run is None else (sb3_run if sb3_run.is_dir() else sb3_run.parent)
     if run is not None and (run / "eval.csv").is_file():
         with (run / "eval.csv").open(newline="") as f:
@@ -240,7 +248,8 @@ def _run_env(run: Path) -> str:
 def write_plots(out: Path, rows: Sequence[Mapping[str, Any]],
                 episodes: Sequence[Mapping[str, Any]],
                 traces: Mapping[str, Mapping[str, Any]], sb3_run: Path | None,
-                dagger_runs: Mapping[str, Path] | None = None) -> list[Path]:
+                dagger_runs: Mapping[str, Path] | None = None,
+                bc_lidar_runs: Mapping[str, Path] | None = None) -> list[Path]:
     """Write the figures of the module doc into ``out``; returns the files written."""
     written = [out / "success.png", out / "path_length.png"]
     success_figure(rows, written[0])
@@ -251,6 +260,6 @@ def write_plots(out: Path, rows: Sequence[Mapping[str, Any]],
     if sb3_run is not None and rl_curve_figure(sb3_run, rows, out / "rl_curve.png"):
         written.append(out / "rl_curve.png")
     if dagger_runs and imitation_curve_figure(dagger_runs, sb3_run,
-                                              out / "imitation_curve.png"):
+                                              out / "imitation_curve.png", bc_lidar_runs):
         written.append(out / "imitation_curve.png")
     return written

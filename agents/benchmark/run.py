@@ -503,8 +503,12 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
                 dagger_runs = {name: settings.dagger / SCENE_BY_NAME[name].learned_folder
                                for name in settings.scenes} if "dagger" in settings.methods \
                     else None
+                bc_lidar_runs = {name: settings.bc_lidar / SCENE_BY_NAME[name].learned_folder
+                                 for name in settings.scenes} \
+                    if "bc_lidar" in settings.methods else None
                 write_plots(settings.out, rows, output.episodes, output.traces,
-                            settings.sb3 if "sb3" in settings.methods else None, dagger_runs)
+                            settings.sb3 if "sb3" in settings.methods else None, dagger_runs,
+                            bc_lidar_runs)
             except Exception:  # noqa: BLE001 - plots must not lose the tables
                 log.exception("could not draw the plots")
     return rows

@@ -51,7 +51,7 @@ _NO_LIDAR_RUN = {"bc_lidar": _LIDAR_NOT_COMMITTED, "dagger": _LIDAR_NOT_COMMITTE
 SCENES = (
     Scene("parking", "parking-v0 (walls)", "parking-v0", skipped=_NO_LIDAR_RUN),
     Scene("parking_cars", "parking-v0, 10 parked cars", "parking-v0", {"vehicles_count": 10},
-          bc_run="parking", skipped=_NO_LIDAR_RUN),
+          bc_run="parking"),
     Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0",
           skipped={"bc_lidar": _NO_LIDAR_POLICY, "dagger": _NO_LIDAR_POLICY}),
     Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0",
