@@ -241,3 +241,25 @@ def test_loaded_policy_runs_in_agents_evaluate(tmp_path) -> None:
     # a learned policy plans nothing: its compute time is the rollout's measured policy time
     assert policy.info == PolicyInfo() and result.planning_time_s == 0.0
     assert result.policy_time_s > 0 and result.planner_calls == 0
+
+
+def test_evaluate_threads_sets_torch_threads_of_a_learned_policy(tmp_path, capsys) -> None:
+    import torch
+
+    from agents.evaluation import evaluate
+
+    run = RunSettings(algo="sac", env_id=ENV, out=tmp_path, steps=5, eval_freq=0,
+                      eval_episodes=1, config={"max_episode_steps": 5}, checkpoint_freq=0,
+                      progress=False, tensorboard=False)
+    train(run, HyperParams(net_arch=(8,), batch_size=4))
+    before = torch.get_num_threads()
+    try:
+        assert evaluate.main(["--policy", str(tmp_path), "--env", ENV, "--config",
+                              '{"max_episode_steps": 5}', "--episodes", "1", "--threads", "1",
+                              "--quiet"]) == 0
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    with pytest.raises(SystemExit):
+        evaluate.main(["--policy", str(tmp_path), "--env", ENV, "--threads", "0", "--quiet"])
+    assert "--threads must be >= 1" in capsys.readouterr().err

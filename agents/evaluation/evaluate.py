@@ -233,6 +233,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "agents.train_rl / agents.train_bc")
     add_episode_flags(parser, episodes=20)
     parser.add_argument("--json", type=Path, help="write the report here (None: only printed)")
+    parser.add_argument("--threads", type=int,
+                        help="torch CPU threads of a learned policy (None: torch's default, "
+                             "which on a shared machine can cost more than the network)")
     parser.add_argument("--observation", choices=OBSERVATIONS,
                         help="what the policy observes (agents.common.observations; None: "
                              "the option its run.json names, 'goal' for the expert)")
@@ -266,6 +269,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         perturbations = perturbations_from_args(args)
     except ValueError as error:
         parser.error(str(error))
+    if args.threads is not None:
+        if args.threads < 1:
+            parser.error(f"--threads must be >= 1, got {args.threads}")
+        if args.policy != EXPERT:
+            try:
+                import torch
+            except ImportError:
+                parser.error("a learned policy needs torch: pip install -e '.[rl]'")
+            torch.set_num_threads(args.threads)
     try:
         report = evaluate(
             args.env, args.episodes, args.seed, json_object(args.config, "config"), args.policy,
