@@ -176,7 +176,7 @@ def binding_bound_rows(sub: ConvexSubproblem) -> np.ndarray:
 def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     """The cone program of ``sub`` and where its variables sit (see the module docstring)."""
     layout = sub.layout
-    S, K, N, M = layout.sections, layout.nodes_per_section, layout.nodes, layout.intervals
+    S, N, M = layout.sections, layout.nodes, layout.intervals
     n_x, n_u = sub.n_x, sub.n_u
     Q, R = len(sub.point_a), sub.rows_per_interval
     w = sub.weights
@@ -226,7 +226,7 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
         eq.add((X if kind == "x" else U)[[0], index])
     # joins: states, and the continuous controls, equal across each join
     if S > 1:
-        ends, starts = np.arange(S - 1) * K + K - 1, np.arange(1, S) * K
+        ends, starts = layout.section_end[:-1], layout.section_start[1:]
         pairs = [np.stack([X[ends].ravel(), X[starts].ravel()], axis=1)]
         for j in sub.join_controls:
             pairs.append(np.stack([U[ends, j], U[starts, j]], axis=1))
@@ -289,15 +289,16 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     soc.add(cone.reshape(M * 3, 2), coef.reshape(M * 3, 2))
     sizes += [3] * M
     # jerk of every section and control: t_jerk >= ||u_{k+1} - u_k|| over the section
-    Us = U.reshape(S, K, n_u)
-    cone = np.zeros((S, n_u, K, 2), dtype=int)
-    coef = np.zeros((S, n_u, K, 2))
-    cone[:, :, 0, 0], coef[:, :, 0, 0] = t_jerk, 1.0
-    cone[:, :, 0, 1] = t_jerk
-    cone[:, :, 1:, 0], coef[:, :, 1:, 0] = Us[:, 1:, :].transpose(0, 2, 1), 1.0
-    cone[:, :, 1:, 1], coef[:, :, 1:, 1] = Us[:, :-1, :].transpose(0, 2, 1), -1.0
-    soc.add(cone.reshape(S * n_u * K, 2), coef.reshape(S * n_u * K, 2))
-    sizes += [K] * (S * n_u)
+    for s, Us in enumerate(layout.split(U)):  # Us (K, n_u): this section's columns
+        K = len(Us)
+        cone = np.zeros((n_u, K, 2), dtype=int)
+        coef = np.zeros((n_u, K, 2))
+        cone[:, 0, 0], coef[:, 0, 0] = t_jerk[s], 1.0
+        cone[:, 0, 1] = t_jerk[s]
+        cone[:, 1:, 0], coef[:, 1:, 0] = Us[1:].T, 1.0
+        cone[:, 1:, 1], coef[:, 1:, 1] = Us[:-1].T, -1.0
+        soc.add(cone.reshape(n_u * K, 2), coef.reshape(n_u * K, 2))
+        sizes += [K] * n_u
 
     parts = [eq.triplets(1.0, 0), nonneg.triplets(-1.0, eq.rows),
              soc.triplets(-1.0, eq.rows + nonneg.rows)]

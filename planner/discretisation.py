@@ -23,26 +23,48 @@ from planner.model import CarModel
 
 @dataclass(frozen=True)
 class Layout:
-    """How sections and nodes are stacked: node ``i*K + k`` is node k of section i."""
+    """How sections and nodes are stacked: section i owns ``section_nodes[i]`` nodes,
+    one after another (a long gear run gets more nodes than a short one)."""
 
-    sections: int
-    nodes_per_section: int
+    section_nodes: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        if not self.section_nodes or min(self.section_nodes) < 2:
+            raise ValueError(f"every section needs at least 2 nodes, got {self.section_nodes}")
+
+    @classmethod
+    def uniform(cls, sections: int, nodes_per_section: int) -> Layout:
+        """``sections`` sections of ``nodes_per_section`` nodes each."""
+        return cls((int(nodes_per_section),) * int(sections))
+
+    @property
+    def sections(self) -> int:
+        return len(self.section_nodes)
 
     @property
     def nodes(self) -> int:
-        return self.sections * self.nodes_per_section
+        return sum(self.section_nodes)
 
     @property
     def intervals(self) -> int:
-        return self.sections * (self.nodes_per_section - 1)
+        return self.nodes - self.sections
 
     # The index arrays below are read in every iteration (discretisation, assembly,
     # merit); computed once per layout. Callers must not write into them.
     @cached_property
+    def section_start(self) -> np.ndarray:
+        """Index of the first node of each section (sections,)."""
+        return np.concatenate([[0], np.cumsum(self.section_nodes)[:-1]]).astype(int)
+
+    @cached_property
+    def section_end(self) -> np.ndarray:
+        """Index of the last node of each section (sections,)."""
+        return self.section_start + np.array(self.section_nodes) - 1
+
+    @cached_property
     def interval_start(self) -> np.ndarray:
         """Node index at the start of each interval (intervals,)."""
-        K = self.nodes_per_section
-        return np.concatenate([i * K + np.arange(K - 1) for i in range(self.sections)])
+        return np.flatnonzero(np.isin(np.arange(self.nodes), self.section_end, invert=True))
 
     @cached_property
     def interval_end(self) -> np.ndarray:
@@ -51,11 +73,21 @@ class Layout:
 
     @cached_property
     def interval_section(self) -> np.ndarray:
-        return np.repeat(np.arange(self.sections), self.nodes_per_section - 1)
+        return np.repeat(np.arange(self.sections), np.array(self.section_nodes) - 1)
 
     @cached_property
     def node_section(self) -> np.ndarray:
-        return np.repeat(np.arange(self.sections), self.nodes_per_section)
+        return np.repeat(np.arange(self.sections), self.section_nodes)
+
+    @cached_property
+    def intervals_in_section(self) -> np.ndarray:
+        """For each interval, how many intervals its section has (intervals,): the
+        interval lasts ``sigma[section] / intervals_in_section`` seconds."""
+        return np.array(self.section_nodes, dtype=float)[self.interval_section] - 1.0
+
+    def split(self, values: np.ndarray) -> list[np.ndarray]:
+        """Node-indexed ``values`` (nodes, ...) cut into one array per section."""
+        return np.split(values, self.section_start[1:])
 
 
 @dataclass(frozen=True)
@@ -90,7 +122,7 @@ def discretise(
     u0, u1 = U[k0], U[k1]
     M = len(k0)
     n_x, n_u = model.n_x, model.n_u
-    dtau = 1.0 / (layout.nodes_per_section - 1)
+    dtau = 1.0 / layout.intervals_in_section[:, None]  # (M, 1)
     # the sensitivities side by side, Psi = [Phi | Pm | Pp | Ps] (M, n_x, n_x + 2 n_u + 1):
     # Psi' = A Psi + [0 | B (1 - lam) | B lam | S], one batched product per stage
     m_, p_, s_ = n_x, n_x + n_u, n_x + 2 * n_u
@@ -107,16 +139,17 @@ def discretise(
     x = X[k0].copy()
     Psi = np.zeros((M, n_x, n_x + 2 * n_u + 1))
     Psi[:, :, :n_x] = np.eye(n_x)
-    h = dtau / substeps  # in tau; lam runs 0..1 over the interval
+    h = dtau / substeps  # (M, 1) in tau; lam runs 0..1 over the interval
+    hP = h[:, :, None]  # the same for the sensitivities (M, 1, 1)
     dl = 1.0 / substeps
     for step in range(substeps):
         lam = step * dl
         dx1, dP1 = rates(lam, x, Psi)
-        dx2, dP2 = rates(lam + dl / 2, x + h / 2 * dx1, Psi + h / 2 * dP1)
-        dx3, dP3 = rates(lam + dl / 2, x + h / 2 * dx2, Psi + h / 2 * dP2)
-        dx4, dP4 = rates(lam + dl, x + h * dx3, Psi + h * dP3)
+        dx2, dP2 = rates(lam + dl / 2, x + h / 2 * dx1, Psi + hP / 2 * dP1)
+        dx3, dP3 = rates(lam + dl / 2, x + h / 2 * dx2, Psi + hP / 2 * dP2)
+        dx4, dP4 = rates(lam + dl, x + h * dx3, Psi + hP * dP3)
         x = x + h / 6 * (dx1 + 2 * dx2 + 2 * dx3 + dx4)
-        Psi = Psi + h / 6 * (dP1 + 2 * dP2 + 2 * dP3 + dP4)
+        Psi = Psi + hP / 6 * (dP1 + 2 * dP2 + 2 * dP3 + dP4)
     x_end = x
     Phi, Pm, Pp, Ps = Psi[:, :, :m_], Psi[:, :, m_:p_], Psi[:, :, p_:s_], Psi[:, :, s_]
     linear_part = (

@@ -47,44 +47,35 @@ LIFT_FRACTION = 0.8
 MIN_SECTION_S = 0.1
 
 
-def lift_guess(guess: Guess, vehicle: Vehicle, nodes_per_section: int | None = None) -> Guess:
+def lift_guess(guess: Guess, vehicle: Vehicle) -> Guess:
     """The rate-limited car's guess on the path of the kinematic ``guess`` (see the module
-    docstring), with ``nodes_per_section`` nodes a section (default: as many as the
-    guess has).
+    docstring), with the guess's layout (as many nodes in each section).
 
     Raises:
-        ValueError: the guess is not a kinematic one (X (N, 3), U (N, 2)), or its nodes
-            do not split evenly into its sections.
+        ValueError: the guess is not a kinematic one (X (N, 3), U (N, 2)) on its layout.
     """
-    S = len(guess.directions)
-    N = len(guess.X)
-    if guess.X.ndim != 2 or guess.X.shape[1] != 3 or guess.U.shape != (N, 2):
-        raise ValueError(f"lift_guess needs a kinematic guess, X (N, 3) and U (N, 2); got "
+    N = guess.layout.nodes
+    if guess.X.shape != (N, 3) or guess.U.shape != (N, 2):
+        raise ValueError(f"lift_guess needs a kinematic guess, X ({N}, 3) and U ({N}, 2); got "
                          f"X {guess.X.shape}, U {guess.U.shape}")
-    if S == 0 or N % S or N // S < 2:
-        raise ValueError(f"{N} nodes do not split into {S} sections of at least 2 nodes")
-    K_in = N // S
-    K = K_in if nodes_per_section is None else int(nodes_per_section)
-    if K < 2:
-        raise ValueError(f"nodes_per_section must be at least 2, got {nodes_per_section!r}")
     rate = vehicle.max_steer_rate
     omega = LIFT_FRACTION * rate if rate is not None else math.inf
     accel = LIFT_FRACTION * vehicle.max_acceleration
     cruise = LIFT_FRACTION * vehicle.max_speed
     steer_in = 0.0  # the car starts standing with straight wheels
     Xs, Us, sigma = [], [], []
-    for i, d in enumerate(guess.directions):
-        rows = slice(i * K_in, (i + 1) * K_in)
-        steer_path = np.clip(np.arctan(guess.U[rows, 1] * vehicle.wheelbase),
+    for poses, curvature, d in zip(guess.layout.split(guess.X), guess.layout.split(guess.U[:, 1]),
+                                   guess.directions, strict=True):
+        steer_path = np.clip(np.arctan(curvature * vehicle.wheelbase),
                              -vehicle.max_steer, vehicle.max_steer)
-        X, U, duration = _lift_section(guess.X[rows], steer_path, d, steer_in, K, cruise,
+        X, U, duration = _lift_section(poses, steer_path, d, steer_in, len(poses), cruise,
                                        accel, omega)
         Xs.append(X)
         Us.append(U)
         sigma.append(duration)
         steer_in = float(X[-1, 4])
     return Guess(np.concatenate(Xs), np.concatenate(Us), np.array(sigma), guess.directions,
-                 guess.goal)
+                 guess.goal, guess.layout)
 
 
 def _lift_section(poses: np.ndarray, steer_path: np.ndarray, direction: int, steer_in: float,

@@ -221,7 +221,7 @@ class KinematicCar:
         Python loop.
         """
         k0 = layout.interval_start
-        dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)  # (M,) s
+        dt = sigma[layout.interval_section] / layout.intervals_in_section  # (M,) s
         v0, kappa0 = U[k0, 0], U[k0, 1]
         dv, dkappa = U[k0 + 1, 0] - v0, U[k0 + 1, 1] - kappa0
 
@@ -275,7 +275,7 @@ def integrate_foh(model: CarModel, layout: Layout, start: np.ndarray, U: np.ndar
     ``step_m`` of travel at ``max_speed`` (the general rollout; a model with a closed
     form may do better)."""
     k0 = layout.interval_start
-    dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)  # (M,) s
+    dt = sigma[layout.interval_section] / layout.intervals_in_section  # (M,) s
     n = max(1, int(np.ceil(max_speed * float(dt.max()) / step_m)))  # substeps an interval
     states = [np.asarray(start, dtype=float)]
     x = states[0][None]
@@ -397,7 +397,7 @@ class RateLimitedCar:
         """
         start = np.asarray(start, dtype=float)
         k0, k1 = layout.interval_start, layout.interval_end
-        dt = sigma[layout.interval_section] / (layout.nodes_per_section - 1)  # (M,) s
+        dt = sigma[layout.interval_section] / layout.intervals_in_section  # (M,) s
         a0, da = U[k0, 0], U[k1, 0] - U[k0, 0]
         w0, dw = U[k0, 1], U[k1, 1] - U[k0, 1]
         # speed and steering where each interval starts: exact (trapezoidal) sums

@@ -145,9 +145,9 @@ class Planner:
             else:
                 init = "rs"
             if direct is not None and len(direct.groups) <= MAX_SECTIONS:
-                guess = route_guess(Layout(max(layout.sections, len(direct.groups)),
-                                           layout.nodes_per_section), direct, start, goal,
-                                    R, vehicle.max_speed)
+                guess = route_guess(Layout.uniform(max(layout.sections, len(direct.groups)),
+                                                   settings.nodes_per_section), direct,
+                                    start, goal, R, vehicle.max_speed)
                 if wanted(guess):
                     yield init, guess
             for guess in reeds_shepp_guesses(layout, start, goal, R, vehicle.max_speed,
@@ -172,7 +172,7 @@ class Planner:
                guess: Guess, margin: float, deadline: float,
                cold: bool) -> tuple[ScvxResult, Layout, float]:
         """One SCvx run from ``guess``; also the seconds spent compiling (cvxpy only)."""
-        layout = Layout(len(guess.directions), settings.nodes_per_section)
+        layout = guess.layout
         providers = self._providers(scenario, settings, margin)
         vehicle = scenario.vehicle
         box = scenario.bounds or _box_around(scenario, guess)
@@ -193,7 +193,7 @@ class Planner:
         checker = CollisionChecker(scenario)
         fast = FastCollisionChecker(scenario, checker, settings.search.field_resolution_m)
         model = car_model(settings.model, scenario.vehicle, settings.obstacle_form)
-        layout = Layout(settings.sections, settings.nodes_per_section)
+        layout = Layout.uniform(settings.sections, settings.nodes_per_section)
         best: Plan | None = None
         attempts = 0
         totals = {"build": 0.0, "assembly": 0.0, "disc": 0.0, "solve": 0.0}
@@ -210,17 +210,12 @@ class Planner:
             if time.perf_counter() > deadline:
                 fired = True
                 break
-            margin, current = settings.margin, settings
+            margin = settings.margin
             plan: Plan | None = None
             if scenario.collision_model == "footprint":
-                nodes = _nodes_for(guess, settings, settings.node_spacing_m)
-                tight = _nodes_for(guess, settings, settings.tight_node_spacing_m)
-                if (tight * len(guess.directions) <= settings.tight_max_nodes and
-                        np.min(checker.clearance(guess.X[:, :3])) < settings.tight_clearance_m):
-                    nodes = tight
-                if nodes != settings.nodes_per_section:
-                    current = settings.with_(nodes_per_section=nodes)
-                    guess = _refine(guess.X, guess.U, guess.sigma, guess, nodes)
+                nodes = _section_nodes(guess, settings, checker.clearance(guess.X[:, :3]))
+                if nodes != guess.layout.section_nodes:
+                    guess = _refine(guess.X, guess.U, guess.sigma, guess, Layout(nodes))
             guess = _for_model(model, guess, scenario)
             for repair in range(settings.repair_attempts + 1):
                 if repair and time.perf_counter() > deadline:
@@ -228,18 +223,18 @@ class Planner:
                     break
                 attempts += 1
                 cold = init == "linear" and repair == 0
-                result, lay, build_s = self._solve(model, scenario, current, guess, margin,
+                result, lay, build_s = self._solve(model, scenario, settings, guess, margin,
                                                    deadline, cold)
                 totals["build"] += build_s
                 for r in result.iterations:
                     totals["assembly"] += r.assembly_s
                     totals["disc"] += r.discretise_s
                     totals["solve"] += r.solve_s
-                plan = self._finish(model, scenario, current, result, lay, guess, init,
+                plan = self._finish(model, scenario, settings, result, lay, guess, init,
                                     checker, attempts, totals, t_start)
-                log.info("attempt %d (%s, directions %s, %s car, %d nodes a section): %s — %s",
+                log.info("attempt %d (%s, directions %s, %s car, nodes %s): %s — %s",
                          attempts, init, guess.directions, model.name,
-                         lay.nodes_per_section, plan.status, plan.reason)
+                         lay.section_nodes, plan.status, plan.reason)
                 if plan.status != "collision":
                     break
                 if time.perf_counter() > deadline:
@@ -248,12 +243,11 @@ class Planner:
                 # Repair: the path is clear at nodes but not between them. Widen the
                 # margin first (cheap), then also add nodes; warm-start from this result.
                 margin = settings.repair_margin_growth * margin + settings.repair_margin_step_m
+                nodes = lay.section_nodes
                 if repair >= 1:
-                    nodes = int(current.nodes_per_section * settings.repair_node_growth)
-                    current = current.with_(nodes_per_section=min(next(
-                        (k for k in NODE_COUNTS if k >= nodes), nodes), MAX_NODES_PER_SECTION))
-                guess = _refine(result.X, result.U, result.sigma, guess,
-                                current.nodes_per_section)
+                    nodes = tuple(_rounded_node_count(int(k * settings.repair_node_growth))
+                                  for k in nodes)
+                guess = _refine(result.X, result.U, result.sigma, guess, Layout(nodes))
             if plan is None:
                 continue
             if plan.converged:
@@ -299,7 +293,8 @@ class Planner:
         lengths = np.hypot(np.diff(traj.x), np.diff(traj.y))
         return Plan(
             status=status, reason=reason, scenario_name=scenario.name,
-            X=result.X, U=result.U, sigma=result.sigma, directions=guess.directions, init=init,
+            X=result.X, U=result.U, sigma=result.sigma, directions=guess.directions,
+            section_nodes=layout.section_nodes, init=init,
             trajectory=traj, iterations=result.iterations, attempts=attempts,
             timings=Timings(totals["build"], totals["assembly"], totals["disc"], totals["solve"],
                             time.perf_counter() - t_start),
@@ -347,37 +342,59 @@ def _box_around(scenario: Scenario, guess: Guess) -> tuple[float, float, float, 
 
 
 def _refine(X: np.ndarray, U: np.ndarray, sigma: np.ndarray, guess: Guess,
-            nodes_per_section: int) -> Guess:
-    """Nodes re-interpolated in normalised time onto ``nodes_per_section`` per section."""
-    S = len(guess.directions)
-    K0 = len(X) // S
-    t0, t1 = np.linspace(0, 1, K0), np.linspace(0, 1, nodes_per_section)
+            layout: Layout) -> Guess:
+    """Nodes re-interpolated in normalised time, each section of ``guess`` onto its
+    count of nodes in ``layout``."""
     Xs, Us = [], []
-    for s in range(S):
-        rows = slice(s * K0, (s + 1) * K0)
-        Xs.append(np.stack([np.interp(t1, t0, x) for x in X[rows].T], 1))
-        Us.append(np.stack([np.interp(t1, t0, u) for u in U[rows].T], 1))
+    for Xs_in, Us_in, K in zip(guess.layout.split(X), guess.layout.split(U),
+                               layout.section_nodes, strict=True):
+        t0, t1 = np.linspace(0, 1, len(Xs_in)), np.linspace(0, 1, K)
+        Xs.append(np.stack([np.interp(t1, t0, x) for x in Xs_in.T], 1))
+        Us.append(np.stack([np.interp(t1, t0, u) for u in Us_in.T], 1))
     return Guess(np.concatenate(Xs), np.concatenate(Us), sigma.copy(), guess.directions,
-                 guess.goal)
+                 guess.goal, layout)
 
 
-#: Node counts per section that the planner uses, so that few subproblems are built.
+#: Node counts per section that the planner rounds up to, so that few subproblem shapes
+#: occur (the cvxpy backend compiles one problem per shape).
 NODE_COUNTS = (12, 18, 24)
 
 
-def _nodes_for(guess: Guess, settings: PlannerSettings, spacing_m: float) -> int:
-    """Nodes per section so that nodes lie at most ``spacing_m`` apart along the guess.
+def _rounded_node_count(needed: int) -> int:
+    """``needed`` rounded up to NODE_COUNTS (beyond them: as is), at most
+    MAX_NODES_PER_SECTION."""
+    return min(next((k for k in NODE_COUNTS if k >= needed), needed), MAX_NODES_PER_SECTION)
+
+
+def _section_nodes(guess: Guess, settings: PlannerSettings,
+                   clearance: np.ndarray) -> tuple[int, ...]:
+    """Nodes in each section of ``guess``, whose nodes have ``clearance`` (m).
 
     Constraints hold at nodes only; a whole car moving far between two nodes can cut an
-    obstacle's corner, so long sections get more nodes (rounded up to NODE_COUNTS).
+    obstacle's corner. So nodes lie at most ``node_spacing_m`` apart along the guess,
+    and ``tight_node_spacing_m`` in a section that passes closer than
+    ``tight_clearance_m`` to an obstacle (unless that makes more than
+    ``tight_max_nodes`` in all). Every section gets at least as many as the most
+    needed, up to NODE_COUNTS[-1] (the counts the bay and kerb scenes were tuned with),
+    and at least ``nodes_per_section``: so a 36 m aisle run gets its 73 nodes without
+    handing them to each short wiggle after it.
     """
-    S = len(guess.directions)
-    K = len(guess.X) // S
-    steps = np.hypot(*np.diff(guess.X[:, :2].reshape(S, K, 2), axis=1).transpose(2, 0, 1))
-    needed = math.ceil(steps.sum(axis=1).max() / spacing_m) + 1
-    needed = max(needed, settings.nodes_per_section)
-    return min(next((k for k in NODE_COUNTS if k >= needed), max(NODE_COUNTS[-1], needed)),
-               MAX_NODES_PER_SECTION)
+    sections = guess.layout.split(guess.X[:, :2])
+    lengths = [float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in sections]
+    close = [float(c.min()) < settings.tight_clearance_m
+             for c in guess.layout.split(clearance)]
+
+    def counts(spacing: list[float]) -> tuple[int, ...]:
+        needed = [max(math.ceil(length / s) + 1, settings.nodes_per_section)
+                  for length, s in zip(lengths, spacing, strict=True)]
+        floor = min(_rounded_node_count(max(needed)), NODE_COUNTS[-1])
+        return tuple(_rounded_node_count(max(k, floor)) for k in needed)
+
+    tight = counts([settings.tight_node_spacing_m if c else settings.node_spacing_m
+                    for c in close])
+    if sum(tight) <= settings.tight_max_nodes:
+        return tight
+    return counts([settings.node_spacing_m] * len(lengths))
 
 
 def plan(scenario: Scenario, settings: PlannerSettings | None = None) -> Plan:

@@ -71,8 +71,9 @@ class Plan:
     keep the vehicle's limits (those of :attr:`model`) but the dense trajectory does not.
     Node arrays are empty for a plan refused before optimisation (status
     ``"bad_input"``); their columns are the model's states and controls
-    (:mod:`planner.model`). ``limits`` measures the dense trajectory against every
-    limit of the vehicle, kept by the model or not (``None`` without a trajectory).
+    (:mod:`planner.model`), ``section_nodes`` of them in each section. ``limits``
+    measures the dense trajectory against every limit of the vehicle, kept by the model
+    or not (``None`` without a trajectory).
     """
 
     status: str
@@ -82,6 +83,7 @@ class Plan:
     U: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
     directions: tuple[int, ...] = ()
+    section_nodes: tuple[int, ...] = ()
     init: str = ""
     trajectory: Trajectory | None = None
     iterations: tuple[IterationRecord, ...] = ()
@@ -127,7 +129,8 @@ class Plan:
             "directions": list(self.directions),
             "model": self.model,
             "limits": self.limits.to_dict() if self.limits is not None else None,
-            "nodes": {"x": self.X.tolist(), "u": self.U.tolist(), "sigma": self.sigma.tolist()},
+            "nodes": {"x": self.X.tolist(), "u": self.U.tolist(), "sigma": self.sigma.tolist(),
+                      "section_nodes": list(self.section_nodes)},
             "iteration_log": [vars(r) for r in self.iterations],
             "trajectory": self.trajectory.to_dict() if self.trajectory is not None else None,
         }

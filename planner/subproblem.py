@@ -199,7 +199,7 @@ class SubproblemSetup:
                   max_duration_s: float, weights: CostWeights, trust_norm: TrustNorm = "l1",
                   steer_continuous: bool = False, prune: bool = True) -> SubproblemSetup:
         """The set-up of an attempt from a guess's gear pattern and the workspace box."""
-        node_gear = np.repeat(np.array(directions, dtype=float), layout.nodes_per_section)
+        node_gear = np.array(directions, dtype=float)[layout.node_section]
         return cls(model, layout, model.scaling(box, vehicle, nominal_duration),
                    np.asarray(start, dtype=float), np.asarray(goal, dtype=float),
                    model.bounds(vehicle, node_gear), (1e-3, max_duration_s), weights,
@@ -255,7 +255,7 @@ class SubproblemSetup:
 
     def _reach(self, sigma: np.ndarray) -> np.ndarray:
         """``c`` of :class:`BoundRows` for every interval (s)."""
-        dt = sigma[self.layout.interval_section] / (self.layout.nodes_per_section - 1)
+        dt = sigma[self.layout.interval_section] / self.layout.intervals_in_section
         return BETWEEN_NODES_FACTOR * dt / 8
 
     def _held_pairs(self) -> list[tuple[int, int]]:
@@ -328,9 +328,8 @@ class SubproblemSetup:
         """The smooth cost terms (duration, jerk, length) of a path, evaluated numerically
         exactly as the subproblem's objective does."""
         layout, sc, w = self.layout, self.scaling, self.weights
-        S, K = layout.sections, layout.nodes_per_section
-        Uh = sc.scale_u(U).reshape(S, K, -1)
-        jerk = np.linalg.norm(np.diff(Uh, axis=1), axis=1).sum()
-        P = X[:, :2].reshape(S, K, 2)
-        length = np.linalg.norm(np.diff(P, axis=1), axis=2).sum()
+        jerk = np.concatenate([np.linalg.norm(np.diff(Uh, axis=0), axis=0)
+                               for Uh in layout.split(sc.scale_u(U))]).sum()
+        length = np.concatenate([np.linalg.norm(np.diff(P, axis=0), axis=1)
+                                 for P in layout.split(X[:, :2])]).sum()
         return float(w.duration * np.sum(sigma / sc.Ds) + w.jerk * jerk + w.length * length)

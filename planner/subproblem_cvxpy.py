@@ -24,8 +24,7 @@ class Shape:
     """What fixes the compiled problem: sizes, boundary structure, trust norm and which
     bounds are finite."""
 
-    sections: int
-    nodes_per_section: int
+    section_nodes: tuple[int, ...]
     n_x: int
     n_u: int
     rows_per_interval: int
@@ -40,7 +39,7 @@ class Shape:
     def of(cls, sub: ConvexSubproblem) -> Shape:
         finite = tuple(np.packbits(np.isfinite(b)).tobytes() + bytes(str(b.shape), "ascii")
                        for b in (sub.x_lo, sub.x_hi, sub.u_lo, sub.u_hi))
-        return cls(sub.layout.sections, sub.layout.nodes_per_section, sub.n_x, sub.n_u,
+        return cls(sub.layout.section_nodes, sub.n_x, sub.n_u,
                    sub.rows_per_interval, sub.rest, sub.rest_at_start, sub.join_controls,
                    sub.trust_norm, finite,
                    tuple(zip(sub.bound_rows.state.tolist(), sub.bound_rows.control.tolist(),
@@ -53,7 +52,7 @@ class CvxpySubproblem:
     def __init__(self, sub: ConvexSubproblem) -> None:
         self.shape = Shape.of(sub)
         layout = sub.layout
-        S, K, N, M = layout.sections, layout.nodes_per_section, layout.nodes, layout.intervals
+        S, N, M = layout.sections, layout.nodes, layout.intervals
         n_x, n_u, R = sub.n_x, sub.n_u, sub.rows_per_interval
         Q = len(sub.point_a)
         k0 = layout.interval_start
@@ -105,8 +104,7 @@ class CvxpySubproblem:
         for kind, index in sub.rest_at_start:
             cons.append((Xh if kind == "x" else Uh)[0, index] == 0)
         if S > 1:
-            ends = [s * K + K - 1 for s in range(S - 1)]
-            starts = [s * K for s in range(1, S)]
+            ends, starts = layout.section_end[:-1], layout.section_start[1:]
             cons.append(Xh[ends] == Xh[starts])
             for j in sub.join_controls:
                 cons.append(Uh[ends, j] == Uh[starts, j])
@@ -149,8 +147,8 @@ class CvxpySubproblem:
         # ---- cost (the paper's norms)
         jerk = 0
         length = 0
-        for s in range(S):
-            rows = slice(s * K, s * K + K)
+        for first, last in zip(layout.section_start, layout.section_end, strict=True):
+            rows = slice(int(first), int(last) + 1)
             dUs = Uh[rows][1:] - Uh[rows][:-1]
             jerk = jerk + sum(cp.norm(dUs[:, j], 2) for j in range(n_u))
             dP = Xh[rows][1:, :2] - Xh[rows][:-1, :2]

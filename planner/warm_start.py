@@ -21,11 +21,16 @@ from planner.discretisation import Layout
 
 @dataclass(frozen=True)
 class Guess:
+    """A first reference for SCvx: node states X (N, n_x) and controls U (N, n_u) laid
+    out by ``layout``, section durations sigma (S,) s, each section's gear (+1 forward,
+    -1 reverse) and the goal pose with its heading unwrapped to match the guess."""
+
     X: np.ndarray
     U: np.ndarray
     sigma: np.ndarray
     directions: tuple[int, ...]
-    goal: np.ndarray  # the goal pose with its heading unwrapped to match the guess
+    goal: np.ndarray
+    layout: Layout
 
 
 def unwrapped_goal(start: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -41,12 +46,13 @@ def linear_guess(
 ) -> Guess:
     """The paper's initialisation: states on the straight line, controls zero."""
     goal = unwrapped_goal(start, goal)
-    S, K = layout.sections, layout.nodes_per_section
-    frac = np.concatenate([np.linspace(i / S, (i + 1) / S, K) for i in range(S)])
+    S = layout.sections
+    frac = np.concatenate([np.linspace(i / S, (i + 1) / S, K)
+                           for i, K in enumerate(layout.section_nodes)])
     X = start + frac[:, None] * (goal - start)
     distance = float(np.linalg.norm(goal[:2] - start[:2]))
     sigma = np.full(S, max(2.0 * distance / (S * max_speed), 1.0))
-    return Guess(X, np.zeros((layout.nodes, 2)), sigma, tuple(directions), goal)
+    return Guess(X, np.zeros((layout.nodes, 2)), sigma, tuple(directions), goal, layout)
 
 
 def direction_candidates(
@@ -295,8 +301,8 @@ def reeds_shepp_guesses(
 
     def guess(route: Route) -> Guess:
         sections = max(layout.sections, len(route.groups))
-        return route_guess(Layout(sections, layout.nodes_per_section), route, start, goal,
-                                 turn_radius, max_speed)
+        return route_guess(Layout.uniform(sections, layout.section_nodes[0]), route, start,
+                           goal, turn_radius, max_speed)
 
     route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
     clear: list[Route] | None = None  # the detours through _via_poses, once searched
@@ -340,15 +346,17 @@ def route_guess(
     to node; curvature follows the route.
     """
     groups = route.groups
-    S, K = layout.sections, layout.nodes_per_section
+    S = layout.sections
     count = [1] * len(groups)
     for _ in range(S - len(groups)):
         count[int(np.argmax([g[1] / c for g, c in zip(groups, count, strict=True)]))] += 1
     s_dense, P = route.s, route.poses
     X, U, sigma, directions = [], [], [], []
     s0 = 0.0
+    section_nodes = iter(layout.section_nodes)
     for (d, length), n in zip(groups, count, strict=True):
         for part in range(n):
+            K = next(section_nodes)
             a = s0 + length * part / n
             seg_len = length / n
             # trapezoidal speed: zero at both ends, constant cruise between; nodes sit
@@ -374,4 +382,5 @@ def route_guess(
     turns = np.round((X[-1, 2] - goal[2]) / (2 * np.pi))
     goal_unwrapped = np.array([goal[0], goal[1], goal[2] + 2 * np.pi * turns])
     X[0], X[-1] = start, goal_unwrapped
-    return Guess(X, np.concatenate(U), np.array(sigma), tuple(directions), goal_unwrapped)
+    return Guess(X, np.concatenate(U), np.array(sigma), tuple(directions), goal_unwrapped,
+                 layout)

@@ -34,17 +34,18 @@ TIGHT = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
 
 def random_subproblem(scene: str, sections: int, seed: int, obstacle_form: str = "keepout",
                       trust_norm: str = "l1", radius: float = 0.5,
-                      nodes: int = 8) -> ConvexSubproblem:
-    """A subproblem around a random reference in a built-in scene."""
+                      nodes: int | tuple[int, ...] = 8) -> ConvexSubproblem:
+    """A subproblem around a random reference in a built-in scene, with ``nodes`` nodes
+    in each section (or a count per section)."""
     scenario = make_scene(scene, seed)
     rng = np.random.default_rng(seed)
-    layout = Layout(sections, nodes)
+    layout = Layout(nodes) if isinstance(nodes, tuple) else Layout.uniform(sections, nodes)
     directions = tuple(int(d) for d in rng.choice([-1, 1], sections))
     start, goal = np.array(scenario.start), np.array(scenario.goal)
     guess = linear_guess(layout, start, goal, directions, scenario.vehicle.max_speed)
     X = guess.X + rng.normal(0.0, 0.05, guess.X.shape)
     X[0], X[-1] = start, guess.goal
-    gear = np.repeat(directions, nodes)
+    gear = np.array(directions)[layout.node_section]
     U = np.stack([rng.uniform(0, 0.5, layout.nodes) * gear,
                   rng.uniform(-0.1, 0.1, layout.nodes)], axis=1)
     setup = SubproblemSetup.for_guess(
@@ -86,12 +87,12 @@ CASES = [
 
 
 @pytest.mark.parametrize("scene,form", CASES)
-@pytest.mark.parametrize("sections", [1, 2, 3, 5])
+@pytest.mark.parametrize("nodes", [(8,), (8,) * 2, (8,) * 3, (8,) * 5, (4, 11, 6)])
 @pytest.mark.parametrize("trust_norm", ["l1", "inf"])
-def test_direct_assembly_matches_the_cvxpy_specification(scene, form, sections,
+def test_direct_assembly_matches_the_cvxpy_specification(scene, form, nodes,
                                                          trust_norm) -> None:
-    sub = random_subproblem(scene, sections, seed=sections, obstacle_form=form,
-                            trust_norm=trust_norm)
+    sub = random_subproblem(scene, len(nodes), seed=len(nodes),
+                            obstacle_form=form, trust_norm=trust_norm, nodes=nodes)
     direct, reference, spec = both(sub)
     assert direct.cost == pytest.approx(reference.cost, rel=1e-7, abs=1e-7)
     # the direct point is feasible and optimal in the cvxpy statement of the problem

@@ -32,19 +32,23 @@ SECTIONS, K = 3, 12
 
 
 def random_reference(rng: np.random.Generator, sections: int = SECTIONS, nodes: int = K,
-                     max_speed: float = 1.0, max_curvature: float = 1.0):
+                     max_speed: float = 1.0, max_curvature: float = 1.0,
+                     layout: Layout | None = None):
     """Random states, FOH controls and section durations of a plausible manoeuvre.
 
     Speeds and curvatures within the limits, durations so that one interval covers at
     most ~0.6 m and ~0.6 rad, as in the planner's use.
     """
-    layout = Layout(sections, nodes)
-    N = layout.nodes
+    given = layout
+    layout = layout or Layout.uniform(sections, nodes)
+    N, sections = layout.nodes, layout.sections
     X = np.column_stack([rng.uniform(-5, 5, N), rng.uniform(-5, 5, N),
                          rng.uniform(-np.pi, np.pi, N)])
     U = np.column_stack([rng.uniform(-max_speed, max_speed, N),
                          rng.uniform(-max_curvature, max_curvature, N)])
     sigma = rng.uniform(1.0, 6.0, sections)
+    if given is not None:  # as long an interval as a section of K nodes has
+        sigma *= (np.array(layout.section_nodes) - 1) / (K - 1)
     return layout, X, U, sigma
 
 
@@ -64,16 +68,16 @@ def fine_end(x0: np.ndarray, u0: np.ndarray, u1: np.ndarray, sigma: float, dtau:
 
 
 def fine_propagation(layout: Layout, X, U, sigma) -> np.ndarray:
-    dtau = 1.0 / (layout.nodes_per_section - 1)
     return np.array([
-        fine_end(X[k], U[k], U[k + 1], sigma[s], dtau)
-        for k, s in zip(layout.interval_start, layout.interval_section, strict=True)
+        fine_end(X[k], U[k], U[k + 1], sigma[s], 1.0 / n)
+        for k, s, n in zip(layout.interval_start, layout.interval_section,
+                           layout.intervals_in_section, strict=True)
     ])
 
 
 # ---------------------------------------------------------------------------- Layout
 def test_layout_counts_and_indices() -> None:
-    layout = Layout(3, 4)
+    layout = Layout.uniform(3, 4)
     assert layout.nodes == 12
     assert layout.intervals == 9
     np.testing.assert_array_equal(layout.interval_start, [0, 1, 2, 4, 5, 6, 8, 9, 10])
@@ -83,7 +87,7 @@ def test_layout_counts_and_indices() -> None:
 
 @pytest.mark.parametrize(("sections", "nodes"), [(1, 3), (2, 5), (3, 12), (5, 7)])
 def test_layout_intervals_never_cross_a_join(sections: int, nodes: int) -> None:
-    layout = Layout(sections, nodes)
+    layout = Layout.uniform(sections, nodes)
     k0 = layout.interval_start
     assert len(k0) == layout.intervals == sections * (nodes - 1)
     assert len(layout.interval_section) == layout.intervals
@@ -94,6 +98,19 @@ def test_layout_intervals_never_cross_a_join(sections: int, nodes: int) -> None:
     # each node is the start of exactly one interval except the last of each section
     last = {s * nodes + nodes - 1 for s in range(sections)}
     assert set(k0.tolist()) == set(range(layout.nodes)) - last
+
+
+def test_layout_sections_of_different_sizes() -> None:
+    layout = Layout((3, 5, 2))
+    assert (layout.sections, layout.nodes, layout.intervals) == (3, 10, 7)
+    np.testing.assert_array_equal(layout.section_start, [0, 3, 8])
+    np.testing.assert_array_equal(layout.section_end, [2, 7, 9])
+    np.testing.assert_array_equal(layout.interval_start, [0, 1, 3, 4, 5, 6, 8])
+    np.testing.assert_array_equal(layout.interval_section, [0, 0, 1, 1, 1, 1, 2])
+    np.testing.assert_array_equal(layout.intervals_in_section, [2, 2, 4, 4, 4, 4, 1])
+    assert [len(part) for part in layout.split(np.arange(10))] == [3, 5, 2]
+    with pytest.raises(ValueError, match="at least 2 nodes"):
+        Layout((4, 1))
 
 
 # ---------------------------------------------------------------------------- model
@@ -142,9 +159,10 @@ DEFAULT_ATOL, FINE_ATOL = 5e-5, 3e-7
 
 @pytest.mark.parametrize("seed", range(3))
 @pytest.mark.parametrize(("substeps", "atol"), [(4, DEFAULT_ATOL), (16, FINE_ATOL)])
-def test_foh_propagation_matches_fine_integration(seed: int, substeps: int,
-                                                  atol: float) -> None:
-    layout, X, U, sigma = random_reference(np.random.default_rng(seed))
+@pytest.mark.parametrize("nodes", [(12, 12, 12), (5, 12, 3)])
+def test_foh_propagation_matches_fine_integration(seed: int, substeps: int, atol: float,
+                                                  nodes: tuple[int, ...]) -> None:
+    layout, X, U, sigma = random_reference(np.random.default_rng(seed), layout=Layout(nodes))
     disc = discretise(layout, X, U, sigma, substeps=substeps)
     fine = fine_propagation(layout, X, U, sigma)
     assert disc.propagated.shape == (layout.intervals, 3)
@@ -155,7 +173,7 @@ def test_foh_propagation_matches_fine_integration(seed: int, substeps: int,
 
 def test_foh_is_first_order_hold_not_zero_order_hold() -> None:
     # a control ramp inside one interval: a zero-order hold on u_k would end elsewhere
-    layout = Layout(1, 2)
+    layout = Layout.uniform(1, 2)
     X = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     U = np.array([[0.0, 0.0], [1.0, 1.0]])  # speed and curvature ramp from 0 to 1
     disc = discretise(layout, X, U, np.array([2.0]), substeps=16)
@@ -178,7 +196,7 @@ def test_foh_dynamically_feasible_path_has_zero_defects() -> None:
     """Nodes built by integrating the FOH controls themselves give zero defects."""
     rng = np.random.default_rng(3)
     layout, _, U, sigma = random_reference(rng)
-    K_ = layout.nodes_per_section
+    K_ = layout.section_nodes[0]
     X = np.empty((layout.nodes, 3))
     dtau = 1.0 / (K_ - 1)
     for s in range(layout.sections):
@@ -205,7 +223,7 @@ def test_foh_matrices_match_finite_differences_of_fine_integration(
     rng = np.random.default_rng(10 + seed)
     layout, X, U, sigma = random_reference(rng, sections=2, nodes=8)
     disc = discretise(layout, X, U, sigma, substeps=substeps)
-    dtau = 1.0 / (layout.nodes_per_section - 1)
+    dtau = 1.0 / (layout.section_nodes[0] - 1)
     h = 1e-5
     for m, (k, s) in enumerate(zip(layout.interval_start, layout.interval_section,
                                    strict=True)):
@@ -231,7 +249,7 @@ def test_foh_control_sensitivity_is_split_between_both_ends() -> None:
     # The heading rate depends on the controls only, so with constant controls the
     # heading's sensitivity to u_k and to u_{k+1} is exactly half of the total each;
     # the position feels u_k more than u_{k+1} (it acts earlier).
-    layout = Layout(1, 5)
+    layout = Layout.uniform(1, 5)
     X = np.zeros((5, 3))
     U = np.tile([1.0, 0.5], (5, 1))
     sigma = 2.0
@@ -285,7 +303,7 @@ def test_rollout_matches_fine_integration_of_the_same_controls(step_m: float) ->
     assert t[-1] == pytest.approx(sigma.sum())
     assert np.all(np.diff(t) > 0)
     # the controls at the sample times are the FOH blend of the node controls
-    K_ = layout.nodes_per_section
+    K_ = layout.section_nodes[0]
     begin = np.concatenate([[0.0], np.cumsum(sigma)])
     for sec in range(layout.sections):
         mine = section == sec
@@ -306,7 +324,7 @@ def test_rollout_converges_to_the_fine_integration_of_the_same_controls() -> Non
     rng = np.random.default_rng(30)
     layout, X, U, sigma = random_reference(rng)
     x = X[0].copy()
-    dtau = 1.0 / (layout.nodes_per_section - 1)
+    dtau = 1.0 / (layout.section_nodes[0] - 1)
     for k, s in zip(layout.interval_start, layout.interval_section, strict=True):
         x = fine_end(x, U[k], U[k + 1], sigma[s], dtau)
     errors = [np.abs(rollout(layout, X[0], U, sigma, step)[-1, 1:4] - x).max()
@@ -318,7 +336,7 @@ def test_rollout_converges_to_the_fine_integration_of_the_same_controls() -> Non
 
 
 def test_rollout_samples_are_at_most_step_m_apart() -> None:
-    layout = Layout(1, 3)
+    layout = Layout.uniform(1, 3)
     U = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]])  # speed ramps 0 -> 1 -> 0
     rows = rollout(layout, np.zeros(3), U, np.array([2.0]), step_m=0.1)
     chord = np.hypot(*np.diff(rows[:, 1:3], axis=0).T)

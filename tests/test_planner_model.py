@@ -53,7 +53,7 @@ def test_jacobians_match_finite_differences(model) -> None:
 
 def test_the_general_rollout_matches_the_kinematic_closed_form() -> None:
     rng = np.random.default_rng(1)
-    layout = Layout(2, 6)
+    layout = Layout.uniform(2, 6)
     U = np.column_stack([rng.uniform(0, 1, 12), rng.uniform(-0.5, 0.5, 12)])
     sigma = np.array([3.0, 2.0])
     car = KinematicCar()
@@ -68,9 +68,9 @@ def rate_limited_problem():
     from planner.subproblem import SubproblemSetup
 
     start, goal = np.array([0.0, 0.0, 0.0]), np.array([6.0, 4.0, 1.0])
-    guess = lift_guess(reeds_shepp_guess(Layout(3, 16), start, goal, CAR.min_turning_radius,
+    guess = lift_guess(reeds_shepp_guess(Layout.uniform(3, 16), start, goal, CAR.min_turning_radius,
                                          CAR.max_speed), CAR)
-    layout = Layout(len(guess.directions), 16)
+    layout = Layout.uniform(len(guess.directions), 16)
     model = RateLimitedCar(CAR.wheelbase)
     settings = PlannerSettings(max_iterations=60)
     setup = SubproblemSetup.for_guess(model, layout, CAR, (-5, -5, 12, 12), start, guess.goal,

@@ -42,8 +42,7 @@ def linear_plan(planner: Planner) -> Plan:
 
 
 def layout_of(plan: Plan) -> Layout:
-    sections = len(plan.directions)
-    return Layout(sections, len(plan.X) // sections)
+    return Layout(plan.section_nodes)
 
 
 def check_converged_plan(plan: Plan, name: str) -> None:
@@ -117,19 +116,19 @@ def test_dense_trajectory_is_resimulated_from_the_controls(plans, name) -> None:
     trajectory does (it is a simulation, not an interpolation of the nodes)."""
     plan = plans[name]
     layout = layout_of(plan)
-    K = layout.nodes_per_section
     scene = make_scene(name)
     model = car_model(plan.model, scene.vehicle)
     x = np.zeros(model.n_x)  # at rest, wheels straight
     x[:3] = scene.start
-    for k, s in zip(layout.interval_start, layout.interval_section, strict=True):
+    for k, s, n in zip(layout.interval_start, layout.interval_section,
+                       layout.intervals_in_section, strict=True):
         u0, u1, sg = plan.U[k], plan.U[k + 1], plan.sigma[s]
 
-        def rhs(tau, x, u0=u0, u1=u1, sg=sg):
-            lam = tau * (K - 1)
+        def rhs(tau, x, u0=u0, u1=u1, sg=sg, n=n):
+            lam = tau * n
             return sg * model.dynamics(x[None], ((1 - lam) * u0 + lam * u1)[None])[0]
 
-        x = solve_ivp(rhs, (0.0, 1.0 / (K - 1)), x, rtol=1e-10, atol=1e-10).y[:, -1]
+        x = solve_ivp(rhs, (0.0, 1.0 / n), x, rtol=1e-10, atol=1e-10).y[:, -1]
     np.testing.assert_allclose(plan.trajectory.poses[-1], x[:3], atol=1e-3)
     assert plan.trajectory.t[-1] == pytest.approx(plan.sigma.sum())
 

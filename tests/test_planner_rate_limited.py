@@ -58,8 +58,9 @@ def test_the_scenes_choose_their_model(planner: Planner, plans) -> None:
 # ---------------------------------------------------------------------------- lifting
 def _kinematic_guess() -> Guess:
     start, goal = np.array([0.0, 0.0, 0.0]), np.array([6.0, 4.0, 1.0])
-    return next(reeds_shepp_guesses(Layout(3, 16), start, goal, TPCAP_CAR.min_turning_radius,
-                                    TPCAP_CAR.max_speed, alternatives=0))
+    return next(reeds_shepp_guesses(Layout.uniform(3, 16), start, goal,
+                                    TPCAP_CAR.min_turning_radius, TPCAP_CAR.max_speed,
+                                    alternatives=0))
 
 
 def test_a_lifted_guess_keeps_the_limits_and_starts_standing_with_straight_wheels() -> None:
@@ -84,7 +85,7 @@ def test_a_lifted_guess_keeps_the_limits_and_starts_standing_with_straight_wheel
     np.testing.assert_allclose(guess.X[-1, :3], kinematic.X[-1], atol=1e-9)
     # speed and steering are the first-order-hold integrals of their rates
     dt = np.repeat(guess.sigma / (K - 1), K - 1)
-    starts = Layout(S, K).interval_start
+    starts = Layout.uniform(S, K).interval_start
     np.testing.assert_allclose(guess.X[starts + 1, 3:] - guess.X[starts, 3:],
                                dt[:, None] * (guess.U[starts] + guess.U[starts + 1]) / 2,
                                atol=1e-9)
@@ -112,7 +113,7 @@ def test_lifting_refuses_what_is_not_a_kinematic_guess() -> None:
 # ---------------------------------------------------------------------------- rollout
 def test_the_rate_limited_closed_form_rollout_matches_rk4() -> None:
     rng = np.random.default_rng(1)
-    layout = Layout(2, 6)
+    layout = Layout.uniform(2, 6)
     U = np.column_stack([rng.uniform(-1, 1, 12), rng.uniform(-0.5, 0.5, 12)])
     sigma = np.array([3.0, 2.0])
     car = RateLimitedCar(TPCAP_CAR.wheelbase)
@@ -203,7 +204,7 @@ def test_the_between_node_rows_keep_the_dense_steering_and_gear_within_bounds() 
     from planner.subproblem import SubproblemSetup
 
     model = RateLimitedCar(TPCAP_CAR.wheelbase)
-    layout = Layout(1, 6)
+    layout = Layout.uniform(1, 6)
     setup = SubproblemSetup.for_guess(model, layout, TPCAP_CAR, (-20, -20, 20, 20),
                                       np.zeros(3), np.zeros(3), (1,), 5.0, 60.0,
                                       PlannerSettings().weights)

@@ -25,13 +25,13 @@ SCENE = make_scene("paper_reverse")
 def run(settings: PlannerSettings | None = None, init: str = "rs",
         solver: SubproblemSolver | None = None, deadline: float = math.inf):
     settings = settings or PlannerSettings()
-    layout = Layout(3, settings.nodes_per_section)
+    layout = Layout.uniform(3, settings.nodes_per_section)
     start, goal = np.array(SCENE.start), np.array(SCENE.goal)
     if init == "rs":
         guess = next(reeds_shepp_guesses(layout, start, goal, 1.0, 1.0, alternatives=0))
     else:
         guess = linear_guess(layout, start, goal, (-1, 1, -1), 1.0)
-    layout = Layout(len(guess.directions), settings.nodes_per_section)
+    layout = Layout.uniform(len(guess.directions), settings.nodes_per_section)
     setup = SubproblemSetup.for_guess(KinematicCar(), layout, SCENE.vehicle, SCENE.bounds,
                                       start, guess.goal, guess.directions,
                                       max(float(np.mean(guess.sigma)), 0.5),

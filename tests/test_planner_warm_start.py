@@ -113,14 +113,14 @@ def test_route_then_joins_two_routes() -> None:
 
 # ---------------------------------------------------------------------------- RS guess
 def check_guess_on_query(start, goal, radius, max_speed=1.0):
-    layout = Layout(3, 12)
+    layout = Layout.uniform(3, 12)
     guess = reeds_shepp_guess(layout, start, goal, radius, max_speed, max_sections=5)
     assert guess is not None
     route = Route.from_rs(reeds_shepp_path(start, goal, radius))
     S = len(guess.directions)
     assert 3 <= S <= 5
     assert len(route.groups) <= S
-    lay = Layout(S, 12)
+    lay = Layout.uniform(S, 12)
     assert guess.X.shape == (lay.nodes, 3) and guess.U.shape == (lay.nodes, 2)
     assert guess.sigma.shape == (S,) and np.all(guess.sigma > 0)
     # node 0 = start; last node = goal, heading unwrapped by 2 pi k
@@ -171,7 +171,7 @@ def test_reeds_shepp_guess_respects_max_sections() -> None:
     route = Route.from_rs(reeds_shepp_path(start, goal, 1.0))
     groups = len(route.groups)
     assert groups >= 3
-    layout = Layout(1, 12)
+    layout = Layout.uniform(1, 12)
     # a layout with fewer sections than gear groups grows up to max_sections ...
     guess = reeds_shepp_guess(layout, start, goal, 1.0, 1.0, max_sections=groups)
     assert guess is not None and len(guess.directions) == groups
@@ -207,7 +207,7 @@ def test_collision_aware_choice_picks_the_shortest_clear_word() -> None:
     expected = clear[0]
     assert expected.length > routes[0].length + 0.5
 
-    layout = Layout(3, 12)
+    layout = Layout.uniform(3, 12)
     blind = reeds_shepp_guess(layout, COLLISION_START, COLLISION_GOAL, 1.0, 1.0)
     aware = reeds_shepp_guess(layout, COLLISION_START, COLLISION_GOAL, 1.0, 1.0,
                               collides=collides)
@@ -232,7 +232,7 @@ def test_collision_aware_choice_detours_when_every_word_collides() -> None:
 
     words = reeds_shepp_candidates(start, goal, 1.0)
     assert all(collides(Route.from_rs(p).poses).any() for p in words)
-    guess = reeds_shepp_guess(Layout(3, 12), start, goal, 1.0, 1.0, collides=collides,
+    guess = reeds_shepp_guess(Layout.uniform(3, 12), start, goal, 1.0, 1.0, collides=collides,
                               max_sections=5)
     assert guess is not None
     assert not collides(guess.X).any()
@@ -252,7 +252,7 @@ def test_alternatives_follow_the_best_guess_with_other_gear_patterns() -> None:
         checked.append(len(poses))
         return (np.abs(poses[:, 0] - 3.0) < 0.5) & (np.abs(poses[:, 1]) < 0.3)
 
-    args = (Layout(3, 12), start, goal, 1.0, 1.0, collides)
+    args = (Layout.uniform(3, 12), start, goal, 1.0, 1.0, collides)
     guesses = reeds_shepp_guesses(*args, max_sections=5, car_length=1.5, alternatives=2)
     first = next(guesses)
     before = len(checked)
@@ -270,7 +270,7 @@ def test_alternatives_follow_the_best_guess_with_other_gear_patterns() -> None:
 
 
 def test_no_alternatives_without_a_collision_check() -> None:
-    guesses = list(reeds_shepp_guesses(Layout(3, 12), PAPER_START, PAPER_GOAL, 1.0, 1.0))
+    guesses = list(reeds_shepp_guesses(Layout.uniform(3, 12), PAPER_START, PAPER_GOAL, 1.0, 1.0))
     assert len(guesses) == 1
 
 
@@ -278,7 +278,7 @@ def test_no_alternatives_without_a_collision_check() -> None:
 @pytest.mark.parametrize("directions", [(1, 1, -1), (-1,), (1, -1, 1, -1)])
 def test_linear_guess_is_a_straight_line_with_zero_controls(directions) -> None:
     S, K = len(directions), 8
-    layout = Layout(S, K)
+    layout = Layout.uniform(S, K)
     start, goal = np.array([-3.0, 4.0, 0.0]), np.array([0.0, 1.0, math.pi / 2 + 2 * math.pi])
     guess = linear_guess(layout, start, goal, directions, max_speed=1.0)
     assert guess.directions == directions
