@@ -52,14 +52,18 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class Timings:
-    """Wall times (s): compiling cvxpy problems (cvxpy backend only), assembling the
-    solver's data, discretisation, solver calls, and the whole call."""
+    """Wall times of a planning call (s)."""
 
     build_s: float = 0.0
+    """Compiling cvxpy problems (cvxpy backend only)."""
     assembly_s: float = 0.0
+    """Assembling the solver's data."""
     discretise_s: float = 0.0
+    """Discretisation."""
     solve_s: float = 0.0
+    """Solver calls."""
     total_s: float = 0.0
+    """The whole call."""
 
 
 @dataclass(frozen=True)

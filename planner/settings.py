@@ -24,159 +24,155 @@ MAX_NODES_PER_SECTION = 200
 
 @dataclass(frozen=True)
 class CostWeights:
-    """Weights of the paper's cost terms (eq. 'parking_cost'), on scaled variables.
-
-    Attributes:
-        duration: on the sum of section durations sigma (per scaled second).
-        virtual_control: l1 penalty on the virtual control nu (dynamics defects).
-        jerk: on the 2-norm of control differences along each section.
-        length: on the path length, the sum of node-to-node distances (per metre).
-        buffer: l1 penalty on the virtual buffer that relaxes obstacle and bound rows.
-    """
+    """Weights of the paper's cost terms (eq. 'parking_cost'), on scaled variables."""
 
     duration: float = 0.01
+    """On the sum of section durations sigma (per scaled second)."""
     virtual_control: float = 1e3
+    """l1 penalty on the virtual control nu (dynamics defects)."""
     jerk: float = 0.01
+    """On the 2-norm of control differences along each section."""
     length: float = 1.0
+    """On the path length, the sum of node-to-node distances (per metre)."""
     buffer: float = 1e3
+    """l1 penalty on the virtual buffer that relaxes obstacle and bound rows."""
 
 
 @dataclass(frozen=True)
 class TrustRegion:
     """Mao et al.'s accept/reject schedule on the ratio of actual to predicted decrease.
 
-    Attributes:
-        initial: starting trust radius (l1 norm of the scaled step at one node) from a
-            warm start; initial_cold: from the straight-line guess, which is far off.
-        minimum / maximum: the radius never leaves this range.
-        maximum_cold: from the straight-line guess the radius never grows above this.
-            The first cold step's ratio is ~1 (the guess's defects are nearly linear
-            about it), and doubling the radius then overshoots: the second step was
-            rejected in nearly every straight-line plan of the paper's scenes.
-        reject_below: ratio below which the step is rejected (rho_0).
-        shrink_below: ratio below which an accepted step shrinks the radius (rho_1).
-        grow_above: ratio above which the radius grows (rho_2).
-        shrink: divisor applied when shrinking; grow: factor applied when growing.
+    Radii are l1 norms of the scaled step at one node.
     """
 
     initial: float = 0.1
+    """Starting trust radius from a warm start."""
     initial_cold: float = 1.0
+    """Starting trust radius from the straight-line guess, which is far off."""
     minimum: float = 1e-3
+    """The radius never shrinks below this."""
     maximum: float = 4.0
+    """The radius never grows above this."""
     maximum_cold: float = 1.0
+    """From the straight-line guess the radius never grows above this. The first cold
+    step's ratio is ~1 (the guess's defects are nearly linear about it), and doubling the
+    radius then overshoots: the second step was rejected in nearly every straight-line plan
+    of the paper's scenes."""
     reject_below: float = 0.0
+    """Ratio below which the step is rejected (rho_0)."""
     shrink_below: float = 0.25
+    """Ratio below which an accepted step shrinks the radius (rho_1)."""
     grow_above: float = 0.9
+    """Ratio above which the radius grows (rho_2)."""
     shrink: float = 2.0
+    """Divisor applied to the radius when shrinking."""
     grow: float = 2.0
+    """Factor applied to the radius when growing."""
 
 
 @dataclass(frozen=True)
 class PlannerSettings:
-    """Everything that shapes a planning call.
-
-    Attributes:
-        sections: number of curve sections stitched at joins (cusps happen at joins).
-        max_sections: a warm start whose gear pattern needs more sections gets them, up
-            to this many.
-        nodes_per_section: discretisation nodes in each section (K), at least.
-        node_spacing_m: for the whole-car model, sections get more nodes (up to 24) so
-            that nodes of the first guess lie at most this far apart (m).
-        tight_node_spacing_m, tight_clearance_m, tight_max_nodes: ... and at most
-            ``tight_node_spacing_m`` apart when the guess passes closer than
-            ``tight_clearance_m`` to an obstacle (m), unless that makes more than
-            ``tight_max_nodes`` nodes in all. Each interval's body must keep to one side
-            of a line at both its ends, which is conservative for a car turning between
-            distant nodes in a tight gap.
-        init: ``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"``
-            (warm start on a route that also fixes each section's driving direction: the
-            shortest clear Reeds-Shepp word, else the global search's route).
-        search: the global search's lattice and costs; search_levels: lattices tried,
-            each twice as fine as the last, before the search gives up. A searched route
-            gets a section per gear run, up to MAX_SECTIONS.
-        directions: driving direction per section (+1 forward, -1 reverse); ``None``
-            chooses it (from the Reeds-Shepp gear pattern, or by trying a few patterns).
-        backend: ``"direct"`` (the subproblem assembled with numpy and handed to the
-            solver's own API; no compilation) or ``"cvxpy"`` (the cvxpy specification,
-            compiled once per problem shape; seconds per new shape).
-        solver: ``"clarabel"`` (default), ``"qoco"`` or ``"ecos"`` (the paper's solver).
-        trust_norm: the hard trust region, ``"l1"`` per node over its state, control and
-            section duration, or ``"inf"`` (a box on every scaled entry).
-        prune_rows: leave out of each subproblem the path rows and bounds that its trust
-            region keeps from binding (exact: the optimum is the same; fewer rows).
-        obstacle_form: ``"keepout"`` (compound-trigger keep-out zones of any polygon) or
-            ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only).
-        model: the car model (:mod:`planner.model`): ``"kinematic"`` (speed and
-            curvature as controls, no acceleration or steering-rate limit),
-            ``"rate_limited"`` (speed and steering as states, acceleration and steering
-            rate as bounded controls), or ``"auto"``: rate-limited whenever the vehicle
-            has a ``max_steer_rate``, except with the paper's trigger.
-        weights: cost weights; trust_region: the radius schedule.
-        max_iterations: SCvx iterations per attempt (no converged plan of the 200-seed
-            bench needed more than 21; an attempt still going at 30 is crawling in a
-            poor local minimum, and the next attempt does better). Iterations, attempts
-            and the convergence tests decide the plan, never wall time.
-        time_budget_s: a safety net (s): if a call runs this long it stops with status
-            ``"time_limit"`` and says so. Generous, so that it never fires on a healthy
-            machine; a plan stopped by it depends on the machine's speed.
-        defect_tolerance: converged only when every dynamics defect is below it (m, rad).
-        end_tolerance_m: ... and the re-simulated controls end this close to the goal
-            (m, and rad for the heading).
-        violation_tolerance: largest allowed obstacle / bound violation at nodes (m).
-        step_tolerance: converged when the largest scaled node step is below it.
-        cost_tolerance: ... or when the predicted merit decrease is below this fraction.
-        stationary_tolerance: a step whose predicted merit decrease is below this
-            fraction of the merit is stationary: the loop stops there, converged when the
-            path is feasible at the nodes, stalled otherwise.
-        margin: clearance kept from obstacles at nodes (m), on top of exact geometry.
-        obstacle_slots: convex obstacle pieces (walls included) considered per node,
-            nearest first.
-        steer_continuous: also require equal steering at joins (the paper's demo option).
-        max_duration_s: upper bound on each section's duration (s).
-        dense_step_m: spacing of the dense re-simulated trajectory (m of travel).
-        repair_attempts: re-solves with more margin / nodes when the dense check fails.
-        repair_margin_growth, repair_margin_step_m: each repair keeps
-            ``growth * margin + step`` (m) from obstacles at the nodes.
-        repair_node_growth: from the second repair on, sections also get this many times
-            the nodes (rounded down, then up to the next of the planner's node counts).
-    """
+    """Everything that shapes a planning call."""
 
     sections: int = 3
+    """Number of curve sections stitched at joins (cusps happen at joins)."""
     max_sections: int = 5
+    """A warm start whose gear pattern needs more sections gets them, up to this many."""
     nodes_per_section: int = 12
+    """Discretisation nodes in each section (K), at least."""
     node_spacing_m: float = 0.5
+    """For the whole-car model, sections get more nodes (up to 24) so that nodes of the
+    first guess lie at most this far apart (m)."""
     tight_node_spacing_m: float = 0.25
+    """... and at most this far apart (m) when the guess passes closer than
+    ``tight_clearance_m`` to an obstacle, unless that makes more than ``tight_max_nodes``
+    nodes in all. Each interval's body must keep to one side of a line at both its ends,
+    which is conservative for a car turning between distant nodes in a tight gap."""
     tight_clearance_m: float = 0.15
+    """Clearance of the guess (m) below which ``tight_node_spacing_m`` applies."""
     tight_max_nodes: int = 400
+    """Most nodes in all that ``tight_node_spacing_m`` may make."""
     init: Init = "rs"
+    """``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"`` (warm
+    start on a route that also fixes each section's driving direction: the shortest clear
+    Reeds-Shepp word, else the global search's route)."""
     search: SearchSettings = field(default_factory=SearchSettings)
+    """The global search's lattice and costs. A searched route gets a section per gear
+    run, up to MAX_SECTIONS."""
     search_levels: int = 2
+    """Lattices tried, each twice as fine as the last, before the search gives up."""
     directions: tuple[int, ...] | None = None
+    """Driving direction per section (+1 forward, -1 reverse); ``None`` chooses it (from
+    the Reeds-Shepp gear pattern, or by trying a few patterns)."""
     backend: Backend = "direct"
+    """``"direct"`` (the subproblem assembled with numpy and handed to the solver's own
+    API; no compilation) or ``"cvxpy"`` (the cvxpy specification, compiled once per
+    problem shape; seconds per new shape)."""
     solver: Solver = "clarabel"
+    """``"clarabel"`` (default), ``"qoco"`` or ``"ecos"`` (the paper's solver)."""
     trust_norm: TrustNorm = "l1"
+    """The hard trust region, ``"l1"`` per node over its state, control and section
+    duration, or ``"inf"`` (a box on every scaled entry)."""
     prune_rows: bool = True
+    """Leave out of each subproblem the path rows and bounds that its trust region keeps
+    from binding (exact: the optimum is the same; fewer rows)."""
     obstacle_form: ObstacleForm = "keepout"
+    """``"keepout"`` (compound-trigger keep-out zones of any polygon) or
+    ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only)."""
     model: ModelChoice = "auto"
+    """The car model (:mod:`planner.model`): ``"kinematic"`` (speed and curvature as
+    controls, no acceleration or steering-rate limit), ``"rate_limited"`` (speed and
+    steering as states, acceleration and steering rate as bounded controls), or
+    ``"auto"``: rate-limited whenever the vehicle has a ``max_steer_rate``, except with
+    the paper's trigger."""
     weights: CostWeights = field(default_factory=CostWeights)
+    """Cost weights."""
     trust_region: TrustRegion = field(default_factory=TrustRegion)
+    """The trust radius schedule."""
     max_iterations: int = 30
+    """SCvx iterations per attempt (no converged plan of the 200-seed bench needed more
+    than 21; an attempt still going at 30 is crawling in a poor local minimum, and the
+    next attempt does better). Iterations, attempts and the convergence tests decide the
+    plan, never wall time."""
     time_budget_s: float = 60.0
+    """A safety net (s): if a call runs this long it stops with status ``"time_limit"``
+    and says so. Generous, so that it never fires on a healthy machine; a plan stopped by
+    it depends on the machine's speed."""
     defect_tolerance: float = 2e-3
+    """Converged only when every dynamics defect is below it (m, rad)."""
     end_tolerance_m: float = 3e-3
+    """... and the re-simulated controls end this close to the goal (m, and rad for the
+    heading)."""
     violation_tolerance: float = 1e-3
+    """Largest allowed obstacle / bound violation at nodes (m)."""
     step_tolerance: float = 1e-2
+    """Converged when the largest scaled node step is below it."""
     cost_tolerance: float = 5e-2
+    """... or when the predicted merit decrease is below this fraction."""
     stationary_tolerance: float = 1e-4
+    """A step whose predicted merit decrease is below this fraction of the merit is
+    stationary: the loop stops there, converged when the path is feasible at the nodes,
+    stalled otherwise."""
     margin: float = 0.02
+    """Clearance kept from obstacles at nodes (m), on top of exact geometry."""
     obstacle_slots: int = 3
+    """Convex obstacle pieces (walls included) considered per node, nearest first."""
     steer_continuous: bool = False
+    """Also require equal steering at joins (the paper's demo option)."""
     max_duration_s: float = 60.0
+    """Upper bound on each section's duration (s)."""
     dense_step_m: float = 0.05
+    """Spacing of the dense re-simulated trajectory (m of travel)."""
     repair_attempts: int = 2
+    """Re-solves with more margin / nodes when the dense check fails."""
     repair_margin_growth: float = 2.0
+    """Each repair keeps ``repair_margin_growth * margin + repair_margin_step_m`` (m) from
+    obstacles at the nodes."""
     repair_margin_step_m: float = 0.03
+    """See ``repair_margin_growth`` (m)."""
     repair_node_growth: float = 1.5
+    """From the second repair on, sections also get this many times the nodes (rounded
+    down, then up to the next of the planner's node counts)."""
 
     def __post_init__(self) -> None:
         for name, low, high in (("sections", 1, MAX_SECTIONS),

@@ -29,14 +29,6 @@ from agents.policies.contract import PolicyInfo  # noqa: E402
 ENV_ID = "ParkEnv/PaperReverse-v0"
 
 
-@pytest.fixture
-def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """A private Minari datasets root."""
-    path = tmp_path / "datasets"
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(path))
-    return path
-
-
 def leftovers(root: Path) -> list[str]:
     """Everything under the root but namespace metadata files."""
     if not root.exists():
@@ -100,14 +92,14 @@ def dying_policy(env: gym.Env) -> _StepPolicy:
 
 
 # ---------------------------------------------------------------------------- round trip
-def test_round_trip_load_and_replay(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_round_trip_load_and_replay(datasets_root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     for name in ("jax", "jax.tree_util"):  # collecting must not need minari[create] (JAX)
         monkeypatch.setitem(sys.modules, name, None)
     settings = CollectSettings(ENV_ID, episodes=3, seed=3)
     report = collect(settings, "test/rev-v0", workers=1, progress=False)
     assert report["episodes"] == 3 and report["success_rate"] == 1.0
     assert report["crash_rate"] == 0.0 and report["episodes_per_s"] > 0
-    assert Path(report["path"]) == root / "test" / "rev-v0"
+    assert Path(report["path"]) == datasets_root / "test" / "rev-v0"
 
     dataset = minari.load_dataset("test/rev-v0")
     assert dataset.total_episodes == 3 and dataset.total_steps == report["steps"]
@@ -147,7 +139,7 @@ def test_round_trip_load_and_replay(root: Path, monkeypatch: pytest.MonkeyPatch)
     env.close()
 
 
-def test_same_seed_same_dataset_with_one_and_two_workers(root: Path) -> None:
+def test_same_seed_same_dataset_with_one_and_two_workers(datasets_root: Path) -> None:
     settings = CollectSettings(ENV_ID, episodes=3, seed=10)
     one = collect(settings, "one-v0", workers=1, progress=False)
     two = collect(settings, "two-v0", workers=2, progress=False)
@@ -168,7 +160,8 @@ def test_expert_episodes_do_not_depend_on_earlier_ones() -> None:
 
 
 # ---------------------------------------------------------------------------- failures
-def test_keyboard_interrupt_leaves_nothing(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_keyboard_interrupt_leaves_nothing(datasets_root: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
     real_run = collect_mod.Worker.run
 
     def run(self, index: int):
@@ -180,24 +173,25 @@ def test_keyboard_interrupt_leaves_nothing(root: Path, monkeypatch: pytest.Monke
     with pytest.raises(KeyboardInterrupt):
         collect(CollectSettings(ENV_ID, episodes=3, seed=0), "test/int-v0", workers=1,
                 progress=False)
-    assert leftovers(root) == []
+    assert leftovers(datasets_root) == []
     assert "test/int-v0" not in minari.list_local_datasets()
 
 
 @pytest.mark.parametrize("factory", ["raising_policy", "dying_policy"])
-def test_crashing_worker_leaves_nothing(root: Path, factory: str) -> None:
+def test_crashing_worker_leaves_nothing(datasets_root: Path, factory: str) -> None:
     settings = CollectSettings(ENV_ID, episodes=4, seed=0,
                                policy_factory=f"test_agents_collect:{factory}")
     with pytest.raises(CollectError, match="boom" if factory == "raising_policy" else "died"):
         collect(settings, "crash-v0", workers=2, progress=False)
-    assert leftovers(root) == []
+    assert leftovers(datasets_root) == []
 
 
-def test_failed_write_keeps_the_old_dataset(root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_failed_write_keeps_the_old_dataset(datasets_root: Path,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
     settings = CollectSettings(ENV_ID, episodes=1, seed=3)
     collect(settings, "keep-v0", workers=1, progress=False)
     before = episodes_of("keep-v0")
-    files = leftovers(root)
+    files = leftovers(datasets_root)
 
     def interrupted(staged: Path, final: Path, overwrite: bool) -> None:
         assert (staged / "data" / "main_data.hdf5").exists()  # the new one was complete
@@ -207,11 +201,11 @@ def test_failed_write_keeps_the_old_dataset(root: Path, monkeypatch: pytest.Monk
     with pytest.raises(KeyboardInterrupt):
         collect(CollectSettings(ENV_ID, episodes=1, seed=4), "keep-v0", workers=1,
                 progress=False, overwrite=True)
-    assert leftovers(root) == files  # no staging directory left, the old data untouched
+    assert leftovers(datasets_root) == files  # no staging directory left, the old data untouched
     assert_same_episodes(episodes_of("keep-v0"), before)
 
 
-def test_existing_dataset_is_refused_before_collecting(root: Path, capsys,
+def test_existing_dataset_is_refused_before_collecting(datasets_root: Path, capsys,
                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     argv = ["--env", ENV_ID, "--episodes", "1", "--seed", "3", "--out", "dup-v0",
             "--workers", "1", "--quiet"]
@@ -228,28 +222,28 @@ def test_existing_dataset_is_refused_before_collecting(root: Path, capsys,
     assert main(argv) == 2
     assert "already exists" in capsys.readouterr().err
     monkeypatch.undo()
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(datasets_root))
     assert main([*argv[:5], "5", *argv[6:], "--overwrite"]) == 0
     dataset = minari.load_dataset("dup-v0")
     assert [m["seed"] for m in dataset.storage.get_episode_metadata([0])] == [5]
-    assert not [p for p in root.iterdir() if p.name.startswith(".")]
+    assert not [p for p in datasets_root.iterdir() if p.name.startswith(".")]
 
 
-def test_malformed_dataset_id(root: Path, capsys) -> None:
+def test_malformed_dataset_id(datasets_root: Path, capsys) -> None:
     with pytest.raises(ValueError, match="Malformed dataset ID"):
         collect(CollectSettings(ENV_ID, episodes=1), "no_version", workers=1, progress=False)
     assert main(["--env", ENV_ID, "--episodes", "1", "--out", "bad id", "--quiet"]) == 2
     assert "Malformed" in capsys.readouterr().err
 
 
-def test_bad_expert_settings_are_refused_before_collecting(root: Path, capsys) -> None:
+def test_bad_expert_settings_are_refused_before_collecting(datasets_root: Path, capsys) -> None:
     assert main(["--env", ENV_ID, "--episodes", "1", "--out", "bad-v0", "--quiet",
                  "--planner", '{"sections": 0}']) == 2
     assert "sections must be a whole number in [1, 12]" in capsys.readouterr().err
     with pytest.raises(TypeError, match="bogus"):
         collect(CollectSettings(ENV_ID, episodes=1, expert={"bogus": 1}), "bad-v0",
                 workers=2, progress=False)
-    assert leftovers(root) == []
+    assert leftovers(datasets_root) == []
 
 
 def test_collect_settings_validate() -> None:
@@ -268,7 +262,7 @@ def test_info_stacking_keeps_numbers_and_drops_the_rest() -> None:
 
 # ---------------------------------------------------------------------------- highway-env, Ray
 @pytest.mark.slow
-def test_highway_env_dataset_is_reproducible(root: Path) -> None:
+def test_highway_env_dataset_is_reproducible(datasets_root: Path) -> None:
     pytest.importorskip("highway_env")
     settings = CollectSettings("parking-v0", episodes=1, seed=1000)
     collect(settings, "hw-a-v0", workers=1, progress=False)
@@ -279,7 +273,7 @@ def test_highway_env_dataset_is_reproducible(root: Path) -> None:
     assert bool(a[0].infos["is_success"][-1]) and not a[0].infos["crashed"].any()
 
 
-def test_ray_local_gives_the_same_dataset(root: Path) -> None:
+def test_ray_local_gives_the_same_dataset(datasets_root: Path) -> None:
     """About 13 s on an idle 2-core machine (Ray's start-up is most of it)."""
     pytest.importorskip("ray")
     settings = CollectSettings(ENV_ID, episodes=3, seed=10)

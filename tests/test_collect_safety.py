@@ -38,13 +38,6 @@ ENV_ID = "ParkEnv/PaperReverse-v0"
 TIMEOUT_S = 90.0  # the longest any subprocess step may take (a loaded 2-core machine)
 
 
-@pytest.fixture
-def root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    path = tmp_path / "datasets"
-    monkeypatch.setenv("MINARI_DATASETS_PATH", str(path))
-    return path
-
-
 def hidden(root: Path) -> list[str]:
     """The hidden entries of the root (claims, staging folders)."""
     return sorted(p.name for p in root.iterdir() if p.name.startswith(".")) \
@@ -95,9 +88,9 @@ def wait_for_pause(proc: subprocess.Popen, marker: Path) -> None:
 
 
 # ---------------------------------------------------------------------------- the claim
-def test_two_concurrent_collects_one_wins_the_other_refuses(root: Path) -> None:
+def test_two_concurrent_collects_one_wins_the_other_refuses(datasets_root: Path) -> None:
     """Started together (either may win): one dataset, whole, and one clear refusal."""
-    procs = {seed: start(root, "race-v0", seed=seed, episodes=2) for seed in (1, 7)}
+    procs = {seed: start(datasets_root, "race-v0", seed=seed, episodes=2) for seed in (1, 7)}
     results = {seed: finish(p) for seed, p in procs.items()}
     winners = [seed for seed, (rc, _, _) in results.items() if rc == 0]
     assert len(winners) == 1, results
@@ -107,33 +100,33 @@ def test_two_concurrent_collects_one_wins_the_other_refuses(root: Path) -> None:
     assert len(err.strip().splitlines()) == 1, err
     assert "race-v0" in err and ("already exists" in err or "being written" in err)
     assert seeds_of("race-v0") == [winners[0], winners[0] + 1]
-    assert hidden(root) == []
+    assert hidden(datasets_root) == []
 
 
-def test_the_loser_never_touches_the_winners_dataset(root: Path, tmp_path: Path) -> None:
+def test_the_loser_never_touches_the_winners_dataset(datasets_root: Path, tmp_path: Path) -> None:
     """The winner holds its claim up to its rename; a run started meanwhile is refused at
     once, and the winner's staged dataset, then its final one, are as the winner made them."""
     marker = tmp_path / "pause"
-    winner = start(root, "held-v0", seed=3, pause="move", marker=marker)
+    winner = start(datasets_root, "held-v0", seed=3, pause="move", marker=marker)
     wait_for_pause(winner, marker)
-    staged = root / staging_name("held-v0") / "held-v0"
+    staged = datasets_root / staging_name("held-v0") / "held-v0"
     before = sorted((p.relative_to(staged), p.stat().st_mtime_ns, p.stat().st_size)
                     for p in staged.rglob("*"))
-    rc, out, err = finish(start(root, "held-v0", seed=9))
+    rc, out, err = finish(start(datasets_root, "held-v0", seed=9))
     assert rc == 2 and out == ""
     assert err.strip() == (f"error: dataset 'held-v0' is being written by another run "
                            f"(pid {winner.pid} on {os.uname().nodename}); wait for it, or "
                            "choose another --out; no dataset written")
     after = sorted((p.relative_to(staged), p.stat().st_mtime_ns, p.stat().st_size)
                    for p in staged.rglob("*"))
-    assert after == before and not (root / "held-v0").exists()
+    assert after == before and not (datasets_root / "held-v0").exists()
     marker.unlink()  # let the winner go on
     rc, out, err = finish(winner)
     assert rc == 0 and "wrote Minari dataset held-v0" in out
     assert seeds_of("held-v0") == [3]
-    rc, _, err = finish(start(root, "held-v0", seed=9))  # and after it: the dataset exists
+    rc, _, err = finish(start(datasets_root, "held-v0", seed=9))  # and after it: the dataset exists
     assert rc == 2 and "already exists" in err
-    assert seeds_of("held-v0") == [3] and hidden(root) == []
+    assert seeds_of("held-v0") == [3] and hidden(datasets_root) == []
 
 
 def test_claim_is_exclusive_and_released(tmp_path: Path) -> None:
@@ -158,7 +151,7 @@ def test_move_into_place_never_replaces_a_dataset(tmp_path: Path) -> None:
     assert (final / "data").read_text() == "new" and sorted(tmp_path.iterdir()) == [final]
 
 
-def test_a_dataset_appearing_during_the_run_is_kept(root: Path,
+def test_a_dataset_appearing_during_the_run_is_kept(datasets_root: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """Something that does not claim ids (another tool) writes the dataset meanwhile: the
     rename refuses, the other dataset stays, the staging folder goes."""
@@ -166,18 +159,18 @@ def test_a_dataset_appearing_during_the_run_is_kept(root: Path,
 
     def others_meanwhile(staging, dataset_id, *args, **kwargs):
         real(staging, dataset_id, *args, **kwargs)
-        (root / dataset_id / "data").mkdir(parents=True)
-        (root / dataset_id / "data" / "theirs").write_text("theirs")
+        (datasets_root / dataset_id / "data").mkdir(parents=True)
+        (datasets_root / dataset_id / "data" / "theirs").write_text("theirs")
 
     monkeypatch.setattr(collect_mod, "_write_staged", others_meanwhile)
     with pytest.raises(collect_mod.DatasetExistsError, match="appeared"):
         collect(CollectSettings(ENV_ID, episodes=1), "late-v0", workers=1, progress=False)
-    assert (root / "late-v0" / "data" / "theirs").read_text() == "theirs"
-    assert hidden(root) == []
+    assert (datasets_root / "late-v0" / "data" / "theirs").read_text() == "theirs"
+    assert hidden(datasets_root) == []
 
 
 def test_a_dataset_written_in_chunks_equals_one_written_at_once(
-        root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        datasets_root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Chunks (between which a Ctrl-C is acted on) change nothing in the dataset."""
     settings = CollectSettings(ENV_ID, episodes=3, seed=3)
     collect(settings, "whole-v0", workers=1, progress=False)
@@ -200,30 +193,32 @@ def test_a_dataset_written_in_chunks_equals_one_written_at_once(
 # ---------------------------------------------------------------------------- Ctrl-C
 @pytest.mark.parametrize(("phase", "workers"), [
     ("claimed", 1), ("results", 1), ("results", 2), ("write", 1), ("move", 1)])
-def test_ctrl_c_at_every_phase_leaves_nothing(root: Path, tmp_path: Path, phase: str,
+def test_ctrl_c_at_every_phase_leaves_nothing(datasets_root: Path, tmp_path: Path, phase: str,
                                               workers: int) -> None:
     marker = tmp_path / "pause"
-    proc = start(root, "ns/int-v0", episodes=2, workers=workers, pause=phase, marker=marker)
+    proc = start(datasets_root, "ns/int-v0", episodes=2, workers=workers, pause=phase,
+                 marker=marker)
     wait_for_pause(proc, marker)
     if phase in ("write", "move"):  # part of, or all of, the dataset is staged
-        assert (root / staging_name("ns/int-v0") / "ns" / "int-v0" / "data").is_dir()
+        assert (datasets_root / staging_name("ns/int-v0") / "ns" / "int-v0" / "data").is_dir()
     proc.send_signal(signal.SIGINT)
     rc, out, err = finish(proc)
     assert (rc, out, err) == (130, "", "interrupted: no dataset written\n")
-    assert not (root / "ns" / "int-v0").exists()
-    assert hidden(root) == []  # claim and staging folder gone
+    assert not (datasets_root / "ns" / "int-v0").exists()
+    assert hidden(datasets_root) == []  # claim and staging folder gone
 
 
-def test_ctrl_c_after_the_rename_says_the_dataset_is_kept(root: Path, tmp_path: Path) -> None:
+def test_ctrl_c_after_the_rename_says_the_dataset_is_kept(datasets_root: Path,
+                                                          tmp_path: Path) -> None:
     marker = tmp_path / "pause"
-    proc = start(root, "done-v0", seed=4, pause="moved", marker=marker)
+    proc = start(datasets_root, "done-v0", seed=4, pause="moved", marker=marker)
     wait_for_pause(proc, marker)
     proc.send_signal(signal.SIGINT)
     rc, out, err = finish(proc)
     assert rc == 130 and out == ""
     assert err == (f"interrupted after the dataset was complete: done-v0 kept at "
-                   f"{root / 'done-v0'}\n")
-    assert seeds_of("done-v0") == [4] and hidden(root) == []
+                   f"{datasets_root / 'done-v0'}\n")
+    assert seeds_of("done-v0") == [4] and hidden(datasets_root) == []
 
 
 class _RaisesCtrlCWhenCollected:
@@ -236,7 +231,7 @@ class _RaisesCtrlCWhenCollected:
 
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_swallowed_keyboard_interrupt_still_stops_the_run(
-        root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        datasets_root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     real = collect_mod.Worker.run
     swallowed: list[BaseException | None] = []
     monkeypatch.setattr(sys, "unraisablehook", lambda u: swallowed.append(u.exc_value))
@@ -249,12 +244,13 @@ def test_a_swallowed_keyboard_interrupt_still_stops_the_run(
     with pytest.raises(KeyboardInterrupt):
         collect(CollectSettings(ENV_ID, episodes=2), "swallow-v0", workers=1, progress=False)
     assert [type(e) for e in swallowed] == [KeyboardInterrupt]  # Python dropped it ...
-    assert not (root / "swallow-v0").exists() and hidden(root) == []  # ... collect did not
+    # ... collect did not
+    assert not (datasets_root / "swallow-v0").exists() and hidden(datasets_root) == []
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
 
 
 def test_ctrl_c_during_the_write_stops_it_before_the_rename(
-        root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        datasets_root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The write is deferred: the SIGINT raises nothing inside h5py, and is acted on
     before the rename."""
     real = collect_mod._write_staged
@@ -267,29 +263,30 @@ def test_ctrl_c_during_the_write_stops_it_before_the_rename(
     with pytest.raises(KeyboardInterrupt):
         collect(CollectSettings(ENV_ID, episodes=1), "late-int-v0", workers=1,
                 progress=False)
-    assert not (root / "late-int-v0").exists() and hidden(root) == []
+    assert not (datasets_root / "late-int-v0").exists() and hidden(datasets_root) == []
 
 
 # ---------------------------------------------------------------------------- leftovers
-def test_only_dead_runs_staging_folders_are_removed(root: Path, tmp_path: Path,
+def test_only_dead_runs_staging_folders_are_removed(datasets_root: Path, tmp_path: Path,
                                                     caplog: pytest.LogCaptureFixture) -> None:
-    root.mkdir(parents=True)
+    datasets_root.mkdir(parents=True)
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
                           capture_output=True, text=True, check=True, timeout=TIMEOUT_S)
-    stale = root / staging_name("old/stale-v0")
+    stale = datasets_root / staging_name("old/stale-v0")
     (stale / "old" / "stale-v0" / "data").mkdir(parents=True)
     (stale.parent / f"{stale.name}.lock").write_text(
         f'{{"pid": {dead.stdout.strip()}, "host": "h", "dataset_id": "old/stale-v0"}}')
-    legacy = root / ".collect-k2j4x9a1"  # an earlier version's staging folder: no lock file
+    # an earlier version's staging folder: no lock file
+    legacy = datasets_root / ".collect-k2j4x9a1"
     (legacy / "x-v0").mkdir(parents=True)
-    live = DatasetClaim.acquire(root, "live-v0")  # a live run (this process, pid recorded)
+    live = DatasetClaim.acquire(datasets_root, "live-v0")  # a live run (this process, pid recorded)
     (live.staging / "live-v0").mkdir()
     try:
         with caplog.at_level(logging.WARNING, logger=claims.__name__):
             collect(CollectSettings(ENV_ID, episodes=1), "next-v0", workers=1, progress=False)
         assert not stale.exists() and not legacy.exists()
         assert (live.staging / "live-v0").is_dir() and live.lock_path.exists()
-        assert hidden(root) == sorted([live.staging.name, live.lock_path.name])
+        assert hidden(datasets_root) == sorted([live.staging.name, live.lock_path.name])
         messages = [r.getMessage() for r in caplog.records if r.name == claims.__name__]
         assert len(messages) == 2
         assert any(str(stale) in m and f"pid {dead.stdout.strip()}" in m
@@ -297,23 +294,23 @@ def test_only_dead_runs_staging_folders_are_removed(root: Path, tmp_path: Path,
         assert any(str(legacy) in m and "unknown run" in m for m in messages)
     finally:
         live.release()
-    assert remove_stale_staging(root) == [] and hidden(root) == []
+    assert remove_stale_staging(datasets_root) == [] and hidden(datasets_root) == []
 
 
-def test_a_killed_run_leaves_staging_that_the_next_run_removes(root: Path,
+def test_a_killed_run_leaves_staging_that_the_next_run_removes(datasets_root: Path,
                                                               tmp_path: Path) -> None:
     marker = tmp_path / "pause"
-    proc = start(root, "ns/killed-v0", pause="write", marker=marker)
+    proc = start(datasets_root, "ns/killed-v0", pause="write", marker=marker)
     wait_for_pause(proc, marker)
     proc.kill()
     finish(proc)
     name = staging_name("ns/killed-v0")
-    assert hidden(root) == [name, f"{name}.lock"]  # what SIGKILL leaves
-    rc, out, err = finish(start(root, "ns/killed-v0", seed=5))  # the same id again
+    assert hidden(datasets_root) == [name, f"{name}.lock"]  # what SIGKILL leaves
+    rc, out, err = finish(start(datasets_root, "ns/killed-v0", seed=5))  # the same id again
     assert rc == 0, err
-    assert f"removed the staging folder {root / name}" in err
+    assert f"removed the staging folder {datasets_root / name}" in err
     assert f"pid {proc.pid}" in err
-    assert seeds_of("ns/killed-v0") == [5] and hidden(root) == []
+    assert seeds_of("ns/killed-v0") == [5] and hidden(datasets_root) == []
 
 
 # ---------------------------------------------------------------------------- workers
@@ -343,10 +340,10 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
-def test_workers_and_resource_tracker_die_with_a_killed_parent(root: Path,
+def test_workers_and_resource_tracker_die_with_a_killed_parent(datasets_root: Path,
                                                                tmp_path: Path) -> None:
     marker = tmp_path / "pause"
-    proc = start(root, "orphan-v0", episodes=6, workers=2, pause="results", marker=marker)
+    proc = start(datasets_root, "orphan-v0", episodes=6, workers=2, pause="results", marker=marker)
     wait_for_pause(proc, marker)  # one episode back: both workers are up
     children = _children(proc.pid)
     commands = {pid: Path(f"/proc/{pid}/cmdline").read_bytes() for pid in children}

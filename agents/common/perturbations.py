@@ -74,27 +74,23 @@ class PerturbationError(ValueError):
 
 @dataclass(frozen=True)
 class Perturbations:
-    """What to perturb (all off by default; see the module doc for units and where each acts).
-
-    Attributes:
-        action_noise: σ of the Gaussian noise on the normalised action (>= 0, at most 1).
-        obs_noise: σ of the Gaussian noise on the observation vector, in the env's scaled
-            observation units (>= 0, at most 1).
-        obs_delay: steps by which observations reach the policy late (int in [0, 50]).
-        steer_bias_rad: added to the applied steering angle (rad, |bias| <= 0.2).
-        steer_lag_s: time constant of the first-order steering lag (s, in [0, 10]).
-        wheelbase_error: the simulated wheelbase is ``(1 + e) * L`` (in [-0.5, 1]).
-        speed_lag_s: time constant of the first-order lag of the applied acceleration
-            (s, in [0, 10]).
-    """
+    """What to perturb (all off by default; see the module doc for units and where each acts)."""
 
     action_noise: float = 0.0
+    """σ of the Gaussian noise on the normalised action (>= 0, at most 1)."""
     obs_noise: float = 0.0
+    """σ of the Gaussian noise on the observation vector, in the env's scaled observation
+    units (>= 0, at most 1)."""
     obs_delay: int = 0
+    """Steps by which observations reach the policy late (int in [0, 50])."""
     steer_bias_rad: float = 0.0
+    """Added to the applied steering angle (rad, |bias| <= 0.2)."""
     steer_lag_s: float = 0.0
+    """Time constant of the first-order steering lag (s, in [0, 10])."""
     wheelbase_error: float = 0.0
+    """The simulated wheelbase is ``(1 + e) * L`` (in [-0.5, 1])."""
     speed_lag_s: float = 0.0
+    """Time constant of the first-order lag of the applied acceleration (s, in [0, 10])."""
 
     def __post_init__(self) -> None:
         check_in_range(self, ("action_noise", "obs_noise"), 0.0, 1.0)
@@ -129,8 +125,28 @@ class Perturbations:
         return cls(**data)
 
 
-def _rng(seed: int | None, salt: int) -> np.random.Generator:
-    return np.random.default_rng([0 if seed is None else int(seed), salt])
+class _NoiseStream:
+    """Gaussian draws of σ ``sigma`` from a generator seeded by ``(seed, salt)``.
+
+    Never reseeded, the stream starts from seed 0; :meth:`reseed` with ``None`` continues
+    it (see "Seeding" in the module doc).
+    """
+
+    def __init__(self, sigma: float, salt: int, what: str) -> None:
+        if not (math.isfinite(sigma) and sigma >= 0):
+            raise PerturbationError(f"{what} σ must be a finite number >= 0, got {sigma!r}")
+        self.sigma = float(sigma)
+        self._salt = salt
+        self._rng = np.random.default_rng([0, salt])
+
+    def reseed(self, seed: int | None) -> None:
+        """Start the stream again from ``(seed, salt)``; ``None`` leaves it as it is."""
+        if seed is not None:
+            self._rng = np.random.default_rng([int(seed), self._salt])
+
+    def draw(self, shape: tuple[int, ...]) -> np.ndarray:
+        """The next draw, of shape ``shape``."""
+        return self._rng.normal(0.0, self.sigma, size=shape)
 
 
 class ActionNoise(gym.ActionWrapper):
@@ -144,22 +160,18 @@ class ActionNoise(gym.ActionWrapper):
         if not isinstance(env.action_space, spaces.Box):
             raise PerturbationError(
                 f"action noise needs a Box action space, got {env.action_space}")
-        if not (math.isfinite(sigma) and sigma >= 0):
-            raise PerturbationError(f"action noise σ must be a finite number >= 0, got {sigma!r}")
-        self.sigma = float(sigma)
-        self._rng = _rng(None, ACTION_NOISE_SALT)
+        self._noise = _NoiseStream(sigma, ACTION_NOISE_SALT, "action noise")
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[Any, dict[str, Any]]:
-        if seed is not None:
-            self._rng = _rng(seed, ACTION_NOISE_SALT)
+        self._noise.reseed(seed)
         return self.env.reset(seed=seed, options=options)
 
     def action(self, action: Any) -> np.ndarray:
         space = self.env.action_space
         assert isinstance(space, spaces.Box)
         values = np.asarray(action, dtype=np.float64)
-        noise = self._rng.normal(0.0, self.sigma, size=space.shape)
+        noise = self._noise.draw(space.shape)
         return np.clip(values + noise, space.low, space.high).astype(space.dtype)
 
 
@@ -183,13 +195,11 @@ class ObservationNoise(gym.ObservationWrapper):
             self._box = space
         if not isinstance(self._box, spaces.Box):
             raise PerturbationError(f"observation noise needs a Box observation, got {self._box}")
-        self.sigma = float(sigma)
-        self._rng = _rng(None, OBSERVATION_NOISE_SALT)
+        self._noise = _NoiseStream(sigma, OBSERVATION_NOISE_SALT, "observation noise")
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[Any, dict[str, Any]]:
-        if seed is not None:
-            self._rng = _rng(seed, OBSERVATION_NOISE_SALT)
+        self._noise.reseed(seed)
         obs, info = self.env.reset(seed=seed, options=options)
         return self.observation(obs), info
 
@@ -200,7 +210,7 @@ class ObservationNoise(gym.ObservationWrapper):
                        ).astype(box.dtype)
 
     def observation(self, observation: Any) -> Any:
-        noise = self._rng.normal(0.0, self.sigma, size=self._box.shape)
+        noise = self._noise.draw(self._box.shape)
         if isinstance(observation, Mapping):
             out = dict(observation)
             for key in ("observation", "achieved_goal"):

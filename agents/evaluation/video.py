@@ -47,23 +47,20 @@ class VideoError(ValueError):
 
 @dataclass(frozen=True)
 class VideoSettings:
-    """How episodes are turned into a video file.
-
-    Attributes:
-        episodes: how many of the first episodes are recorded, one after another, into
-            the one file (``0`` or fewer: every episode).
-        max_frames: most frames in the whole file (the final hold included).
-        max_width: frames wider than this (px) are scaled down, keeping the aspect ratio.
-        fps: playback frames per second. Frames are subsampled from the 5 Hz policy
-            steps, so playback is usually faster than real time.
-        hold_s: how long the last frame of each episode is shown (s of playback).
-    """
+    """How episodes are turned into a video file."""
 
     episodes: int = 1
+    """How many of the first episodes are recorded, one after another, into the one file
+    (``0`` or fewer: every episode)."""
     max_frames: int = 150
+    """Most frames in the whole file (the final hold included)."""
     max_width: int = 480
+    """Frames wider than this (px) are scaled down, keeping the aspect ratio."""
     fps: float = 10.0
+    """Playback frames per second. Frames are subsampled from the 5 Hz policy steps, so
+    playback is usually faster than real time."""
     hold_s: float = 1.0
+    """How long the last frame of each episode is shown (s of playback)."""
 
     def __post_init__(self) -> None:
         check_count(self, ("max_frames",), minimum=2)

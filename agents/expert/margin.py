@@ -40,39 +40,36 @@ from park_env.vehicle import Vehicle
 
 @dataclass(frozen=True)
 class MarginSettings:
-    """Knobs of the margin rule (lengths in m, speeds in m/s).
-
-    Attributes:
-        error_at_rest_m: the tracking error bound at rest without perturbations (m).
-        error_per_speed_s: growth of the bound per unit speed (m per m/s, i.e. s).
-        observed_factor: the bound at rest is at least this times the largest body
-            deviation seen this episode.
-        min_speed: the slowest speed the rule slows down to (m/s): below it the rule
-            asks for more margin instead.
-        max_margin_m: the most planner margin the rule asks for (m).
-        endpoint_share: the planner margin stays below this share of the clearance of
-            the plan's start and goal (a larger margin makes them infeasible).
-        margin_step_m: a replan for margin is worth it only when it can raise the
-            clearance of the tight points by at least this much (m).
-        recheck_growth: the plan ahead is re-checked when the bound at rest has grown by
-            this factor since the last check.
-        curvature_noise_gain_m2: the bound at rest is at least this times the RMS
-            curvature error of the steering (m^2 = m per 1/m). Measured: with Gaussian
-            action noise of σ = 0.1 (a curvature error of 0.025 1/m RMS for park_env's
-            bay car) the 99th percentile of the body deviation is 0.17-0.29 m.
-        min_noise_samples: steps of steering error needed before its RMS counts.
-    """
+    """Knobs of the margin rule (lengths in m, speeds in m/s)."""
 
     error_at_rest_m: float = 0.02
+    """The tracking error bound at rest without perturbations (m)."""
     error_per_speed_s: float = 0.01
+    """Growth of the bound per unit speed (m per m/s, i.e. s)."""
     observed_factor: float = 1.5
+    """The bound at rest is at least this times the largest body deviation seen this
+    episode."""
     min_speed: float = 0.25
+    """The slowest speed the rule slows down to (m/s): below it the rule asks for more
+    margin instead."""
     max_margin_m: float = 0.3
+    """The most planner margin the rule asks for (m)."""
     endpoint_share: float = 0.8
+    """The planner margin stays below this share of the clearance of the plan's start
+    and goal (a larger margin makes them infeasible)."""
     margin_step_m: float = 0.02
+    """A replan for margin is worth it only when it can raise the clearance of the tight
+    points by at least this much (m)."""
     recheck_growth: float = 1.1
+    """The plan ahead is re-checked when the bound at rest has grown by this factor since
+    the last check."""
     curvature_noise_gain_m2: float = 8.0
+    """The bound at rest is at least this times the RMS curvature error of the steering
+    (m^2 = m per 1/m). Measured: with Gaussian action noise of σ = 0.1 (a curvature error
+    of 0.025 1/m RMS for park_env's bay car) the 99th percentile of the body deviation is
+    0.17-0.29 m."""
     min_noise_samples: int = 3
+    """Steps of steering error needed before its RMS counts."""
 
     def __post_init__(self) -> None:
         check_non_negative(self, ("error_at_rest_m", "error_per_speed_s", "observed_factor",

@@ -92,58 +92,55 @@ class VehicleState:
 
 @dataclass(frozen=True)
 class TrackerSettings:
-    """Knobs of :class:`TrackingController` (lengths in m, speeds in m/s, angles in rad).
-
-    Attributes:
-        lateral_law: one of :data:`LATERAL_LAWS`.
-        bandwidth: closed-loop natural frequency of the lateral error times the
-            vehicle's minimum turning radius (dimensionless); the error decays over
-            about ``R_min / bandwidth`` metres of travel.
-        damping: damping ratio of the lateral loop (>= 0.71 for the LQR weights).
-        lookahead_min_m: pure pursuit's smallest look-ahead distance (m), as a multiple
-            of the minimum turning radius when ``lookahead_relative`` is True.
-        lookahead_gain: pure pursuit's look-ahead per unit speed (s).
-        lookahead_relative: scale ``lookahead_min_m`` by the minimum turning radius.
-        speed_fraction: cruise speed cap as a fraction of ``vehicle.max_speed``.
-        min_speed_fraction: the cruise speed never drops below this fraction of the cap,
-            whatever the plan's speed on the segment.
-        use_plan_speed: cruise at the plan's largest ``|v|`` on each segment (clipped to
-            the cap and floor); otherwise always at the cap.
-        accel_fraction: acceleration used by the speed profile, as a fraction of
-            ``vehicle.max_acceleration`` (commands may use the full value to correct).
-        cusp_tolerance_m: at a cusp the next segment starts once the car is stopped
-            within this distance of (or past) the segment's end.
-        goal_tolerance_m: at the goal the car creeps forward or back until it is within
-            this distance along the path, then holds.
-        stop_speed: speeds below this count as stopped (m/s).
-        search_back_m / search_ahead_m: window of the nearest-point search along the
-            segment around the last match (m); the window also grows with speed.
-        plan_timing: follow the plan's own timing as well as its path (see "Timing" in
-            the module doc): ``"auto"`` for plans of the rate-limited car (whose speed
-            and steering keep the vehicle's acceleration and steering-rate limits),
-            ``"on"``, or ``"off"``.
-        timing_lead_m: with plan timing, the plan's clock may run ahead of the car's
-            position by as much as the plan takes to cover this distance (m): the time
-            it stands or creeps there to turn the wheels.
-    """
+    """Knobs of :class:`TrackingController` (lengths in m, speeds in m/s, angles in rad)."""
 
     lateral_law: LateralLaw = "lqr"
+    """One of :data:`LATERAL_LAWS`."""
     bandwidth: float = 1.0
+    """Closed-loop natural frequency of the lateral error times the vehicle's minimum
+    turning radius (dimensionless); the error decays over about ``R_min / bandwidth``
+    metres of travel."""
     damping: float = 1.0
+    """Damping ratio of the lateral loop (>= 0.71 for the LQR weights)."""
     lookahead_min_m: float = 0.5
+    """Pure pursuit's smallest look-ahead distance (m), as a multiple of the minimum
+    turning radius when ``lookahead_relative`` is True."""
     lookahead_gain: float = 0.3
+    """Pure pursuit's look-ahead per unit speed (s)."""
     lookahead_relative: bool = True
+    """Scale ``lookahead_min_m`` by the minimum turning radius."""
     speed_fraction: float = 0.8
+    """Cruise speed cap as a fraction of ``vehicle.max_speed``."""
     min_speed_fraction: float = 0.4
+    """The cruise speed never drops below this fraction of the cap, whatever the plan's
+    speed on the segment."""
     use_plan_speed: bool = True
+    """Cruise at the plan's largest ``|v|`` on each segment (clipped to the cap and
+    floor); otherwise always at the cap."""
     accel_fraction: float = 0.5
+    """Acceleration used by the speed profile, as a fraction of
+    ``vehicle.max_acceleration`` (commands may use the full value to correct)."""
     cusp_tolerance_m: float = 0.05
+    """At a cusp the next segment starts once the car is stopped within this distance
+    (m) of (or past) the segment's end."""
     goal_tolerance_m: float = 0.01
+    """At the goal the car creeps forward or back until it is within this distance (m)
+    along the path, then holds."""
     stop_speed: float = 0.01
+    """Speeds below this count as stopped (m/s)."""
     search_back_m: float = 0.5
+    """How far back of the last match the nearest-point search along the segment looks
+    (m); the window also grows with speed."""
     search_ahead_m: float = 1.0
+    """How far ahead of the last match the nearest-point search looks (m)."""
     plan_timing: PlanTiming = "auto"
+    """Follow the plan's own timing as well as its path (see "Timing" in the module
+    doc): ``"auto"`` for plans of the rate-limited car (whose speed and steering keep the
+    vehicle's acceleration and steering-rate limits), ``"on"``, or ``"off"``."""
     timing_lead_m: float = 0.05
+    """With plan timing, the plan's clock may run ahead of the car's position by as much
+    as the plan takes to cover this distance (m): the time it stands or creeps there to
+    turn the wheels."""
 
     def __post_init__(self) -> None:
         if self.plan_timing not in PLAN_TIMINGS:

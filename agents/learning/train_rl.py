@@ -106,42 +106,39 @@ EVAL_COLUMNS = ("env_steps", "wall_time_s", "episodes", "success_rate", "parked_
 @dataclass(frozen=True)
 class HyperParams:
     """Algorithm settings; the defaults are the ``parking-v0`` entry of the RL Zoo's
-    retired ``her.yml`` (see the module doc).
-
-    Attributes:
-        net_arch: hidden layer widths of the actor and of each critic.
-        batch_size: transitions per gradient step.
-        buffer_size: replay capacity (transitions; capped at the training steps).
-        learning_rate: Adam step size of actor, critics and entropy coefficient.
-        gamma: discount per env step.
-        tau: soft target update rate.
-        n_critics: critic networks.
-        n_sampled_goal: HER relabelled goals per real one (``future`` strategy).
-        goal_selection_strategy: HER strategy (``future``, ``final`` or ``episode``).
-        learning_starts: env steps of random actions before learning; ``None`` = the
-            episode length + 1 (must exceed the episode length).
-        train_freq: env steps between updates.
-        gradient_steps: gradient steps per update.
-        ent_coef: entropy coefficient (``"auto"``: learned).
-        n_quantiles: TQC quantiles per critic (TQC only).
-        top_quantiles_to_drop_per_net: TQC truncation (TQC only).
-    """
+    retired ``her.yml`` (see the module doc)."""
 
     net_arch: tuple[int, ...] = (512, 512, 512)
+    """Hidden layer widths of the actor and of each critic."""
     batch_size: int = 1024
+    """Transitions per gradient step."""
     buffer_size: int = 1_000_000
+    """Replay capacity (transitions; capped at the training steps)."""
     learning_rate: float = 1e-3
+    """Adam step size of actor, critics and entropy coefficient."""
     gamma: float = 0.95
+    """Discount per env step."""
     tau: float = 0.05
+    """Soft target update rate."""
     n_critics: int = 2
+    """Critic networks."""
     n_sampled_goal: int = 4
+    """HER relabelled goals per real one (``future`` strategy)."""
     goal_selection_strategy: str = "future"
+    """HER strategy (``future``, ``final`` or ``episode``)."""
     learning_starts: int | None = None
+    """Env steps of random actions before learning; ``None`` = the episode length + 1
+    (must exceed the episode length)."""
     train_freq: int = 1
+    """Env steps between updates."""
     gradient_steps: int = 1
+    """Gradient steps per update."""
     ent_coef: str | float = "auto"
+    """Entropy coefficient (``"auto"``: learned)."""
     n_quantiles: int = 25
+    """TQC quantiles per critic (TQC only)."""
     top_quantiles_to_drop_per_net: int = 2
+    """TQC truncation (TQC only)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
