@@ -83,6 +83,13 @@ def test_observation_noise_changes_the_measured_state_only_and_is_seeded() -> No
     assert np.max(np.abs(noisy["observation"] - clean["observation"])) < 0.06  # 6 σ
 
 
+@pytest.mark.parametrize("wrapper", [ActionNoise, ObservationNoise])
+@pytest.mark.parametrize("sigma", [-0.1, math.nan, math.inf])
+def test_noise_wrappers_refuse_a_bad_sigma(wrapper, sigma: float) -> None:
+    with pytest.raises(PerturbationError, match="σ must be a finite number >= 0"):
+        wrapper(gym.make(BAY), sigma)
+
+
 def test_observation_delay_hands_over_the_observation_of_k_steps_ago() -> None:
     plain, delayed = gym.make(BAY), ObservationDelay(gym.make(BAY), 2)
     seen, truth = [delayed.reset(seed=1)[0]], [plain.reset(seed=1)[0]]
