@@ -54,16 +54,11 @@ class Trajectory:
 class Timings:
     """Wall times of a planning call (s)."""
 
-    build_s: float = 0.0
-    """Compiling cvxpy problems (cvxpy backend only)."""
-    assembly_s: float = 0.0
-    """Assembling the solver's data."""
-    discretise_s: float = 0.0
-    """Discretisation."""
-    solve_s: float = 0.0
-    """Solver calls."""
-    total_s: float = 0.0
-    """The whole call."""
+    build_s: float = 0.0  #: compiling cvxpy problems (cvxpy backend only)
+    assembly_s: float = 0.0  #: assembling the solver's data
+    discretise_s: float = 0.0  #: discretisation
+    solve_s: float = 0.0  #: solver calls
+    total_s: float = 0.0  #: the whole call
 
 
 @dataclass(frozen=True)

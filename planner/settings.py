@@ -26,16 +26,11 @@ MAX_NODES_PER_SECTION = 200
 class CostWeights:
     """Weights of the paper's cost terms (eq. 'parking_cost'), on scaled variables."""
 
-    duration: float = 0.01
-    """On the sum of section durations sigma (per scaled second)."""
-    virtual_control: float = 1e3
-    """l1 penalty on the virtual control nu (dynamics defects)."""
-    jerk: float = 0.01
-    """On the 2-norm of control differences along each section."""
-    length: float = 1.0
-    """On the path length, the sum of node-to-node distances (per metre)."""
-    buffer: float = 1e3
-    """l1 penalty on the virtual buffer that relaxes obstacle and bound rows."""
+    duration: float = 0.01  #: on the sum of section durations sigma (per scaled second)
+    virtual_control: float = 1e3  #: l1 penalty on the virtual control nu (dynamics defects)
+    jerk: float = 0.01  #: on the 2-norm of control differences along each section
+    length: float = 1.0  #: on the path length, the sum of node-to-node distances (per metre)
+    buffer: float = 1e3  #: l1 penalty on the virtual buffer that relaxes obstacle and bound rows
 
 
 @dataclass(frozen=True)
@@ -45,29 +40,21 @@ class TrustRegion:
     Radii are l1 norms of the scaled step at one node.
     """
 
-    initial: float = 0.1
-    """Starting trust radius from a warm start."""
+    initial: float = 0.1  #: starting trust radius from a warm start
     initial_cold: float = 1.0
     """Starting trust radius from the straight-line guess, which is far off."""
-    minimum: float = 1e-3
-    """The radius never shrinks below this."""
-    maximum: float = 4.0
-    """The radius never grows above this."""
+    minimum: float = 1e-3  #: the radius never shrinks below this
+    maximum: float = 4.0  #: the radius never grows above this
     maximum_cold: float = 1.0
     """From the straight-line guess the radius never grows above this. The first cold
     step's ratio is ~1 (the guess's defects are nearly linear about it), and doubling the
     radius then overshoots: the second step was rejected in nearly every straight-line plan
     of the paper's scenes."""
-    reject_below: float = 0.0
-    """Ratio below which the step is rejected (rho_0)."""
-    shrink_below: float = 0.25
-    """Ratio below which an accepted step shrinks the radius (rho_1)."""
-    grow_above: float = 0.9
-    """Ratio above which the radius grows (rho_2)."""
-    shrink: float = 2.0
-    """Divisor applied to the radius when shrinking."""
-    grow: float = 2.0
-    """Factor applied to the radius when growing."""
+    reject_below: float = 0.0  #: ratio below which the step is rejected (rho_0)
+    shrink_below: float = 0.25  #: ratio below which an accepted step shrinks the radius (rho_1)
+    grow_above: float = 0.9  #: ratio above which the radius grows (rho_2)
+    shrink: float = 2.0  #: divisor applied to the radius when shrinking
+    grow: float = 2.0  #: factor applied to the radius when growing
 
 
 @dataclass(frozen=True)

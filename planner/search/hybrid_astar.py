@@ -36,23 +36,16 @@ SearchStatus = Literal["found", "exhausted", "expansion_limit", "start_blocked"]
 class SearchSettings:
     """The lattice and costs of one Hybrid A* search."""
 
-    xy_resolution_m: float = 0.5
-    """Side of the cells poses are deduplicated in (m)."""
-    heading_bins: int = 72
-    """Heading cells over a full turn."""
-    step_m: float = 0.8
-    """Arc length of one motion primitive (m)."""
-    sample_spacing_m: float = 0.2
-    """Collision samples along a primitive at most this far apart (m)."""
+    xy_resolution_m: float = 0.5  #: side of the cells poses are deduplicated in (m)
+    heading_bins: int = 72  #: heading cells over a full turn
+    step_m: float = 0.8  #: arc length of one motion primitive (m)
+    sample_spacing_m: float = 0.2  #: collision samples along a primitive at most this far apart (m)
     steer_levels: int = 5
     """Curvatures per gear, evenly from full lock left to full right (odd, so that
     straight is one)."""
-    reverse_factor: float = 1.0
-    """Cost per metre driven in reverse, per metre forward."""
-    gear_switch_cost_m: float = CUSP_COST_M
-    """Cost of a gear change (m of driving)."""
-    steer_cost_m: float = 0.1
-    """Cost per metre driven at full lock (m), less towards straight."""
+    reverse_factor: float = 1.0  #: cost per metre driven in reverse, per metre forward
+    gear_switch_cost_m: float = CUSP_COST_M  #: cost of a gear change (m of driving)
+    steer_cost_m: float = 0.1  #: cost per metre driven at full lock (m), less towards straight
     steer_change_cost_m: float = 0.2
     """Cost of swinging the steering from straight to full lock between two primitives
     (m)."""
@@ -60,22 +53,17 @@ class SearchSettings:
     """A primitive ending with less than this much room (m, from the distance field) costs
     up to ``proximity_cost_m`` more: routes keep clear of obstacles where they can, which
     gives SCvx room to move its nodes."""
-    proximity_cost_m: float = 1.0
-    """The extra cost of a primitive ending with no room at all (m)."""
-    analytic_every: int = 10
-    """Try the Reeds-Shepp shot every this many expansions ..."""
+    proximity_cost_m: float = 1.0  #: the extra cost of a primitive ending with no room at all (m)
+    analytic_every: int = 10  #: try the Reeds-Shepp shot every this many expansions 
     analytic_near_m: float = 8.0
     """... and at every expansion this close to the goal (m) with nothing between the two
     in 2-D."""
     heuristic_weight: float = 1.0
     """The cost-to-go counts this many times (above 1: fewer expansions, a route up to
     that factor longer; SCvx shortens it after)."""
-    max_expansions: int = 5_000
-    """The search stops, without a result, after this many expansions."""
-    field_resolution_m: float = 0.1
-    """Grid side of the distance field (m)."""
-    heuristic_resolution_m: float = 0.5
-    """Grid side of the 2-D cost-to-go (m)."""
+    max_expansions: int = 5_000  #: the search stops, without a result, after this many expansions
+    field_resolution_m: float = 0.1  #: grid side of the distance field (m)
+    heuristic_resolution_m: float = 0.5  #: grid side of the 2-D cost-to-go (m)
 
     def finer(self) -> SearchSettings:
         """The same search on a lattice twice as fine in position and heading."""
