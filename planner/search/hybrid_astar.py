@@ -54,7 +54,7 @@ class SearchSettings:
     up to ``proximity_cost_m`` more: routes keep clear of obstacles where they can, which
     gives SCvx room to move its nodes."""
     proximity_cost_m: float = 1.0  #: the extra cost of a primitive ending with no room at all (m)
-    analytic_every: int = 10  #: try the Reeds-Shepp shot every this many expansions 
+    analytic_every: int = 10  #: try the Reeds-Shepp shot every this many expansions ...
     analytic_near_m: float = 8.0
     """... and at every expansion this close to the goal (m) with nothing between the two
     in 2-D."""
