@@ -374,10 +374,8 @@ def _section_nodes(guess: Guess, settings: PlannerSettings,
     obstacle's corner. So nodes lie at most ``node_spacing_m`` apart along the guess,
     and ``tight_node_spacing_m`` in a section that passes closer than
     ``tight_clearance_m`` to an obstacle (unless that makes more than
-    ``tight_max_nodes`` in all). Every section gets at least as many as the most
-    needed, up to NODE_COUNTS[-1] (the counts the bay and kerb scenes were tuned with),
-    and at least ``nodes_per_section``: so a 36 m aisle run gets its 73 nodes without
-    handing them to each short wiggle after it.
+    ``tight_max_nodes`` in all). Every section gets at least ``nodes_per_section``,
+    and as many as the section that needs the most up to ``shared_nodes_max``.
     """
     sections = guess.layout.split(guess.X[:, :2])
     lengths = [float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in sections]
@@ -387,7 +385,7 @@ def _section_nodes(guess: Guess, settings: PlannerSettings,
     def counts(spacing: list[float]) -> tuple[int, ...]:
         needed = [max(math.ceil(length / s) + 1, settings.nodes_per_section)
                   for length, s in zip(lengths, spacing, strict=True)]
-        floor = min(_rounded_node_count(max(needed)), NODE_COUNTS[-1])
+        floor = min(_rounded_node_count(max(needed)), settings.shared_nodes_max)
         return tuple(_rounded_node_count(max(k, floor)) for k in needed)
 
     tight = counts([settings.tight_node_spacing_m if c else settings.node_spacing_m

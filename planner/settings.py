@@ -68,8 +68,8 @@ class PlannerSettings:
     nodes_per_section: int = 12
     """Discretisation nodes in each section (K), at least."""
     node_spacing_m: float = 0.5
-    """For the whole-car model, sections get more nodes (up to 24) so that nodes of the
-    first guess lie at most this far apart (m)."""
+    """For the whole-car model, a section gets more nodes so that nodes of the first
+    guess lie at most this far apart (m)."""
     tight_node_spacing_m: float = 0.25
     """... and at most this far apart (m) when the guess passes closer than
     ``tight_clearance_m`` to an obstacle, unless that makes more than ``tight_max_nodes``
@@ -79,6 +79,12 @@ class PlannerSettings:
     """Clearance of the guess (m) below which ``tight_node_spacing_m`` applies."""
     tight_max_nodes: int = 400
     """Most nodes in all that ``tight_node_spacing_m`` may make."""
+    shared_nodes_max: int = 48
+    """Every section gets as many nodes as the section that needs the most, up to this
+    many; beyond it only a section's own length adds nodes. Sections of very different
+    lengths then do not all pay for the longest (a 36 m aisle run before 7 short
+    wiggles), while sections of similar length keep equal counts (fewer nodes in the
+    short sections made 2 of 200 lot plans a local minimum at 24)."""
     init: Init = "rs"
     """``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"`` (warm
     start on a route that also fixes each section's driving direction: the shortest clear
@@ -165,6 +171,7 @@ class PlannerSettings:
         for name, low, high in (("sections", 1, MAX_SECTIONS),
                                 ("max_sections", 1, MAX_SECTIONS),
                                 ("nodes_per_section", 3, MAX_NODES_PER_SECTION),
+                                ("shared_nodes_max", 3, MAX_NODES_PER_SECTION),
                                 ("max_iterations", 1, 10_000),
                                 ("search_levels", 1, 4)):
             value = getattr(self, name)

@@ -21,6 +21,8 @@ from park_env.scenes import make_scene
 from planner import Plan, Planner, PlannerSettings
 from planner.discretisation import Layout
 from planner.model import car_model
+from planner.planner import _section_nodes
+from planner.warm_start import Guess
 
 SCENES = ("paper_reverse", "paper_parallel", "bay")
 TRAJECTORY_KEYS = ("t", "x", "y", "heading", "v", "steer")
@@ -315,3 +317,33 @@ def test_planning_time_covers_the_whole_call_when_no_attempt_converges(planner) 
     elapsed = time.perf_counter() - t0
     assert not plan.converged and plan.attempts >= 2
     assert plan.timings.total_s == pytest.approx(elapsed, rel=0.2, abs=0.05)
+
+
+def _straight_guess(lengths: list[float], nodes: int = 12) -> Guess:
+    """A guess along the x axis, one section of each length (m), ``nodes`` a section."""
+    layout = Layout.uniform(len(lengths), nodes)
+    ends = np.concatenate([[0.0], np.cumsum(lengths)])
+    x = np.concatenate([np.linspace(a, b, nodes)
+                        for a, b in zip(ends[:-1], ends[1:], strict=True)])
+    X = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    return Guess(X, np.zeros((layout.nodes, 2)), np.ones(len(lengths)),
+                 (1,) * len(lengths), X[-1], layout)
+
+
+def test_section_nodes_follow_each_section_length() -> None:
+    settings = PlannerSettings()
+    far = np.full(36, 5.0)  # clearance (m) of every node
+    # a 40 m run before two 2 m wiggles: 81 nodes (0.5 m apart) for the run, the shared
+    # count (at most shared_nodes_max) for the others
+    counts = _section_nodes(_straight_guess([40.0, 2.0, 2.0]), settings, far)
+    assert counts == (81, settings.shared_nodes_max, settings.shared_nodes_max)
+    # sections of similar length share one count
+    assert len(set(_section_nodes(_straight_guess([9.0, 6.0, 2.0]), settings, far))) == 1
+    # 0.25 m spacing only in the section that passes close to an obstacle
+    close = far.copy()
+    close[30] = 0.05  # a node of the last section
+    counts = _section_nodes(_straight_guess([40.0, 2.0, 20.0]), settings, close)
+    assert counts == (81, settings.shared_nodes_max, 81)
+    # ... and 0.5 m apart when it does not (41 nodes, raised to the shared count)
+    counts = _section_nodes(_straight_guess([40.0, 2.0, 20.0]), settings, far)
+    assert counts == (81, settings.shared_nodes_max, settings.shared_nodes_max)
