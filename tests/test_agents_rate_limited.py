@@ -79,16 +79,21 @@ def test_the_park_env_adapter_knows_when_the_env_limits_the_steering_rate() -> N
     free = gym.make("ParkEnv/Bay-v0")
     free.reset(seed=0)
     assert make_adapter(free).steer_rate is None
+    highway = gym.make("ParkEnv/HighwayLotParked-v0", steer_rate_limited=True)
+    highway.reset(seed=0)
+    assert make_adapter(highway).steer_rate == highway.unwrapped.config.default_steer_rate
 
 
-@pytest.mark.parametrize("env_id, seed", [("ParkEnv/Bay-v0", 9), ("ParkEnv/Parallel-v0", 0)])
+@pytest.mark.parametrize("env_id, seed", [("ParkEnv/Bay-v0", 9), ("ParkEnv/Parallel-v0", 0),
+                                          ("ParkEnv/HighwayLotParked-v0", 3000)])
 def test_the_expert_parks_a_steer_rate_limited_car(env_id: str, seed: int) -> None:
     """Bay seed 9 crashed before: the car drove off at once where the plan stands to turn
-    the wheels, and the env's wheels lead a ramp the tracker commanded as a jump."""
+    the wheels, and the env's wheels lead a ramp the tracker commanded as a jump. The
+    highway lot's car has no rate of its own and gets the env's default_steer_rate."""
     env = gym.make(env_id, steer_rate_limited=True, success_termination="none")
     policy = ExpertPolicy(env)
     obs, info = env.reset(seed=seed)
-    rate = TPCAP_CAR.max_steer_rate * env.unwrapped.config.policy_dt
+    rate = env.unwrapped.vehicle.max_steer_rate * env.unwrapped.config.policy_dt
     steer = env.unwrapped.steer
     for _ in range(300):
         obs, _, terminated, truncated, info = env.step(policy(obs))

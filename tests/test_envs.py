@@ -298,6 +298,38 @@ def test_steer_rate_limit() -> None:
     assert free.steer == pytest.approx(TPCAP_CAR.max_steer)
 
 
+def test_a_car_without_a_steering_rate_gets_the_default_one() -> None:
+    """highway-env's car has no steering-rate limit: with steer_rate_limited it gets
+    default_steer_rate, and the env reports it (scenario and vehicle) and keeps it."""
+    car = replace(TPCAP_CAR, max_steer_rate=None)
+    env = ParkingEnv(scenario=open_box(vehicle=car), steer_rate_limited=True)
+    env.reset(seed=0)
+    assert env.vehicle.max_steer_rate == 0.5 and env.scenario.vehicle is env.vehicle
+    first = env.scenario
+    env.step(np.array([0.0, 1.0]))
+    assert env.steer == pytest.approx(0.5 * 0.2)
+    env.reset(seed=1)
+    assert env.scenario is first  # the same scenario, the same rated copy (and checker)
+    slow = ParkingEnv(scenario=open_box(vehicle=car), steer_rate_limited=True,
+                      default_steer_rate=0.2)
+    slow.reset(seed=0)
+    slow.step(np.array([0.0, -1.0]))
+    assert slow.steer == pytest.approx(-0.2 * 0.2)
+    own = ParkingEnv(scenario=open_box(), steer_rate_limited=True, default_steer_rate=0.2)
+    assert own.vehicle.max_steer_rate == TPCAP_CAR.max_steer_rate  # its own rate wins
+    free = ParkingEnv(scene="highway_lot_parked")
+    assert free.vehicle.max_steer_rate is None  # unchanged without steer_rate_limited
+    lot = gym.make("ParkEnv/HighwayLotParked-v0", steer_rate_limited=True)
+    lot.reset(seed=3)
+    assert lot.unwrapped.vehicle.max_steer_rate == 0.5
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, 11.0, math.nan, "fast"])
+def test_a_bad_default_steer_rate_is_refused(bad: object) -> None:
+    with pytest.raises(ValueError, match="default_steer_rate"):
+        ParkingEnvConfig(default_steer_rate=bad)
+
+
 @pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [-np.inf, 1.0]])
 def test_non_finite_action_is_refused(bad: list[float]) -> None:
     env = ParkingEnv(scene="bay")

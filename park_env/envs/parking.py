@@ -13,7 +13,7 @@ import inspect
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Literal, SupportsFloat
 
@@ -52,6 +52,7 @@ _RESET_OPTIONS = ("scenario",)  # the keys reset(options=...) reads
 _STEER_BIAS_LIMIT = 0.2  # rad: largest |steer_bias_rad| (an 11 deg misalignment)
 _LAG_RANGE = (0.0, 10.0)  # s: steer_lag_s and speed_lag_s
 _WHEELBASE_SCALE_RANGE = (0.5, 2.0)
+_STEER_RATE_RANGE = (0.0, 10.0)  # rad/s: default_steer_rate (0 excluded)
 _MAX_WHEEL_ANGLE = 1.5  # rad: the wheels never turn further (tan stays finite)
 
 
@@ -84,7 +85,13 @@ class ParkingEnvConfig:
         parked_heading_tolerance: ``is_parked`` heading error (rad).
         parked_speed_tolerance: ``is_parked`` largest speed (m/s).
         steer_rate_limited: move the steering angle towards the command at no more than
-            ``vehicle.max_steer_rate`` (when the vehicle has one) instead of at once.
+            ``vehicle.max_steer_rate`` instead of at once. A vehicle without a
+            ``max_steer_rate`` (highway-env's car of the ``highway_lot`` scenes) gets
+            ``default_steer_rate``: the env's ``scenario`` and ``vehicle`` then report
+            the car with that limit, so a planner reading them plans for it.
+        default_steer_rate: the steering-rate limit (rad/s) of ``steer_rate_limited`` for
+            a vehicle that has none, in (0, 10]; 0.5 rad/s is the TPCAP car's (a road
+            car's wheels take about 1.5 s from lock to centre). Unused otherwise.
 
     Model mismatch (the simulated car differs from ``scenario.vehicle``, which the
     planner, the expert and the observation's scales know; all off by default, and then
@@ -120,6 +127,7 @@ class ParkingEnvConfig:
     parked_heading_tolerance: float = STRICT_PARKING.heading_rad
     parked_speed_tolerance: float = STRICT_PARKING.speed
     steer_rate_limited: bool = False
+    default_steer_rate: float = 0.5
     steer_bias_rad: float = 0.0
     steer_lag_s: float = 0.0
     dynamics_wheelbase_scale: float = 1.0
@@ -159,6 +167,8 @@ class ParkingEnvConfig:
                               "parked_heading_tolerance", "parked_speed_tolerance"))
         if not (is_real(self.collision_reward) and math.isfinite(self.collision_reward)):
             raise ValueError(f"collision_reward must be finite, got {self.collision_reward!r}")
+        check_positive(self, ("default_steer_rate",))
+        check_in_range(self, ("default_steer_rate",), *_STEER_RATE_RANGE, unit=" rad/s")
         check_in_range(self, ("steer_bias_rad",), -_STEER_BIAS_LIMIT, _STEER_BIAS_LIMIT,
                        unit=" rad")
         check_in_range(self, ("steer_lag_s", "speed_lag_s"), *_LAG_RANGE, unit=" s")
@@ -412,6 +422,7 @@ class ParkingEnv(gym.Env):
         self._path_overlay: np.ndarray | None = None
         self._trace: deque[tuple[float, float]] = deque(maxlen=_TRACE_LENGTH)
         self._checkers: dict[int, tuple[Scenario, CollisionChecker]] = {}
+        self._rated: tuple[Scenario, Scenario] | None = None  # see _rate_limited_scenario
         self._set_scenario(default)
 
     @classmethod
@@ -478,10 +489,25 @@ class ParkingEnv(gym.Env):
         self._path_overlay = xy[:, :2].copy()
 
     # ------------------------------------------------------------------ scenario setup
+    def _rate_limited_scenario(self, scenario: Scenario) -> Scenario:
+        """``scenario`` as the env runs it: with ``steer_rate_limited``, a vehicle without
+        a ``max_steer_rate`` gets the config's ``default_steer_rate`` (the same object
+        for the same scenario, so the checker cache holds)."""
+        if not self.config.steer_rate_limited or scenario.vehicle.max_steer_rate is not None:
+            return scenario
+        last = self._rated
+        if last is not None and last[0] is scenario:
+            return last[1]
+        rated = scenario.with_(vehicle=replace(
+            scenario.vehicle, max_steer_rate=self.config.default_steer_rate))
+        self._rated = (scenario, rated)
+        return rated
+
     def _set_scenario(self, scenario: Scenario) -> None:
         """Install a scenario: checker, precomputed geometry, and the car at its start."""
         if not isinstance(scenario, Scenario):
             raise TypeError(f"expected a Scenario, got {type(scenario).__name__}")
+        scenario = self._rate_limited_scenario(scenario)
         cached = self._checkers.get(id(scenario))
         if cached is not None and cached[0] is scenario:
             checker = cached[1]
