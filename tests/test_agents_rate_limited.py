@@ -14,6 +14,7 @@ from agents.expert.tracking import (
     Reference,
     TrackerSettings,
     TrackingController,
+    VehicleState,
     _ramp_command,
 )
 from park_env.scenes import make_scene
@@ -104,3 +105,26 @@ def test_the_expert_parks_a_steer_rate_limited_car(env_id: str, seed: int) -> No
     assert info["is_parked"] and not info["crashed"], policy.info
     assert policy.plan.model == "rate_limited" and policy.plan.limits.ok
     assert policy.info.replans == 0
+
+
+def test_a_car_stopped_past_the_end_of_a_timed_plan_creeps_back() -> None:
+    """The plan's clock at its end, where the plan stands (speed 0): the car stopped 5 cm
+    past the goal creeps back and finishes (capped by the plan's speed it stood for good,
+    in 137 of 200 ``HighwayLotParked-v0`` episodes with the rate limit)."""
+    s = np.linspace(0.0, 0.8, 81)
+    v = np.minimum(1.0, np.sqrt(2.0 * np.minimum(s, 0.8 - s)))  # 1 m/s^2 ramps, 1 m/s cruise
+    t = np.concatenate([[0.0], np.cumsum(np.diff(s) / np.maximum(
+        0.5 * (v[1:] + v[:-1]), 1e-3))])
+    zeros = np.zeros_like(s)
+    reference = Reference.from_samples(s, zeros, zeros, v, t=t, steer=zeros)
+    tracker = TrackingController(reference, TPCAP_CAR, 0.2, steer_rate=0.5)
+    assert tracker._timed
+    x, speed = 0.85, 0.0
+    for _ in range(50):
+        cmd = tracker.command(VehicleState(x, 0.0, 0.0, speed, 0.0))
+        if tracker.finished:
+            break
+        x += speed * 0.2 + 0.5 * cmd.acceleration * 0.04
+        speed += cmd.acceleration * 0.2
+    assert tracker.finished
+    assert abs(x - 0.8) <= tracker.settings.goal_tolerance_m + 1e-3

@@ -39,7 +39,9 @@ segment is tracked by path (nearest point), not by time:
   by the plan's at the clock. While the car stands its wheels go where the plan's are at
   the clock; while they are more than one step's turn (at the vehicle's rate) from the
   plan's, the clock waits and the car stops for them. The stopping law may then brake as
-  hard as the vehicle allows (the plan's speed keeps that limit).
+  hard as the vehicle allows (the plan's speed keeps that limit). Once the clock is at
+  a segment's end the cap is lifted, so the stopping law creeps the car the last
+  centimetres to the end, or back to it.
 * **Rate-limited wheels** (``steer_rate``: an env that turns the wheels towards the
   command at a bounded rate and then holds them, as park_env's ``steer_rate_limited``).
   The wheels then lead a plan's smooth ramp when the command is its end value; the
@@ -688,6 +690,11 @@ class TrackingController:
             return 0.0
         clock = max(min(clock + self.dt, ahead), here)
         self._clock = (index, clock)
+        if clock >= float(seg.time[-1]):
+            # The plan's clock is at the segment's end, where the plan stands: what is
+            # left (a car stopped short of the end, or past it) is the stopping law's
+            # creep. Capped by the plan's speed there (0), the car would stand for good.
+            return math.inf
         return float(np.interp(clock, seg.time, seg.speed))
 
     def _planned_curvature(self, seg: Segment, error: TrackingError, state: VehicleState,
