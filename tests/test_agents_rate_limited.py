@@ -18,7 +18,7 @@ from agents.expert.tracking import (
     _ramp_command,
 )
 from park_env.scenes import make_scene
-from park_env.vehicle import TPCAP_CAR
+from park_env.vehicle import HIGHWAY_CAR, TPCAP_CAR
 from planner import Planner, PlannerSettings
 
 
@@ -128,3 +128,34 @@ def test_a_car_stopped_past_the_end_of_a_timed_plan_creeps_back() -> None:
         speed += cmd.acceleration * 0.2
     assert tracker.finished
     assert abs(x - 0.8) <= tracker.settings.goal_tolerance_m + 1e-3
+
+
+def _straight_timed_reference(s: np.ndarray, v: np.ndarray) -> Reference:
+    """A straight timed plan along +x with speeds ``v`` at arc lengths ``s`` (wheels
+    straight)."""
+    t = np.concatenate([[0.0], np.cumsum(np.diff(s) / np.maximum(
+        0.5 * (v[1:] + v[:-1]), 1e-3))])
+    zeros = np.zeros_like(s)
+    return Reference.from_samples(s, zeros, zeros, v, t=t, steer=zeros)
+
+
+def test_the_car_keeps_to_a_timed_plan_that_brakes_hard() -> None:
+    """A plan braking from 4 m/s at 4 m/s^2 (the highway car may: 5 m/s^2): the clock is
+    for the end of the step, so the car brakes with the plan. Bounded by the car's
+    position at the step's start it asked for about the speed there and ran behind the
+    plan's braking, into the stands where the plan turns its wheels."""
+    car = HIGHWAY_CAR
+    s = np.linspace(0.0, 2.0, 401)
+    v = np.sqrt(2.0 * 4.0 * (2.0 - s))
+    tracker = TrackingController(_straight_timed_reference(s, v), car, 0.2, steer_rate=0.5)
+    x, speed, worst = 0.0, float(v[0]), 0.0
+    for _ in range(30):
+        if x < 1.9:
+            worst = max(worst, speed - float(np.interp(x, s, v)))
+        cmd = tracker.command(VehicleState(x, 0.0, 0.0, speed, 0.0))
+        if tracker.finished:
+            break
+        x += speed * 0.2 + 0.5 * cmd.acceleration * 0.04
+        speed += cmd.acceleration * 0.2
+    assert worst < 0.1  # m/s over the plan's speed at the car's place (0.37 before)
+    assert tracker.finished and abs(x - 2.0) <= 0.02

@@ -35,8 +35,9 @@ segment is tracked by path (nearest point), not by time:
   plan stands or creeps where it turns the wheels, and slows where the steering must
   change fast; its path alone does not say so. A plan clock runs with the car: it
   advances ``dt`` a step, never behind the plan's time at the car's position nor more
-  than ``timing_lead_m`` of the plan's travel ahead of it, and the car's speed is capped
-  by the plan's at the clock. While the car stands its wheels go where the plan's are at
+  than ``timing_lead_m`` of the plan's travel ahead of where the car will be at the
+  step's end (its position plus ``|v| dt``), and the car's speed is capped by the
+  plan's at the clock. While the car stands its wheels go where the plan's are at
   the clock; while they are more than one step's turn (at the vehicle's rate) from the
   plan's, the clock waits and the car stops for them. The stopping law may then brake as
   hard as the vehicle allows (the plan's speed keeps that limit). Once the clock is at
@@ -125,8 +126,8 @@ class TrackerSettings:
             and steering keep the vehicle's acceleration and steering-rate limits),
             ``"on"``, or ``"off"``.
         timing_lead_m: with plan timing, the plan's clock may run ahead of the car's
-            position by as much as the plan takes to cover this distance (m): the time
-            it stands or creeps there to turn the wheels.
+            position at the end of the step by as much as the plan takes to cover this
+            distance (m): the time it stands or creeps there to turn the wheels.
     """
 
     lateral_law: LateralLaw = "lqr"
@@ -665,19 +666,20 @@ class TrackingController:
         """The plan's speed (m/s) where its clock will be at the end of this step.
 
         The clock advances by ``dt`` a step, but no farther than the plan's time
-        ``timing_lead_m`` ahead of the car's position and no less than its time at the
-        position. While the wheels are more than one step's steering (at the vehicle's
-        rate) away from the plan's, the clock waits and the car stops for them. Where
-        the plan stands to turn the wheels the car so waits for them, and where it
-        creeps the car creeps."""
+        ``timing_lead_m`` ahead of where the car will be at the step's end (its position
+        plus ``|v| dt``) and no less than its time at the position. While the wheels are
+        more than one step's steering (at the vehicle's rate) away from the plan's, the
+        clock waits and the car stops for them. Where the plan stands to turn the wheels
+        the car so waits for them, and where it creeps the car creeps."""
         assert seg.time is not None and seg.steer is not None
         index = self._cursor.index
         if self._clock is None or self._clock[0] != index:
             self._clock = (index, float(seg.time[0]))
         clock = self._clock[1]
         here = float(np.interp(error.progress_m, seg.s, seg.time))
-        ahead = float(np.interp(error.progress_m + self.settings.timing_lead_m, seg.s,
-                                seg.time))
+        # the clock is for the end of the step: bounded by where the car will be then
+        reach = abs(state.speed) * self.dt + self.settings.timing_lead_m
+        ahead = float(np.interp(error.progress_m + reach, seg.s, seg.time))
         rate = self.vehicle.max_steer_rate
         wheels = math.atan(state.curvature * self.vehicle.wheelbase)
         # where the plan's wheels are now: at the car's place when it moves, at the clock
