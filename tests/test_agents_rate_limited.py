@@ -3,6 +3,8 @@ their timing, and steering commands for an env that turns the wheels at a bounde
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ from agents.expert.tracking import (
     VehicleState,
     _ramp_command,
 )
+from park_env.kinematics import arc_step
 from park_env.scenes import make_scene
 from park_env.vehicle import HIGHWAY_CAR, TPCAP_CAR
 from planner import Planner, PlannerSettings
@@ -159,3 +162,52 @@ def test_the_car_keeps_to_a_timed_plan_that_brakes_hard() -> None:
         speed += cmd.acceleration * 0.2
     assert worst < 0.1  # m/s over the plan's speed at the car's place (0.37 before)
     assert tracker.finished and abs(x - 2.0) <= 0.02
+
+
+def _cusp_with_a_stand() -> Reference:
+    """Reverse along -x from x = 1 to the cusp at the origin (wheels straight), stand
+    there 1 s turning the wheels to 0.5 rad (creeping 10 um), then forward on the arc of
+    that steering for 1 m."""
+    def ramp(s: np.ndarray) -> np.ndarray:  # 1 m/s^2 up and down, at most 1 m/s
+        return np.sqrt(2.0 * np.minimum(s, s[-1] - s)).clip(0.0, 1.0)
+
+    def times(s: np.ndarray, t0: float) -> np.ndarray:
+        v = ramp(s)
+        return t0 + np.concatenate([[0.0], np.cumsum(np.diff(s) / np.maximum(
+            0.5 * (v[1:] + v[:-1]), 1e-3))])
+
+    s = np.linspace(0.0, 1.0, 101)
+    stand = np.linspace(0.0, 1e-5, 11)[1:]
+    t_back = times(s, 0.0)
+    t_stand = t_back[-1] + np.linspace(0.0, 1.0, 11)[1:]
+    on = np.concatenate([stand, 1e-5 + s[1:]])  # arc length along the forward arc
+    k = math.tan(0.5) / TPCAP_CAR.wheelbase
+    x = np.concatenate([1.0 - s, np.sin(k * on) / k])
+    y = np.concatenate([np.zeros(101), (1.0 - np.cos(k * on)) / k])
+    heading = np.concatenate([np.zeros(101), k * on])
+    v = np.concatenate([-ramp(s), np.full(10, 1e-5), ramp(s)[1:]])
+    t = np.concatenate([t_back, t_stand, times(s, t_stand[-1])[1:]])
+    steer = np.concatenate([np.zeros(101), np.linspace(0.0, 0.5, 11)[1:], np.full(100, 0.5)])
+    return Reference.from_samples(x, y, heading, v, t=t, steer=steer)
+
+
+def test_a_car_stopped_short_of_a_cusp_turns_its_wheels_before_it_drives_on() -> None:
+    """Stopped 4 cm short of the cusp (within the cusp tolerance), the car is 4 cm into
+    the next segment by its place, past the plan's stand there; its wheels are not. It
+    stands and turns them first (Parallel-v0 seed 3172 drove off with them straight)."""
+    reference = _cusp_with_a_stand()
+    assert len(reference.segments) == 2 and reference.segments[1].steer[0] < 0.1
+    tracker = TrackingController(reference, TPCAP_CAR, 0.2, steer_rate=0.5)
+    pose, speed, wheels = np.array([0.04, 0.0, 0.0]), 0.0, 0.0
+    for step in range(40):
+        kappa = math.tan(wheels) / TPCAP_CAR.wheelbase
+        cmd = tracker.command(VehicleState(*pose, speed, kappa))
+        assert tracker.segment_index == 1
+        if abs(wheels - 0.5) > 0.1 + 1e-3:
+            assert cmd.target_speed == 0.0 and cmd.acceleration == 0.0, step
+        wheels += float(np.clip(cmd.steer - wheels, -0.1, 0.1))
+        ds = speed * 0.2 + 0.5 * cmd.acceleration * 0.04
+        pose = arc_step(pose, ds, math.tan(wheels) / TPCAP_CAR.wheelbase, 1.0)
+        speed += cmd.acceleration * 0.2
+    assert wheels == pytest.approx(0.5, abs=0.01)
+    assert tracker.error.progress_m > 0.3 and abs(tracker.error.heading_rad) < 0.01
