@@ -682,18 +682,18 @@ class TrackingController:
         ahead = float(np.interp(error.progress_m + reach, seg.s, seg.time))
         rate = self.vehicle.max_steer_rate
         wheels = math.atan(state.curvature * self.vehicle.wheelbase)
-        following = max(min(clock + self.dt, ahead), here)  # the clock after this step
-        # where the plan's wheels must be: at the car's place when it moves; when it
-        # stands, at the clock after this step (the plan may stand there turning them,
-        # and a car stopped a few cm into a segment that starts with such a stand, short
-        # of a cusp, is past it by its place but not by its wheels)
-        now = following if abs(state.speed) <= self.settings.stop_speed else min(clock, here)
+        # where the plan's wheels are now: at the car's place when it moves; when it
+        # stands, at the clock (the plan may stand there turning them), or at its place
+        # if that is later: a car stopped a few cm into a segment that starts with such
+        # a stand (short of a cusp) is past the stand by its place but not by its wheels
+        standing = abs(state.speed) <= self.settings.stop_speed
+        now = max(clock, here) if standing else min(clock, here)
         planned = float(np.interp(now, seg.time, seg.steer))
         ready = rate is None or abs(wheels - planned) <= rate * self.dt + 1e-3
         if not ready:  # wait for the wheels
             self._clock = (index, max(clock, here))
             return 0.0
-        clock = following
+        clock = max(min(clock + self.dt, ahead), here)
         self._clock = (index, clock)
         if clock >= float(seg.time[-1]):
             # The plan's clock is at the segment's end, where the plan stands: what is
