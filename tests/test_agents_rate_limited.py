@@ -211,3 +211,29 @@ def test_a_car_stopped_short_of_a_cusp_turns_its_wheels_before_it_drives_on() ->
         speed += cmd.acceleration * 0.2
     assert wheels == pytest.approx(0.5, abs=0.01)
     assert tracker.error.progress_m > 0.3 and abs(tracker.error.heading_rad) < 0.01
+
+
+def test_a_car_whose_wheels_stay_off_by_noise_drives_on_after_its_wait() -> None:
+    """Steering that keeps the wheels 0.15 rad short of the plan's (a bias, or noise) must
+    not hold the car at a stand for good: it waits as long as the wheels need at the
+    rate (5 steps of 0.1 rad) plus wheel_wait_slack_steps, then drives on."""
+    reference = _cusp_with_a_stand()
+    tracker = TrackingController(reference, TPCAP_CAR, 0.2, steer_rate=0.5)
+    pose, speed, wheels = np.array([0.04, 0.0, 0.0]), 0.0, 0.0
+    stood = None  # steps the car stood before it drove on
+    for step in range(40):
+        kappa = math.tan(wheels) / TPCAP_CAR.wheelbase
+        cmd = tracker.command(VehicleState(*pose, speed, kappa))
+        if stood is None and cmd.target_speed > 0.0:
+            stood = step
+        wheels += float(np.clip(cmd.steer - 0.15 - wheels, -0.1, 0.1))
+        ds = speed * 0.2 + 0.5 * cmd.acceleration * 0.04
+        pose = arc_step(pose, ds, math.tan(wheels) / TPCAP_CAR.wheelbase, 1.0)
+        speed += cmd.acceleration * 0.2
+    assert stood == 5 + TrackerSettings().wheel_wait_slack_steps
+    assert tracker.error.progress_m > 0.9
+
+
+def test_the_wheel_wait_slack_is_checked() -> None:
+    with pytest.raises(ValueError, match="wheel_wait_slack_steps"):
+        TrackerSettings(wheel_wait_slack_steps=-1)

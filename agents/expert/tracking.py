@@ -144,6 +144,11 @@ class TrackerSettings:
     """With plan timing, the plan's clock may run ahead of the car's position at the end
     of the step by as much as the plan takes to cover this distance (m): the time it
     stands or creeps there to turn the wheels."""
+    wheel_wait_slack_steps: int = 5
+    """A car standing for its wheels waits at most as many steps as the wheels need to
+    turn to the plan's angle at the vehicle's rate, plus this many; then it drives on.
+    Clean wheels always arrive in time; noisy steering (steering noise, bias) keeps them
+    a little off for good, and the car would stand still to the time limit."""
 
     def __post_init__(self) -> None:
         if self.plan_timing not in PLAN_TIMINGS:
@@ -158,7 +163,8 @@ class TrackerSettings:
                               "lookahead_min_m", "cusp_tolerance_m", "goal_tolerance_m",
                               "stop_speed", "search_back_m", "search_ahead_m",
                               "timing_lead_m"))
-        check_non_negative(self, ("damping", "lookahead_gain", "min_speed_fraction"))
+        check_non_negative(self, ("damping", "lookahead_gain", "min_speed_fraction",
+                                  "wheel_wait_slack_steps"))
         if self.lateral_law == "lqr" and self.damping < 1 / math.sqrt(2):
             raise ValueError(f"the LQR weights need damping >= 0.71, got {self.damping!r}")
         if self.speed_fraction > 1 or self.accel_fraction > 1 or self.min_speed_fraction > 1:
@@ -518,6 +524,8 @@ class TrackingController:
         self._timed = s.plan_timing != "off" and all(
             seg.time is not None for seg in reference.segments)
         self._clock: tuple[int, float] | None = None  # (segment, plan time) with timing
+        # a wait for the wheels at a stand: (segment, steps waited, steps allowed)
+        self._wheel_wait: tuple[int, int, int] | None = None
         # a timed plan's speed keeps the vehicle's acceleration limit: the stopping law
         # may brake as hard as the plan does, so that the car keeps to its schedule
         self._accel = (1.0 if self._timed else s.accel_fraction) * vehicle.max_acceleration
@@ -559,6 +567,7 @@ class TrackingController:
         self.error = TrackingError()
         self.finished = False
         self._clock = None
+        self._wheel_wait = None
 
     def command(self, state: VehicleState) -> TrackingCommand:
         """The acceleration (m/s^2) and steering (rad) for the next ``dt`` seconds."""
@@ -687,6 +696,16 @@ class TrackingController:
         now = max(clock, here) if standing else min(clock, here)
         planned = float(np.interp(now, seg.time, seg.steer))
         ready = rate is None or abs(wheels - planned) <= rate * self.dt + 1e-3
+        if ready:
+            self._wheel_wait = None
+        else:  # the wait ends when the wheels are there, or had time enough to be
+            if self._wheel_wait is None or self._wheel_wait[0] != index:
+                allowed = (math.ceil(abs(wheels - planned) / (rate * self.dt))
+                           + self.settings.wheel_wait_slack_steps)
+                self._wheel_wait = (index, 0, allowed)
+            _, waited, allowed = self._wheel_wait
+            ready = waited >= allowed  # noise keeps the wheels off: drive on
+            self._wheel_wait = (index, waited + 1, allowed)
         if not ready:  # wait for the wheels
             self._clock = (index, max(clock, here))
             return 0.0
