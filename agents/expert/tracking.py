@@ -35,11 +35,14 @@ segment is tracked by path (nearest point), not by time:
   plan stands or creeps where it turns the wheels, and slows where the steering must
   change fast; its path alone does not say so. A plan clock runs with the car: it
   advances ``dt`` a step, never behind the plan's time at the car's position nor more
-  than ``timing_lead_m`` of the plan's travel ahead of it, and the car's speed is capped
-  by the plan's at the clock. While the car stands its wheels go where the plan's are at
+  than ``timing_lead_m`` of the plan's travel ahead of where the car will be at the
+  step's end (its position plus ``|v| dt``), and the car's speed is capped by the
+  plan's at the clock. While the car stands its wheels go where the plan's are at
   the clock; while they are more than one step's turn (at the vehicle's rate) from the
   plan's, the clock waits and the car stops for them. The stopping law may then brake as
-  hard as the vehicle allows (the plan's speed keeps that limit).
+  hard as the vehicle allows (the plan's speed keeps that limit). Once the clock is at
+  a segment's end the cap is lifted, so the stopping law creeps the car the last
+  centimetres to the end, or back to it.
 * **Rate-limited wheels** (``steer_rate``: an env that turns the wheels towards the
   command at a bounded rate and then holds them, as park_env's ``steer_rate_limited``).
   The wheels then lead a plan's smooth ramp when the command is its end value; the
@@ -92,58 +95,60 @@ class VehicleState:
 
 @dataclass(frozen=True)
 class TrackerSettings:
-    """Knobs of :class:`TrackingController` (lengths in m, speeds in m/s, angles in rad).
-
-    Attributes:
-        lateral_law: one of :data:`LATERAL_LAWS`.
-        bandwidth: closed-loop natural frequency of the lateral error times the
-            vehicle's minimum turning radius (dimensionless); the error decays over
-            about ``R_min / bandwidth`` metres of travel.
-        damping: damping ratio of the lateral loop (>= 0.71 for the LQR weights).
-        lookahead_min_m: pure pursuit's smallest look-ahead distance (m), as a multiple
-            of the minimum turning radius when ``lookahead_relative`` is True.
-        lookahead_gain: pure pursuit's look-ahead per unit speed (s).
-        lookahead_relative: scale ``lookahead_min_m`` by the minimum turning radius.
-        speed_fraction: cruise speed cap as a fraction of ``vehicle.max_speed``.
-        min_speed_fraction: the cruise speed never drops below this fraction of the cap,
-            whatever the plan's speed on the segment.
-        use_plan_speed: cruise at the plan's largest ``|v|`` on each segment (clipped to
-            the cap and floor); otherwise always at the cap.
-        accel_fraction: acceleration used by the speed profile, as a fraction of
-            ``vehicle.max_acceleration`` (commands may use the full value to correct).
-        cusp_tolerance_m: at a cusp the next segment starts once the car is stopped
-            within this distance of (or past) the segment's end.
-        goal_tolerance_m: at the goal the car creeps forward or back until it is within
-            this distance along the path, then holds.
-        stop_speed: speeds below this count as stopped (m/s).
-        search_back_m / search_ahead_m: window of the nearest-point search along the
-            segment around the last match (m); the window also grows with speed.
-        plan_timing: follow the plan's own timing as well as its path (see "Timing" in
-            the module doc): ``"auto"`` for plans of the rate-limited car (whose speed
-            and steering keep the vehicle's acceleration and steering-rate limits),
-            ``"on"``, or ``"off"``.
-        timing_lead_m: with plan timing, the plan's clock may run ahead of the car's
-            position by as much as the plan takes to cover this distance (m): the time
-            it stands or creeps there to turn the wheels.
-    """
+    """Knobs of :class:`TrackingController` (lengths in m, speeds in m/s, angles in rad)."""
 
     lateral_law: LateralLaw = "lqr"
+    """One of :data:`LATERAL_LAWS`."""
     bandwidth: float = 1.0
+    """Closed-loop natural frequency of the lateral error times the vehicle's minimum
+    turning radius (dimensionless); the error decays over about ``R_min / bandwidth``
+    metres of travel."""
     damping: float = 1.0
+    """Damping ratio of the lateral loop (>= 0.71 for the LQR weights)."""
     lookahead_min_m: float = 0.5
+    """Pure pursuit's smallest look-ahead distance (m), as a multiple of the minimum
+    turning radius when ``lookahead_relative`` is True."""
     lookahead_gain: float = 0.3
+    """Pure pursuit's look-ahead per unit speed (s)."""
     lookahead_relative: bool = True
+    """Scale ``lookahead_min_m`` by the minimum turning radius."""
     speed_fraction: float = 0.8
+    """Cruise speed cap as a fraction of ``vehicle.max_speed``."""
     min_speed_fraction: float = 0.4
+    """The cruise speed never drops below this fraction of the cap, whatever the plan's
+    speed on the segment."""
     use_plan_speed: bool = True
+    """Cruise at the plan's largest ``|v|`` on each segment (clipped to the cap and
+    floor); otherwise always at the cap."""
     accel_fraction: float = 0.5
+    """Acceleration used by the speed profile, as a fraction of
+    ``vehicle.max_acceleration`` (commands may use the full value to correct)."""
     cusp_tolerance_m: float = 0.05
+    """At a cusp the next segment starts once the car is stopped within this distance
+    (m) of (or past) the segment's end."""
     goal_tolerance_m: float = 0.01
+    """At the goal the car creeps forward or back until it is within this distance (m)
+    along the path, then holds."""
     stop_speed: float = 0.01
+    """Speeds below this count as stopped (m/s)."""
     search_back_m: float = 0.5
+    """How far back of the last match the nearest-point search along the segment looks
+    (m); the window also grows with speed."""
     search_ahead_m: float = 1.0
+    """How far ahead of the last match the nearest-point search looks (m)."""
     plan_timing: PlanTiming = "auto"
+    """Follow the plan's own timing as well as its path (see "Timing" in the module
+    doc): ``"auto"`` for plans of the rate-limited car (whose speed and steering keep the
+    vehicle's acceleration and steering-rate limits), ``"on"``, or ``"off"``."""
     timing_lead_m: float = 0.05
+    """With plan timing, the plan's clock may run ahead of the car's position at the end
+    of the step by as much as the plan takes to cover this distance (m): the time it
+    stands or creeps there to turn the wheels."""
+    wheel_wait_slack_steps: int = 5
+    """A car standing for its wheels waits at most as many steps as the wheels need to
+    turn to the plan's angle at the vehicle's rate, plus this many; then it drives on.
+    Clean wheels always arrive in time; noisy steering (steering noise, bias) keeps them
+    a little off for good, and the car would stand still to the time limit."""
 
     def __post_init__(self) -> None:
         if self.plan_timing not in PLAN_TIMINGS:
@@ -158,7 +163,8 @@ class TrackerSettings:
                               "lookahead_min_m", "cusp_tolerance_m", "goal_tolerance_m",
                               "stop_speed", "search_back_m", "search_ahead_m",
                               "timing_lead_m"))
-        check_non_negative(self, ("damping", "lookahead_gain", "min_speed_fraction"))
+        check_non_negative(self, ("damping", "lookahead_gain", "min_speed_fraction",
+                                  "wheel_wait_slack_steps"))
         if self.lateral_law == "lqr" and self.damping < 1 / math.sqrt(2):
             raise ValueError(f"the LQR weights need damping >= 0.71, got {self.damping!r}")
         if self.speed_fraction > 1 or self.accel_fraction > 1 or self.min_speed_fraction > 1:
@@ -518,6 +524,8 @@ class TrackingController:
         self._timed = s.plan_timing != "off" and all(
             seg.time is not None for seg in reference.segments)
         self._clock: tuple[int, float] | None = None  # (segment, plan time) with timing
+        # a wait for the wheels at a stand: (segment, steps waited, steps allowed)
+        self._wheel_wait: tuple[int, int, int] | None = None
         # a timed plan's speed keeps the vehicle's acceleration limit: the stopping law
         # may brake as hard as the plan does, so that the car keeps to its schedule
         self._accel = (1.0 if self._timed else s.accel_fraction) * vehicle.max_acceleration
@@ -559,6 +567,7 @@ class TrackingController:
         self.error = TrackingError()
         self.finished = False
         self._clock = None
+        self._wheel_wait = None
 
     def command(self, state: VehicleState) -> TrackingCommand:
         """The acceleration (m/s^2) and steering (rad) for the next ``dt`` seconds."""
@@ -663,31 +672,50 @@ class TrackingController:
         """The plan's speed (m/s) where its clock will be at the end of this step.
 
         The clock advances by ``dt`` a step, but no farther than the plan's time
-        ``timing_lead_m`` ahead of the car's position and no less than its time at the
-        position. While the wheels are more than one step's steering (at the vehicle's
-        rate) away from the plan's, the clock waits and the car stops for them. Where
-        the plan stands to turn the wheels the car so waits for them, and where it
-        creeps the car creeps."""
+        ``timing_lead_m`` ahead of where the car will be at the step's end (its position
+        plus ``|v| dt``) and no less than its time at the position. While the wheels are
+        more than one step's steering (at the vehicle's rate) away from the plan's, the
+        clock waits and the car stops for them. Where the plan stands to turn the wheels
+        the car so waits for them, and where it creeps the car creeps."""
         assert seg.time is not None and seg.steer is not None
         index = self._cursor.index
         if self._clock is None or self._clock[0] != index:
             self._clock = (index, float(seg.time[0]))
         clock = self._clock[1]
         here = float(np.interp(error.progress_m, seg.s, seg.time))
-        ahead = float(np.interp(error.progress_m + self.settings.timing_lead_m, seg.s,
-                                seg.time))
+        # the clock is for the end of the step: bounded by where the car will be then
+        reach = abs(state.speed) * self.dt + self.settings.timing_lead_m
+        ahead = float(np.interp(error.progress_m + reach, seg.s, seg.time))
         rate = self.vehicle.max_steer_rate
         wheels = math.atan(state.curvature * self.vehicle.wheelbase)
-        # where the plan's wheels are now: at the car's place when it moves, at the clock
-        # when it stands (the plan may stand there turning them)
-        now = clock if abs(state.speed) <= self.settings.stop_speed else min(clock, here)
+        # where the plan's wheels are now: at the car's place when it moves; when it
+        # stands, at the clock (the plan may stand there turning them), or at its place
+        # if that is later: a car stopped a few cm into a segment that starts with such
+        # a stand (short of a cusp) is past the stand by its place but not by its wheels
+        standing = abs(state.speed) <= self.settings.stop_speed
+        now = max(clock, here) if standing else min(clock, here)
         planned = float(np.interp(now, seg.time, seg.steer))
         ready = rate is None or abs(wheels - planned) <= rate * self.dt + 1e-3
+        if ready:
+            self._wheel_wait = None
+        else:  # the wait ends when the wheels are there, or had time enough to be
+            if self._wheel_wait is None or self._wheel_wait[0] != index:
+                allowed = (math.ceil(abs(wheels - planned) / (rate * self.dt))
+                           + self.settings.wheel_wait_slack_steps)
+                self._wheel_wait = (index, 0, allowed)
+            _, waited, allowed = self._wheel_wait
+            ready = waited >= allowed  # noise keeps the wheels off: drive on
+            self._wheel_wait = (index, waited + 1, allowed)
         if not ready:  # wait for the wheels
             self._clock = (index, max(clock, here))
             return 0.0
         clock = max(min(clock + self.dt, ahead), here)
         self._clock = (index, clock)
+        if clock >= float(seg.time[-1]):
+            # The plan's clock is at the segment's end, where the plan stands: what is
+            # left (a car stopped short of the end, or past it) is the stopping law's
+            # creep. Capped by the plan's speed there (0), the car would stand for good.
+            return math.inf
         return float(np.interp(clock, seg.time, seg.speed))
 
     def _planned_curvature(self, seg: Segment, error: TrackingError, state: VehicleState,
