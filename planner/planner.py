@@ -170,8 +170,9 @@ class Planner:
 
     def _solve(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
                guess: Guess, margin: float, deadline: float,
-               cold: bool) -> tuple[ScvxResult, Layout, float]:
-        """One SCvx run from ``guess``; also the seconds spent compiling (cvxpy only)."""
+               cold: bool) -> tuple[ScvxResult, float]:
+        """One SCvx run from ``guess`` (on its layout); also the seconds spent compiling
+        (cvxpy only)."""
         layout = guess.layout
         providers = self._providers(scenario, settings, margin)
         vehicle = scenario.vehicle
@@ -186,7 +187,7 @@ class Planner:
         built = solver.build_s
         result = run_scvx(setup, solver, providers, X, U, guess.sigma, settings, deadline,
                           cold_start=cold)
-        return result, layout, solver.build_s - built
+        return result, solver.build_s - built
 
     def _plan_attempts(self, scenario: Scenario, settings: PlannerSettings, t_start: float,
                        deadline: float) -> Plan:
@@ -223,18 +224,18 @@ class Planner:
                     break
                 attempts += 1
                 cold = init == "linear" and repair == 0
-                result, lay, build_s = self._solve(model, scenario, settings, guess, margin,
-                                                   deadline, cold)
+                result, build_s = self._solve(model, scenario, settings, guess, margin,
+                                              deadline, cold)
                 totals["build"] += build_s
                 for r in result.iterations:
                     totals["assembly"] += r.assembly_s
                     totals["disc"] += r.discretise_s
                     totals["solve"] += r.solve_s
-                plan = self._finish(model, scenario, settings, result, lay, guess, init,
+                plan = self._finish(model, scenario, settings, result, guess, init,
                                     checker, attempts, totals, t_start)
                 log.info("attempt %d (%s, directions %s, %s car, nodes %s): %s — %s",
                          attempts, init, guess.directions, model.name,
-                         lay.section_nodes, plan.status, plan.reason)
+                         guess.layout.section_nodes, plan.status, plan.reason)
                 if plan.status != "collision":
                     break
                 if time.perf_counter() > deadline:
@@ -243,7 +244,7 @@ class Planner:
                 # Repair: the path is clear at nodes but not between them. Widen the
                 # margin first (cheap), then also add nodes; warm-start from this result.
                 margin = settings.repair_margin_growth * margin + settings.repair_margin_step_m
-                nodes = lay.section_nodes
+                nodes = guess.layout.section_nodes
                 if repair >= 1:
                     nodes = tuple(_rounded_node_count(int(k * settings.repair_node_growth))
                                   for k in nodes)
@@ -266,9 +267,10 @@ class Planner:
                                              total_s=time.perf_counter() - t_start))
 
     def _finish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
-                result: ScvxResult, layout: Layout, guess: Guess, init: str,
+                result: ScvxResult, guess: Guess, init: str,
                 checker: CollisionChecker, attempts: int, totals: dict[str, float],
                 t_start: float) -> Plan:
+        layout = guess.layout
         traj = resimulate(model, layout, _start_state(model, scenario, result.X), result.U,
                           result.sigma, scenario, settings.dense_step_m)
         poses = traj.poses
@@ -344,7 +346,9 @@ def _box_around(scenario: Scenario, guess: Guess) -> tuple[float, float, float, 
 def _refine(X: np.ndarray, U: np.ndarray, sigma: np.ndarray, guess: Guess,
             layout: Layout) -> Guess:
     """Nodes re-interpolated in normalised time, each section of ``guess`` onto its
-    count of nodes in ``layout``."""
+    count of nodes in ``layout`` (the same layout: the nodes as they are)."""
+    if layout == guess.layout:
+        return Guess(X.copy(), U.copy(), sigma.copy(), guess.directions, guess.goal, layout)
     Xs, Us = [], []
     for Xs_in, Us_in, K in zip(guess.layout.split(X), guess.layout.split(U),
                                layout.section_nodes, strict=True):

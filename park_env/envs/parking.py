@@ -421,8 +421,8 @@ class ParkingEnv(gym.Env):
         self._window = None
         self._path_overlay: np.ndarray | None = None
         self._trace: deque[tuple[float, float]] = deque(maxlen=_TRACE_LENGTH)
-        self._checkers: dict[int, tuple[Scenario, CollisionChecker]] = {}
-        self._rated: tuple[Scenario, Scenario] | None = None  # see _rate_limited_scenario
+        # the last scenario installed, as given and as run, with its checker
+        self._installed: tuple[Scenario, Scenario, CollisionChecker] | None = None
         self._set_scenario(default)
 
     @classmethod
@@ -491,29 +491,22 @@ class ParkingEnv(gym.Env):
     # ------------------------------------------------------------------ scenario setup
     def _rate_limited_scenario(self, scenario: Scenario) -> Scenario:
         """``scenario`` as the env runs it: with ``steer_rate_limited``, a vehicle without
-        a ``max_steer_rate`` gets the config's ``default_steer_rate`` (the same object
-        for the same scenario, so the checker cache holds)."""
+        a ``max_steer_rate`` gets the config's ``default_steer_rate``."""
         if not self.config.steer_rate_limited or scenario.vehicle.max_steer_rate is not None:
             return scenario
-        last = self._rated
-        if last is not None and last[0] is scenario:
-            return last[1]
-        rated = scenario.with_(vehicle=replace(
+        return scenario.with_(vehicle=replace(
             scenario.vehicle, max_steer_rate=self.config.default_steer_rate))
-        self._rated = (scenario, rated)
-        return rated
 
     def _set_scenario(self, scenario: Scenario) -> None:
         """Install a scenario: checker, precomputed geometry, and the car at its start."""
         if not isinstance(scenario, Scenario):
             raise TypeError(f"expected a Scenario, got {type(scenario).__name__}")
-        scenario = self._rate_limited_scenario(scenario)
-        cached = self._checkers.get(id(scenario))
-        if cached is not None and cached[0] is scenario:
-            checker = cached[1]
+        if self._installed is not None and self._installed[0] is scenario:
+            _, scenario, checker = self._installed
         else:
+            given, scenario = scenario, self._rate_limited_scenario(scenario)
             checker = CollisionChecker(scenario)
-            self._checkers = {id(scenario): (scenario, checker)}  # keep only the last one
+            self._installed = (given, scenario, checker)
         self._scenario = scenario
         self._checker = checker
         vehicle = scenario.vehicle
