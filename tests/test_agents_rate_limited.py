@@ -237,3 +237,28 @@ def test_a_car_whose_wheels_stay_off_by_noise_drives_on_after_its_wait() -> None
 def test_the_wheel_wait_slack_is_checked() -> None:
     with pytest.raises(ValueError, match="wheel_wait_slack_steps"):
         TrackerSettings(wheel_wait_slack_steps=-1)
+
+
+@pytest.mark.parametrize("steer_rate, stops", [(None, False), (0.5, True)])
+def test_only_rate_limited_wheels_are_waited_for(steer_rate, stops) -> None:
+    """A timed plan cruising straight at 1 m/s, the wheels kicked 0.15 rad off the
+    command every other step (steering noise). Wheels that reach any command within a
+    step (no ``steer_rate``) are no reason to stop: the car drives on at the plan's
+    speed. Wheels turning at 0.5 rad/s are 1.5 steps off, so the car stops for them.
+    (Bay-v0 with action noise 0.1 stopped and went on every kick and ran out of time.)"""
+    s = np.linspace(0.0, 6.0, 601)
+    v = np.minimum(1.0, np.sqrt(2.0 * np.minimum(s, 6.0 - s)))
+    tracker = TrackingController(_straight_timed_reference(s, v), TPCAP_CAR, 0.2,
+                                 steer_rate=steer_rate)
+    x, speed, wheels, stopped = 0.0, 0.0, 0.0, False
+    for step in range(25):
+        kappa = math.tan(wheels) / TPCAP_CAR.wheelbase
+        cmd = tracker.command(VehicleState(x, 0.0, 0.0, speed, kappa))
+        if 1.0 < x < 4.0 and cmd.target_speed == 0.0:
+            stopped = True
+        wheels = cmd.steer + (0.15 if step % 2 else 0.0)
+        x += speed * 0.2 + 0.5 * cmd.acceleration * 0.04
+        speed += cmd.acceleration * 0.2
+    assert stopped == stops
+    if not stops:
+        assert x > 4.0

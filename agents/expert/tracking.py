@@ -38,8 +38,10 @@ segment is tracked by path (nearest point), not by time:
   than ``timing_lead_m`` of the plan's travel ahead of where the car will be at the
   step's end (its position plus ``|v| dt``), and the car's speed is capped by the
   plan's at the clock. While the car stands its wheels go where the plan's are at
-  the clock; while they are more than one step's turn (at the vehicle's rate) from the
-  plan's, the clock waits and the car stops for them. The stopping law may then brake as
+  the clock; in an env that turns the wheels at a bounded rate (``steer_rate``), while
+  they are more than one step's turn from the plan's, the clock waits and the car stops
+  for them. (Where the wheels reach any command within a step there is nothing to wait
+  for: steering noise would only make the car stop and go.) The stopping law may then brake as
   hard as the vehicle allows (the plan's speed keeps that limit). Once the clock is at
   a segment's end the cap is lifted, so the stopping law creeps the car the last
   centimetres to the end, or back to it.
@@ -673,10 +675,10 @@ class TrackingController:
 
         The clock advances by ``dt`` a step, but no farther than the plan's time
         ``timing_lead_m`` ahead of where the car will be at the step's end (its position
-        plus ``|v| dt``) and no less than its time at the position. While the wheels are
-        more than one step's steering (at the vehicle's rate) away from the plan's, the
-        clock waits and the car stops for them. Where the plan stands to turn the wheels
-        the car so waits for them, and where it creeps the car creeps."""
+        plus ``|v| dt``) and no less than its time at the position. With rate-limited
+        wheels (``steer_rate``), while they are more than one step's turn away from the
+        plan's, the clock waits and the car stops for them. Where the plan stands to turn
+        the wheels the car so waits for them, and where it creeps the car creeps."""
         assert seg.time is not None and seg.steer is not None
         index = self._cursor.index
         if self._clock is None or self._clock[0] != index:
@@ -686,7 +688,7 @@ class TrackingController:
         # the clock is for the end of the step: bounded by where the car will be then
         reach = abs(state.speed) * self.dt + self.settings.timing_lead_m
         ahead = float(np.interp(error.progress_m + reach, seg.s, seg.time))
-        rate = self.vehicle.max_steer_rate
+        rate = self.steer_rate  # wheels that jump to the command need no wait
         wheels = math.atan(state.curvature * self.vehicle.wheelbase)
         # where the plan's wheels are now: at the car's place when it moves; when it
         # stands, at the clock (the plan may stand there turning them), or at its place
