@@ -147,3 +147,33 @@ def test_steering_noise_sees_noise_but_neither_nominal_actuator() -> None:
     assert noise.rms == pytest.approx(0.07 / TPCAP_CAR.wheelbase, rel=0.1)
     # and the bound follows: about 8 m^2 x 0.025 1/m = 0.2 m at rest
     assert MarginSettings().bound(0.0, noise.rms).at_rest_m == pytest.approx(0.2, rel=0.1)
+
+
+def _curvature_margins(noise: float) -> list[float]:
+    """The curvature margins of the plans made in 15 steps of Bay-v0 seed 7019 with
+    Gaussian action noise ``noise`` (the base margin where a plan did not raise it)."""
+    from agents.common.perturbations import Perturbations, make_perturbed_env
+
+    env = make_perturbed_env("ParkEnv/Bay-v0", None, Perturbations(action_noise=noise))
+    policy = ExpertPolicy(env)
+    obs, _ = env.reset(seed=7019)
+    for _ in range(15):
+        obs, *_ = env.step(policy(obs))
+    base = policy.settings.curvature_margin
+    return [float(record.changes.get("curvature_margin", base)) for record in policy.info.plans]
+
+
+def test_noisy_steering_makes_the_expert_replan_with_a_larger_curvature_margin() -> None:
+    """Steering noise clipped at full lock bends the car less than commanded: the expert
+    replans withholding the noise's RMS curvature too (Bay-v0 seed 7019 with action noise
+    0.1 crashed on a full-lock arc whose error the saturated tracker could not correct)."""
+    clean = _curvature_margins(0.0)
+    assert clean and all(m == ExpertSettings().curvature_margin for m in clean)
+    noisy = _curvature_margins(0.1)
+    assert max(noisy) > ExpertSettings().curvature_margin + ExpertSettings().noise_replan_step
+    assert max(noisy) < 0.3  # about 0.08 + 0.025 1/m / 0.33 1/m
+
+
+def test_the_noise_curvature_share_is_checked() -> None:
+    with pytest.raises(ValueError, match="noise_curvature_share"):
+        ExpertSettings(noise_curvature_share=-1.0)

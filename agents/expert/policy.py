@@ -68,9 +68,10 @@ from agents.expert.tracking import (
     VehicleState,
 )
 from agents.policies.contract import PlanRecord, PolicyInfo
-from park_env.checks import check_count, check_positive
+from park_env.checks import check_count, check_non_negative, check_positive
 from park_env.geometry import CollisionChecker
 from park_env.scenario import Scenario
+from park_env.vehicle import Vehicle
 from planner import Plan, Planner, PlannerSettings
 
 log = logging.getLogger(__name__)
@@ -78,6 +79,8 @@ log = logging.getLogger(__name__)
 #: Default fallback chain: changes applied to the planner settings, tried in order.
 #: The key ``"curvature_margin"`` is the expert's own (see ExpertSettings); the others are
 #: fields of :class:`planner.PlannerSettings`.
+#: The most of the largest curvature the expert withholds from the planner, noise included.
+MAX_CURVATURE_MARGIN = 0.5
 DEFAULT_FALLBACKS: tuple[Mapping[str, Any], ...] = (
     {},
     {"init": "linear"},
@@ -98,6 +101,15 @@ class ExpertSettings:
             keeps steering authority to correct errors on full-lock arcs. A fallback
             entry may override it (``{"curvature_margin": 0.0}``). The README's Agents
             section gives its measured effect.
+        noise_curvature_share: with noisy steering the planner withholds, on top of
+            ``curvature_margin``, this many times the steering's RMS curvature error
+            (:class:`~agents.expert.margin.SteeringNoise`) as a share of the largest
+            curvature: wheels clipped at full lock bend less than commanded on average,
+            and the tracker needs room to correct. When the noise seen asks for
+            ``noise_replan_step`` more than the plan being driven withholds, the car
+            brakes and replans (a margin replan). 0 turns this off.
+        noise_replan_step: see ``noise_curvature_share`` (a share of the largest
+            curvature).
         max_planning_time_s: a safety net: wall time (s) after which no further
             fallback is tried for the same planning event (the plans themselves never
             depend on wall time; this fires only on a machine far slower than usual).
@@ -121,6 +133,8 @@ class ExpertSettings:
     """
 
     curvature_margin: float = 0.08
+    noise_curvature_share: float = 1.0
+    noise_replan_step: float = 0.03
     max_planning_time_s: float = 60.0
     replan_error_m: float = 0.5
     replan_heading_rad: float = math.radians(20.0)
@@ -141,7 +155,9 @@ class ExpertSettings:
             raise TypeError(f"margin must be MarginSettings or a dict of its fields, "
                             f"got {type(self.margin).__name__}")
         check_positive(self, ("replan_error_m", "replan_heading_rad", "stop_speed",
-                              "unconverged_goal_error_m", "max_planning_time_s"))
+                              "unconverged_goal_error_m", "max_planning_time_s",
+                              "noise_replan_step"))
+        check_non_negative(self, ("noise_curvature_share",))
         if not (0.0 <= self.curvature_margin < 1.0):
             raise ValueError(f"curvature_margin must be in [0, 1), got {self.curvature_margin!r}")
         check_count(self, ("max_replans", "goal_corrections"), minimum=0)
@@ -170,6 +186,7 @@ class _Episode:
     steering: SteeringNoise | None = None  # the applied steering against the commands
     commanded: tuple[float, float] | None = None  # (steer before, steer commanded) (rad)
     margin_m: float | None = None  # planner margin asked for by the margin rule (m)
+    noise_margin: float = 0.0  # curvature share withheld for steering noise by the plan
     margin_ceiling_m: float = math.inf  # planner margins this large have failed (m)
     checked_at_rest_m: float = 0.0  # the error bound at rest the envelope was made for
     clearance: tuple[np.ndarray, ...] = ()  # body clearance per segment sample (m)
@@ -413,6 +430,15 @@ class ExpertPolicy:
             and ep.steering.samples >= rule.min_noise_samples else 0.0
         return rule.bound(ep.observed_m, noise)
 
+    def _noise_curvature_margin(self, vehicle: Vehicle) -> float:
+        """The share of the largest curvature to withhold for the steering noise seen
+        (see ``ExpertSettings.noise_curvature_share``); 0 before enough steps."""
+        ep = self._episode
+        if ep.steering is None or ep.steering.samples < self.settings.margin.min_noise_samples:
+            return 0.0
+        return self.settings.noise_curvature_share * ep.steering.rms \
+            / vehicle.max_curvature
+
     def _margin_wanted(self, adapter: EnvAdapter, reference: Reference,
                        clearance: tuple[np.ndarray, ...], bound: ErrorBound,
                        start: tuple[int, float] = (0, 0.0)) -> tuple[float, float] | None:
@@ -473,6 +499,13 @@ class ExpertPolicy:
         rule = self.settings.margin
         ep.observed_m = max(ep.observed_m, body_deviation(err.lateral_m, err.heading_rad,
                                                           body_reach(adapter.vehicle)))
+        noise_margin = self._noise_curvature_margin(adapter.vehicle)
+        if (noise_margin > ep.noise_margin + self.settings.noise_replan_step
+                and ep.replans < self.settings.max_replans and ep.plan is not None):
+            log.info("steering noise asks to withhold %.3f of the largest curvature (the "
+                     "plan withholds %.3f more than the base): braking to replan",
+                     noise_margin, ep.noise_margin)
+            return True
         at_rest = self._bound().at_rest_m
         if at_rest <= ep.checked_at_rest_m * rule.recheck_growth + 1e-12:
             return False
@@ -554,6 +587,7 @@ class ExpertPolicy:
             tracker, plan, clearance = self._keep_margin(adapter, scenario, why, tracker, plan,
                                                          tried)
         ep.tracker, ep.plan, ep.clearance = tracker, plan, clearance
+        ep.noise_margin = self._noise_curvature_margin(scenario.vehicle)
         if self.settings.keep_margin:
             self._install_envelope(adapter)
         adapter.show_path(plan.trajectory.poses if plan.trajectory is not None else None)
@@ -630,6 +664,9 @@ class ExpertPolicy:
                 break
             planner_changes = {k: v for k, v in changes.items() if k != "curvature_margin"}
             curvature_margin = float(changes.get("curvature_margin", cfg.curvature_margin))
+            noise_margin = self._noise_curvature_margin(scenario.vehicle)
+            if noise_margin > 0.0:
+                curvature_margin = min(curvature_margin + noise_margin, MAX_CURVATURE_MARGIN)
             try:
                 settings = base.with_(**planner_changes)
             except (TypeError, ValueError) as error:
@@ -637,6 +674,8 @@ class ExpertPolicy:
                             index, changes, error)
                 continue
             recorded = dict(changes)
+            if noise_margin > 0.0:
+                recorded["curvature_margin"] = curvature_margin
             if settings.margin != self.planner_settings.margin:
                 recorded["margin"] = settings.margin
             t0 = time.perf_counter()
