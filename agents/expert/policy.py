@@ -109,7 +109,7 @@ class ExpertSettings:
             ``noise_replan_step`` more than the plan being driven withholds, the car
             brakes and replans (a margin replan). 0 turns this off.
         noise_replan_step: see ``noise_curvature_share`` (a share of the largest
-            curvature).
+            curvature); noise asking for less is ignored.
         max_planning_time_s: a safety net: wall time (s) after which no further
             fallback is tried for the same planning event (the plans themselves never
             depend on wall time; this fires only on a machine far slower than usual).
@@ -432,12 +432,13 @@ class ExpertPolicy:
 
     def _noise_curvature_margin(self, vehicle: Vehicle) -> float:
         """The share of the largest curvature to withhold for the steering noise seen
-        (see ``ExpertSettings.noise_curvature_share``); 0 before enough steps."""
+        (see ``ExpertSettings.noise_curvature_share``); 0 before enough steps, and 0 while
+        it is below ``noise_replan_step`` (e.g. an env's rounding errors)."""
         ep = self._episode
         if ep.steering is None or ep.steering.samples < self.settings.margin.min_noise_samples:
             return 0.0
-        return self.settings.noise_curvature_share * ep.steering.rms \
-            / vehicle.max_curvature
+        share = self.settings.noise_curvature_share * ep.steering.rms / vehicle.max_curvature
+        return share if share >= self.settings.noise_replan_step else 0.0
 
     def _margin_wanted(self, adapter: EnvAdapter, reference: Reference,
                        clearance: tuple[np.ndarray, ...], bound: ErrorBound,
