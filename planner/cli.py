@@ -118,7 +118,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     try:
         settings = PlannerSettings(init=args.init, backend=args.backend, solver=args.solver,
                                    sections=args.sections, nodes_per_section=args.nodes,
-                                   time_budget_s=args.time_budget, model=args.model)
+                                   time_budget_s=args.time_budget, model=args.model,
+                                   polish=args.polish)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -233,6 +234,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--time-budget", type=float, default=defaults.time_budget_s,
                    help="safety net, seconds per scenario (plans never depend on it unless "
                    "it fires, which the status says)")
+    p.add_argument("--polish", type=float, default=defaults.polish, metavar="FACTOR",
+                   help="solve the first converged plan once more with FACTOR times the "
+                   "nodes (e.g. 1.5) and keep the shorter; 0: off")
     p.add_argument("--plot", help="PNG picture of the plan (with several scenarios: any "
                    "value writes NAME.png beside each NAME.json)")
     p.set_defaults(func=cmd_plan)
@@ -252,6 +256,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--figures", metavar="DIR", help="one PNG per case (--suite tpcap "
                    "default: docs/figures/tpcap; --suite lot: none)")
     b.add_argument("--peer-seed", type=int, default=1, help="OMPL's random seed (>= 1)")
+    b.add_argument("--polish", type=float, metavar="FACTOR",
+                   help="this planner's --polish in the tpcap and lot suites (0: off; "
+                   "default: 1.5 for tpcap, scored on path length, 0 for lot)")
     b.add_argument("--seeds", type=int, default=200, help="seeded scenes per suite")
     b.add_argument("--out", help="folder for bench.md and bench.json (default: out/bench; "
                    "tpcap: benchmarks/results/tpcap_bench; lot: benchmarks/results/lot_bench)")

@@ -252,6 +252,9 @@ class Planner:
             if plan is None:
                 continue
             if plan.converged:
+                if settings.polish:
+                    plan = self._polish(model, scenario, settings, plan, guess, margin,
+                                        checker, deadline, totals, t_start)
                 return plan
             if best is None or _rank(plan) > _rank(best):
                 best = plan
@@ -265,6 +268,33 @@ class Planner:
         # the best attempt was stamped when it finished; the call went on after it
         return replace(best, timings=replace(best.timings,
                                              total_s=time.perf_counter() - t_start))
+
+    def _polish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
+                plan: Plan, guess: Guess, margin: float, checker: CollisionChecker,
+                deadline: float, totals: dict[str, float], t_start: float) -> Plan:
+        """``plan`` (solved from ``guess`` with ``margin``, m) solved once more from itself
+        with ``settings.polish`` times the nodes per section (see
+        ``PlannerSettings.polish``); the shorter converged plan."""
+        assert plan.X is not None and plan.U is not None and plan.sigma is not None
+        nodes = tuple(min(math.ceil(k * settings.polish), MAX_NODES_PER_SECTION)
+                      for k in guess.layout.section_nodes)
+        if sum(nodes) > settings.polish_max_nodes or time.perf_counter() > deadline:
+            return plan
+        finer = _refine(plan.X, plan.U, plan.sigma, guess, Layout(nodes))
+        result, build_s = self._solve(model, scenario, settings, finer, margin, deadline,
+                                      cold=False)
+        totals["build"] += build_s
+        for r in result.iterations:
+            totals["assembly"] += r.assembly_s
+            totals["disc"] += r.discretise_s
+            totals["solve"] += r.solve_s
+        polished = self._finish(model, scenario, settings, result, finer, plan.init, checker,
+                                plan.attempts + 1, totals, t_start)
+        log.info("polish (nodes %s): %s, %.3f m against %.3f m", nodes, polished.status,
+                 polished.path_length_m, plan.path_length_m)
+        if polished.converged and polished.path_length_m < plan.path_length_m:
+            return replace(polished, iterations=plan.iterations + polished.iterations)
+        return replace(plan, attempts=plan.attempts + 1, timings=polished.timings)
 
     def _finish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
                 result: ScvxResult, guess: Guess, init: str,

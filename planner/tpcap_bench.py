@@ -100,6 +100,10 @@ class BenchCase:
         return make_scene(name, int(seed) if seed else None)
 
 
+#: This planner's ``--polish`` per suite unless given: TPCAP is scored on path length.
+DEFAULT_POLISH = {"tpcap": 1.5, "lot": 0.0}
+
+
 @dataclass(frozen=True)
 class BenchSettings:
     """How a peer bench runs.
@@ -109,11 +113,14 @@ class BenchSettings:
         plan_timeout_s: a planner process still running after this long (s) is killed and
             its case reported as ``"timeout"`` (a guard against a hung process; the
             planner's own time budget ends it far sooner).
+        polish: this planner's ``--polish`` factor (0: off; see
+            ``PlannerSettings.polish``).
     """
 
     rrt_connect: PeerSettings = RRT_CONNECT
     bit_star: PeerSettings = BIT_STAR
     plan_timeout_s: float = 300.0
+    polish: float = 0.0
 
 
 def _case_number(path: Path) -> tuple[int, str]:
@@ -143,7 +150,8 @@ def scene_cases(scene: str, seeds: int) -> list[BenchCase]:
     return [BenchCase(f"{scene}:{seed}", f"{scene}:{seed}") for seed in range(seeds)]
 
 
-def plan_in_fresh_process(case: BenchCase, folder: Path, timeout_s: float) -> tuple[dict, dict]:
+def plan_in_fresh_process(case: BenchCase, folder: Path, timeout_s: float,
+                          polish: float = 0.0) -> tuple[dict, dict]:
     """Run ``python -m planner plan`` on the case in a new interpreter.
 
     Returns:
@@ -155,8 +163,8 @@ def plan_in_fresh_process(case: BenchCase, folder: Path, timeout_s: float) -> tu
     t0 = time.perf_counter()
     try:
         done = subprocess.run([sys.executable, "-m", "planner", "plan", case.spec, "--out",
-                               str(out)], capture_output=True, text=True, env=env,
-                              timeout=timeout_s)
+                               str(out), "--polish", str(polish)], capture_output=True,
+                              text=True, env=env, timeout=timeout_s)
     except subprocess.TimeoutExpired:
         return {"exit": None, "process_s": time.perf_counter() - t0, "error": "timeout"}, {}
     process = {"exit": done.returncode, "process_s": time.perf_counter() - t0}
@@ -270,7 +278,8 @@ def run_case(case: BenchCase, scenario: Scenario, settings: BenchSettings, folde
              figures: Path | None) -> dict:
     """One case (``scenario`` is ``case.spec`` loaded): this planner cold in a fresh
     process, then the two OMPL peers."""
-    process, plan = plan_in_fresh_process(case, folder, settings.plan_timeout_s)
+    process, plan = plan_in_fresh_process(case, folder, settings.plan_timeout_s,
+                                          settings.polish)
     ours = assess_plan(plan, process, scenario)
     rrt = run_peer(scenario, settings.rrt_connect)
     bit = run_peer(scenario, settings.bit_star)
@@ -384,7 +393,9 @@ def markdown(rows: list[dict], summary: dict, meta: dict) -> str:
     o, rc, bs, vs = s["ours"], s["rrt_connect"], s["bit_star"], s["vs_bit_star"]
     text = head + "\n".join(lines) + "\n\n"
     text += (
-        f"**This planner** (cold, a fresh process per case): {o['converged']}/{n} converged, "
+        f"**This planner** (cold, a fresh process per case"
+        f"{', --polish ' + format(meta['polish'], 'g') if meta.get('polish') else ''}): "
+        f"{o['converged']}/{n} converged, "
         f"{o['verified']}/{n} verified, {o['verified_within_limits']}/{n} verified and within "
         f"the rate limits; planning_time_s median {o['planning_time_s']['median']:.2f} s, "
         f"max {o['planning_time_s']['max']:.2f} s; whole process median "
@@ -445,7 +456,8 @@ def run(suite: str, cases: list[BenchCase], out: Path, figures: Path | None = No
     meta = {"suite": suite, "cases": len(cases), "done": len(rows), "interrupted": interrupted,
             "ompl": metadata.version("ompl"), "peer_seed": settings.rrt_connect.seed,
             "rrt_connect": asdict(settings.rrt_connect), "bit_star": asdict(settings.bit_star),
-            "cpus": os.cpu_count(), "wall_s": time.perf_counter() - t0}
+            "polish": settings.polish, "cpus": os.cpu_count(),
+            "wall_s": time.perf_counter() - t0}
     summary = summarise(rows) if rows else {}
     result = {"meta": meta, "summary": summary, "cases": rows}
     (out / "bench.json").write_text(json.dumps(result, indent=1))
@@ -460,7 +472,9 @@ def main(args: argparse.Namespace) -> int:
     line), 130 when interrupted (the cases done are written)."""
     try:
         settings = BenchSettings(rrt_connect=replace(RRT_CONNECT, seed=args.peer_seed),
-                                 bit_star=replace(BIT_STAR, seed=args.peer_seed))
+                                 bit_star=replace(BIT_STAR, seed=args.peer_seed),
+                                 polish=args.polish if args.polish is not None
+                                 else DEFAULT_POLISH[args.suite])
         if args.suite == "tpcap":
             if not args.tpcap:
                 raise ValueError("--suite tpcap needs --tpcap DIR (the folder of CaseN.csv)")

@@ -63,3 +63,15 @@ def test_bench_quick_writes_table_and_json(tmp_path: Path) -> None:
     assert data["summary"]["free_rs"]["cases"] == 10
     assert len(data["cases"]) == 10
     assert "| free_rs | 10 |" in (tmp_path / "bench.md").read_text()
+
+
+def test_plan_polish_is_a_flag_and_a_bad_factor_a_one_line_error(tmp_path: Path) -> None:
+    plain, polished = tmp_path / "plain.json", tmp_path / "polished.json"
+    assert _run("plan", "parallel", "--out", str(plain), cwd=tmp_path).returncode == 0
+    result = _run("plan", "parallel", "--out", str(polished), "--polish", "1.5", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    a, b = json.loads(plain.read_text()), json.loads(polished.read_text())
+    assert b["status"] == "converged" and b["path_length_m"] < a["path_length_m"]
+    bad = _run("plan", "parallel", "--out", str(tmp_path / "x.json"), "--polish", "0.5",
+               cwd=tmp_path)
+    assert bad.returncode == 2 and "polish" in bad.stderr and "Traceback" not in bad.stderr

@@ -232,3 +232,34 @@ def test_the_between_node_rows_keep_the_dense_steering_and_gear_within_bounds() 
         else:
             overshot += outside
     assert held > 50 and overshot >= 5
+
+
+# ---------------------------------------------------------------------------- polish
+@pytest.mark.parametrize("name", ["bay", "parallel"])
+def test_a_polished_plan_is_a_shorter_verified_plan_on_finer_nodes(planner, plans,
+                                                                     name) -> None:
+    """``polish=1.5`` solves the converged plan again on 1.5 times the nodes and keeps
+    the shorter converged plan (bay 13.05 -> 12.98 m, parallel 7.36 -> 7.13 m)."""
+    plain = plans[name]
+    polished = planner.plan(make_scene(name), PlannerSettings(polish=1.5))
+    assert polished.status == "converged", polished.reason
+    assert polished.collision_free and polished.limits.ok
+    assert polished.goal_error_m <= 0.01
+    assert polished.path_length_m < plain.path_length_m
+    assert polished.section_nodes == tuple(math.ceil(1.5 * k) for k in plain.section_nodes)
+    assert polished.attempts == plain.attempts + 1
+    assert len(polished.iterations) > len(plain.iterations)
+    assert polished.timings.total_s >= polished.timings.solve_s > 0
+
+
+def test_no_polish_beyond_its_node_cap(planner, plans) -> None:
+    plain = plans["bay"]
+    capped = planner.plan(make_scene("bay"), PlannerSettings(polish=1.5, polish_max_nodes=60))
+    assert capped.section_nodes == plain.section_nodes
+    assert capped.path_length_m == plain.path_length_m and capped.attempts == plain.attempts
+
+
+@pytest.mark.parametrize("polish", [0.5, 5.0, math.nan, -1.0])
+def test_a_polish_factor_outside_1_to_4_is_refused(polish) -> None:
+    with pytest.raises(ValueError, match="polish"):
+        PlannerSettings(polish=polish)
