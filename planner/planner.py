@@ -278,8 +278,11 @@ class Planner:
         assert plan.X is not None and plan.U is not None and plan.sigma is not None
         nodes = tuple(min(math.ceil(k * settings.polish), MAX_NODES_PER_SECTION)
                       for k in guess.layout.section_nodes)
-        if sum(nodes) > settings.polish_max_nodes or time.perf_counter() > deadline:
+        if sum(nodes) > settings.polish_max_nodes:
             return plan
+        spent = f"; not polished: {safety_net_reason(settings)}"
+        if time.perf_counter() > deadline:
+            return replace(plan, reason=plan.reason + spent)
         finer = _refine(plan.X, plan.U, plan.sigma, guess, Layout(nodes))
         result, build_s = self._solve(model, scenario, settings, finer, margin, deadline,
                                       cold=False)
@@ -294,7 +297,9 @@ class Planner:
                  polished.path_length_m, plan.path_length_m)
         if polished.converged and polished.path_length_m < plan.path_length_m:
             return replace(polished, iterations=plan.iterations + polished.iterations)
-        return replace(plan, attempts=plan.attempts + 1, timings=polished.timings)
+        reason = plan.reason + (spent if polished.status == "time_limit" else "")
+        return replace(plan, reason=reason, attempts=plan.attempts + 1,
+                       timings=polished.timings)
 
     def _finish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
                 result: ScvxResult, guess: Guess, init: str,

@@ -76,11 +76,11 @@ from planner import Plan, Planner, PlannerSettings
 
 log = logging.getLogger(__name__)
 
+#: The most of the largest curvature the expert withholds from the planner, noise included.
+MAX_CURVATURE_MARGIN = 0.5
 #: Default fallback chain: changes applied to the planner settings, tried in order.
 #: The key ``"curvature_margin"`` is the expert's own (see ExpertSettings); the others are
 #: fields of :class:`planner.PlannerSettings`.
-#: The most of the largest curvature the expert withholds from the planner, noise included.
-MAX_CURVATURE_MARGIN = 0.5
 DEFAULT_FALLBACKS: tuple[Mapping[str, Any], ...] = (
     {},
     {"init": "linear"},

@@ -40,11 +40,11 @@ segment is tracked by path (nearest point), not by time:
   plan's at the clock. While the car stands its wheels go where the plan's are at
   the clock; in an env that turns the wheels at a bounded rate (``steer_rate``), while
   they are more than one step's turn from the plan's, the clock waits and the car stops
-  for them. (Where the wheels reach any command within a step there is nothing to wait
-  for: steering noise would only make the car stop and go.) The stopping law may then brake as
-  hard as the vehicle allows (the plan's speed keeps that limit). Once the clock is at
-  a segment's end the cap is lifted, so the stopping law creeps the car the last
-  centimetres to the end, or back to it.
+  for them (where the wheels reach any command within a step there is nothing to wait
+  for: steering noise would only make the car stop and go). The stopping law may then
+  brake as hard as the vehicle allows (the plan's speed keeps that limit). Once the
+  clock is at a segment's end the cap is lifted, so the stopping law creeps the car the
+  last centimetres to the end, or back to it.
 * **Rate-limited wheels** (``steer_rate``: an env that turns the wheels towards the
   command at a bounded rate and then holds them, as park_env's ``steer_rate_limited``).
   The wheels then lead a plan's smooth ramp when the command is its end value; the
