@@ -83,7 +83,7 @@ class KeepOutZones:
                  include_bounds: bool = True) -> None:
         self.body = body_points(scenario)
         self.margin = margin
-        self._last: tuple | None = None  # (X, X2, separation) of the latest query
+        self._recent: list[tuple] = []  # (X, X2, separation) of the latest two queries
         pieces = [piece for poly in scenario.obstacles for piece in convex_parts(poly)]
         if include_bounds:
             pieces += wall_pieces(scenario.bounds)
@@ -101,16 +101,17 @@ class KeepOutZones:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Best separating line per pose (or pose pair) and piece (see ``_separation``).
 
-        The last answer is kept: the SCvx loop asks for the violation of an accepted
-        path and then for the rows around that same path.
+        The last two answers are kept: the SCvx loop asks for the violation of a
+        candidate path and then for the rows around the path it keeps, the candidate if
+        accepted, else the one before.
         """
-        last = self._last
-        if (last is not None and np.array_equal(last[0], X)
-                and (X2 is None) == (last[1] is None)
-                and (X2 is None or np.array_equal(last[1], X2))):
-            return last[2]
+        for old_X, old_X2, result in self._recent:
+            if (np.array_equal(old_X, X) and (X2 is None) == (old_X2 is None)
+                    and (X2 is None or np.array_equal(old_X2, X2))):
+                return result
         result = self._separation(X, X2)
-        self._last = (X.copy(), None if X2 is None else X2.copy(), result)
+        self._recent = [(X.copy(), None if X2 is None else X2.copy(), result),
+                        *self._recent[:1]]
         return result
 
     def _separation(
@@ -155,11 +156,13 @@ class KeepOutZones:
         cand.append(d)
         axes = np.concatenate(cand, axis=2)  # (N, K, A, 2)
         A = axes.shape[2]
-        # projections as batched matrix products (several times faster than einsum here)
-        car_low = (axes.reshape(N, K * A, 2) @ pts.transpose(0, 2, 1)).min(axis=-1)
+        # projections as batched matrix products (several times faster than einsum here),
+        # laid out so that min and max reduce over a leading axis of whole rows: over the
+        # short last axis (the car's points, the piece's vertices) they took 2.5x as long
+        car_low = (pts @ axes.reshape(N, K * A, 2).transpose(0, 2, 1)).min(axis=1)
         car_low = car_low.reshape(N, K, A)
-        piece_high = (axes.reshape(N * K, A, 2) @ V.reshape(N * K, m, 2).transpose(0, 2, 1)
-                      ).max(axis=-1).reshape(N, K, A)
+        piece_high = (V.reshape(N * K, m, 2) @ axes.reshape(N * K, A, 2).transpose(0, 2, 1)
+                      ).max(axis=1).reshape(N, K, A)
         sep = car_low - piece_high  # (N, K, A)
         best = np.argmax(sep, axis=2)
         take = best[..., None]
