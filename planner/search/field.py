@@ -130,17 +130,29 @@ class FastCollisionChecker:
         self.discs = BodyDiscs.of(scenario, disc_overhang_m)
         self.exact_checks = 0  # poses the field could not decide (a statistic only)
 
-    def room(self, poses: np.ndarray) -> np.ndarray:
-        """A lower bound (m) on each pose's (n, 3) clearance from the field alone (it may be
-        negative near obstacles, where it says nothing)."""
-        low, _ = self.field.distance_bounds(body_to_world(poses, self.discs.centres))
-        return np.min(low, axis=1) - self.discs.cover
+    def disc_bounds(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds (m) on the distance from each body disc's centre to
+        anything blocked, per pose (..., 3): arrays (..., discs)."""
+        return self.field.distance_bounds(body_to_world(poses, self.discs.centres))
 
-    def collides(self, poses: np.ndarray) -> np.ndarray:
-        """Boolean per pose (..., 3): the body touches an obstacle or leaves the bounds."""
+    def room(self, poses: np.ndarray, low: np.ndarray | None = None) -> np.ndarray:
+        """A lower bound (m) on each pose's (..., 3) clearance from the field alone (it may
+        be negative near obstacles, where it says nothing); ``low``: the poses' lower
+        :meth:`disc_bounds`, if known."""
+        if low is None:
+            low, _ = self.disc_bounds(poses)
+        return np.min(low, axis=-1) - self.discs.cover
+
+    def collides(self, poses: np.ndarray,
+                 bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Boolean per pose (..., 3): the body touches an obstacle or leaves the bounds;
+        ``bounds``: the poses' :meth:`disc_bounds`, if known."""
         poses = np.asarray(poses, dtype=float)
         flat = poses.reshape(-1, 3)
-        low, high = self.field.distance_bounds(body_to_world(flat, self.discs.centres))
+        if bounds is None:
+            low, high = self.disc_bounds(flat)
+        else:
+            low, high = (b.reshape(len(flat), -1) for b in bounds)
         clear = np.all(low >= self.discs.cover, axis=1)
         hit = np.any(high < self.discs.inside, axis=1) & ~clear
         unsure = ~clear & ~hit

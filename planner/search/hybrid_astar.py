@@ -200,8 +200,10 @@ class HybridAStar:
         inside = ((ends[:, 0] >= xmin) & (ends[:, 0] <= xmax) & (ends[:, 1] >= ymin)
                   & (ends[:, 1] <= ymax))
         clear = inside.copy()
+        low, high = self.checker.disc_bounds(world)  # (primitives, samples, discs)
         if np.any(inside):
-            clear[inside] = ~self.checker.collides(world[inside]).any(axis=1)
+            clear[inside] = ~self.checker.collides(world[inside], (low[inside], high[inside])
+                                                   ).any(axis=1)
         if not np.any(clear):
             return []
         g = node.g + self.motion_cost
@@ -209,7 +211,7 @@ class HybridAStar:
             g = g + s.gear_switch_cost_m * (self.directions != node.direction)
             g = g + s.steer_change_cost_m * np.abs(self.curvatures - node.curvature) / self.kmax
         if s.proximity_cost_m > 0:
-            room = np.clip(self.checker.room(ends), 0.0, s.proximity_m)
+            room = np.clip(self.checker.room(ends, low[:, -1]), 0.0, s.proximity_m)
             g = g + s.proximity_cost_m * (1.0 - room / s.proximity_m)
         h = np.full(len(g), np.inf)
         h[clear] = heuristic(ends[clear])
