@@ -49,6 +49,7 @@ from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
 from agents.common.envs import make_env
+from park_env.checks import unknown_names
 
 #: The observation options, the default first.
 OBSERVATIONS: tuple[str, ...] = ("goal", "lidar")
@@ -109,11 +110,9 @@ class Observation:
             return cls()
         if isinstance(record, str):
             return cls(record)
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(record) - known)
-        if unknown:
-            raise ValueError(f"unknown observation field(s) {', '.join(unknown)}; "
-                             f"known: {', '.join(sorted(known))}")
+        problem = unknown_names(record, (f.name for f in fields(cls)), "observation field")
+        if problem:
+            raise ValueError(problem)
         return cls(**record)
 
     def record(self) -> dict[str, Any]:

@@ -59,7 +59,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.common.observations import Observation
-from park_env.checks import check_count, check_in_range, check_non_negative
+from park_env.checks import check_count, check_in_range, check_non_negative, unknown_names
 
 #: Salts of the random wrappers' generators (so that their draws are independent).
 ACTION_NOISE_SALT = 0xAC7
@@ -117,11 +117,9 @@ class Perturbations:
             PerturbationError: a key that is not a field.
         """
         data = dict(data or {})
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise PerturbationError(f"unknown perturbation(s) {', '.join(unknown)}; "
-                                    f"known: {', '.join(sorted(names))}")
+        problem = unknown_names(data, (f.name for f in fields(cls)), "perturbation")
+        if problem:
+            raise PerturbationError(problem)
         return cls(**data)
 
 

@@ -457,7 +457,8 @@ def check_dataset_id(dataset_id: str, overwrite: bool = False) -> Path:
 
 
 @contextlib.contextmanager
-def _datasets_path(path: Path) -> Iterator[None]:
+def minari_root(path: Path) -> Iterator[None]:
+    """``MINARI_DATASETS_PATH`` set to ``path`` inside the block (Minari writes there)."""
     old = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(path)
     try:
@@ -582,7 +583,7 @@ def _write_staged(staging: Path, dataset_id: str, records: Sequence[EpisodeRecor
     chunks = [records[i:i + WRITE_CHUNK_EPISODES]
               for i in range(0, len(records), WRITE_CHUNK_EPISODES)]
     interrupts.check()
-    with _datasets_path(staging), warnings.catch_warnings():
+    with minari_root(staging), warnings.catch_warnings():
         warnings.filterwarnings("ignore", category=UserWarning, module=r"minari\..*")
         dataset = minari.create_dataset_from_buffers(
             dataset_id, _buffers(chunks[0]), env=env, algorithm_name=ALGORITHM_NAME,

@@ -67,7 +67,6 @@ import csv
 import json
 import logging
 import math
-import os
 import shutil
 import sys
 import time
@@ -410,20 +409,6 @@ def _cut(record: Any, steps: int) -> Any:
                    outcome=outcome)
 
 
-@contextlib.contextmanager
-def datasets_root(path: Path) -> Iterator[None]:
-    """``MINARI_DATASETS_PATH`` set to ``path`` inside the block (Minari writes there)."""
-    old = os.environ.get("MINARI_DATASETS_PATH")
-    os.environ["MINARI_DATASETS_PATH"] = str(path)
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop("MINARI_DATASETS_PATH", None)
-        else:
-            os.environ["MINARI_DATASETS_PATH"] = old
-
-
 def round_dir(out: Path, round_index: int) -> Path:
     """The folder of round ``round_index``."""
     return out / f"round_{round_index:02d}"
@@ -444,7 +429,7 @@ def load_round(out: Path, round_index: int) -> Any:
 def write_round_dataset(settings: DaggerSettings, round_index: int,
                         records: Sequence[Any]) -> Path:
     """Write a round's kept episodes as its Minari dataset (see the module doc)."""
-    from agents.learning.collect import CollectSettings, write_dataset
+    from agents.learning.collect import CollectSettings, minari_root, write_dataset
 
     seeds = settings.round_seeds(round_index)
     env_config = settings.observation.config(settings.env_id, settings.config)
@@ -459,7 +444,7 @@ def write_round_dataset(settings: DaggerSettings, round_index: int,
     env = settings.observation.make_env(settings.env_id, settings.config)
     root = round_dir(settings.out, round_index)
     try:
-        with datasets_root(root):
+        with minari_root(root):
             return write_dataset(DATASET_ID, records, env, collect, overwrite=True,
                                  description=description, record=record)
     finally:

@@ -42,7 +42,7 @@ import shlex
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -158,14 +158,14 @@ class FitResult:
     wall_time_s: float
 
 
-@dataclass(frozen=True)
-class BCSettings:
-    """Behaviour-cloning settings.
+@dataclass(frozen=True, kw_only=True)
+class BCSettings(FitSettings):
+    """Behaviour-cloning settings: how to fit (the fields of :class:`FitSettings`), and
+    on what.
 
     Attributes:
         dataset_id: Minari dataset id.
         out: output directory.
-        epochs: passes over the training transitions.
         episodes: use only the first N episodes (``None``: all but the validation ones).
         env_id: the env the policy is for (checked against the dataset); ``None``: the
             dataset's own env, unchecked.
@@ -174,62 +174,34 @@ class BCSettings:
             (:class:`agents.common.observations.Observation` or its name; ``None``: the
             one its metadata names, else ``"goal"``); written to ``run.json``, so
             evaluation makes the same env.
-        algo: SB3 class of the saved model (``"sac"`` or ``"tqc"``).
-        net_arch: hidden layer widths of the actor (and of the untrained critics).
-        batch_size: transitions per gradient step.
-        learning_rate: Adam step size.
-        weight_decay: Adam L2 penalty.
         val_fraction: fraction of the dataset's episodes (its last ones) held out.
-        standardise: standardise each observation input with the training data's mean
-            and standard deviation inside the policy
-            (:class:`agents.policies.standardise.StandardisedExtractor`; Dict observations only).
-        ego_goal: see :class:`FitSettings`.
-        seed: seed of torch, NumPy (shuffling) and the model.
-        device: torch device.
-        threads: torch CPU threads (``None``: torch's default).
         progress: show a progress bar over epochs.
         overwrite: allow an ``out`` that already holds a run.
     """
 
     dataset_id: str
     out: Path
-    epochs: int = 50
     episodes: int | None = None
     env_id: str | None = None
     config: dict[str, Any] = field(default_factory=dict)
     observation: Observation | str | None = None
-    algo: str = "sac"
-    net_arch: tuple[int, ...] = (256, 256)
-    batch_size: int = 256
-    learning_rate: float = 1e-3
-    weight_decay: float = 0.0
     val_fraction: float = 0.1
-    standardise: bool = True
-    ego_goal: bool = False
-    seed: int = 0
-    device: str = "cpu"
-    threads: int | None = None
     progress: bool = True
     overwrite: bool = False
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         object.__setattr__(self, "out", Path(self.out))
-        object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
         if isinstance(self.observation, str):
             object.__setattr__(self, "observation", Observation.from_record(self.observation))
-        self.fit  # noqa: B018 - checks the fitting fields
         check_optional_count(self, ("episodes",))
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
 
     @property
     def fit(self) -> FitSettings:
-        """The fitting fields as :class:`FitSettings` (ValueError if one is bad)."""
-        return FitSettings(epochs=self.epochs, algo=self.algo, net_arch=self.net_arch,
-                           batch_size=self.batch_size, learning_rate=self.learning_rate,
-                           weight_decay=self.weight_decay, standardise=self.standardise,
-                           ego_goal=self.ego_goal, seed=self.seed, device=self.device,
-                           threads=self.threads)
+        """The fitting fields alone, as :class:`FitSettings`."""
+        return FitSettings(**{f.name: getattr(self, f.name) for f in fields(FitSettings)})
 
 
 @dataclass(frozen=True)
