@@ -391,3 +391,23 @@ def test_stack_rows_concatenates_providers() -> None:
     np.testing.assert_array_equal(rows.G[:, 4], parts[1].G[:, 0])
     assert stack_rows([], 7, columns=3).G.shape == (7, 0, 3)
     assert stack_rows([], 7).G.shape == (7, 0, 6)  # interval rows span both end poses
+
+
+def test_separation_keeps_its_last_two_answers(monkeypatch) -> None:
+    """A rejected candidate's query must not evict the kept path's: SCvx asks for the
+    candidate's violation, then for the rows around the path it keeps."""
+    zones = KeepOutZones(scenario(model="footprint", vehicle=TPCAP_CAR), 0.02, 3)
+    rng = np.random.default_rng(5)
+    kept, candidate, other = (random_poses(rng, 20) for _ in range(3))
+    computed = []
+    real = zones._separation
+    monkeypatch.setattr(zones, "_separation", lambda X, X2=None: computed.append(1) or real(X, X2))
+    first = zones.separation(kept[:-1], kept[1:])
+    zones.separation(candidate[:-1], candidate[1:])
+    again = zones.separation(kept[:-1], kept[1:])
+    assert len(computed) == 2 and all(a is b for a, b in zip(first, again, strict=True))
+    zones.separation(other)  # a third query evicts the oldest (the kept path)
+    zones.separation(kept[:-1], kept[1:])
+    assert len(computed) == 4
+    fresh = real(kept[:-1], kept[1:])
+    assert all(np.array_equal(a, b) for a, b in zip(first, fresh, strict=True))

@@ -47,6 +47,11 @@ def test_fast_checker_agrees_with_the_exact_one(scene: Scenario) -> None:
     np.testing.assert_array_equal(fast.collides(poses), exact)
     assert 0 < exact.mean() < 1
     assert fast.exact_checks < 0.5 * len(poses)  # the field decides most poses
+    # with the disc bounds looked up once (as the search does), per pose in any shape
+    grid = poses.reshape(50, 100, 3)
+    low, high = fast.disc_bounds(grid)
+    np.testing.assert_array_equal(fast.collides(grid, (low, high)), exact.reshape(50, 100))
+    np.testing.assert_array_equal(fast.room(grid, low), fast.room(grid))
 
 
 def test_distance_field_bounds_the_true_distance() -> None:
