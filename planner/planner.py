@@ -132,7 +132,9 @@ class Planner:
 
         if settings.init == "rs":
             R = vehicle.min_turning_radius
-            direct = clear_reeds_shepp_route(start, goal, R, checker.collides,
+            # Reeds-Shepp words: a few hundred poses at once, which the exact checker
+            # answers faster than the search's distance field can be built
+            direct = clear_reeds_shepp_route(start, goal, R, checker.exact.collides,
                                              settings.max_sections)
             if direct is None and scenario.obstacles:
                 found = search_route(scenario, settings.search, settings.search_levels,
@@ -151,7 +153,7 @@ class Planner:
                 if wanted(guess):
                     yield init, guess
             for guess in reeds_shepp_guesses(layout, start, goal, R, vehicle.max_speed,
-                                             checker.collides,
+                                             checker.exact.collides,
                                              max_sections=settings.max_sections,
                                              car_length=vehicle.length):
                 if wanted(guess):

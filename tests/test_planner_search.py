@@ -43,8 +43,10 @@ def test_fast_checker_agrees_with_the_exact_one(scene: Scenario) -> None:
     poses = np.column_stack([rng.uniform(b[0], b[2], 5000), rng.uniform(b[1], b[3], 5000),
                              rng.uniform(-4.0, 4.0, 5000)])
     fast = FastCollisionChecker(scene)
+    assert "field" not in vars(fast)  # built on first use: a plan without search skips it
     exact = CollisionChecker(scene).collides(poses)
     np.testing.assert_array_equal(fast.collides(poses), exact)
+    assert "field" in vars(fast)
     assert 0 < exact.mean() < 1
     assert fast.exact_checks < 0.5 * len(poses)  # the field decides most poses
     # with the disc bounds looked up once (as the search does), per pose in any shape

@@ -9,6 +9,7 @@ answer is always the exact one; the field only makes most answers cheap.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -121,14 +122,25 @@ class BodyDiscs:
 
 
 class FastCollisionChecker:
-    """Exact whole-car collision tests of many poses, most decided by a distance field."""
+    """Exact whole-car collision tests of many poses, most decided by a distance field.
+
+    The field is built on first use (1-55 ms on the built-in scenes): it pays off over the
+    thousands of small queries of a search, not for a few hundred poses at once, which
+    ``exact`` answers faster.
+    """
 
     def __init__(self, scenario: Scenario, checker: CollisionChecker | None = None,
                  resolution: float = 0.1, disc_overhang_m: float = 0.05) -> None:
         self.exact = checker or CollisionChecker(scenario)
-        self.field = DistanceField.of(scenario, resolution)
+        self.scenario = scenario
+        self.resolution = resolution
         self.discs = BodyDiscs.of(scenario, disc_overhang_m)
         self.exact_checks = 0  # poses the field could not decide (a statistic only)
+
+    @functools.cached_property
+    def field(self) -> DistanceField:
+        """The scene's distance field at ``resolution`` (m)."""
+        return DistanceField.of(self.scenario, self.resolution)
 
     def disc_bounds(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds (m) on the distance from each body disc's centre to
