@@ -228,11 +228,7 @@ class Planner:
                 cold = init == "linear" and repair == 0
                 result, build_s = self._solve(model, scenario, settings, guess, margin,
                                               deadline, cold)
-                totals["build"] += build_s
-                for r in result.iterations:
-                    totals["assembly"] += r.assembly_s
-                    totals["disc"] += r.discretise_s
-                    totals["solve"] += r.solve_s
+                _add_times(totals, result, build_s)
                 plan = self._finish(model, scenario, settings, result, guess, init,
                                     checker, attempts, totals, t_start)
                 log.info("attempt %d (%s, directions %s, %s car, nodes %s): %s — %s",
@@ -288,11 +284,7 @@ class Planner:
         finer = _refine(plan.X, plan.U, plan.sigma, guess, Layout(nodes))
         result, build_s = self._solve(model, scenario, settings, finer, margin, deadline,
                                       cold=False)
-        totals["build"] += build_s
-        for r in result.iterations:
-            totals["assembly"] += r.assembly_s
-            totals["disc"] += r.discretise_s
-            totals["solve"] += r.solve_s
+        _add_times(totals, result, build_s)
         polished = self._finish(model, scenario, settings, result, finer, plan.init, checker,
                                 plan.attempts + 1, totals, t_start)
         log.info("polish (nodes %s): %s, %.3f m against %.3f m", nodes, polished.status,
@@ -342,6 +334,15 @@ class Planner:
             goal_error_m=goal_error, goal_heading_error_rad=heading_error,
             model=model.name, limits=limits,
         )
+
+
+def _add_times(totals: dict[str, float], result: ScvxResult, build_s: float) -> None:
+    """Add one SCvx run's compile time and per-iteration times (s) to ``totals``."""
+    totals["build"] += build_s
+    for r in result.iterations:
+        totals["assembly"] += r.assembly_s
+        totals["disc"] += r.discretise_s
+        totals["solve"] += r.solve_s
 
 
 def _start_state(model: CarModel, scenario: Scenario, X: np.ndarray) -> np.ndarray:

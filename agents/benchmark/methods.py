@@ -200,5 +200,4 @@ def training_record(path: str | Path) -> TrainingRecord:
     if "train_episodes" in info:  # agents.train_bc
         return TrainingRecord(0, int(info["train_episodes"]), env, wall,
                               int(info.get("transitions") or 0))
-    return TrainingRecord(int(info.get("steps_done") or info.get("steps") or 0), 0,
-                          str(info.get("env") or ""), float(info.get("wall_time_s") or 0.0))
+    return TrainingRecord(int(info.get("steps_done") or info.get("steps") or 0), 0, env, wall)

@@ -465,6 +465,15 @@ def _header(settings: BenchmarkSettings, wall_s: float, complete: bool) -> str:
                else "."))
 
 
+def _method_runs(settings: BenchmarkSettings, method: str) -> dict[str, Path] | None:
+    """The run folder of a learned ``method`` ("dagger", "bc_lidar") per scene, or
+    ``None`` when the method is not benchmarked."""
+    if method not in settings.methods:
+        return None
+    return {name: getattr(settings, method) / SCENE_BY_NAME[name].learned_folder
+            for name in settings.scenes}
+
+
 def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
     """Run (or resume) the benchmark; returns the table rows. See the module doc.
 
@@ -500,15 +509,10 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
             from agents.benchmark.plots import write_plots  # matplotlib: only for plots
 
             try:
-                dagger_runs = {name: settings.dagger / SCENE_BY_NAME[name].learned_folder
-                               for name in settings.scenes} if "dagger" in settings.methods \
-                    else None
-                bc_lidar_runs = {name: settings.bc_lidar / SCENE_BY_NAME[name].learned_folder
-                                 for name in settings.scenes} \
-                    if "bc_lidar" in settings.methods else None
                 write_plots(settings.out, rows, output.episodes, output.traces,
-                            settings.sb3 if "sb3" in settings.methods else None, dagger_runs,
-                            bc_lidar_runs)
+                            settings.sb3 if "sb3" in settings.methods else None,
+                            _method_runs(settings, "dagger"),
+                            _method_runs(settings, "bc_lidar"))
             except Exception:  # noqa: BLE001 - plots must not lose the tables
                 log.exception("could not draw the plots")
     return rows

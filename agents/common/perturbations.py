@@ -58,7 +58,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.common.observations import Observation
+from agents.common.observations import Observation, is_park_env
 from park_env.checks import check_count, check_in_range, check_non_negative, unknown_names
 
 #: Salts of the random wrappers' generators (so that their draws are independent).
@@ -297,11 +297,6 @@ class ActuatorLag(gym.ActionWrapper):
 
 
 # ---------------------------------------------------------------------------- making envs
-def is_park_env(env_id: str) -> bool:
-    """Whether ``env_id`` is one of park_env's ids (model mismatch in the env config)."""
-    return env_id.startswith("ParkEnv/")
-
-
 #: Perturbations field -> ParkingEnvConfig field, and the value the config gets.
 _PARK_ENV_FIELDS: dict[str, tuple[str, Any]] = {
     "steer_bias_rad": ("steer_bias_rad", lambda v: v),

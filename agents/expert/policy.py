@@ -494,8 +494,10 @@ class ExpertPolicy:
         return margin
 
     def _margin_needs_replan(self, adapter: EnvAdapter, err: TrackingError) -> bool:
-        """Record the body deviation; when the error bound has grown, re-make the speed
-        envelope and say whether the plan ahead now needs more margin (a replan)."""
+        """Record the body deviation; say whether the steering noise asks for more
+        curvature margin than the plan withholds, or, when the error bound has grown,
+        re-make the speed envelope and say whether the plan ahead now needs more margin
+        (either: a replan)."""
         ep = self._episode
         rule = self.settings.margin
         ep.observed_m = max(ep.observed_m, body_deviation(err.lateral_m, err.heading_rad,
@@ -658,6 +660,7 @@ class ExpertPolicy:
         base = self.planner_settings
         if margin is not None and margin > base.margin:
             base = base.with_(margin=float(margin))
+        noise_margin = self._noise_curvature_margin(scenario.vehicle)
         for index, changes in enumerate(cfg.fallbacks[:attempts]):
             if index > 0 and time.perf_counter() - started > cfg.max_planning_time_s:
                 log.warning("planning budget of %.0f s spent after %d attempts",
@@ -665,7 +668,6 @@ class ExpertPolicy:
                 break
             planner_changes = {k: v for k, v in changes.items() if k != "curvature_margin"}
             curvature_margin = float(changes.get("curvature_margin", cfg.curvature_margin))
-            noise_margin = self._noise_curvature_margin(scenario.vehicle)
             if noise_margin > 0.0:
                 curvature_margin = min(curvature_margin + noise_margin, MAX_CURVATURE_MARGIN)
             try:

@@ -148,7 +148,8 @@ class TrackerSettings:
     stands or creeps there to turn the wheels."""
     wheel_wait_slack_steps: int = 5
     """A car standing for its wheels waits at most as many steps as the wheels need to
-    turn to the plan's angle at the vehicle's rate, plus this many; then it drives on.
+    turn to the plan's angle at the env's rate (``steer_rate``), plus this many; then it
+    drives on.
     Clean wheels always arrive in time; noisy steering (steering noise, bias) keeps them
     a little off for good, and the car would stand still to the time limit."""
 

@@ -235,13 +235,13 @@ class EpisodeRecord:
 
 
 # ---------------------------------------------------------------------------- rollouts
-def _stack(items: Sequence[Any]) -> Any:
+def stack_observations(items: Sequence[Any]) -> Any:
     """Stack a list of observations (arrays, or dicts / tuples of them) along axis 0."""
     first = items[0]
     if isinstance(first, Mapping):
-        return {k: _stack([item[k] for item in items]) for k in first}
+        return {k: stack_observations([item[k] for item in items]) for k in first}
     if isinstance(first, tuple):
-        return tuple(_stack([item[i] for item in items]) for i in range(len(first)))
+        return tuple(stack_observations([item[i] for item in items]) for i in range(len(first)))
     return np.stack([np.asarray(item) for item in items])
 
 
@@ -337,7 +337,7 @@ class Worker:
             outcome.update(planner_calls=report.planner_calls, replans=report.replans,
                            corrections=report.corrections, gave_up=report.gave_up)
         return EpisodeRecord(
-            index=index, seed=seed, observations=_stack(observations),
+            index=index, seed=seed, observations=stack_observations(observations),
             actions=np.stack(actions), rewards=np.asarray(rewards, dtype=np.float64),
             terminations=np.asarray(terminations), truncations=np.asarray(truncations),
             infos=_stack_infos(infos), outcome=outcome, wall_s=time.perf_counter() - t0,

@@ -264,7 +264,7 @@ class RolloutWorker:
 
     def run(self, task: EpisodeTask) -> LabelledEpisode:
         """Roll out ``task`` (see the module doc)."""
-        from agents.learning.collect import EpisodeRecord
+        from agents.learning.collect import EpisodeRecord, stack_observations
 
         env, labeller = self.env, self.labeller
         learner = self.learner(task.learner)
@@ -317,7 +317,7 @@ class RolloutWorker:
             "crashed": crashed, "learner_steps": int(sum(learner_acted)), **counts,
         }
         record = EpisodeRecord(
-            index=task.index, seed=task.seed, observations=_stack(observations),
+            index=task.index, seed=task.seed, observations=stack_observations(observations),
             actions=np.stack(labels), rewards=np.asarray(rewards, dtype=np.float64),
             terminations=np.asarray(terminations), truncations=np.asarray(truncations),
             infos={"executed_action": np.stack(executed),
@@ -329,13 +329,6 @@ class RolloutWorker:
 
     def close(self) -> None:
         self.env.close()
-
-
-def _stack(items: Sequence[Any]) -> Any:
-    """Observations (arrays or dicts of arrays) stacked along a new first axis."""
-    if isinstance(items[0], Mapping):
-        return {k: np.stack([np.asarray(item[k]) for item in items]) for k in items[0]}
-    return np.stack([np.asarray(item) for item in items])
 
 
 _PROCESS_WORKER: RolloutWorker | None = None
@@ -617,12 +610,9 @@ def evaluate_policy(settings: DaggerSettings, policy: Path) -> dict[str, Any]:
 def _eval_summary(report: Mapping[str, Any] | None) -> dict[str, Any] | None:
     if report is None:
         return None
-    episodes = report["per_episode"]
-    steps = sum(e["steps"] for e in episodes)
     return {"episodes": report["episodes"], "seed": report["seed"],
             "success_rate": report["success_rate"], "crash_rate": report["crash_rate"],
-            "policy_ms_per_step": 1e3 * sum(e["policy_time_s"] for e in episodes)
-            / max(steps, 1)}
+            "policy_ms_per_step": report["policy_ms_per_step"]}
 
 
 def _curve_row(result: RoundResult) -> list[Any]:

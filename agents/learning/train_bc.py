@@ -379,13 +379,14 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
             statistics,
         )
 
-        extractor = {"features_extractor_class": StandardisedExtractor,
-                     "features_extractor_kwargs": statistics(train_obs)}
+        stats = statistics(train_obs)
         if settings.ego_goal:
             extractor = {"features_extractor_class": EgoGoalExtractor,
                          "features_extractor_kwargs": {
-                             **statistics(train_obs),
-                             "scales": [float(v) for v in (scales or DEFAULT_SCALES)]}}
+                             **stats, "scales": [float(v) for v in (scales or DEFAULT_SCALES)]}}
+        else:
+            extractor = {"features_extractor_class": StandardisedExtractor,
+                         "features_extractor_kwargs": stats}
     elif settings.ego_goal:
         raise ValueError("ego_goal needs a Dict observation with the goal-conditioned keys")
     model = make_offline_model(observation_space, action_space, settings.algo,
@@ -509,6 +510,10 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
     out.mkdir(parents=True, exist_ok=True)
     loss_csv, run_json, policy_path = out / "bc_loss.csv", out / "run.json", out / "policy.zip"
     policy_path.unlink(missing_ok=True)
+    if settings.threads is not None:
+        import torch
+
+        torch.set_num_threads(settings.threads)  # before machine_info reads it
     info: dict[str, Any] = {
         "command": command or shlex.join([Path(sys.executable).name, *sys.argv]),
         "status": "running",
@@ -523,11 +528,6 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "versions": package_versions(), "git": git_commit(), "machine": machine_info(),
     }
-    if settings.threads is not None:
-        import torch
-
-        torch.set_num_threads(settings.threads)  # before machine_info reads it
-        info["machine"] = machine_info()
     write_json(run_json, info)
     fitted = fit_policy(dataset.observation_space, dataset.action_space, train_obs, train_act,
                         val_obs, val_act, settings.fit, loss_csv, settings.progress,
