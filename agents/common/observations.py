@@ -49,7 +49,7 @@ from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
 from agents.common.envs import make_env
-from park_env.checks import unknown_names
+from park_env.checks import check_count, unknown_names
 
 #: The observation options, the default first.
 OBSERVATIONS: tuple[str, ...] = ("goal", "lidar")
@@ -90,9 +90,7 @@ class Observation:
         if self.name not in OBSERVATIONS:
             raise ValueError(f"unknown observation {self.name!r}; choose one of "
                              f"{', '.join(OBSERVATIONS)}")
-        if not (isinstance(self.beams, int) and not isinstance(self.beams, bool)
-                and 4 <= self.beams <= 1024):
-            raise ValueError(f"beams must be an int in [4, 1024], got {self.beams!r}")
+        check_count(self, ("beams",), 4, 1024)
         for name in ("park_env_range_m", "highway_range_m"):
             value = getattr(self, name)
             if value is not None and not (isinstance(value, int | float)

@@ -34,7 +34,7 @@ import numpy as np
 
 from agents.expert.policy import ExpertPolicy, ExpertSettings
 from agents.expert.tracking import TrackerSettings
-from park_env.checks import check_positive
+from park_env.checks import check_count, check_positive
 from planner import PlannerSettings
 
 #: Where a label came from: the plan being tracked, a plan made for this state, or no
@@ -61,8 +61,7 @@ class LabelSettings:
 
     def __post_init__(self) -> None:
         check_positive(self, ("tube_m", "tube_rad"))
-        if not (isinstance(self.retry_steps, int) and self.retry_steps >= 1):
-            raise ValueError(f"retry_steps must be an int >= 1, got {self.retry_steps!r}")
+        check_count(self, ("retry_steps",))
 
 
 @dataclass(frozen=True)

@@ -91,6 +91,7 @@ from agents.expert.tracking import TrackerSettings
 from agents.learning.flags import TRAINING_FLAGS
 from agents.learning.train_bc import FitSettings, fit_policy, load_transitions
 from agents.policies.sb3 import ALGOS, PolicyLoadError
+from park_env.checks import check_count, check_optional_count
 from planner import PlannerSettings
 
 log = logging.getLogger(__name__)
@@ -180,15 +181,9 @@ class DaggerSettings:
         object.__setattr__(self, "out", Path(self.out).absolute())  # Minari needs it absolute
         for name in ("config", "planner", "tracker", "expert"):
             object.__setattr__(self, name, dict(getattr(self, name) or {}))
-        for name in ("rounds", "episodes", "label_budget", "workers"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-        if self.max_steps is not None and not (isinstance(self.max_steps, int)
-                                               and self.max_steps >= 1):
-            raise ValueError(f"max_steps must be None or an int >= 1, got {self.max_steps!r}")
-        if not (isinstance(self.eval_episodes, int) and self.eval_episodes >= 0):
-            raise ValueError(f"eval_episodes must be an int >= 0, got {self.eval_episodes!r}")
+        check_count(self, ("rounds", "episodes", "label_budget", "workers"))
+        check_optional_count(self, ("max_steps",))
+        check_count(self, ("eval_episodes",), minimum=0)
         PlannerSettings(**self.planner)  # bad fields fail here, before any worker starts
         TrackerSettings(**self.tracker)
         ExpertSettings(**self.expert)
