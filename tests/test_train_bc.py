@@ -232,3 +232,13 @@ def test_observations_are_standardised_inside_the_saved_policy(datasets_path, tm
     raw = train_bc(_settings(tmp_path / "raw", epochs=1, standardise=False))
     extractor = load_sb3_model(raw.policy_path).actor.features_extractor
     assert type(extractor) is CombinedExtractor
+
+
+def test_run_json_records_the_epochs_trained(datasets_path, tmp_path) -> None:
+    """With gradient_steps the epochs trained follow from the data, and run.json says so
+    (it used to repeat the epochs setting)."""
+    result = train_bc(_settings(tmp_path, epochs=50, gradient_steps=3, batch_size=1024))
+    run = json.loads(result.run_json.read_text())
+    with result.loss_csv.open() as f:
+        trained = len(list(csv.DictReader(f)))
+    assert run["epochs"] == trained == 3

@@ -536,7 +536,7 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
     fitted.model.save(policy_path)
     train_losses, val_losses, wall = fitted.train_losses, fitted.val_losses, fitted.wall_time_s
     info.update({
-        "status": "finished", "wall_time_s": wall, "epochs": settings.epochs,
+        "status": "finished", "wall_time_s": wall, "epochs": settings.epochs_for(n),
         "final_train_loss": train_losses[-1], "final_val_loss": val_losses[-1],
         "finished": datetime.now(UTC).isoformat(timespec="seconds"),
         "files": {"policy": "policy.zip", "loss": "bc_loss.csv"},
