@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import rsplan
+import rsplan.curves
+import rsplan.helpers
 
 from park_env.kinematics import arc_step, wrap_angle
 from planner.discretisation import Layout
@@ -92,9 +94,12 @@ def reeds_shepp_length(start: np.ndarray, goal: np.ndarray, turn_radius: float) 
 def reeds_shepp_candidates(start: np.ndarray, goal: np.ndarray, turn_radius: float,
                            step: float = 0.05) -> list:
     """Every Reeds-Shepp word joining start and goal, shortest first (rsplan)."""
-    from rsplan.planner import _solve_path  # rsplan's public path() returns only one word
-
-    paths = _solve_path(tuple(map(float, start)), tuple(map(float, goal)), turn_radius, step)
+    # rsplan's path() returns only the shortest; its curves module has every family
+    start, goal = tuple(map(float, start)), tuple(map(float, goal))
+    x, y, phi = rsplan.helpers.change_base(start, goal)
+    paths = [path for family in (rsplan.curves.csc, rsplan.curves.ccc, rsplan.curves.cccc,
+                                 rsplan.curves.ccsc, rsplan.curves.cscc, rsplan.curves.ccscc)
+             for path in family(start, goal, step, x, y, phi, turn_radius)]
     return sorted(paths, key=lambda p: p.total_length)
 
 
