@@ -134,3 +134,58 @@ def test_forty_lots_converge_clean_within_the_limits() -> None:
         if not (plan.converged and plan.collision_free and plan.limits.ok):
             failures.append((seed, plan.status, plan.reason))
     assert not failures
+
+
+def slot_scene() -> Scenario:
+    """The goal between two parked cars, 1 m behind it and 0.8 m ahead: every Reeds-Shepp
+    shot that arrives along a longer last segment hits one of them."""
+    front = TPCAP_CAR.wheelbase + TPCAP_CAR.front_overhang
+    rear = -TPCAP_CAR.rear_overhang
+    return Scenario(start=(-2.0, 5.0, 0.0), goal=(0.0, 0.0, 0.0), vehicle=TPCAP_CAR,
+                    obstacles=(box(front + 0.8, -1.0, front + 4.8, 1.0),
+                               box(rear - 5.0, -1.0, rear - 1.0, 1.0)),
+                    bounds=(-12.0, -6.0, 14.0, 10.0), collision_model="footprint",
+                    name="slot").validate()
+
+
+def test_approach_room_is_the_clear_reach_back_from_the_goal() -> None:
+    scene = slot_scene()
+    room = HybridAStar(scene).approach_room(np.array(scene.goal))
+    # arriving forward, the car comes from behind the goal: 1 m free there, 0.8 m ahead
+    assert 1.0 - 1e-9 <= room[1, "straight"] <= 1.05 + 1e-9
+    assert 0.8 - 1e-9 <= room[-1, "straight"] <= 0.85 + 1e-9
+    # an arc swings a corner into a parked car no later than the straight line does
+    assert all(0.0 < value <= room[d, "straight"] for (d, _), value in room.items())
+
+
+def test_the_approach_check_only_skips_shots_that_collide() -> None:
+    """A shot held against the approach room gives the same answer as one without it."""
+    scene = slot_scene()
+    search = HybridAStar(scene)
+    goal = np.array(scene.goal)
+    room = search.approach_room(goal)
+    unbounded = dict.fromkeys(room, math.inf)
+    rng = np.random.default_rng(3)
+    poses = np.column_stack([rng.uniform(-6, 10, 300), rng.uniform(1.5, 6, 300),
+                             rng.uniform(-math.pi, math.pi, 300)])
+    poses = poses[~CollisionChecker(scene).collides(poses)]
+    found = 0
+    for pose in poses:
+        with_room, without = search._shot(pose, goal, room), search._shot(pose, goal, unbounded)
+        assert (with_room is None) == (without is None)
+        if without is not None:
+            found += 1
+            np.testing.assert_array_equal(with_room.poses, without.poses)
+    assert 0 < found < len(poses)
+
+
+def test_a_finer_lattice_follows_only_a_search_exhausted_both_ways() -> None:
+    # out of expansions: the finer lattice (shorter steps) would cover less ground still
+    limited = search_route(wall_scene(), SearchSettings(max_expansions=3), levels=2)
+    assert limited.status == "expansion_limit" and limited.expansions == 2 * 3
+    # exhausted from both ends: the finer lattice is searched too, and exhausted as well
+    coarse = SearchSettings(xy_resolution_m=2.0, heading_bins=18, step_m=2.4)
+    one = search_route(narrow_door_scene(), coarse, levels=1)
+    two = search_route(narrow_door_scene(), coarse, levels=2)
+    assert one.status == two.status == "exhausted"
+    assert two.expansions > one.expansions

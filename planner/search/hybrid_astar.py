@@ -6,7 +6,9 @@ they fall in. Each expansion drives short arcs at a few steering levels, forward
 reverse, checked for the whole car (:class:`FastCollisionChecker`); costs are length,
 gear changes and steering. The cost-to-go is :class:`GoalDistance`. Every few
 expansions, and at every one near the goal, the shortest Reeds-Shepp path to the goal is
-tried (the analytic expansion): when it is clear the search is done.
+tried (the analytic expansion): when it is clear the search is done. Most shots end in
+a tight goal's neighbours, so each is first held against how far every kind of last
+segment (gear and turn) can reach back from the goal clear, found once per query.
 
 The search is deterministic (ties are broken by insertion order) and bounded by a count
 of expansions, never by wall time. A search that empties its open list has visited every
@@ -144,6 +146,7 @@ class HybridAStar:
         nodes = [_Node(root, 0.0, -1, np.zeros((0, 3)), 0, 0.0)]
         best_g = {self._cell(root): 0.0}
         closed: set[tuple[int, int, int]] = set()
+        approach = self.approach_room(goal)
         h0 = float(heuristic(root[None])[0])
         open_list = [(h0, 0, 0)]
         tie = 1
@@ -160,7 +163,7 @@ class HybridAStar:
                 return SearchResult("expansion_limit", f"no route within {s.max_expansions} "
                                     "expansions", None, expansions - 1)
             if expansions % s.analytic_every == 1 or self._in_sight(node.pose, goal, heuristic):
-                tail = self._shot(node.pose, goal)
+                tail = self._shot(node.pose, goal, approach)
                 if tail is not None:
                     return SearchResult("found", f"found after {expansions} expansions",
                                         self._route(nodes, index, tail), expansions)
@@ -225,10 +228,32 @@ class HybridAStar:
         straight = math.hypot(pose[0] - goal[0], pose[1] - goal[1])
         return planar <= self.settings.analytic_near_m and planar <= 1.2 * straight + 0.5
 
-    def _shot(self, pose: np.ndarray, goal: np.ndarray) -> Route | None:
-        """The shortest Reeds-Shepp route from ``pose`` to the goal, if it is clear:
-        checked every 0.5 m first (most shots collide), then every 0.1 m."""
+    def approach_room(self, goal: np.ndarray) -> dict[tuple[int, str], float]:
+        """For each kind of last Reeds-Shepp segment, (direction, turn), the arc length
+        (m) back from the goal at which that segment first collides (inf: never within a
+        full turn or the search region's diagonal). Sampled every 0.05 m: a last segment
+        at least this long contains that colliding pose, so its shot is not sampled."""
+        xmin, ymin, xmax, ymax = self.region
+        reach = max(2 * math.pi * self.turn_radius, math.hypot(xmax - xmin, ymax - ymin))
+        back = np.arange(1, math.ceil(reach / 0.05) + 1) * 0.05
+        room = {}
+        for direction in (1, -1):
+            for turn, sign in (("left", 1.0), ("right", -1.0), ("straight", 0.0)):
+                poses = arc_step(np.broadcast_to(goal, (len(back), 3)), -direction * back,
+                                 sign * self.kmax, 1.0)
+                hit = np.flatnonzero(self.checker.collides(poses))
+                room[direction, turn] = float(back[hit[0]]) if len(hit) else math.inf
+        return room
+
+    def _shot(self, pose: np.ndarray, goal: np.ndarray,
+              approach: dict[tuple[int, str], float]) -> Route | None:
+        """The shortest Reeds-Shepp route from ``pose`` to the goal, if it is clear: its
+        last segment held against ``approach`` (:meth:`approach_room`), then checked
+        every 0.5 m (most shots collide), then every 0.1 m."""
         path = reeds_shepp_path(pose, goal, self.turn_radius, 0.5)
+        last = next((seg for seg in reversed(path.segments) if abs(seg.length) > 1e-9), None)
+        if last is not None and abs(last.length) >= approach[int(last.direction), last.type]:
+            return None
         if np.any(self.checker.collides(Route.from_rs(path, step=0.5).poses[1:])):
             return None
         route = Route.from_rs(path, step=0.1)
@@ -265,21 +290,24 @@ class HybridAStar:
 
 def search_route(scenario: Scenario, settings: SearchSettings | None = None,
                  levels: int = 2, checker: FastCollisionChecker | None = None) -> SearchResult:
-    """Search on ``levels`` lattices, each twice as fine as the last, until one finds a
-    route. The result is the first route found, else the finest search's verdict.
+    """Search on up to ``levels`` lattices, each twice as fine as the last, until one
+    finds a route. The result is the first route found; else ``"exhausted"`` when both
+    directions of the last lattice were, and the other direction's verdict when not.
 
     Each lattice is searched from the end with less room first: the car drives out of a
     tight gap more easily than it shoots into one, and the path out, driven backwards,
-    is a path in. Only when both directions fail does the next lattice start."""
+    is a path in. Only when both directions are exhausted does the next lattice start: a
+    finer lattice can pass a gap the coarse one proved closed, but where the coarse search
+    ran out of expansions, the finer one, with shorter steps, covers less ground still."""
     settings = settings or SearchSettings()
     checker = checker or FastCollisionChecker(scenario, resolution=settings.field_resolution_m)
     start, goal = np.asarray(scenario.start, float), np.asarray(scenario.goal, float)
     room = checker.exact.clearance(np.vstack([start, goal]))
     outward = bool(room[1] < room[0])  # the goal is tighter: search from it first
     total = 0
-    result = None
     for _ in range(levels):
         search = HybridAStar(scenario, settings, checker)
+        verdicts = []
         for backwards in (outward, not outward):
             if backwards:
                 result = search.search(start=goal, goal=start)
@@ -290,9 +318,12 @@ def search_route(scenario: Scenario, settings: SearchSettings | None = None,
             total += result.expansions
             if result.status == "found":
                 return replace(result, expansions=total)
+            verdicts.append(result)
+        unproven = [r for r in verdicts if r.status != "exhausted"]
+        if unproven:
+            return replace(unproven[0], expansions=total)
         settings = settings.finer()
-    assert result is not None
-    return replace(result, expansions=total)
+    return replace(verdicts[-1], expansions=total)
 
 
 def _retrace(route: Route, start: np.ndarray, goal: np.ndarray) -> Route:
