@@ -213,49 +213,26 @@ class Planner:
             if time.perf_counter() > deadline:
                 fired = True
                 break
-            margin = settings.margin
-            plan: Plan | None = None
+            layouts = [guess.layout.section_nodes]
             if scenario.collision_model == "footprint":
-                nodes = _section_nodes(guess, settings, checker.clearance(guess.X[:, :3]))
+                layouts = _layout_tries(guess, settings, checker.clearance(guess.X[:, :3]))
+            for nodes in layouts:
+                trial = guess
                 if nodes != guess.layout.section_nodes:
-                    guess = _refine(guess.X, guess.U, guess.sigma, guess, Layout(nodes))
-            guess = _for_model(model, guess, scenario)
-            for repair in range(settings.repair_attempts + 1):
-                if repair and time.perf_counter() > deadline:
-                    fired = True
-                    break
-                attempts += 1
-                cold = init == "linear" and repair == 0
-                result, build_s = self._solve(model, scenario, settings, guess, margin,
-                                              deadline, cold)
-                _add_times(totals, result, build_s)
-                plan = self._finish(model, scenario, settings, result, guess, init,
-                                    checker, attempts, totals, t_start)
-                log.info("attempt %d (%s, directions %s, %s car, nodes %s): %s — %s",
-                         attempts, init, guess.directions, model.name,
-                         guess.layout.section_nodes, plan.status, plan.reason)
-                if plan.status != "collision":
-                    break
+                    trial = _refine(guess.X, guess.U, guess.sigma, guess, Layout(nodes))
+                trial = _for_model(model, trial, scenario)
+                plan, trial, margin, attempts = self._solve_with_repairs(
+                    model, scenario, settings, trial, init, checker, attempts, totals,
+                    t_start, deadline)
+                if plan.converged:
+                    if settings.polish:
+                        plan = self._polish(model, scenario, settings, plan, trial, margin,
+                                            checker, deadline, totals, t_start)
+                    return plan
+                if best is None or _rank(plan) > _rank(best):
+                    best = plan
                 if time.perf_counter() > deadline:
-                    fired = True
                     break
-                # Repair: the path is clear at nodes but not between them. Widen the
-                # margin first (cheap), then also add nodes; warm-start from this result.
-                margin = settings.repair_margin_growth * margin + settings.repair_margin_step_m
-                nodes = guess.layout.section_nodes
-                if repair >= 1:
-                    nodes = tuple(_rounded_node_count(int(k * settings.repair_node_growth))
-                                  for k in nodes)
-                guess = _refine(result.X, result.U, result.sigma, guess, Layout(nodes))
-            if plan is None:
-                continue
-            if plan.converged:
-                if settings.polish:
-                    plan = self._polish(model, scenario, settings, plan, guess, margin,
-                                        checker, deadline, totals, t_start)
-                return plan
-            if best is None or _rank(plan) > _rank(best):
-                best = plan
         if best is None:
             return Plan("time_limit", safety_net_reason(settings), scenario.name,
                         timings=Timings(total_s=time.perf_counter() - t_start))
@@ -266,6 +243,42 @@ class Planner:
         # the best attempt was stamped when it finished; the call went on after it
         return replace(best, timings=replace(best.timings,
                                              total_s=time.perf_counter() - t_start))
+
+    def _solve_with_repairs(self, model: CarModel, scenario: Scenario,
+                            settings: PlannerSettings, guess: Guess, init: str,
+                            checker: CollisionChecker, attempts: int,
+                            totals: dict[str, float], t_start: float, deadline: float
+                            ) -> tuple[Plan, Guess, float, int]:
+        """SCvx from ``guess``, repaired while its dense path collides (until the deadline
+        passes): the last plan, the guess and margin (m) it was solved from, and the
+        attempts counted so far."""
+        margin = settings.margin
+        plan: Plan | None = None
+        for repair in range(settings.repair_attempts + 1):
+            if repair and time.perf_counter() > deadline:
+                break
+            attempts += 1
+            cold = init == "linear" and repair == 0
+            result, build_s = self._solve(model, scenario, settings, guess, margin,
+                                          deadline, cold)
+            _add_times(totals, result, build_s)
+            plan = self._finish(model, scenario, settings, result, guess, init,
+                                checker, attempts, totals, t_start)
+            log.info("attempt %d (%s, directions %s, %s car, nodes %s): %s — %s",
+                     attempts, init, guess.directions, model.name,
+                     guess.layout.section_nodes, plan.status, plan.reason)
+            if plan.status != "collision" or time.perf_counter() > deadline:
+                break
+            # Repair: the path is clear at nodes but not between them. Widen the
+            # margin first (cheap), then also add nodes; warm-start from this result.
+            margin = settings.repair_margin_growth * margin + settings.repair_margin_step_m
+            nodes = guess.layout.section_nodes
+            if repair >= 1:
+                nodes = tuple(_rounded_node_count(int(k * settings.repair_node_growth))
+                              for k in nodes)
+            guess = _refine(result.X, result.U, result.sigma, guess, Layout(nodes))
+        assert plan is not None  # the first solve always runs
+        return plan, guess, margin, attempts
 
     def _polish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
                 plan: Plan, guess: Guess, margin: float, checker: CollisionChecker,
@@ -408,8 +421,18 @@ def _rounded_node_count(needed: int) -> int:
     return min(next((k for k in NODE_COUNTS if k >= needed), needed), MAX_NODES_PER_SECTION)
 
 
-def _section_nodes(guess: Guess, settings: PlannerSettings,
-                   clearance: np.ndarray) -> tuple[int, ...]:
+def _layout_tries(guess: Guess, settings: PlannerSettings,
+                  clearance: np.ndarray) -> list[tuple[int, ...]]:
+    """Nodes per section to solve ``guess`` with, in order: sections sharing at most
+    ``shared_nodes_first`` nodes, then (if that differs) at most ``shared_nodes_max``."""
+    lean = _section_nodes(guess, settings, clearance,
+                          min(settings.shared_nodes_first, settings.shared_nodes_max))
+    full = _section_nodes(guess, settings, clearance, settings.shared_nodes_max)
+    return [lean] if lean == full else [lean, full]
+
+
+def _section_nodes(guess: Guess, settings: PlannerSettings, clearance: np.ndarray,
+                   shared_max: int) -> tuple[int, ...]:
     """Nodes in each section of ``guess``, whose nodes have ``clearance`` (m).
 
     Constraints hold at nodes only; a whole car moving far between two nodes can cut an
@@ -417,7 +440,7 @@ def _section_nodes(guess: Guess, settings: PlannerSettings,
     and ``tight_node_spacing_m`` in a section that passes closer than
     ``tight_clearance_m`` to an obstacle (unless that makes more than
     ``tight_max_nodes`` in all). Every section gets at least ``nodes_per_section``,
-    and as many as the section that needs the most up to ``shared_nodes_max``.
+    and as many as the section that needs the most up to ``shared_max``.
     """
     sections = guess.layout.split(guess.X[:, :2])
     lengths = [float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in sections]
@@ -427,7 +450,7 @@ def _section_nodes(guess: Guess, settings: PlannerSettings,
     def counts(spacing: list[float]) -> tuple[int, ...]:
         needed = [max(math.ceil(length / s) + 1, settings.nodes_per_section)
                   for length, s in zip(lengths, spacing, strict=True)]
-        floor = min(_rounded_node_count(max(needed)), settings.shared_nodes_max)
+        floor = min(_rounded_node_count(max(needed)), shared_max)
         return tuple(_rounded_node_count(max(k, floor)) for k in needed)
 
     tight = counts([settings.tight_node_spacing_m if c else settings.node_spacing_m

@@ -83,8 +83,12 @@ class PlannerSettings:
     """Every section gets as many nodes as the section that needs the most, up to this
     many; beyond it only a section's own length adds nodes. Sections of very different
     lengths then do not all pay for the longest (a 36 m aisle run before 7 short
-    wiggles), while sections of similar length keep equal counts (fewer nodes in the
-    short sections made 2 of 200 lot plans a local minimum at 24)."""
+    wiggles), while sections of similar length keep equal counts (a short section of
+    the guess may have to grow: at 24, 4 of 200 lot plans were local minima)."""
+    shared_nodes_first: int = 24
+    """... but a guess is solved first with sections sharing at most this many nodes, and
+    again with ``shared_nodes_max`` only if that does not converge: six 0.8 m wiggles of
+    TPCAP Case 19 took 48 nodes each."""
     init: Init = "rs"
     """``"linear"`` (the paper: straight-line states, zero controls) or ``"rs"`` (warm
     start on a route that also fixes each section's driving direction: the shortest clear
@@ -180,6 +184,7 @@ class PlannerSettings:
                                 ("max_sections", 1, MAX_SECTIONS),
                                 ("nodes_per_section", 3, MAX_NODES_PER_SECTION),
                                 ("shared_nodes_max", 3, MAX_NODES_PER_SECTION),
+                                ("shared_nodes_first", 3, MAX_NODES_PER_SECTION),
                                 ("max_iterations", 1, 10_000),
                                 ("search_levels", 1, 4),
                                 ("polish_max_nodes", 3, 10_000)):

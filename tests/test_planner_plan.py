@@ -6,6 +6,7 @@ each scene is planned once and looked at by several tests.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -21,7 +22,7 @@ from park_env.scenes import make_scene
 from planner import Plan, Planner, PlannerSettings
 from planner.discretisation import Layout
 from planner.model import car_model
-from planner.planner import _section_nodes
+from planner.planner import _layout_tries, _section_nodes
 from planner.warm_start import Guess
 
 SCENES = ("paper_reverse", "paper_parallel", "bay")
@@ -335,15 +336,53 @@ def test_section_nodes_follow_each_section_length() -> None:
     far = np.full(36, 5.0)  # clearance (m) of every node
     # a 40 m run before two 2 m wiggles: 81 nodes (0.5 m apart) for the run, the shared
     # count (at most shared_nodes_max) for the others
-    counts = _section_nodes(_straight_guess([40.0, 2.0, 2.0]), settings, far)
-    assert counts == (81, settings.shared_nodes_max, settings.shared_nodes_max)
+    shared = settings.shared_nodes_max
+    counts = _section_nodes(_straight_guess([40.0, 2.0, 2.0]), settings, far, shared)
+    assert counts == (81, shared, shared)
     # sections of similar length share one count
-    assert len(set(_section_nodes(_straight_guess([9.0, 6.0, 2.0]), settings, far))) == 1
+    assert len(set(_section_nodes(_straight_guess([9.0, 6.0, 2.0]), settings, far, shared))) == 1
     # 0.25 m spacing only in the section that passes close to an obstacle
     close = far.copy()
     close[30] = 0.05  # a node of the last section
-    counts = _section_nodes(_straight_guess([40.0, 2.0, 20.0]), settings, close)
-    assert counts == (81, settings.shared_nodes_max, 81)
+    counts = _section_nodes(_straight_guess([40.0, 2.0, 20.0]), settings, close, shared)
+    assert counts == (81, shared, 81)
     # ... and 0.5 m apart when it does not (41 nodes, raised to the shared count)
-    counts = _section_nodes(_straight_guess([40.0, 2.0, 20.0]), settings, far)
-    assert counts == (81, settings.shared_nodes_max, settings.shared_nodes_max)
+    counts = _section_nodes(_straight_guess([40.0, 2.0, 20.0]), settings, far, shared)
+    assert counts == (81, shared, shared)
+
+
+def test_a_guess_is_tried_with_fewer_shared_nodes_first() -> None:
+    settings = PlannerSettings()
+    far = np.full(36, 5.0)
+    # a 40 m run before two 2 m wiggles: the wiggles first share 24 nodes, then 48
+    tries = _layout_tries(_straight_guess([40.0, 2.0, 2.0]), settings, far)
+    assert tries == [(81, settings.shared_nodes_first, settings.shared_nodes_first),
+                     (81, settings.shared_nodes_max, settings.shared_nodes_max)]
+    # sections that need no more than the first share: one try
+    assert len(_layout_tries(_straight_guess([9.0, 6.0, 2.0]), settings, far)) == 1
+    # shared_nodes_first at or above shared_nodes_max: the one layout of shared_nodes_max
+    same = settings.with_(shared_nodes_first=64)
+    assert _layout_tries(_straight_guess([40.0, 2.0, 2.0]), same, far) == [tries[1]]
+
+
+def test_a_guess_that_does_not_converge_on_the_lean_layout_is_solved_again(monkeypatch) -> None:
+    """The first solve of a lot guess (a 0.7 m and a 2.6 m section before a 28 m one)
+    shares 24 nodes; when it does not converge, the guess is solved on 48."""
+    scene = make_scene("lot", 144)
+    solved: list[tuple[int, ...]] = []
+    real = Planner._solve_with_repairs
+
+    def first_fails(self, model, scenario, settings, guess, *args):
+        plan, trial, margin, attempts = real(self, model, scenario, settings, guess, *args)
+        solved.append(guess.layout.section_nodes)
+        if len(solved) == 1:
+            plan = dataclasses.replace(plan, status="local_minimum", reason="made to fail")
+        return plan, trial, margin, attempts
+
+    monkeypatch.setattr(Planner, "_solve_with_repairs", first_fails)
+    plan = Planner().plan(scene)
+    assert plan.converged, plan.reason
+    lean, full = solved[:2]
+    assert max(lean[:2]) == PlannerSettings().shared_nodes_first
+    assert max(full[:2]) == PlannerSettings().shared_nodes_max
+    assert plan.section_nodes == full
