@@ -97,7 +97,8 @@ class PlannerSettings:
     """The global search's lattice and costs. A searched route gets a section per gear
     run, up to MAX_SECTIONS."""
     search_levels: int = 2
-    """Lattices tried, each twice as fine as the last, before the search gives up."""
+    """Lattices tried at most, each twice as fine as the last; a finer one only when the
+    search from both ends was exhausted on the coarser (see ``search_route``)."""
     directions: tuple[int, ...] | None = None
     """Driving direction per section (+1 forward, -1 reverse); ``None`` chooses it (from
     the Reeds-Shepp gear pattern, or by trying a few patterns)."""
