@@ -239,10 +239,14 @@ class HybridAStar:
         room = {}
         for direction in (1, -1):
             for turn, sign in (("left", 1.0), ("right", -1.0), ("straight", 0.0)):
-                poses = arc_step(np.broadcast_to(goal, (len(back), 3)), -direction * back,
-                                 sign * self.kmax, 1.0)
-                hit = np.flatnonzero(self.checker.collides(poses))
-                room[direction, turn] = float(back[hit[0]]) if len(hit) else math.inf
+                room[direction, turn] = math.inf
+                for chunk in np.array_split(back, math.ceil(len(back) / 40)):  # 2 m at a time
+                    poses = arc_step(np.broadcast_to(goal, (len(chunk), 3)),
+                                     -direction * chunk, sign * self.kmax, 1.0)
+                    hit = np.flatnonzero(self.checker.collides(poses))
+                    if len(hit):
+                        room[direction, turn] = float(chunk[hit[0]])
+                        break
         return room
 
     def _shot(self, pose: np.ndarray, goal: np.ndarray,
