@@ -108,13 +108,14 @@ class Planner:
 
     # ------------------------------------------------------------------ internals
     def _guesses(self, scenario: Scenario, settings: PlannerSettings, layout: Layout,
-                 checker: FastCollisionChecker):
+                 checker: FastCollisionChecker, notes: list[str]):
         """Yield (init name, Guess) in the order to try them.
 
         With ``init="rs"``: the shortest clear Reeds-Shepp word if there is one, else the
         route of the global search (Hybrid A*); then Reeds-Shepp detours and other gear
         patterns; then straight lines. A search that proves there is no route at its
-        finest resolution raises :class:`NoRouteError`.
+        finest resolution raises :class:`NoRouteError`; one that ends without a route
+        otherwise says why in ``notes``.
         """
         start, goal = np.array(scenario.start), np.array(scenario.goal)
         vehicle = scenario.vehicle
@@ -142,6 +143,8 @@ class Planner:
                 log.info("global search: %s (%s)", found.status, found.reason)
                 if found.status == "exhausted":
                     raise NoRouteError(f"no route: the global search {found.reason}")
+                if found.route is None:
+                    notes.append(f"the global search found no route ({found.reason})")
                 direct = found.route
                 init = "search"
             else:
@@ -201,7 +204,8 @@ class Planner:
         attempts = 0
         totals = {"build": 0.0, "assembly": 0.0, "disc": 0.0, "solve": 0.0}
         fired = False
-        guesses = self._guesses(scenario, settings, layout, fast)
+        notes: list[str] = []
+        guesses = self._guesses(scenario, settings, layout, fast, notes)
         while True:
             try:
                 init, guess = next(guesses)
@@ -236,6 +240,8 @@ class Planner:
         if best is None:
             return Plan("time_limit", safety_net_reason(settings), scenario.name,
                         timings=Timings(total_s=time.perf_counter() - t_start))
+        if notes:
+            best = replace(best, reason="; ".join([best.reason, *notes]))
         if fired and best.status != "time_limit":
             best = replace(best, status="time_limit",
                            reason=f"{safety_net_reason(settings)}; best attempt: {best.status}"

@@ -115,6 +115,15 @@ def test_expansion_limit_is_a_count_not_a_clock() -> None:
     assert result.expansions == 2 * 3  # searched from each end
 
 
+@pytest.mark.slow
+def test_a_plan_that_fails_after_a_search_without_a_route_says_so() -> None:
+    settings = Planner().settings.with_(search=SearchSettings(max_expansions=3),
+                                        search_levels=1)
+    plan = Planner().plan(wall_scene(), settings)
+    assert not plan.converged and plan.status != "infeasible"  # nothing is proven
+    assert "the global search found no route (no route within 3 expansions)" in plan.reason
+
+
 def test_a_lot_is_planned_for_the_whole_car_within_the_rate_limits() -> None:
     """A far start at any heading in a lot: the searched route, refined by SCvx with the
     rate-limited car (the TPCAP car has a steering-rate limit)."""
