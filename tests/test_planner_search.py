@@ -115,7 +115,6 @@ def test_expansion_limit_is_a_count_not_a_clock() -> None:
     assert result.expansions == 2 * 3  # searched from each end
 
 
-@pytest.mark.slow
 def test_a_plan_that_fails_after_a_search_without_a_route_says_so() -> None:
     settings = Planner().settings.with_(search=SearchSettings(max_expansions=3),
                                         search_levels=1)
