@@ -220,14 +220,18 @@ class Planner:
             layouts = [guess.layout.section_nodes]
             if scenario.collision_model == "footprint":
                 layouts = _layout_tries(guess, settings, checker.clearance(guess.X[:, :3]))
-            for nodes in layouts:
+            for tried, nodes in enumerate(layouts):
+                if tried and time.perf_counter() > deadline:
+                    fired = True
+                    break
                 trial = guess
                 if nodes != guess.layout.section_nodes:
                     trial = _refine(guess.X, guess.U, guess.sigma, guess, Layout(nodes))
                 trial = _for_model(model, trial, scenario)
-                plan, trial, margin, attempts = self._solve_with_repairs(
+                plan, trial, margin, attempts, cut = self._solve_with_repairs(
                     model, scenario, settings, trial, init, checker, attempts, totals,
                     t_start, deadline)
+                fired = fired or cut
                 if plan.converged:
                     if settings.polish:
                         plan = self._polish(model, scenario, settings, plan, trial, margin,
@@ -235,8 +239,6 @@ class Planner:
                     return plan
                 if best is None or _rank(plan) > _rank(best):
                     best = plan
-                if time.perf_counter() > deadline:
-                    break
         if best is None:
             return Plan("time_limit", safety_net_reason(settings), scenario.name,
                         timings=Timings(total_s=time.perf_counter() - t_start))
@@ -254,15 +256,14 @@ class Planner:
                             settings: PlannerSettings, guess: Guess, init: str,
                             checker: CollisionChecker, attempts: int,
                             totals: dict[str, float], t_start: float, deadline: float
-                            ) -> tuple[Plan, Guess, float, int]:
-        """SCvx from ``guess``, repaired while its dense path collides (until the deadline
-        passes): the last plan, the guess and margin (m) it was solved from, and the
-        attempts counted so far."""
+                            ) -> tuple[Plan, Guess, float, int, bool]:
+        """SCvx from ``guess``, repaired while its dense path collides: the last plan, the
+        guess and margin (m) it was solved from, the attempts counted so far, and whether
+        the deadline cut the repairs short."""
         margin = settings.margin
         plan: Plan | None = None
+        cut = False
         for repair in range(settings.repair_attempts + 1):
-            if repair and time.perf_counter() > deadline:
-                break
             attempts += 1
             cold = init == "linear" and repair == 0
             result, build_s = self._solve(model, scenario, settings, guess, margin,
@@ -273,7 +274,10 @@ class Planner:
             log.info("attempt %d (%s, directions %s, %s car, nodes %s): %s — %s",
                      attempts, init, guess.directions, model.name,
                      guess.layout.section_nodes, plan.status, plan.reason)
-            if plan.status != "collision" or time.perf_counter() > deadline:
+            if plan.status != "collision" or repair == settings.repair_attempts:
+                break
+            if time.perf_counter() > deadline:
+                cut = True
                 break
             # Repair: the path is clear at nodes but not between them. Widen the
             # margin first (cheap), then also add nodes; warm-start from this result.
@@ -284,7 +288,7 @@ class Planner:
                               for k in nodes)
             guess = _refine(result.X, result.U, result.sigma, guess, Layout(nodes))
         assert plan is not None  # the first solve always runs
-        return plan, guess, margin, attempts
+        return plan, guess, margin, attempts, cut
 
     def _polish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
                 plan: Plan, guess: Guess, margin: float, checker: CollisionChecker,

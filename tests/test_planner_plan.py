@@ -373,11 +373,11 @@ def test_a_guess_that_does_not_converge_on_the_lean_layout_is_solved_again(monke
     real = Planner._solve_with_repairs
 
     def first_fails(self, model, scenario, settings, guess, *args):
-        plan, trial, margin, attempts = real(self, model, scenario, settings, guess, *args)
+        plan, *rest = real(self, model, scenario, settings, guess, *args)
         solved.append(guess.layout.section_nodes)
         if len(solved) == 1:
             plan = dataclasses.replace(plan, status="local_minimum", reason="made to fail")
-        return plan, trial, margin, attempts
+        return plan, *rest
 
     monkeypatch.setattr(Planner, "_solve_with_repairs", first_fails)
     plan = Planner().plan(scene)
