@@ -113,7 +113,8 @@ class Planner:
 
         With ``init="rs"``: the shortest clear Reeds-Shepp word if there is one, else the
         route of the global search (Hybrid A*); then Reeds-Shepp detours and other gear
-        patterns; then straight lines. A search that proves there is no route at its
+        patterns; then straight lines, only if none of those was tried or
+        ``linear_fallback`` asks for them. A search that proves there is no route at its
         finest resolution raises :class:`NoRouteError`; one that ends without a route
         otherwise says why in ``notes``.
         """
@@ -124,6 +125,7 @@ class Planner:
         else:
             patterns = direction_candidates(start, goal, settings.sections)[:4]
         tried: set[tuple[int, ...]] = set()
+        routed = False  # a route-based guess was yielded
 
         def wanted(guess: Guess) -> bool:
             ok = guess.directions not in tried and (settings.directions is None
@@ -154,13 +156,17 @@ class Planner:
                                                    settings.nodes_per_section), direct,
                                     start, goal, R, vehicle.max_speed)
                 if wanted(guess):
+                    routed = True
                     yield init, guess
             for guess in reeds_shepp_guesses(layout, start, goal, R, vehicle.max_speed,
                                              checker.exact.collides,
                                              max_sections=settings.max_sections,
                                              car_length=vehicle.length):
                 if wanted(guess):
+                    routed = True
                     yield "rs", guess
+            if routed and not settings.linear_fallback:
+                return
         for pattern in patterns:
             if pattern not in tried:
                 yield "linear", linear_guess(layout, start, goal, pattern, vehicle.max_speed)
