@@ -24,7 +24,7 @@ from agents.benchmark.methods import (
     training_record,
 )
 from agents.benchmark.run import SUMMARY_COLUMNS, BenchmarkSettings, run_benchmark
-from agents.benchmark.scenes import SCENES
+from agents.benchmark.scenes import LIDAR_METHODS, SCENES
 from park_env.scenes import make_scene
 from planner import Planner, PlannerSettings
 
@@ -35,7 +35,8 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 
 
 #: (scene, method) of the lidar learners whose policies are committed in benchmarks/baselines.
-LIDAR_POLICIES = {("parking_cars", "bc_lidar"), ("parking_cars", "dagger")}
+LIDAR_POLICIES = {("parking_cars", "bc_lidar"), ("parking_cars", "dagger"),
+                  ("parking_cars", "sb3_lidar")}
 
 
 def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None:
@@ -46,7 +47,7 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     assert {(r["scene"], r["method"]) for r in rows} == {
         (s.name, m) for s in SCENES for m in METHOD_NAMES}
     skipped = {(s.name, m) for s in SCENES for m in s.skipped}
-    lidar = {(s.name, m) for s in SCENES for m in ("bc_lidar", "dagger")}
+    lidar = {(s.name, m) for s in SCENES for m in LIDAR_METHODS}
     assert skipped == {("parallel", "scvx_linear")} | (lidar - LIDAR_POLICIES)
     for r in rows:
         if (r["scene"], r["method"]) in skipped:  # listed with the reason, not run
@@ -56,13 +57,14 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
         for key in ("success_rate", "parked_rate", "crash_rate"):
             assert 0.0 <= float(r[key]) <= 1.0
         assert float(r["policy_ms_per_step"]) > 0.0
-    learned = [r for r in rows if r["method"] == "sb3"]
+    learned = [r for r in rows if r["method"] in ("sb3", "sb3_lidar") and int(r["episodes"])]
     assert all(int(r["train_env_steps"]) > 0 for r in learned)
     ran = [r for r in rows if int(r["episodes"]) > 0]
     assert all(int(r["expert_episodes"]) > 0 for r in ran if r["method"] in ("bc", "dagger"))
     assert all(int(r["expert_labels"]) > 0 for r in ran if r["method"] in ("bc_lidar", "dagger"))
     assert all(int(r["train_env_steps"]) > 0 for r in ran if r["method"] == "dagger")
-    assert all(int(r["train_env_steps"]) == 0 for r in rows if r["method"] not in ("sb3", "dagger"))
+    assert all(int(r["train_env_steps"]) == 0 for r in rows
+               if r["method"] not in ("sb3", "sb3_lidar", "dagger"))
     episodes = read_csv(out / "episodes.csv")
     assert len(episodes) == (len(SCENES) * len(METHODS) - len(skipped)) * benchmark.QUICK_EPISODES
     table = (out / "results.md").read_text()
@@ -233,8 +235,9 @@ def test_summary_means_count_successful_episodes_only() -> None:
 
 def test_method_registry_has_one_entry_per_method() -> None:
     assert METHOD_NAMES == ("scvx_linear", "scvx_rs", "rs_blind", "sb3", "bc", "bc_lidar",
-                            "dagger")
-    assert [m.name for m in METHODS if m.learned] == ["sb3", "bc", "bc_lidar", "dagger"]
+                            "dagger", "sb3_lidar")
+    assert [m.name for m in METHODS if m.learned] == ["sb3", "bc", "bc_lidar", "dagger",
+                                                     "sb3_lidar"]
     assert len({m.colour for m in METHODS}) == len(METHODS)
     with pytest.raises(ValueError, match="teleport"):
         method("teleport")

@@ -15,6 +15,8 @@
   (:mod:`agents.common.observations`) on the expert's labelled episodes
   (:mod:`agents.learning.dagger` with ``beta = 1``: the expert drives every step).
 * ``dagger`` — DAgger with the same observation (:mod:`agents.learning.dagger`).
+* ``sb3_lidar`` — the SB3 baseline retrained with the same observation, one run per scene
+  (:mod:`agents.learning.train_rl` ``--observation lidar``).
 
 Adding a method is adding one :class:`Method` to :data:`METHODS`. Learned methods load a
 model zip (or a run folder holding one); their ``run.json`` says how many env steps of
@@ -62,12 +64,15 @@ class ModelPaths:
             (:attr:`Scene.learned_folder`).
         dagger: a folder of ``agents.dagger`` runs, one per scene
             (:attr:`Scene.learned_folder`).
+        sb3_lidar: a folder of ``agents.train_rl`` runs with the lidar observation, one
+            per scene (:attr:`Scene.learned_folder`).
     """
 
     sb3: Path
     bc: Path
     bc_lidar: Path | None = None
     dagger: Path | None = None
+    sb3_lidar: Path | None = None
 
 
 #: Makes a method's policy for an env, given the model it runs (``None`` for experts).
@@ -142,6 +147,8 @@ METHODS: tuple[Method, ...] = (
            model=lambda scene, paths: _in(paths.bc_lidar, "bc_lidar", scene)),
     Method("dagger", "DAgger, lidar", "tab:brown", 1, _learned,
            model=lambda scene, paths: _in(paths.dagger, "dagger", scene)),
+    Method("sb3_lidar", "SB3 baseline (HER), lidar", "tab:olive", 1, _learned,
+           model=lambda scene, paths: _in(paths.sb3_lidar, "sb3_lidar", scene)),
 )
 METHOD_BY_NAME = {m.name: m for m in METHODS}
 METHOD_NAMES = tuple(METHOD_BY_NAME)

@@ -74,6 +74,7 @@ BASELINES = Path(__file__).resolve().parents[2] / "benchmarks" / "baselines"
 DEFAULT_SB3 = BASELINES / "tqc_parking-v0"
 DEFAULT_BC = BASELINES / "bc"
 DEFAULT_BC_LIDAR = BASELINES / "bc_lidar"
+DEFAULT_SB3_LIDAR = BASELINES / "sb3_lidar"
 DEFAULT_DAGGER = BASELINES / "dagger"
 DEFAULT_EPISODES = 50
 QUICK_EPISODES = 2
@@ -163,7 +164,7 @@ def check_requirements(settings: BenchmarkSettings) -> None:
         m for m in METHOD_NAMES if not METHOD_BY_NAME[m].learned]
     methods = f"method{'s' if len(learned) > 1 else ''} {', '.join(learned)}"
     require(f"agents.benchmark ({methods})", "torch", "stable_baselines3",
-            *(("sb3_contrib",) if "sb3" in learned else ()),
+            *(("sb3_contrib",) if {"sb3", "sb3_lidar"} & set(learned) else ()),
             hint=f"or run without them: --methods {','.join(experts)}")
 
 
@@ -383,6 +384,7 @@ class BenchmarkSettings:
     bc: Path = DEFAULT_BC
     bc_lidar: Path = DEFAULT_BC_LIDAR
     dagger: Path = DEFAULT_DAGGER
+    sb3_lidar: Path = DEFAULT_SB3_LIDAR
     workers: int = 2
     traces: int = 3
     resume: bool = False
@@ -405,7 +407,7 @@ class BenchmarkSettings:
     @property
     def models(self) -> ModelPaths:
         """Where the learned methods' models are."""
-        return ModelPaths(self.sb3, self.bc, self.bc_lidar, self.dagger)
+        return ModelPaths(self.sb3, self.bc, self.bc_lidar, self.dagger, self.sb3_lidar)
 
 
 def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
@@ -553,6 +555,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="folder of BC runs with the lidar observation, one per scene")
     parser.add_argument("--dagger", type=Path, default=DEFAULT_DAGGER,
                         help="folder of agents.dagger runs, one per scene")
+    parser.add_argument("--sb3-lidar", type=Path, default=DEFAULT_SB3_LIDAR,
+                        help="folder of agents.train_rl runs with the lidar observation, one "
+                             "per scene")
     parser.add_argument("--workers", type=int,
                         default=min(BenchmarkSettings.workers, mp.cpu_count()),
                         help="worker processes (1: none, episodes run in this process)")
@@ -576,6 +581,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             methods=tuple(args.methods.split(",")) if args.methods else METHOD_NAMES,
             all_pairs=bool(args.methods),
             sb3=args.sb3, bc=args.bc, bc_lidar=args.bc_lidar, dagger=args.dagger,
+            sb3_lidar=args.sb3_lidar,
             workers=args.workers, traces=args.traces,
             resume=args.resume, overwrite=args.overwrite, plots=not args.no_plots,
             progress=not args.quiet)

@@ -17,8 +17,8 @@ class Scene:
         env_id: Gymnasium id.
         config: env config (highway-env ``config`` / park_env keywords).
         bc_run: the folder under ``--bc`` whose policy runs on this scene.
-        learned_run: the folder under ``--dagger`` and ``--bc-lidar`` whose policy runs
-            on this scene (``""``: the scene's name).
+        learned_run: the folder under ``--dagger``, ``--bc-lidar`` and ``--sb3-lidar``
+            whose policy runs on this scene (``""``: the scene's name).
         skipped: methods not run on this scene unless ``--methods`` names them, with why.
     """
 
@@ -45,7 +45,10 @@ _NO_LIDAR_POLICY = ("not in the default run: no lidar policy is trained for the 
 #: Why the lidar learners do not run on a target scene yet.
 _LIDAR_NOT_COMMITTED = ("not in the default run: no lidar policy for this scene is committed "
                         "in benchmarks/baselines yet")
-_NO_LIDAR_RUN = {"bc_lidar": _LIDAR_NOT_COMMITTED, "dagger": _LIDAR_NOT_COMMITTED}
+#: The learners that see the lidar observation.
+LIDAR_METHODS = ("bc_lidar", "dagger", "sb3_lidar")
+_NO_LIDAR_RUN = dict.fromkeys(LIDAR_METHODS, _LIDAR_NOT_COMMITTED)
+_NO_LIDAR_TRAINED = dict.fromkeys(LIDAR_METHODS, _NO_LIDAR_POLICY)
 
 
 SCENES = (
@@ -53,9 +56,9 @@ SCENES = (
     Scene("parking_cars", "parking-v0, 10 parked cars", "parking-v0", {"vehicles_count": 10},
           bc_run="parking"),
     Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0",
-          skipped={"bc_lidar": _NO_LIDAR_POLICY, "dagger": _NO_LIDAR_POLICY}),
+          skipped=_NO_LIDAR_TRAINED),
     Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0",
-          skipped={"bc_lidar": _NO_LIDAR_POLICY, "dagger": _NO_LIDAR_POLICY}),
+          skipped=_NO_LIDAR_TRAINED),
     Scene("bay", "bay between cars", "ParkEnv/Bay-v0", skipped=_NO_LIDAR_RUN),
     Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0",
           skipped={**_NO_LIDAR_RUN,
