@@ -98,7 +98,8 @@ class PlannerSettings:
     failed. They ignore the obstacles: over 420 obstacle scenes of the benches (20 TPCAP
     cases, 200 lots, 100 bays, 100 kerb-side gaps) they never converged where the routes
     had not (``benchmarks/linear_fallback.py``), and they spent 1.5 s of TPCAP Case 7's
-    give-up. Without any route-based guess they are tried regardless."""
+    give-up; with ``trust_norm="inf"`` bay seed 27 converges only from one. Without any
+    route-based guess they are tried regardless."""
     search: SearchSettings = field(default_factory=SearchSettings)
     """The global search's lattice and costs. A searched route gets a section per gear
     run, up to MAX_SECTIONS."""
