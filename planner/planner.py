@@ -113,8 +113,8 @@ class Planner:
 
         With ``init="rs"``: the shortest clear Reeds-Shepp word if there is one, else the
         route of the global search (Hybrid A*); then Reeds-Shepp detours and other gear
-        patterns; then straight lines, only if none of those was tried or
-        ``linear_fallback`` asks for them. A search that proves there is no route at its
+        patterns; then straight lines, except after a global search that found no route
+        (unless ``linear_fallback``). A search that proves there is no route at its
         finest resolution raises :class:`NoRouteError`; one that ends without a route
         otherwise says why in ``notes``.
         """
@@ -125,7 +125,7 @@ class Planner:
         else:
             patterns = direction_candidates(start, goal, settings.sections)[:4]
         tried: set[tuple[int, ...]] = set()
-        routed = False  # a route-based guess was yielded
+        searched_in_vain = False  # the global search ran and found no route
 
         def wanted(guess: Guess) -> bool:
             ok = guess.directions not in tried and (settings.directions is None
@@ -147,6 +147,7 @@ class Planner:
                     raise NoRouteError(f"no route: the global search {found.reason}")
                 if found.route is None:
                     notes.append(f"the global search found no route ({found.reason})")
+                    searched_in_vain = True
                 direct = found.route
                 init = "search"
             else:
@@ -156,16 +157,14 @@ class Planner:
                                                    settings.nodes_per_section), direct,
                                     start, goal, R, vehicle.max_speed)
                 if wanted(guess):
-                    routed = True
                     yield init, guess
             for guess in reeds_shepp_guesses(layout, start, goal, R, vehicle.max_speed,
                                              checker.exact.collides,
                                              max_sections=settings.max_sections,
                                              car_length=vehicle.length):
                 if wanted(guess):
-                    routed = True
                     yield "rs", guess
-            if routed and not settings.linear_fallback:
+            if searched_in_vain and tried and not settings.linear_fallback:
                 return
         for pattern in patterns:
             if pattern not in tried:

@@ -94,12 +94,13 @@ class PlannerSettings:
     start on a route that also fixes each section's driving direction: the shortest clear
     Reeds-Shepp word, else the global search's route)."""
     linear_fallback: bool = False
-    """With ``init="rs"``, also try straight-line guesses after the route-based ones have
-    failed. They ignore the obstacles: over 420 obstacle scenes of the benches (20 TPCAP
-    cases, 200 lots, 100 bays, 100 kerb-side gaps) they never converged where the routes
-    had not (``benchmarks/linear_fallback.py``), and they spent 1.5 s of TPCAP Case 7's
-    give-up; with ``trust_norm="inf"`` bay seed 27 converges only from one. Without any
-    route-based guess they are tried regardless."""
+    """With ``init="rs"``, straight-line guesses follow the route-based ones, except after
+    a global search that found no route within its expansions: the obstacles then leave
+    no easy way, and straight lines ignore them (TPCAP Case 7 spent 1.5 s of its give-up
+    on them). True tries them there too. Where a route was found but SCvx failed from
+    it, they can still help: with ``trust_norm="inf"`` bay seed 27 converges only from
+    one. Over 420 obstacle scenes with the default settings they never converged where
+    the routes had not (``benchmarks/linear_fallback.py``)."""
     search: SearchSettings = field(default_factory=SearchSettings)
     """The global search's lattice and costs. A searched route gets a section per gear
     run, up to MAX_SECTIONS."""

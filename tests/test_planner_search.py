@@ -121,11 +121,18 @@ def test_a_plan_that_fails_after_a_search_without_a_route_says_so() -> None:
     plan = Planner().plan(wall_scene(), settings)
     assert not plan.converged and plan.status != "infeasible"  # nothing is proven
     assert "the global search found no route (no route within 3 expansions)" in plan.reason
-    # the route-based guesses were tried, so the straight lines (which ignore the wall)
-    # were not, unless asked for
+    # after a search without a route the straight lines (which ignore the wall) are not
+    # tried, unless asked for
     assert plan.init == "rs"
     fallback = Planner().plan(wall_scene(), settings.with_(linear_fallback=True))
     assert fallback.attempts > plan.attempts and fallback.init == "linear"
+
+
+def test_straight_lines_follow_a_route_that_fails() -> None:
+    """With the l-inf trust region, SCvx fails from bay 27's route; a straight line
+    (tried because the search found a route) converges."""
+    plan = Planner().plan(make_scene("bay", 27), Planner().settings.with_(trust_norm="inf"))
+    assert plan.converged and plan.init == "linear", plan.reason
 
 
 def test_a_lot_is_planned_for_the_whole_car_within_the_rate_limits() -> None:
