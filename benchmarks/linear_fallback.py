@@ -19,27 +19,20 @@ import argparse
 import collections
 import json
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from tqdm import tqdm
 
-from park_env.scenario import Scenario
-from park_env.scenario_io import read_tpcap
-from park_env.scenes import make_scene
 from planner import Planner, PlannerSettings
+from planner.tpcap_bench import BenchCase, scene_cases, tpcap_cases
 
 
-def scenes(tpcap: Path | None, lots: int, bays: int, kerbs: int
-           ) -> list[tuple[str, Callable[[], Scenario]]]:
-    """(name, maker) of every scene: the TPCAP cases, then seeds 0.. of each family."""
-    found: list[tuple[str, Callable[[], Scenario]]] = []
-    if tpcap is not None:
-        cases = sorted(tpcap.glob("*.csv"), key=lambda p: (len(p.stem), p.stem))
-        found += [(p.stem, lambda p=p: read_tpcap(p)) for p in cases]
+def cases(tpcap: Path | None, lots: int, bays: int, kerbs: int) -> list[BenchCase]:
+    """The TPCAP cases of ``tpcap`` (if given), then seeds 0.. of each scene family."""
+    found = tpcap_cases(tpcap) if tpcap is not None else []
     for family, count in (("lot", lots), ("bay", bays), ("parallel", kerbs)):
-        found += [(f"{family}:{seed}", lambda f=family, s=seed: make_scene(f, s))
-                  for seed in range(count)]
+        found += scene_cases(family, count) if count else []
     return found
 
 
@@ -51,14 +44,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--kerbs", type=int, default=100)
     parser.add_argument("--json", type=Path, help="write the counts and plans here")
     args = parser.parse_args(argv)
-    if args.tpcap is not None and not args.tpcap.is_dir():
-        parser.error(f"--tpcap {args.tpcap}: not a folder")
+    try:
+        todo = cases(args.tpcap, args.lots, args.bays, args.kerbs)
+    except ValueError as error:
+        parser.error(str(error))
     planner = Planner(PlannerSettings(linear_fallback=True))
     plans = {}
-    for name, make in tqdm(scenes(args.tpcap, args.lots, args.bays, args.kerbs),
-                           unit="scene", file=sys.stderr):
-        plan = planner.plan(make())
-        plans[name] = {"status": plan.status, "init": plan.init}
+    for case in tqdm(todo, unit="scene", file=sys.stderr):
+        plan = planner.plan(case.load())
+        plans[case.name] = {"status": plan.status, "init": plan.init}
     counts = collections.Counter((p["status"], p["init"]) for p in plans.values())
     only_linear = [n for n, p in plans.items() if p["status"] == "converged"
                    and p["init"] == "linear"]
