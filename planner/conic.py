@@ -150,7 +150,7 @@ def binding_rows(sub: ConvexSubproblem) -> np.ndarray:
         reach = g[..., :3].max(axis=-1) + g[..., 3:].max(axis=-1)
     else:
         reach = g.sum(axis=-1)
-    return ~sub.prune | (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9)
+    return (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9) | (not sub.prune)
 
 
 def binding_bound_rows(sub: ConvexSubproblem) -> np.ndarray:
@@ -170,7 +170,7 @@ def binding_bound_rows(sub: ConvexSubproblem) -> np.ndarray:
         reach = np.where(at_b, np.maximum(gx, gb) + ga, np.maximum(gx, ga) + gb)
     else:
         reach = gx + ga + gb
-    return ~sub.prune | (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9)
+    return (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9) | (not sub.prune)
 
 
 def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:

@@ -16,7 +16,7 @@ import pytest
 
 from park_env.scenes import make_scene
 from planner.backend import SubproblemSolver
-from planner.conic import assemble
+from planner.conic import assemble, binding_rows
 from planner.constraints import KeepOutZones, PaperReverseTrigger, WorkspaceBounds, body_points
 from planner.constraints.rows import stack_rows
 from planner.discretisation import Layout
@@ -189,13 +189,18 @@ def test_pruning_rows_the_trust_region_keeps_from_binding_is_exact(monkeypatch,
     monkeypatch.setattr(SubproblemSolver, "solve", spy)
     Planner(PlannerSettings(trust_norm=trust_norm)).plan(make_scene("bay", 4))
     assert seen
-    smaller = 0
+    smaller = fewer_path_rows = 0
     for sub in seen:
         pruned, _ = assemble(sub)
-        full, _ = assemble(dataclasses.replace(sub, prune=False))
+        unpruned = dataclasses.replace(sub, prune=False)
+        full, _ = assemble(unpruned)
         smaller += pruned.dims.nonneg < full.dims.nonneg
+        kept = binding_rows(sub)
+        assert kept.dtype == bool and binding_rows(unpruned).all()
+        fewer_path_rows += np.count_nonzero(kept) < kept.size
         a, b = solve_cone(pruned, "clarabel", TIGHT), solve_cone(full, "clarabel", TIGHT)
         assert a.usable and b.usable
         assert a.cost == pytest.approx(b.cost, rel=1e-6, abs=1e-7)
+    assert fewer_path_rows > 0  # the path rows themselves are pruned, not only the bounds
     if trust_norm == "l1":  # the l-inf box reaches further: fewer rows can be left out
         assert smaller == len(seen)
