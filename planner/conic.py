@@ -44,15 +44,17 @@ class ConeDims:
 
 @dataclass(frozen=True)
 class ConeProgram:
-    """``min c'z  s.t.  b - A z in K``, K = {0}^zero x R+^nonneg x SOC(q) for q in soc:
-    Clarabel's form, rows in that order (A is CSC). :meth:`equalities` and
-    :meth:`cone_rows` split it into
-    the equalities and the cone rows (the form of QOCO and ECOS)."""
+    """``min z'Pz / 2 + c'z  s.t.  b - A z in K``, K = {0}^zero x R+^nonneg x SOC(q) for q
+    in soc: Clarabel's form, rows in that order (A is CSC; ``P``, upper triangular CSC, is
+    None for the SCvx subproblems, whose objective is linear). :meth:`equalities` and
+    :meth:`cone_rows` split it into the equalities and the cone rows (the form of QOCO
+    and ECOS)."""
 
     c: np.ndarray
     A: sp.csc_matrix
     b: np.ndarray
     dims: ConeDims
+    P: sp.csc_matrix | None = None
 
     @property
     def variables(self) -> int:

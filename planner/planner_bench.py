@@ -117,6 +117,7 @@ SUITES = (
           ("ecos", "ECOS on the direct assembly", {"solver": "ecos"}, 50),
           ("linf", "the l-inf trust region", {"trust_norm": "inf"}, 50),
           ("allrows", "every row kept (no pruning)", {"prune_rows": False}, 50),
+          ("uncorrected", "no correction onto the dynamics", {"correct_defects": False}, 50),
           ("fewer_nodes", "fewer nodes (10 a section, whole car 0.75 m apart)",
            {"nodes_per_section": 10, "node_spacing_m": 0.75}, 50))),
 )
@@ -133,6 +134,7 @@ def _plan_row(suite: Suite, seed: int, plan, scenario: Scenario) -> dict:
         "iterations": len(its), "attempts": plan.attempts,
         "assembly_s": sum(r.assembly_s for r in its), "solve_s": sum(r.solve_s for r in its),
         "discretise_s": sum(r.discretise_s for r in its),
+        "correction_s": sum(r.correction_s for r in its),
         "iteration_wall_s": sum(r.wall_s for r in its), "build_s": plan.timings.build_s,
         "cusps": plan.cusps, "path_length_m": plan.path_length_m, "rs_length_m": rs,
         "length_ratio": plan.path_length_m / rs if rs > 0 else math.nan,
@@ -189,7 +191,7 @@ def summarise(rows: list[dict]) -> dict:
     ratios = np.array([r["length_ratio"] for r in ok])
     iterations = max(sum(r["iterations"] for r in rows), 1)
     split = {part: 1e3 * sum(r[f"{part}_s"] for r in rows) / iterations
-             for part in ("assembly", "solve", "discretise")}
+             for part in ("assembly", "solve", "discretise", "correction")}
     split["rest"] = 1e3 * sum(r["iteration_wall_s"] for r in rows) / iterations - sum(
         split.values())
     return {
@@ -238,7 +240,8 @@ def fresh_process_times(scenes: tuple[str, ...], seeds: int) -> list[dict]:
 
 def _table(summary: dict[str, dict]) -> str:
     head = ("| suite | cases | success | cold median / p95 ms | warm median / p95 ms | "
-            "ms per iteration: assembly / solve / discretise / rest | iterations | cusps | "
+            "ms per iteration: assembly / solve / discretise / correction / rest | "
+            "iterations | cusps | "
             "length / RS | within limits |\n|---|---|---|---|---|---|---|---|---|---|\n")
     lines = []
     for name, s in summary.items():
@@ -248,7 +251,8 @@ def _table(summary: dict[str, dict]) -> str:
             f"{s['cold_median_ms']:.0f} / {s['cold_p95_ms']:.0f} | "
             f"{s['warm_median_ms']:.0f} / {s['warm_p95_ms']:.0f} | "
             f"{it['assembly']:.2f} / {it['solve']:.2f} / {it['discretise']:.2f} / "
-            f"{it['rest']:.2f} | {s['median_iterations']:.0f} | {s['median_cusps']:.0f} | "
+            f"{it['correction']:.2f} / {it['rest']:.2f} | {s['median_iterations']:.0f} | "
+            f"{s['median_cusps']:.0f} | "
             f"{s['median_length_ratio']:.4f} | {100 * s['within_limits']:.0f} % |")
     return head + "\n".join(lines) + "\n"
 
@@ -256,7 +260,8 @@ def _table(summary: dict[str, dict]) -> str:
 def _reference_table(summary: dict[str, dict], rows: list[dict]) -> str:
     """Each reference suite against its base suite on the same seeds."""
     head = ("| reference | seeds | success (base) | cold median ms (base) | cold ref / base | "
-            "warm median ms (base) | warm ref / base |\n|---|---|---|---|---|---|---|\n")
+            "warm median ms (base) | warm ref / base | length ref / base |\n"
+            "|---|---|---|---|---|---|---|---|\n")
     lines = []
     for suite in SUITES:
         if suite.reference_of is None or suite.name not in summary:
@@ -267,12 +272,16 @@ def _reference_table(summary: dict[str, dict], rows: list[dict]) -> str:
         if not base:
             continue
         b, s = summarise(base), summarise(ref)
+        base_length = {r["seed"]: r["path_length_m"] for r in base if r["success"]}
+        length = [r["path_length_m"] / base_length[r["seed"]] for r in ref
+                  if r["success"] and r["seed"] in base_length]
         lines.append(
             f"| {suite.name} | {len(ref)} | {100 * s['success_rate']:.1f} % "
             f"({100 * b['success_rate']:.1f} %) | {s['cold_median_ms']:.0f} "
             f"({b['cold_median_ms']:.0f}) | {s['cold_median_ms'] / b['cold_median_ms']:.1f}x | "
             f"{s['warm_median_ms']:.0f} ({b['warm_median_ms']:.0f}) | "
-            f"{s['warm_median_ms'] / b['warm_median_ms']:.1f}x |")
+            f"{s['warm_median_ms'] / b['warm_median_ms']:.1f}x | "
+            f"{np.median(length) if length else math.nan:.4f} |")
     return head + "".join(line + "\n" for line in lines)
 
 

@@ -8,6 +8,11 @@ reference that meets the convex constraints — and convergence needs a referenc
 feasible (defects and violations within tolerance), so an infeasible first guess can
 never be declared converged.
 
+When the last step gained little and the path is clear but not yet dynamically feasible,
+the loop first tries to move it onto the dynamics in one small QP
+(:mod:`planner.correction`) and stops converged if that passes the same tests; otherwise
+it goes on.
+
 Every decision is made on iterations, merits and tolerances. Wall time is measured and
 reported, and decides nothing except the safety net (``time_budget_s``), whose firing
 the status says.
@@ -24,6 +29,7 @@ import numpy as np
 
 from planner.backend import SubproblemSolver
 from planner.constraints.rows import RowProvider, stack_rows
+from planner.correction import dynamics_correction
 from planner.discretisation import Discretisation, discretise
 from planner.settings import PlannerSettings
 from planner.subproblem import SubproblemError, SubproblemSetup
@@ -37,7 +43,8 @@ class IterationRecord:
     """One SCvx iteration (one row of the ``-v`` iteration log).
 
     Times (s): assembly_s builds the solver's data, solve_s is the solver call,
-    discretise_s the FOH discretisation and dense end check, wall_s the whole iteration.
+    discretise_s the FOH discretisation and dense end check, correction_s the correction
+    onto the dynamics (zero when not tried), wall_s the whole iteration.
     """
 
     iteration: int
@@ -55,6 +62,7 @@ class IterationRecord:
     solve_s: float
     discretise_s: float
     wall_s: float
+    correction_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -147,17 +155,30 @@ def run_scvx(
         decision = update_radius(ratio, radius, tr, step)
         smooth_gain = current.smooth - sol.smooth_cost  # predicted decrease of the smooth cost
         verdict = None
+        correction_s = 0.0
         if decision.accepted:
             X, U, sigma, current = sol.X, sol.U, sol.sigma, candidate
             t0 = time.perf_counter()
             verdict = stopping_test(setup, settings, current, X, U, sigma, step, predicted,
                                     scale, smooth_gain)
             discretise_s += time.perf_counter() - t0
+            if (verdict is None and settings.correct_defects
+                    and abs(smooth_gain) <= settings.correction_tolerance
+                    * max(abs(current.smooth), 1e-9)
+                    and current.violation.max() <= settings.violation_tolerance):
+                t0 = time.perf_counter()
+                corrected = corrected_onto_dynamics(setup, settings, providers, X, U, sigma,
+                                                    current.disc)
+                correction_s = time.perf_counter() - t0
+                if corrected is not None:
+                    X, U, sigma, current = corrected
+                    verdict = ("converged", "converged in {it} iterations (defects corrected "
+                               "onto the dynamics)")
         records.append(IterationRecord(
             it, candidate.merit, float(predicted), float(actual), float(ratio),
             float(candidate.defect.max()), float(candidate.violation.max()), float(radius),
             step, decision.accepted, point.iterations, assembly_s, point.solve_s,
-            discretise_s, time.perf_counter() - t_iteration,
+            discretise_s, time.perf_counter() - t_iteration, correction_s,
         ))
         log.debug("%s", _table_row(records[-1]))
         if verdict is not None:
@@ -169,6 +190,22 @@ def run_scvx(
                               "merit (a local minimum of the merit that is not a feasible path)")
             break
     return ScvxResult(X, U, sigma, status, reason, tuple(records))
+
+
+def corrected_onto_dynamics(setup: SubproblemSetup, settings: PlannerSettings,
+                            providers: list[RowProvider], X: np.ndarray, U: np.ndarray,
+                            sigma: np.ndarray, disc: Discretisation
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Evaluation] | None:
+    """The path moved onto the dynamics (:func:`dynamics_correction`) and its
+    evaluation, if it is clear at the nodes and dynamically feasible; else None."""
+    moved = dynamics_correction(setup, X, U, sigma, disc)
+    if moved is None:
+        return None
+    judged = evaluate(setup, providers, *moved)
+    if (judged.violation.max() <= settings.violation_tolerance
+            and _dynamically_feasible(setup, settings, *moved, judged.defect)):
+        return (*moved, judged)
+    return None
 
 
 def _dynamically_feasible(setup: SubproblemSetup, settings: PlannerSettings, X: np.ndarray,

@@ -122,6 +122,16 @@ class PlannerSettings:
     prune_rows: bool = True
     """Leave out of each subproblem the path rows and bounds that its trust region keeps
     from binding (exact: the optimum is the same; fewer rows)."""
+    correct_defects: bool = True
+    """When the last step changed the smooth cost by at most ``correction_tolerance`` and
+    the path is clear but its dynamics defects or re-simulated end are not yet within
+    tolerance, try the least-norm correction onto the dynamics (:mod:`planner.correction`,
+    a small QP) before more subproblems; the loop stops converged if the corrected path
+    passes the same tests, and goes on from the uncorrected one if not."""
+    correction_tolerance: float = 1e-2
+    """Stricter than ``cost_tolerance``: the subproblems the correction saves used to
+    shorten the path a little too. With 1e-2 the bench's paths are 0.2-0.5 % longer than
+    without the correction (2e-2: 0.5-1.2 %, 5e-2: 0.5-2 %, for fewer iterations)."""
     obstacle_form: ObstacleForm = "keepout"
     """``"keepout"`` (compound-trigger keep-out zones of any polygon) or
     ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only)."""
@@ -213,6 +223,9 @@ class PlannerSettings:
         if not (self.polish == 0.0 or 1.0 <= self.polish <= 4.0):  # also refuses NaN
             raise ValueError(f"polish must be 0 (off) or a node factor in [1, 4], "
                              f"got {self.polish!r}")
+        if not 0.0 <= self.correction_tolerance <= 1.0:  # also refuses NaN
+            raise ValueError("correction_tolerance must be a fraction in [0, 1], "
+                             f"got {self.correction_tolerance!r}")
         if not self.time_budget_s > 0:  # also refuses NaN
             raise ValueError(f"time_budget_s must be positive, got {self.time_budget_s}")
         if self.obstacle_form not in ("keepout", "paper_trigger"):

@@ -57,6 +57,9 @@ def solve_cone(program: ConeProgram, solver: str, options: dict | None = None) -
     top of the solver's defaults (quiet)."""
     if solver not in _CALLS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    if program.P is not None and solver == "ecos":
+        raise ValueError("ECOS takes no quadratic objective: solve this program with "
+                         "Clarabel or QOCO")
     t0 = time.perf_counter()
     try:
         status, z, cost, iterations, ok = _CALLS[solver](program, options or {})
@@ -80,7 +83,8 @@ def _clarabel(program: ConeProgram, options: dict) -> tuple:
     cones = ([clarabel.ZeroConeT(dims.zero)] if dims.zero else []) + (
         [clarabel.NonnegativeConeT(dims.nonneg)] if dims.nonneg else []) + [
         clarabel.SecondOrderConeT(q) for q in dims.soc]
-    P = sp.csc_matrix((program.variables, program.variables))
+    n = program.variables
+    P = sp.csc_matrix((n, n)) if program.P is None else program.P
     result = clarabel.DefaultSolver(P, program.c, program.A, program.b, cones, settings).solve()
     status = str(result.status)
     return (status, result.x, result.obj_val, result.iterations,
@@ -93,8 +97,10 @@ def _qoco(program: ConeProgram, options: dict) -> tuple:
     dims = program.dims
     (A, b), (G, h) = program.equalities(), program.cone_rows()
     solver = qoco.QOCO()
-    solver.setup(program.variables, G.shape[0], dims.zero, None, program.c,
-                 A if dims.zero else None, b if dims.zero else None, G, h, dims.nonneg,
+    cones = G.shape[0] > 0
+    solver.setup(program.variables, G.shape[0], dims.zero, program.P, program.c,
+                 A if dims.zero else None, b if dims.zero else None,
+                 G if cones else None, h if cones else None, dims.nonneg,
                  len(dims.soc), np.array(dims.soc, dtype=np.int32), verbose=0, **options)
     result = solver.solve()
     return (result.status, result.x, result.obj, result.iters,

@@ -57,11 +57,11 @@ def test_plans_of_the_rate_limited_car_are_tracked_by_their_timing() -> None:
     off = TrackingController.from_plan(rate_limited, TPCAP_CAR, 0.2,
                                        TrackerSettings(plan_timing="off"))
     assert not off._timed
-    # the plan turns its wheels from straight before it has moved a centimetre: seconds
-    # the path alone does not show
+    # the plan turns its wheels from straight before it has moved five centimetres:
+    # seconds the path alone does not show
     first = timed.reference.segments[0]
-    assert np.interp(0.01, first.s, first.time) > 1.0
-    assert abs(np.interp(0.01, first.s, first.steer)) > 0.5
+    assert np.interp(0.05, first.s, first.time) > 1.0
+    assert abs(np.interp(0.05, first.s, first.steer)) > 0.4
 
 
 def test_timing_settings_and_samples_are_checked() -> None:

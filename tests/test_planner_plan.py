@@ -167,14 +167,14 @@ def test_paper_trigger_form_on_the_paper_scene(planner) -> None:
 
 
 # ---------------------------------------------------------------------------- budgets
-@pytest.mark.parametrize("max_iterations", [1, 2, 3])
+@pytest.mark.parametrize("max_iterations", [1, 2])
 def test_plan_never_exceeds_max_iterations(planner, max_iterations) -> None:
     settings = PlannerSettings(init="linear", max_iterations=max_iterations)
     t0 = time.perf_counter()
     plan = planner.plan(make_scene("paper_reverse"), settings)
     assert time.perf_counter() - t0 < 5.0
     assert 1 <= len(plan.iterations) <= max_iterations
-    # the straight-line guess needs more than three iterations
+    # the straight-line guess needs more than two iterations (three)
     assert plan.status == "iteration_limit"
     assert str(max_iterations) in plan.reason
     assert not plan.converged

@@ -128,10 +128,22 @@ def test_a_plan_that_fails_after_a_search_without_a_route_says_so() -> None:
     assert fallback.attempts > plan.attempts and fallback.init == "linear"
 
 
-def test_straight_lines_follow_a_route_that_fails() -> None:
-    """With the l-inf trust region, SCvx fails from bay 27's route; a straight line
-    (tried because the search found a route) converges."""
-    plan = Planner().plan(make_scene("bay", 27), Planner().settings.with_(trust_norm="inf"))
+def test_straight_lines_follow_a_route_that_fails(monkeypatch) -> None:
+    """When SCvx fails from the searched route (here: made to), the straight lines are
+    still tried, because the search found a route; on bay 35 one converges."""
+    from dataclasses import replace
+
+    original = Planner._solve_with_repairs
+
+    def routes_fail(self, model, scenario, settings, guess, init, *rest):
+        plan, *more = original(self, model, scenario, settings, guess, init, *rest)
+        if init == "search":
+            plan = replace(plan, status="local_minimum", reason="made to fail")
+        return (plan, *more)
+
+    assert Planner().plan(make_scene("bay", 35)).init == "search"
+    monkeypatch.setattr(Planner, "_solve_with_repairs", routes_fail)
+    plan = Planner().plan(make_scene("bay", 35))
     assert plan.converged and plan.init == "linear", plan.reason
 
 
