@@ -189,8 +189,11 @@ def test_rate_limited_plans_are_deterministic(plans) -> None:
 
 @pytest.mark.slow
 def test_the_cvxpy_backend_plans_the_same_rate_limited_car() -> None:
+    # the cvxpy statement keeps every row, so it is held against the direct assembly of
+    # every row: leaving out rows that cannot bind keeps each subproblem's optimum but
+    # not the solver's rounding, and six iterations later the path may differ by ~1 %
     scene = make_scene("parallel")
-    direct = Planner().plan(scene)
+    direct = Planner(PlannerSettings(prune_rows=False)).plan(scene)
     cvx = Planner(PlannerSettings(backend="cvxpy")).plan(scene)
     assert cvx.status == "converged" and cvx.limits.ok
     assert cvx.path_length_m == pytest.approx(direct.path_length_m, rel=1e-2)
