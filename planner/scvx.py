@@ -11,7 +11,10 @@ never be declared converged.
 When the last step gained little and the path is clear but not yet dynamically feasible,
 the loop first tries to move it onto the dynamics in one small QP
 (:mod:`planner.correction`) and stops converged if that passes the same tests; otherwise
-it goes on.
+it goes on. Not after the first accepted step, nor from a straight-line guess: those
+steps mostly remove the guess's defects, and their small effect on the smooth cost says
+nothing about what is left to gain (stopping there left some plans several per cent
+longer).
 
 Every decision is made on iterations, merits and tolerances. Wall time is measured and
 reported, and decides nothing except the safety net (``time_budget_s``), whose firing
@@ -124,6 +127,9 @@ def run_scvx(
     if cold_start:
         tr = replace(tr, maximum=min(tr.maximum, tr.maximum_cold))
     records: list[IterationRecord] = []
+    # the correction onto the dynamics may end the loop, except from a straight line (see
+    # the module docstring)
+    correcting = settings.correct_defects and not cold_start
     status, reason = "iteration_limit", f"not converged in {settings.max_iterations} iterations"
     log.debug("%s", TABLE_HEADER)
     for it in range(1, settings.max_iterations + 1):
@@ -162,7 +168,7 @@ def run_scvx(
             verdict = stopping_test(setup, settings, current, X, U, sigma, step, predicted,
                                     scale, smooth_gain)
             discretise_s += time.perf_counter() - t0
-            if (verdict is None and settings.correct_defects
+            if (verdict is None and correcting and any(r.accepted for r in records)
                     and abs(smooth_gain) <= settings.correction_tolerance
                     * max(abs(current.smooth), 1e-9)
                     and current.violation.max() <= settings.violation_tolerance):

@@ -18,9 +18,9 @@ from planner.solvers import solve_cone
 
 @pytest.fixture(scope="module")
 def corrected_points():
-    """Every point the loop tried to correct while planning two whole-car scenes (the
-    rate-limited car: box bounds and rows between nodes) and one paper scene (the
-    kinematic car), with the setup it was judged in."""
+    """Every point the loop tried to correct while planning whole-car scenes with the
+    rate-limited car (box bounds and rows between nodes) and the kinematic car, with the
+    setup it was judged in."""
     seen = []
     original = scvx.dynamics_correction
 
@@ -30,9 +30,8 @@ def corrected_points():
 
     scvx.dynamics_correction = spy
     try:
-        for scene in ("bay", "parallel"):
-            Planner().plan(make_scene(scene, 1))
-        Planner().plan(make_scene("paper_reverse"), PlannerSettings(init="linear"))
+        for seed, model in ((1, "rate_limited"), (4, "kinematic"), (5, "kinematic")):
+            Planner().plan(make_scene("bay", seed), PlannerSettings(model=model))
     finally:
         scvx.dynamics_correction = original
     assert len(seen) >= 3
@@ -114,3 +113,17 @@ def test_a_quadratic_objective_is_solved_by_clarabel_and_qoco_and_refused_by_eco
 def test_correction_tolerance_must_be_a_fraction(value) -> None:
     with pytest.raises(ValueError, match="correction_tolerance"):
         PlannerSettings(correction_tolerance=value)
+
+
+def test_no_correction_from_a_straight_line_nor_after_the_first_step(monkeypatch) -> None:
+    """Those steps mostly remove the guess's defects: their small smooth gain says
+    nothing about what is left to gain."""
+    calls = []
+    original = scvx.dynamics_correction
+    monkeypatch.setattr(scvx, "dynamics_correction",
+                        lambda *args: calls.append(1) or original(*args))
+    straight = Planner().plan(make_scene("paper_reverse"), PlannerSettings(init="linear"))
+    assert straight.converged and not calls
+    routed = Planner().plan(make_scene("bay", 1))
+    assert calls and routed.iterations[0].correction_s == 0.0
+    assert "defects corrected" in routed.reason and len(routed.iterations) >= 2
