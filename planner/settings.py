@@ -127,7 +127,8 @@ class PlannerSettings:
     the path is clear but its dynamics defects or re-simulated end are not yet within
     tolerance, try the least-norm correction onto the dynamics (:mod:`planner.correction`,
     a small QP) before more subproblems; the loop stops converged if the corrected path
-    passes the same tests, and goes on from the uncorrected one if not."""
+    passes the same tests, and goes on from the uncorrected one if not. Never after the
+    first accepted step nor from a straight-line guess (see :mod:`planner.scvx`)."""
     correction_tolerance: float = 1e-2
     """Stricter than ``cost_tolerance``: the subproblems the correction saves used to
     shorten the path a little too. With 1e-2 the paths of 50 bay, kerb, lot and free

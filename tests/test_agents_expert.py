@@ -141,6 +141,28 @@ def test_planner_failure_is_reported_and_the_car_stops(monkeypatch) -> None:
     assert info["speed"] == 0.0 and action[0] == 0.0
 
 
+def test_a_plan_one_millimetre_from_a_car_is_made_again_with_a_few_centimetres(
+        monkeypatch) -> None:
+    """Whether a margin is worth a plan is judged against the tight point's clearance,
+    which between nodes can be far below the planner's own 2 cm: a margin of 3.1 cm is
+    tried (it used to be skipped, being within ``margin_step_m`` of the planner's, and a
+    Parallel-v0 plan with 1.2 mm clearance was driven into a car)."""
+    env = gym.make("ParkEnv/Parallel-v0")
+    policy = ExpertPolicy(env)
+    margins = []
+
+    def planner(scenario, settings=None):
+        margins.append(settings.margin)
+        return Plan("local_minimum", "test: stub", scenario.name)
+
+    monkeypatch.setattr(policy.planner, "plan", planner)
+    assert policy._plan_with_margin(make_scene("parallel", 0), "test", 0.031, []) is None
+    assert margins == [pytest.approx(0.031)]  # its half and quarter are below 2 cm
+    margins.clear()
+    assert policy._plan_with_margin(make_scene("parallel", 0), "test", 0.019, []) is None
+    assert margins == []  # not above the planner's margin: the same plan again
+
+
 def test_planner_exception_does_not_crash_the_rollout(monkeypatch) -> None:
     env = gym.make("ParkEnv/PaperReverse-v0")
     policy = ExpertPolicy(env, settings=ExpertSettings(fallbacks=({},)))

@@ -628,15 +628,18 @@ class ExpertPolicy:
     def _plan_with_margin(self, scenario: Scenario, why: str, margin: float,
                           tried: list[float]) -> Plan | None:
         """A converged plan with the planner's margin ``margin`` (m), else a half or a
-        quarter of it (one planning attempt each; margins within ``margin_step_m`` of one
-        in ``tried`` are not tried again, and each one tried is added), or ``None``.
-        Remembers the margin that worked (``margin_m``) and lowers the episode's ceiling
-        to those that failed."""
+        quarter of it (one planning attempt each, each above the settings' own margin;
+        margins within ``margin_step_m`` of one in ``tried`` are not tried again, and
+        each one tried is added), or ``None``. Remembers the margin that worked
+        (``margin_m``) and lowers the episode's ceiling to those that failed.
+
+        Whether a margin is worth a plan was decided against the tight points' clearance
+        (:meth:`_worth_replanning`), which between nodes can be far below the planner's
+        margin: a plan with 1 mm clearance is worth replanning with a margin of 3 cm."""
         ep = self._episode
         step = self.settings.margin.margin_step_m
-        floor = self.planner_settings.margin + step
         for attempt in (margin, 0.5 * margin, 0.25 * margin):
-            if attempt < floor or attempt >= ep.margin_ceiling_m \
+            if attempt <= self.planner_settings.margin or attempt >= ep.margin_ceiling_m \
                     or any(abs(attempt - t) < step for t in tried):
                 continue
             tried.append(attempt)
