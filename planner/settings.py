@@ -131,10 +131,8 @@ class PlannerSettings:
     first accepted step nor from a straight-line guess (see :mod:`planner.scvx`)."""
     correction_tolerance: float = 1e-2
     """Stricter than ``cost_tolerance``: the subproblems the correction saves used to
-    shorten the path a little too. With 1e-2 the paths of 50 bay, kerb, lot and free
-    scenes are on average within 0.1 % of those without the correction (0.8 % at most);
-    2e-2 leaves them 0.1-0.4 % longer (1.9 % at most), 5e-2 0.1-0.7 % (3.7 %), each for
-    fewer iterations."""
+    shorten the path a little too, and a looser tolerance stops sooner with longer paths
+    (the bench's ``uncorrected`` reference suites show the difference)."""
     obstacle_form: ObstacleForm = "keepout"
     """``"keepout"`` (compound-trigger keep-out zones of any polygon) or
     ``"paper_trigger"`` (the paper's reverse-parking trigger, its scene only)."""
