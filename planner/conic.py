@@ -14,7 +14,8 @@ whole assembly is a few vectorised numpy operations and one COO to CSC conversio
 whatever the number of sections, nodes and path rows.
 
 Path rows that the trust region keeps from binding are left out (see
-:func:`binding_rows`): exact, and most rows near convergence, when the region is small.
+:func:`binding_rows`): the same optimal value, and most rows near convergence, when the
+region is small.
 
 The variables ``z``: scaled states, controls, durations; the virtual control split as
 ``nu = nu_plus - nu_minus`` (both nonnegative, so ``|nu|`` is linear); the virtual buffer

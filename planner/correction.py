@@ -47,6 +47,7 @@ def dynamics_correction(setup: SubproblemSetup, X: np.ndarray, U: np.ndarray,
     sub = setup.linearised(X, U, sigma, disc, stack_rows([], len(setup.point_a)), 0.0)
     program, columns = assemble(sub)
     A_eq, b_eq = program.equalities()
+    # z = [X, U, sigma] flattened: the program's first columns, in that order
     cols = np.concatenate([columns.X.ravel(), columns.U.ravel(), columns.sigma.ravel()])
     z = np.concatenate([sub.X_ref.ravel(), sub.U_ref.ravel(), sub.sigma_ref.ravel()])
     J = A_eq[:, cols]
@@ -64,17 +65,19 @@ def dynamics_correction(setup: SubproblemSetup, X: np.ndarray, U: np.ndarray,
     moved = z + answer.z
     if np.any(C @ moved < d - BOUND_SLACK):
         return None
-    sc, N = setup.scaling, setup.layout.nodes
-    n_x, n_u = setup.model.n_x, setup.model.n_u
-    return (moved[: N * n_x].reshape(N, n_x) * sc.Dx + sc.Cx,
-            moved[N * n_x: N * (n_x + n_u)].reshape(N, n_u) * sc.Du + sc.Cu,
-            moved[N * (n_x + n_u):] * sc.Ds)
+    point = np.zeros(program.variables)
+    point[cols] = moved
+    sc = setup.scaling
+    return (sc.unscale_x(point[columns.X]), sc.unscale_u(point[columns.U]),
+            point[columns.sigma] * sc.Ds)
 
 
 def bounds_as_rows(sub: ConvexSubproblem) -> tuple[sp.csr_matrix, np.ndarray]:
     """The box bounds and the rows between nodes of ``sub`` as ``C z >= d`` over
     ``z = [X, U, sigma]`` (scaled, each array flattened row by row)."""
-    N, n_x, n_u = sub.layout.nodes, sub.n_x, sub.n_u
+    N, n_x, n_u, S = sub.layout.nodes, sub.n_x, sub.n_u, sub.layout.sections
+    Xc = np.arange(N * n_x).reshape(N, n_x)  # the columns of z, as conic.assemble's
+    Uc = N * n_x + np.arange(N * n_u).reshape(N, n_u)
     lo = np.concatenate([sub.x_lo.ravel(), sub.u_lo.ravel(), sub.sigma_lo])
     hi = np.concatenate([sub.x_hi.ravel(), sub.u_hi.ravel(), sub.sigma_hi])
     low, high = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
@@ -87,9 +90,9 @@ def bounds_as_rows(sub: ConvexSubproblem) -> tuple[sp.csr_matrix, np.ndarray]:
         a, b = sub.layout.interval_start, sub.layout.interval_end
         m, r = (index.ravel() for index in np.indices(held.gx.shape))
         node = np.where(held.at_end[r], b[m], a[m])
-        terms = ((node * n_x + held.state[r], held.gx[m, r]),
-                 (N * n_x + a[m] * n_u + held.control[r], held.ga[m, r]),
-                 (N * n_x + b[m] * n_u + held.control[r], held.gb[m, r]))
+        terms = ((Xc[node, held.state[r]], held.gx[m, r]),
+                 (Uc[a[m], held.control[r]], held.ga[m, r]),
+                 (Uc[b[m], held.control[r]], held.gb[m, r]))
         for c, v in terms:
             rows.append(count + np.arange(len(m)))
             cols.append(c)
@@ -97,5 +100,5 @@ def bounds_as_rows(sub: ConvexSubproblem) -> tuple[sp.csr_matrix, np.ndarray]:
         d.append(held.e[m, r])
         count += len(m)
     C = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(count, N * (n_x + n_u) + sub.layout.sections))
+                      shape=(count, N * (n_x + n_u) + S))
     return C, np.concatenate(d)

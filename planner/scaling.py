@@ -23,3 +23,9 @@ class Scaling:
 
     def scale_u(self, U: np.ndarray) -> np.ndarray:
         return (U - self.Cu) / self.Du
+
+    def unscale_x(self, Xh: np.ndarray) -> np.ndarray:
+        return Xh * self.Dx + self.Cx
+
+    def unscale_u(self, Uh: np.ndarray) -> np.ndarray:
+        return Uh * self.Du + self.Cu

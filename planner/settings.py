@@ -98,9 +98,8 @@ class PlannerSettings:
     a global search that found no route within its expansions: the obstacles then leave
     no easy way, and straight lines ignore them (TPCAP Case 7 spent 1.5 s of its give-up
     on them). True tries them there too. Where a route was found but SCvx failed from
-    it, they can still help: with ``trust_norm="inf"`` bay seed 27 converges only from
-    one. Over 420 obstacle scenes with the default settings they never converged where
-    the routes had not (``benchmarks/linear_fallback.py``)."""
+    it, they are still tried. Over 420 obstacle scenes with the settings of f8da337 they
+    never converged where the routes had not (``benchmarks/linear_fallback.py``)."""
     search: SearchSettings = field(default_factory=SearchSettings)
     """The global search's lattice and costs. A searched route gets a section per gear
     run, up to MAX_SECTIONS."""
@@ -121,7 +120,8 @@ class PlannerSettings:
     duration, or ``"inf"`` (a box on every scaled entry)."""
     prune_rows: bool = True
     """Leave out of each subproblem the path rows and bounds that its trust region keeps
-    from binding (exact: the optimum is the same; fewer rows)."""
+    from binding: fewer rows, the same optimal value (where the optimum is not unique the
+    solver's point, and so the plan, can differ a little)."""
     correct_defects: bool = True
     """When the last step changed the smooth cost by at most ``correction_tolerance`` and
     the path is clear but its dynamics defects or re-simulated end are not yet within

@@ -97,10 +97,10 @@ def _qoco(program: ConeProgram, options: dict) -> tuple:
     dims = program.dims
     (A, b), (G, h) = program.equalities(), program.cone_rows()
     solver = qoco.QOCO()
-    cones = G.shape[0] > 0
+    has_cones = G.shape[0] > 0
     solver.setup(program.variables, G.shape[0], dims.zero, program.P, program.c,
                  A if dims.zero else None, b if dims.zero else None,
-                 G if cones else None, h if cones else None, dims.nonneg,
+                 G if has_cones else None, h if has_cones else None, dims.nonneg,
                  len(dims.soc), np.array(dims.soc, dtype=np.int32), verbose=0, **options)
     result = solver.solve()
     return (result.status, result.x, result.obj, result.iters,

@@ -319,7 +319,7 @@ class SubproblemSetup:
         sc, w = self.scaling, self.weights
         vc, bc = float(np.abs(point.nu).sum()), float(point.buf.sum())
         return SubproblemSolution(
-            X=point.Xh * sc.Dx + sc.Cx, U=point.Uh * sc.Du + sc.Cu, sigma=point.sh * sc.Ds,
+            X=sc.unscale_x(point.Xh), U=sc.unscale_u(point.Uh), sigma=point.sh * sc.Ds,
             cost=point.cost,
             smooth_cost=point.cost - w.virtual_control * vc - w.buffer * bc,
         )
