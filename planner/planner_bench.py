@@ -43,7 +43,7 @@ from park_env.scenario import Scenario
 from park_env.scenes import make_scene
 from park_env.vehicle import TPCAP_CAR
 from planner.planner import Planner
-from planner.settings import PlannerSettings
+from planner.settings import PlannerSettings, TrustRegion
 from planner.warm_start import reeds_shepp_length
 
 GOAL_TOLERANCE_M = 0.01
@@ -106,7 +106,7 @@ SUITES = (
     Suite("free_rs", "free", "obstacle-free queries, TPCAP car"),
     Suite("lot_rs", "lot", "a parking lot, start 8-30 m away at any heading, whole car"),
     # references on the first seeds of the same scenes: the cvxpy backend, other solvers,
-    # and the l-inf trust region
+    # the l-inf trust region, and one setting changed each
     *(Suite(f"{base}_{tag}", scene, f"reference: {base} with {what}", extra | changes,
             max_seeds=cap, reference_of=base)
       for base, scene, extra in (("reverse_linear", "paper_reverse", LINEAR),
@@ -119,7 +119,9 @@ SUITES = (
           ("allrows", "every row kept (no pruning)", {"prune_rows": False}, 50),
           ("uncorrected", "no correction onto the dynamics", {"correct_defects": False}, 50),
           ("fewer_nodes", "fewer nodes (10 a section, whole car 0.75 m apart)",
-           {"nodes_per_section": 10, "node_spacing_m": 0.75}, 50))),
+           {"nodes_per_section": 10, "node_spacing_m": 0.75}, 50),
+          ("no_backtrack", "every rejected step solved again (no backtracking)",
+           {"trust_region": TrustRegion(backtrack=0.0)}, 50))),
 )
 
 

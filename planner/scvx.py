@@ -16,6 +16,11 @@ steps mostly remove the guess's defects, and their small effect on the smooth co
 nothing about what is left to gain (stopping there left some plans several per cent
 longer).
 
+A rejected step is first tried at half its length (``TrustRegion.backtrack``): one
+evaluation of the merit instead of another solve, a line search inside the trust-region
+method (Nocedal & Yuan). It is accepted when the merit falls; the stopping test still
+reads the subproblem's own step and predictions.
+
 Every decision is made on iterations, merits and tolerances. Wall time is measured and
 reported, and decides nothing except the safety net (``time_budget_s``), whose firing
 the status says.
@@ -34,9 +39,9 @@ from planner.backend import SubproblemSolver
 from planner.constraints.rows import RowProvider, stack_rows
 from planner.correction import dynamics_correction
 from planner.discretisation import Discretisation, discretise
-from planner.settings import PlannerSettings
-from planner.subproblem import SubproblemError, SubproblemSetup
-from planner.trust_region import update_radius
+from planner.settings import PlannerSettings, TrustRegion
+from planner.subproblem import SubproblemError, SubproblemSetup, SubproblemSolution
+from planner.trust_region import Decision, update_radius
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +52,9 @@ class IterationRecord:
 
     Times (s): assembly_s builds the solver's data, solve_s is the solver call,
     discretise_s the FOH discretisation and dense end check, correction_s the correction
-    onto the dynamics (zero when not tried), wall_s the whole iteration.
+    onto the dynamics (zero when not tried), wall_s the whole iteration. ``backtracked``:
+    the subproblem's step was rejected and a shorter one (:func:`backtrack`) accepted;
+    merit, predicted, actual, ratio and step are then the shorter step's.
     """
 
     iteration: int
@@ -66,6 +73,7 @@ class IterationRecord:
     discretise_s: float
     wall_s: float
     correction_s: float = 0.0
+    backtracked: bool = False
 
 
 @dataclass(frozen=True)
@@ -160,10 +168,24 @@ def run_scvx(
                             + np.abs(sc.scale_u(sol.U) - sub.U_ref).sum(1)))
         decision = update_radius(ratio, radius, tr, step)
         smooth_gain = current.smooth - sol.smooth_cost  # predicted decrease of the smooth cost
+        taken = (predicted, actual, ratio, step)  # what the iteration log records
+        backtracked = False
+        if not decision.accepted and tr.backtrack > 0:
+            t0 = time.perf_counter()
+            partial = backtrack(setup, providers, current, (X, U, sigma), sol, tr, radius,
+                                step, predicted, scale)
+            discretise_s += time.perf_counter() - t0
+            if partial is not None:
+                backtracked = True
+                sol = replace(sol, X=partial.X, U=partial.U, sigma=partial.sigma)
+                candidate, decision = partial.evaluation, partial.decision
+                taken = (partial.predicted, partial.actual, partial.ratio, partial.step)
         verdict = None
         correction_s = 0.0
         if decision.accepted:
             X, U, sigma, current = sol.X, sol.U, sol.sigma, candidate
+            # judged on the subproblem's own step and predictions, also after a backtrack:
+            # they say how much the model sees left to gain within the radius
             t0 = time.perf_counter()
             verdict = stopping_test(setup, settings, current, X, U, sigma, step, predicted,
                                     scale, smooth_gain)
@@ -181,10 +203,10 @@ def run_scvx(
                     verdict = ("converged", "converged in {it} iterations (defects corrected "
                                "onto the dynamics)")
         records.append(IterationRecord(
-            it, candidate.merit, float(predicted), float(actual), float(ratio),
+            it, candidate.merit, *(float(v) for v in taken[:3]),
             float(candidate.defect.max()), float(candidate.violation.max()), float(radius),
-            step, decision.accepted, point.iterations, assembly_s, point.solve_s,
-            discretise_s, time.perf_counter() - t_iteration, correction_s,
+            float(taken[3]), decision.accepted, point.iterations, assembly_s, point.solve_s,
+            discretise_s, time.perf_counter() - t_iteration, correction_s, backtracked,
         ))
         log.debug("%s", _table_row(records[-1]))
         if verdict is not None:
@@ -196,6 +218,49 @@ def run_scvx(
                               "merit (a local minimum of the merit that is not a feasible path)")
             break
     return ScvxResult(X, U, sigma, status, reason, tuple(records))
+
+
+@dataclass(frozen=True)
+class BacktrackedStep:
+    """A rejected step cut short and accepted: the point, its evaluation, the predicted
+    and actual decrease of the merit, their ratio, the step's length (scaled l1 norm at
+    the node that moves most) and the trust-region decision."""
+
+    X: np.ndarray
+    U: np.ndarray
+    sigma: np.ndarray
+    evaluation: Evaluation
+    predicted: float
+    actual: float
+    ratio: float
+    step: float
+    decision: Decision
+
+
+def backtrack(setup: SubproblemSetup, providers: list[RowProvider], current: Evaluation,
+              reference: tuple[np.ndarray, np.ndarray, np.ndarray], sol: SubproblemSolution,
+              rule: TrustRegion, radius: float, step: float, predicted: float, scale: float
+              ) -> BacktrackedStep | None:
+    """The rejected step from ``reference`` to ``sol`` cut to ``rule.backtrack`` of its
+    length, if the merit falls there; else None (the subproblem is then solved again).
+
+    The convex model's decrease at a fraction ``a`` of its step is at least ``a`` times
+    the step's predicted decrease, so the ratio against ``a * predicted`` errs on the side
+    of shrinking. The radius is scheduled from the shorter step, as if it had been the
+    region.
+    """
+    a = rule.backtrack
+    X, U, sigma = reference
+    moved = (X + a * (sol.X - X), U + a * (sol.U - U), sigma + a * (sol.sigma - sigma))
+    judged = evaluate(setup, providers, *moved)
+    if not judged.merit < current.merit:  # also refuses NaN
+        return None
+    short_predicted, short_step = a * predicted, a * step
+    actual = current.merit - judged.merit
+    ratio = actual / short_predicted if short_predicted > 1e-9 * scale else 1.0
+    decision = update_radius(ratio, min(radius, short_step), rule, short_step)
+    return BacktrackedStep(*moved, judged, short_predicted, actual, ratio, short_step,
+                           decision)
 
 
 def corrected_onto_dynamics(setup: SubproblemSetup, settings: PlannerSettings,
@@ -279,8 +344,8 @@ TABLE_HEADER = (" it      merit  predicted     actual  ratio   defect violation 
 def _table_row(r: IterationRecord) -> str:
     return (f"{r.iteration:3d} {r.merit:10.4g} {r.predicted:10.3g} {r.actual:10.3g} "
             f"{r.ratio:6.3f} {r.defect:8.1e} {r.violation:9.1e} {r.trust_radius:7.3g} "
-            f"{r.step:7.3g} {'yes' if r.accepted else ' no'} {r.solver_iterations:4d} "
-            f"{r.solve_s * 1e3:9.2f}")
+            f"{r.step:7.3g} {'cut' if r.backtracked else 'yes' if r.accepted else ' no'} "
+            f"{r.solver_iterations:4d} {r.solve_s * 1e3:9.2f}")
 
 
 def safety_net_reason(settings: PlannerSettings) -> str:

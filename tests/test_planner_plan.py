@@ -255,8 +255,9 @@ def test_iteration_log(plans, linear_plan) -> None:
 
 
 def test_trust_radius_follows_the_schedule(linear_plan) -> None:
-    """Each logged radius is the previous one updated by the previous ratio and step;
-    from the straight-line guess it never grows above ``maximum_cold``."""
+    """Each logged radius is the previous one updated by the previous ratio and step (a
+    step cut short schedules from its own length); from the straight-line guess it never
+    grows above ``maximum_cold``."""
     from dataclasses import replace
 
     from planner.trust_region import update_radius
@@ -267,7 +268,8 @@ def test_trust_radius_follows_the_schedule(linear_plan) -> None:
     assert max(r.trust_radius for r in records) <= rule.maximum_cold
     rule = replace(rule, maximum=rule.maximum_cold)
     for prev, cur in zip(records, records[1:], strict=False):
-        decision = update_radius(prev.ratio, prev.trust_radius, rule, prev.step)
+        region = min(prev.trust_radius, prev.step) if prev.backtracked else prev.trust_radius
+        decision = update_radius(prev.ratio, region, rule, prev.step)
         assert decision.accepted == prev.accepted
         assert cur.trust_radius == pytest.approx(decision.radius)
 

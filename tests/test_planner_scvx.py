@@ -15,7 +15,7 @@ from planner.backend import SubproblemSolver
 from planner.constraints import KeepOutZones
 from planner.discretisation import Layout
 from planner.model import KinematicCar
-from planner.settings import PlannerSettings
+from planner.settings import PlannerSettings, TrustRegion
 from planner.subproblem import SubproblemError, SubproblemSetup
 from planner.warm_start import linear_guess, reeds_shepp_guesses
 
@@ -75,6 +75,32 @@ def test_trust_region_collapse() -> None:
     assert result.status == "local_minimum" and "trust region collapsed" in result.reason
     assert not any(r.accepted for r in result.iterations)
     assert result.iterations[-1].trust_radius == PlannerSettings().trust_region.minimum
+
+
+def test_a_rejected_step_is_cut_in_half_before_another_solve() -> None:
+    """From the straight line some full steps overshoot; at half their length they lower
+    the merit and are taken without solving again. With ``backtrack=0`` none is."""
+    result = run(init="linear")
+    assert result.status == "converged"
+    cut = [i for i, r in enumerate(result.iterations) if r.backtracked]
+    assert cut
+    for i in cut:
+        r = result.iterations[i]
+        assert r.accepted and r.actual > 0 and r.predicted > 0
+        assert r.ratio == pytest.approx(r.actual / r.predicted)
+        assert r.step <= r.trust_radius * (1 + 1e-6) / 2 + 1e-9  # half a step within the region
+        before = [p.merit for p in result.iterations[:i] if p.accepted]
+        if before:
+            assert r.merit < before[-1]
+    off = run(PlannerSettings(trust_region=TrustRegion(backtrack=0.0)), init="linear")
+    assert off.status == "converged"
+    assert not any(r.backtracked for r in off.iterations)
+
+
+def test_backtrack_must_be_a_fraction() -> None:
+    for bad in (1.0, -0.5, math.nan):
+        with pytest.raises(ValueError, match="backtrack"):
+            TrustRegion(backtrack=bad)
 
 
 def test_iteration_limit() -> None:
