@@ -120,8 +120,9 @@ SUITES = (
           ("uncorrected", "no correction onto the dynamics", {"correct_defects": False}, 50),
           ("fewer_nodes", "fewer nodes (10 a section, whole car 0.75 m apart)",
            {"nodes_per_section": 10, "node_spacing_m": 0.75}, 50),
-          ("no_backtrack", "every rejected step solved again (no backtracking)",
-           {"trust_region": TrustRegion(backtrack=0.0)}, 50))),
+          ("no_retry", "every rejected step solved again (no correction, no halving)",
+           {"trust_region": TrustRegion(second_order_correction=False, backtrack=0.0)},
+           50))),
 )
 
 

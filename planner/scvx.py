@@ -16,10 +16,12 @@ steps mostly remove the guess's defects, and their small effect on the smooth co
 nothing about what is left to gain (stopping there left some plans several per cent
 longer).
 
-A rejected step is first tried at half its length (``TrustRegion.backtrack``): one
-evaluation of the merit instead of another solve, a line search inside the trust-region
-method (Nocedal & Yuan). It is accepted when the merit falls; the stopping test still
-reads the subproblem's own step and predictions.
+A rejected step gets two cheap retries before the subproblem is solved again with a
+smaller radius (:func:`recover`): moved onto the dynamics linearised at its end (the
+same QP; Nocedal & Wright's second-order correction, the remedy for a step rejected
+only because the dynamics are curved, the Maratos effect), then cut to half its length
+(``TrustRegion.backtrack``). Each is a merit evaluation (and one small QP) in place of
+a solve. The stopping test still reads the subproblem's own step and predictions.
 
 Every decision is made on iterations, merits and tolerances. Wall time is measured and
 reported, and decides nothing except the safety net (``time_budget_s``), whose firing
@@ -52,9 +54,11 @@ class IterationRecord:
 
     Times (s): assembly_s builds the solver's data, solve_s is the solver call,
     discretise_s the FOH discretisation and dense end check, correction_s the correction
-    onto the dynamics (zero when not tried), wall_s the whole iteration. ``backtracked``:
-    the subproblem's step was rejected and a shorter one (:func:`backtrack`) accepted;
-    merit, predicted, actual, ratio and step are then the shorter step's.
+    onto the dynamics and the recovery of a rejected step (zero when neither was tried),
+    wall_s the whole iteration. ``recovery``:
+    "" for the subproblem's own step; "corrected" or "halved" when it was rejected and
+    :func:`recover` found an acceptable point near it (merit, predicted, actual, ratio
+    and step are then that point's).
     """
 
     iteration: int
@@ -73,7 +77,7 @@ class IterationRecord:
     discretise_s: float
     wall_s: float
     correction_s: float = 0.0
-    backtracked: bool = False
+    recovery: str = ""
 
 
 @dataclass(frozen=True)
@@ -169,22 +173,21 @@ def run_scvx(
         decision = update_radius(ratio, radius, tr, step)
         smooth_gain = current.smooth - sol.smooth_cost  # predicted decrease of the smooth cost
         taken = (predicted, actual, ratio, step)  # what the iteration log records
-        backtracked = False
-        if not decision.accepted and tr.backtrack > 0:
+        recovery, correction_s = "", 0.0
+        if not decision.accepted:
             t0 = time.perf_counter()
-            partial = backtrack(setup, providers, current, (X, U, sigma), sol, tr, radius,
-                                step, predicted, scale)
-            discretise_s += time.perf_counter() - t0
-            if partial is not None:
-                backtracked = True
-                sol = replace(sol, X=partial.X, U=partial.U, sigma=partial.sigma)
-                candidate, decision = partial.evaluation, partial.decision
-                taken = (partial.predicted, partial.actual, partial.ratio, partial.step)
+            found = recover(setup, providers, current, (X, U, sigma), sol, candidate, tr,
+                            radius, step, predicted, scale)
+            correction_s = time.perf_counter() - t0
+            if found is not None:
+                recovery = found.kind
+                sol = replace(sol, X=found.X, U=found.U, sigma=found.sigma)
+                candidate, decision = found.evaluation, found.decision
+                taken = (found.predicted, found.actual, found.ratio, found.step)
         verdict = None
-        correction_s = 0.0
         if decision.accepted:
             X, U, sigma, current = sol.X, sol.U, sol.sigma, candidate
-            # judged on the subproblem's own step and predictions, also after a backtrack:
+            # judged on the subproblem's own step and predictions, also after a recovery:
             # they say how much the model sees left to gain within the radius
             t0 = time.perf_counter()
             verdict = stopping_test(setup, settings, current, X, U, sigma, step, predicted,
@@ -197,7 +200,7 @@ def run_scvx(
                 t0 = time.perf_counter()
                 corrected = corrected_onto_dynamics(setup, settings, providers, X, U, sigma,
                                                     current.disc)
-                correction_s = time.perf_counter() - t0
+                correction_s += time.perf_counter() - t0
                 if corrected is not None:
                     X, U, sigma, current = corrected
                     verdict = ("converged", "converged in {it} iterations (defects corrected "
@@ -206,7 +209,7 @@ def run_scvx(
             it, candidate.merit, *(float(v) for v in taken[:3]),
             float(candidate.defect.max()), float(candidate.violation.max()), float(radius),
             float(taken[3]), decision.accepted, point.iterations, assembly_s, point.solve_s,
-            discretise_s, time.perf_counter() - t_iteration, correction_s, backtracked,
+            discretise_s, time.perf_counter() - t_iteration, correction_s, recovery,
         ))
         log.debug("%s", _table_row(records[-1]))
         if verdict is not None:
@@ -221,11 +224,13 @@ def run_scvx(
 
 
 @dataclass(frozen=True)
-class BacktrackedStep:
-    """A rejected step cut short and accepted: the point, its evaluation, the predicted
-    and actual decrease of the merit, their ratio, the step's length (scaled l1 norm at
-    the node that moves most) and the trust-region decision."""
+class Recovery:
+    """A point near a rejected step that passes the ratio test: how it was found
+    ("corrected" or "halved"), the point, its evaluation, the predicted and actual
+    decrease of the merit, their ratio, the step's length (scaled l1 norm at the node
+    that moves most) and the trust-region decision."""
 
+    kind: str
     X: np.ndarray
     U: np.ndarray
     sigma: np.ndarray
@@ -237,30 +242,53 @@ class BacktrackedStep:
     decision: Decision
 
 
-def backtrack(setup: SubproblemSetup, providers: list[RowProvider], current: Evaluation,
-              reference: tuple[np.ndarray, np.ndarray, np.ndarray], sol: SubproblemSolution,
-              rule: TrustRegion, radius: float, step: float, predicted: float, scale: float
-              ) -> BacktrackedStep | None:
-    """The rejected step from ``reference`` to ``sol`` cut to ``rule.backtrack`` of its
-    length, if the merit falls there; else None (the subproblem is then solved again).
+def recover(setup: SubproblemSetup, providers: list[RowProvider], current: Evaluation,
+            reference: tuple[np.ndarray, np.ndarray, np.ndarray], sol: SubproblemSolution,
+            candidate: Evaluation, rule: TrustRegion, radius: float, step: float,
+            predicted: float, scale: float) -> Recovery | None:
+    """An acceptable point near the rejected step from ``reference`` to ``sol``, or None
+    (the subproblem is then solved again with a smaller radius).
 
-    The convex model's decrease at a fraction ``a`` of its step is at least ``a`` times
-    the step's predicted decrease, so the ratio against ``a * predicted`` errs on the side
-    of shrinking. The radius is scheduled from the shorter step, as if it had been the
-    region.
+    First the step's end moved onto the dynamics linearised there
+    (:func:`~planner.correction.dynamics_correction`), judged against the step's own
+    predicted decrease: most rejected steps fail on the defects that the curvature of the
+    dynamics adds, not on their cost (``rule.second_order_correction``). Then the step
+    cut to ``rule.backtrack`` of its length: the convex model's decrease there is at least
+    that fraction of the predicted one, so the ratio against it errs on the side of
+    shrinking, and the radius is scheduled from the shorter step.
     """
-    a = rule.backtrack
-    X, U, sigma = reference
-    moved = (X + a * (sol.X - X), U + a * (sol.U - U), sigma + a * (sol.sigma - sigma))
+    if not math.isfinite(candidate.merit):
+        return None
+    if rule.second_order_correction:
+        moved = dynamics_correction(setup, sol.X, sol.U, sol.sigma, candidate.disc)
+        if moved is not None:
+            found = _judged("corrected", setup, providers, current, moved, predicted, step,
+                            radius, rule, scale)
+            if found is not None:
+                return found
+    if rule.backtrack > 0:
+        a = rule.backtrack
+        X, U, sigma = reference
+        moved = (X + a * (sol.X - X), U + a * (sol.U - U), sigma + a * (sol.sigma - sigma))
+        return _judged("halved", setup, providers, current, moved, a * predicted, a * step,
+                       min(radius, a * step), rule, scale)
+    return None
+
+
+def _judged(kind: str, setup: SubproblemSetup, providers: list[RowProvider],
+            current: Evaluation, moved: tuple[np.ndarray, np.ndarray, np.ndarray],
+            predicted: float, step: float, radius: float, rule: TrustRegion, scale: float
+            ) -> Recovery | None:
+    """``moved`` as a :class:`Recovery` if the ratio test accepts it, else None."""
     judged = evaluate(setup, providers, *moved)
     if not judged.merit < current.merit:  # also refuses NaN
         return None
-    short_predicted, short_step = a * predicted, a * step
     actual = current.merit - judged.merit
-    ratio = actual / short_predicted if short_predicted > 1e-9 * scale else 1.0
-    decision = update_radius(ratio, min(radius, short_step), rule, short_step)
-    return BacktrackedStep(*moved, judged, short_predicted, actual, ratio, short_step,
-                           decision)
+    ratio = actual / predicted if predicted > 1e-9 * scale else 1.0
+    decision = update_radius(ratio, radius, rule, step)
+    if not decision.accepted:
+        return None
+    return Recovery(kind, *moved, judged, predicted, actual, ratio, step, decision)
 
 
 def corrected_onto_dynamics(setup: SubproblemSetup, settings: PlannerSettings,
@@ -341,10 +369,14 @@ TABLE_HEADER = (" it      merit  predicted     actual  ratio   defect violation 
                 "    step  acc  ipm  solve ms")
 
 
+#: The iteration table's "acc" column for an accepted step, by its recovery.
+ACCEPTED = {"": "yes", "corrected": "cor", "halved": "cut"}
+
+
 def _table_row(r: IterationRecord) -> str:
     return (f"{r.iteration:3d} {r.merit:10.4g} {r.predicted:10.3g} {r.actual:10.3g} "
             f"{r.ratio:6.3f} {r.defect:8.1e} {r.violation:9.1e} {r.trust_radius:7.3g} "
-            f"{r.step:7.3g} {'cut' if r.backtracked else 'yes' if r.accepted else ' no'} "
+            f"{r.step:7.3g} {ACCEPTED[r.recovery] if r.accepted else ' no'} "
             f"{r.solver_iterations:4d} {r.solve_s * 1e3:9.2f}")
 
 

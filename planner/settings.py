@@ -55,12 +55,14 @@ class TrustRegion:
     grow_above: float = 0.9  #: ratio above which the radius grows (rho_2)
     shrink: float = 2.0  #: divisor applied to the radius when shrinking
     grow: float = 2.0  #: factor applied to the radius when growing
+    second_order_correction: bool = True
+    """A rejected step is first moved onto the dynamics linearised at its end (one small
+    QP and a merit evaluation, ~3 ms with the whole car, in place of a solve, ~10 ms) and
+    judged again against its own predicted decrease (:func:`planner.scvx.recover`)."""
     backtrack: float = 0.5
-    """A rejected step is tried once more at this fraction of its length (the point on the
-    segment from the reference to the subproblem's solution) before the subproblem is
-    solved again with a smaller radius: one evaluation of the merit (~2 ms with the whole
-    car) in place of a solve (~10 ms). Accepted if the merit falls there; the radius then
-    continues from that shorter step. 0 turns it off."""
+    """Then it is tried at this fraction of its length (the point on the segment from the
+    reference to the subproblem's solution), accepted if the merit falls there; the
+    radius continues from that shorter step. 0 turns it off."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.backtrack < 1.0:  # also refuses NaN

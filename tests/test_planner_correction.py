@@ -92,7 +92,7 @@ def test_the_correction_ends_plans_sooner_with_the_same_checks() -> None:
     assert corrected.collision_free and corrected.limits is not None and corrected.limits.ok
     assert corrected.goal_error_m <= 0.01
     assert any(r.correction_s > 0 for r in corrected.iterations)
-    assert all(r.correction_s == 0 for r in plain.iterations)
+    assert "defects corrected" not in plain.reason
     again = Planner().plan(scene)
     assert np.array_equal(again.X, corrected.X) and np.array_equal(again.U, corrected.U)
 
@@ -119,11 +119,13 @@ def test_no_correction_from_a_straight_line_nor_after_the_first_step(monkeypatch
     """Those steps mostly remove the guess's defects: their small smooth gain says
     nothing about what is left to gain."""
     calls = []
-    original = scvx.dynamics_correction
-    monkeypatch.setattr(scvx, "dynamics_correction",
+    original = scvx.corrected_onto_dynamics
+    monkeypatch.setattr(scvx, "corrected_onto_dynamics",
                         lambda *args: calls.append(1) or original(*args))
     straight = Planner().plan(make_scene("paper_reverse"), PlannerSettings(init="linear"))
     assert straight.converged and not calls
     routed = Planner().plan(make_scene("bay", 1))
-    assert calls and routed.iterations[0].correction_s == 0.0
+    first = routed.iterations[0]
+    assert first.accepted and not first.recovery  # neither a correction nor a recovery
+    assert calls and first.correction_s == 0.0
     assert "defects corrected" in routed.reason and len(routed.iterations) >= 2

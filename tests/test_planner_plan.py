@@ -256,7 +256,7 @@ def test_iteration_log(plans, linear_plan) -> None:
 
 def test_trust_radius_follows_the_schedule(linear_plan) -> None:
     """Each logged radius is the previous one updated by the previous ratio and step (a
-    step cut short schedules from its own length); from the straight-line guess it never
+    step cut to half schedules from its own length); from the straight-line guess it never
     grows above ``maximum_cold``."""
     from dataclasses import replace
 
@@ -268,7 +268,8 @@ def test_trust_radius_follows_the_schedule(linear_plan) -> None:
     assert max(r.trust_radius for r in records) <= rule.maximum_cold
     rule = replace(rule, maximum=rule.maximum_cold)
     for prev, cur in zip(records, records[1:], strict=False):
-        region = min(prev.trust_radius, prev.step) if prev.backtracked else prev.trust_radius
+        halved = prev.recovery == "halved"
+        region = min(prev.trust_radius, prev.step) if halved else prev.trust_radius
         decision = update_radius(prev.ratio, region, rule, prev.step)
         assert decision.accepted == prev.accepted
         assert cur.trust_radius == pytest.approx(decision.radius)

@@ -71,30 +71,55 @@ def test_trust_region_collapse() -> None:
             return dataclasses.replace(point, Xh=point.Xh + 0.05, cost=point.cost - 1.0), \
                 assembly_s
 
-    result = run(solver=Worse())
+    # without the retries of a rejected step: moved back onto the dynamics, this solver's
+    # offset point can be better than the reference
+    no_retries = TrustRegion(second_order_correction=False, backtrack=0.0)
+    result = run(PlannerSettings(trust_region=no_retries), solver=Worse())
     assert result.status == "local_minimum" and "trust region collapsed" in result.reason
     assert not any(r.accepted for r in result.iterations)
     assert result.iterations[-1].trust_radius == PlannerSettings().trust_region.minimum
 
 
-def test_a_rejected_step_is_cut_in_half_before_another_solve() -> None:
-    """From the straight line some full steps overshoot; at half their length they lower
-    the merit and are taken without solving again. With ``backtrack=0`` none is."""
-    result = run(init="linear")
-    assert result.status == "converged"
-    cut = [i for i, r in enumerate(result.iterations) if r.backtracked]
-    assert cut
-    for i in cut:
+def recovered(result, kind: str) -> list[int]:
+    return [i for i, r in enumerate(result.iterations) if r.recovery == kind]
+
+
+def check_recovered_steps(result, kind: str) -> None:
+    """Each recovered step was accepted, lowered the merit below the last accepted one,
+    and logs its own decrease and ratio."""
+    for i in recovered(result, kind):
         r = result.iterations[i]
         assert r.accepted and r.actual > 0 and r.predicted > 0
         assert r.ratio == pytest.approx(r.actual / r.predicted)
-        assert r.step <= r.trust_radius * (1 + 1e-6) / 2 + 1e-9  # half a step within the region
         before = [p.merit for p in result.iterations[:i] if p.accepted]
         if before:
             assert r.merit < before[-1]
-    off = run(PlannerSettings(trust_region=TrustRegion(backtrack=0.0)), init="linear")
+
+
+def test_a_rejected_step_is_corrected_onto_the_dynamics_before_another_solve() -> None:
+    """From the straight line some full steps overshoot on the dynamics' curvature; moved
+    back onto the dynamics they lower the merit and are taken without solving again."""
+    result = run(init="linear")
+    assert result.status == "converged"
+    assert recovered(result, "corrected")
+    check_recovered_steps(result, "corrected")
+
+
+def test_a_rejected_step_is_cut_in_half_without_the_correction() -> None:
+    """Without the correction, rejected steps are cut to half their length instead (the
+    half step lies within half the radius); with neither retry none is recovered."""
+    halving = TrustRegion(second_order_correction=False)
+    result = run(PlannerSettings(trust_region=halving), init="linear")
+    assert result.status == "converged"
+    assert recovered(result, "halved")
+    check_recovered_steps(result, "halved")
+    for i in recovered(result, "halved"):
+        r = result.iterations[i]
+        assert r.step <= r.trust_radius * (1 + 1e-6) / 2 + 1e-9
+    neither = TrustRegion(second_order_correction=False, backtrack=0.0)
+    off = run(PlannerSettings(trust_region=neither), init="linear")
     assert off.status == "converged"
-    assert not any(r.backtracked for r in off.iterations)
+    assert not any(r.recovery for r in off.iterations)
 
 
 def test_backtrack_must_be_a_fraction() -> None:
