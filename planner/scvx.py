@@ -249,17 +249,21 @@ def recover(setup: SubproblemSetup, providers: list[RowProvider], current: Evalu
     """An acceptable point near the rejected step from ``reference`` to ``sol``, or None
     (the subproblem is then solved again with a smaller radius).
 
-    First the step's end moved onto the dynamics linearised there
-    (:func:`~planner.correction.dynamics_correction`), judged against the step's own
-    predicted decrease: most rejected steps fail on the defects that the curvature of the
-    dynamics adds, not on their cost (``rule.second_order_correction``). Then the step
-    cut to ``rule.backtrack`` of its length: the convex model's decrease there is at least
-    that fraction of the predicted one, so the ratio against it errs on the side of
-    shrinking, and the radius is scheduled from the shorter step.
+    First, when the step would pass but for its defects, its end moved onto the dynamics
+    linearised there (:func:`~planner.correction.dynamics_correction`) and judged
+    against the step's own predicted decrease: most rejected steps fail on the defects
+    that the curvature of the dynamics adds, not on their cost
+    (``rule.second_order_correction``). Then the step cut to ``rule.backtrack`` of its
+    length: the convex model's decrease there is at least that fraction of the predicted
+    one, so the ratio against it errs on the side of shrinking, and the radius is
+    scheduled from the shorter step. A recovered step never grows the radius: the model
+    was wrong at the subproblem's own step.
     """
     if not math.isfinite(candidate.merit):
         return None
-    if rule.second_order_correction:
+    # only a step that its defects alone made worse can be saved by removing them
+    defect_penalty = setup.weights.virtual_control * float(candidate.defect.sum())
+    if rule.second_order_correction and candidate.merit - defect_penalty < current.merit:
         moved = dynamics_correction(setup, sol.X, sol.U, sol.sigma, candidate.disc)
         if moved is not None:
             found = _judged("corrected", setup, providers, current, moved, predicted, step,
@@ -288,6 +292,7 @@ def _judged(kind: str, setup: SubproblemSetup, providers: list[RowProvider],
     decision = update_radius(ratio, radius, rule, step)
     if not decision.accepted:
         return None
+    decision = replace(decision, radius=min(decision.radius, radius))
     return Recovery(kind, *moved, judged, predicted, actual, ratio, step, decision)
 
 

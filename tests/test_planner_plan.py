@@ -256,8 +256,8 @@ def test_iteration_log(plans, linear_plan) -> None:
 
 def test_trust_radius_follows_the_schedule(linear_plan) -> None:
     """Each logged radius is the previous one updated by the previous ratio and step (a
-    step cut to half schedules from its own length); from the straight-line guess it never
-    grows above ``maximum_cold``."""
+    step cut to half schedules from its own length, and no recovered step grows it);
+    from the straight-line guess it never grows above ``maximum_cold``."""
     from dataclasses import replace
 
     from planner.trust_region import update_radius
@@ -272,7 +272,9 @@ def test_trust_radius_follows_the_schedule(linear_plan) -> None:
         region = min(prev.trust_radius, prev.step) if halved else prev.trust_radius
         decision = update_radius(prev.ratio, region, rule, prev.step)
         assert decision.accepted == prev.accepted
-        assert cur.trust_radius == pytest.approx(decision.radius)
+        # a recovered step never grows the radius
+        expected = min(decision.radius, prev.trust_radius) if prev.recovery else decision.radius
+        assert cur.trust_radius == pytest.approx(expected)
 
 
 def test_obstacle_free_unbounded_query_matches_reeds_shepp(planner) -> None:
