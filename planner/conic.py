@@ -176,6 +176,47 @@ def binding_bound_rows(sub: ConvexSubproblem) -> np.ndarray:
     return (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9) | (not sub.prune)
 
 
+def equality_rows(sub: ConvexSubproblem, X: np.ndarray, U: np.ndarray, sig: np.ndarray,
+                  nu_p: np.ndarray | None = None, nu_m: np.ndarray | None = None) -> _Block:
+    """The equalities of ``sub`` (expression = 0) over the columns ``X`` (N, n_x), ``U``
+    (N, n_u), ``sig`` (S) and the virtual control's ``nu_p``, ``nu_m`` (M, n_x): the FOH
+    dynamics, start and goal poses, rests, joins. Without ``nu_p`` and ``nu_m`` the
+    dynamics hold exactly (the correction onto the dynamics)."""
+    layout = sub.layout
+    S, N, M = layout.sections, layout.nodes, layout.intervals
+    n_x, n_u = sub.n_x, sub.n_u
+    k0, k1 = layout.interval_start, layout.interval_end
+    eq = _Block()
+    # FOH dynamics: x_{k+1} - A x_k - Bm u_k - Bp u_{k+1} - S sigma - nu_plus + nu_minus - z
+    cols = [np.broadcast_to(X[k1][:, :, None], (M, n_x, 1)),
+            np.broadcast_to(X[k0][:, None, :], (M, n_x, n_x)),
+            np.broadcast_to(U[k0][:, None, :], (M, n_x, n_u)),
+            np.broadcast_to(U[k1][:, None, :], (M, n_x, n_u)),
+            np.broadcast_to(sig[layout.interval_section][:, None, None], (M, n_x, 1))]
+    vals = [np.ones((M, n_x, 1)), -sub.A, -sub.Bm, -sub.Bp, -sub.S[:, :, None]]
+    if nu_p is not None and nu_m is not None:
+        cols += [nu_p[:, :, None], nu_m[:, :, None]]
+        vals += [-np.ones((M, n_x, 1)), np.ones((M, n_x, 1))]
+    eq.add(np.concatenate(cols, axis=2).reshape(M * n_x, -1),
+           np.concatenate(vals, axis=2).reshape(M * n_x, -1), -sub.z.reshape(-1))
+    # start and goal poses, rest at both ends
+    eq.add(X[0, :3], 1.0, -sub.start)
+    eq.add(X[N - 1, :3], 1.0, -sub.goal)
+    for kind, index in sub.rest:
+        var = X if kind == "x" else U
+        eq.add(var[[0, N - 1], index])
+    for kind, index in sub.rest_at_start:
+        eq.add((X if kind == "x" else U)[[0], index])
+    # joins: states, and the continuous controls, equal across each join
+    if S > 1:
+        ends, starts = layout.section_end[:-1], layout.section_start[1:]
+        pairs = [np.stack([X[ends].ravel(), X[starts].ravel()], axis=1)]
+        for j in sub.join_controls:
+            pairs.append(np.stack([U[ends, j], U[starts, j]], axis=1))
+        eq.add(np.concatenate(pairs), np.array([1.0, -1.0]))
+    return eq
+
+
 def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     """The cone program of ``sub`` and where its variables sit (see the module docstring)."""
     layout = sub.layout
@@ -185,7 +226,7 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     w = sub.weights
     k0 = layout.interval_start
     k1 = layout.interval_end
-    sec_of_interval, sec_of_node = layout.interval_section, layout.node_section
+    sec_of_node = layout.node_section
 
     # ---- variables
     alloc = _Allocator()
@@ -207,33 +248,7 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
     c[t_jerk] = w.jerk
 
     # ---- equalities (expression = 0)
-    eq = _Block()
-    # FOH dynamics: x_{k+1} - A x_k - Bm u_k - Bp u_{k+1} - S sigma - nu_plus + nu_minus - z
-    cols = np.concatenate([
-        np.broadcast_to(X[k1][:, :, None], (M, n_x, 1)),
-        np.broadcast_to(X[k0][:, None, :], (M, n_x, n_x)),
-        np.broadcast_to(U[k0][:, None, :], (M, n_x, n_u)),
-        np.broadcast_to(U[k1][:, None, :], (M, n_x, n_u)),
-        np.broadcast_to(sig[sec_of_interval][:, None, None], (M, n_x, 1)),
-        nu_p[:, :, None], nu_m[:, :, None]], axis=2)
-    vals = np.concatenate([np.ones((M, n_x, 1)), -sub.A, -sub.Bm, -sub.Bp, -sub.S[:, :, None],
-                           -np.ones((M, n_x, 1)), np.ones((M, n_x, 1))], axis=2)
-    eq.add(cols.reshape(M * n_x, -1), vals.reshape(M * n_x, -1), -sub.z.reshape(-1))
-    # start and goal poses, rest at both ends
-    eq.add(X[0, :3], 1.0, -sub.start)
-    eq.add(X[N - 1, :3], 1.0, -sub.goal)
-    for kind, index in sub.rest:
-        var = X if kind == "x" else U
-        eq.add(var[[0, N - 1], index])
-    for kind, index in sub.rest_at_start:
-        eq.add((X if kind == "x" else U)[[0], index])
-    # joins: states, and the continuous controls, equal across each join
-    if S > 1:
-        ends, starts = layout.section_end[:-1], layout.section_start[1:]
-        pairs = [np.stack([X[ends].ravel(), X[starts].ravel()], axis=1)]
-        for j in sub.join_controls:
-            pairs.append(np.stack([U[ends, j], U[starts, j]], axis=1))
-        eq.add(np.concatenate(pairs), np.array([1.0, -1.0]))
+    eq = equality_rows(sub, X, U, sig, nu_p, nu_m)
 
     # ---- nonnegative rows (expression >= 0)
     nonneg = _Block()

@@ -8,7 +8,8 @@ at the point, keeps every equality of the subproblem (start and goal poses, rest
 joins) and stays within the box bounds and the rows that hold states within their
 bounds between nodes does the same in one quadratic program without cones: a
 Gauss-Newton step onto the dynamics, Nocedal & Wright's second-order correction (18.3).
-Its own defects are of the order of its square.
+Its own defects are of the order of its square. The SCvx loop also uses it on a
+rejected step, before solving again (:func:`planner.scvx.recover`).
 
 Only bounds within :data:`NEAR` of binding enter the QP; the corrected point is then
 checked against all of them, so the result is the same as with every bound in it or is
@@ -20,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from planner.conic import ConeDims, ConeProgram, assemble
+from planner.conic import ConeDims, ConeProgram, equality_rows
 from planner.constraints.rows import stack_rows
 from planner.discretisation import Discretisation
 from planner.solvers import solve_cone
@@ -45,12 +46,8 @@ def dynamics_correction(setup: SubproblemSetup, X: np.ndarray, U: np.ndarray,
     control, and keeps its bounds; ``disc`` is the point's discretisation. None when the
     QP has no usable answer or the answer breaks a bound."""
     sub = setup.linearised(X, U, sigma, disc, stack_rows([], len(setup.point_a)), 0.0)
-    program, columns = assemble(sub)
-    A_eq, b_eq = program.equalities()
-    # z = [X, U, sigma] flattened: the program's first columns, in that order
-    cols = np.concatenate([columns.X.ravel(), columns.U.ravel(), columns.sigma.ravel()])
     z = np.concatenate([sub.X_ref.ravel(), sub.U_ref.ravel(), sub.sigma_ref.ravel()])
-    J = A_eq[:, cols]
+    J, b_eq = exact_equalities(sub)  # J z = b_eq
     C, d = bounds_as_rows(sub)  # C z >= d
     slack = C @ z - d
     near = slack <= NEAR
@@ -65,19 +62,35 @@ def dynamics_correction(setup: SubproblemSetup, X: np.ndarray, U: np.ndarray,
     moved = z + answer.z
     if np.any(C @ moved < d - BOUND_SLACK):
         return None
-    point = np.zeros(program.variables)
-    point[cols] = moved
+    Xc, Uc, Sc = _columns(sub)
     sc = setup.scaling
-    return (sc.unscale_x(point[columns.X]), sc.unscale_u(point[columns.U]),
-            point[columns.sigma] * sc.Ds)
+    return sc.unscale_x(moved[Xc]), sc.unscale_u(moved[Uc]), moved[Sc] * sc.Ds
+
+
+def _columns(sub: ConvexSubproblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where X (N, n_x), U (N, n_u) and sigma (S) sit in ``z = [X, U, sigma]`` (each
+    array flattened row by row)."""
+    N, n_x, n_u = sub.layout.nodes, sub.n_x, sub.n_u
+    Xc = np.arange(N * n_x).reshape(N, n_x)
+    Uc = N * n_x + np.arange(N * n_u).reshape(N, n_u)
+    return Xc, Uc, N * (n_x + n_u) + np.arange(sub.layout.sections)
+
+
+def exact_equalities(sub: ConvexSubproblem) -> tuple[sp.csr_matrix, np.ndarray]:
+    """``(J, b)`` of the equalities of ``sub`` without virtual control, ``J z = b`` over
+    ``z = [X, U, sigma]`` (:func:`planner.conic.equality_rows`)."""
+    Xc, Uc, Sc = _columns(sub)
+    rows, cols, vals, b = equality_rows(sub, Xc, Uc, Sc).triplets(1.0, 0)
+    keep = vals != 0.0  # as conic.assemble drops exact zeros
+    J = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(len(b), Sc[-1] + 1))
+    return J, b
 
 
 def bounds_as_rows(sub: ConvexSubproblem) -> tuple[sp.csr_matrix, np.ndarray]:
     """The box bounds and the rows between nodes of ``sub`` as ``C z >= d`` over
     ``z = [X, U, sigma]`` (scaled, each array flattened row by row)."""
     N, n_x, n_u, S = sub.layout.nodes, sub.n_x, sub.n_u, sub.layout.sections
-    Xc = np.arange(N * n_x).reshape(N, n_x)  # the columns of z, as conic.assemble's
-    Uc = N * n_x + np.arange(N * n_u).reshape(N, n_u)
+    Xc, Uc, _ = _columns(sub)
     lo = np.concatenate([sub.x_lo.ravel(), sub.u_lo.ravel(), sub.sigma_lo])
     hi = np.concatenate([sub.x_hi.ravel(), sub.u_hi.ravel(), sub.sigma_hi])
     low, high = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
