@@ -66,6 +66,57 @@ class CollisionChecker:
         distance[self._collides(shapes)] = 0.0
         return distance
 
+    def path_collides(self, poses: np.ndarray, clearance: np.ndarray | None = None,
+                      max_halvings: int = 12) -> np.ndarray:
+        """Boolean per pose (N, 3) of a path: the pose touches, or the motion from it to the
+        next one does (interpolated linearly in x, y and heading).
+
+        Samples alone can miss a touch between them where the body closes on an obstacle
+        fast. Clearance falls by at most the distance a point of the body moves, and over
+        a step no point moves farther than ``|dxy| + |dheading| * reach`` (reach: the
+        body's farthest point from the pose), so a step whose two clearances sum to more
+        than that is clear all along. Any other step is halved, its midpoint checked, and
+        so on until every part is proven clear or a touch is found; a part still unproven
+        after ``max_halvings`` halvings (some microns long) counts as touching.
+        ``clearance``: the poses' :meth:`clearance`, when already computed.
+        """
+        poses = np.atleast_2d(np.asarray(poses, dtype=float))
+        clear = self.clearance(poses) if clearance is None else np.asarray(clearance)
+        hit = clear <= 0.0
+        if len(poses) < 2:
+            return hit
+        reach = self.reach()
+        owner = np.flatnonzero(~hit[:-1] & ~hit[1:])
+        a, b = poses[owner], poses[owner + 1]
+        ca, cb = clear[owner], clear[owner + 1]
+        for _ in range(max_halvings + 1):
+            step = b - a
+            step[:, 2] = np.angle(np.exp(1j * step[:, 2]))  # the short way round
+            moved = np.hypot(step[:, 0], step[:, 1]) + np.abs(step[:, 2]) * reach
+            open_ = ca + cb <= moved
+            owner, a, b, ca, cb, step = (x[open_] for x in (owner, a, b, ca, cb, step))
+            if not len(owner):
+                return hit
+            mid = a + 0.5 * step
+            cm = self.clearance(mid)
+            touched = cm <= 0.0
+            hit[owner[touched]] = True
+            keep = ~touched & ~hit[owner]  # a step of a pose already hit needs no more
+            owner, a, b, ca, cb, mid, cm = (x[keep] for x in (owner, a, b, ca, cb, mid, cm))
+            owner = np.concatenate([owner, owner])
+            a, b = np.concatenate([a, mid]), np.concatenate([mid, b])
+            ca, cb = np.concatenate([ca, cm]), np.concatenate([cm, cb])
+        hit[owner] = True  # unproven after max_halvings: counted as touching
+        return hit
+
+    def reach(self) -> float:
+        """The farthest point of the checked geometry from the pose's reference point
+        (m): 0 for the point model."""
+        if self.scenario.collision_model == "point":
+            return 0.0
+        corners = footprint_corners(self.scenario.vehicle, np.zeros((1, 3)))
+        return float(np.max(np.hypot(corners[..., 0], corners[..., 1])))
+
 
 
 def convex_parts(polygon: np.ndarray | list) -> list[np.ndarray]:

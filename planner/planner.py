@@ -331,8 +331,9 @@ class Planner:
         traj = resimulate(model, layout, _start_state(model, scenario, result.X), result.U,
                           result.sigma, scenario, settings.dense_step_m)
         poses = traj.poses
-        collides = checker.collides(poses)
-        clearance = float(np.min(checker.clearance(poses)))
+        sampled = checker.clearance(poses)
+        collides = checker.path_collides(poses, sampled)  # between the samples too
+        clearance = float(np.min(sampled))
         end = poses[-1]
         goal_error = float(np.hypot(end[0] - scenario.goal[0], end[1] - scenario.goal[1]))
         heading_error = float(abs(wrap_angle(end[2] - scenario.goal[2])))

@@ -13,9 +13,9 @@ Each case, in one run:
   process, so nothing is warm (imports, caches). Reported: the plan's
   ``planning_time_s`` (the planning call) and ``process_s`` (the wall time of the whole
   process: interpreter start, imports, loading, planning, writing), its status, path
-  length and cusps; **verified**: converged, every sample of its dense trajectory clear
-  by :class:`park_env.geometry.CollisionChecker` (checked here, not taken from the
-  plan), and within 1 cm of the goal; and the **rate limits**
+  length and cusps; **verified**: converged, its dense trajectory clear by
+  :meth:`park_env.geometry.CollisionChecker.path_collides` (between its samples too;
+  checked here, not taken from the plan), and within 1 cm of the goal; and the **rate limits**
   (:func:`planner.limits.check_limits` on the dense trajectory against the vehicle's
   speed, acceleration, steering and steering-rate limits) of every plan;
 * **OMPL RRT-Connect** (first solution, simplified) and **BIT*** (2 s of CPU time) from
@@ -200,7 +200,7 @@ def assess_plan(plan: dict, process: dict, scenario: Scenario) -> dict:
     }
     if traj is not None and len(traj.t):
         poses = traj.poses
-        row["collision_free"] = not bool(CollisionChecker(scenario).collides(poses).any())
+        row["collision_free"] = not bool(CollisionChecker(scenario).path_collides(poses).any())
         row["goal_error_m"] = float(math.hypot(poses[-1, 0] - scenario.goal[0],
                                                poses[-1, 1] - scenario.goal[1]))
         limits = check_limits(traj.t, traj.v, traj.steer, scenario.vehicle)
@@ -413,8 +413,9 @@ def markdown(rows: list[dict], summary: dict, meta: dict) -> str:
         f"cases both verified, {vs['ours_within_tie']}/{vs['both_verified']} counting ties "
         f"(at most {LENGTH_TIE_M * 100:.0f} cm longer); median length ours / BIT* "
         f"{_num(vs['median_length_ratio'], 3)}.\n\n"
-        f"Verified: converged (peers: an exact solution), every dense sample clear by "
-        f"CollisionChecker, within {GOAL_TOLERANCE_M * 100:.0f} cm of the goal. plan s = "
+        f"Verified: converged (peers: an exact solution), the dense path clear by "
+        f"CollisionChecker.path_collides (between its samples too), within "
+        f"{GOAL_TOLERANCE_M * 100:.0f} cm of the goal. plan s = "
         f"the plan's planning_time_s; process s = the wall time of `python -m planner plan` "
         f"(interpreter start and imports included). Peer times are the whole call (setup, "
         f"search, simplification, verification). OMPL {meta['ompl']}, seed "

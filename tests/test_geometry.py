@@ -133,6 +133,23 @@ def test_collides_along_a_trajectory(model: str) -> None:
     assert not checker.collides(beside).any()
 
 
+@pytest.mark.parametrize("model", ["footprint", "point"])
+def test_path_collides_between_samples(model: str) -> None:
+    """Two clear poses either side of a 1 cm wall: the samples miss it, the path does
+    not; a path beside the wall, and one turning on the spot near it, are clear."""
+    thin = Scenario(start=(-5.0, 0.0, 0.0), goal=(5.0, 0.0, 0.0), vehicle=PAPER_CAR,
+                    obstacles=(box(0.0, -1.0, 0.01, 1.0),), collision_model=model)
+    checker = CollisionChecker(thin)
+    across = np.array([[-1.3, 0.0, 0.0], [0.25, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    assert not checker.collides(across).any()
+    assert checker.path_collides(across).tolist() == [True, False, False]
+    beside = across + np.array([0.0, 2.0, 0.0])
+    assert not checker.path_collides(beside).any()
+    turning = np.column_stack([np.full(5, -2.0), np.zeros(5), np.linspace(0, math.pi, 5)])
+    assert not checker.path_collides(turning).any()
+    assert checker.path_collides(across[:1]).tolist() == [False]
+
+
 def test_concave_obstacle_notch_is_free() -> None:
     """A U-shaped (concave) obstacle: its notch is free space, its arms are not."""
     u_shape = [(0, 0), (6, 0), (6, 4), (4, 4), (4, 1), (2, 1), (2, 4), (0, 4)]

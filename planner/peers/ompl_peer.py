@@ -124,8 +124,8 @@ class PeerResult:
         cusps: gear changes along the dense path.
         poses: the dense path (n, 3): x, y (m, rear-axle centre), heading (rad), at most
             ``dense_step_m`` of path apart; empty when nothing was found.
-        verified: every dense pose is clear by :class:`CollisionChecker` and the path ends
-            at the goal.
+        verified: the dense path is clear by :meth:`CollisionChecker.path_collides`
+            (between its poses too) and ends at the goal.
     """
 
     planner: str
@@ -338,7 +338,7 @@ def plan_with_ompl(scenario: Scenario, settings: PeerSettings = RRT_CONNECT) -> 
             path = setup.getSolutionPath()
             length = float(path.length())
             poses = _dense(space, list(path.getStates()), settings.dense_step_m)
-    verified = bool(found and len(poses) and not checker.collides(poses).any()
+    verified = bool(found and len(poses) and not checker.path_collides(poses).any()
                     and _reaches(poses, scenario.goal))
     return PeerResult(
         planner=settings.planner, found=found, status=str(status),
