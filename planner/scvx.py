@@ -17,9 +17,9 @@ nothing about what is left to gain (stopping there left some plans several per c
 longer).
 
 A rejected step gets two cheap retries before the subproblem is solved again with a
-smaller radius (:func:`recover`): moved onto the dynamics linearised at its end (the
-same QP; Nocedal & Wright's second-order correction, the remedy for a step rejected
-only because the dynamics are curved, the Maratos effect), then cut to half its length
+smaller radius (:func:`recover`): when only its defects made it worse, moved onto the
+dynamics linearised at its end (the same QP; Nocedal & Wright's second-order
+correction, the remedy for the Maratos effect), then cut to half its length
 (``TrustRegion.backtrack``). Each is a merit evaluation (and one small QP) in place of
 a solve. The stopping test still reads the subproblem's own step and predictions.
 
@@ -34,6 +34,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 
@@ -47,6 +48,10 @@ from planner.trust_region import Decision, update_radius
 
 log = logging.getLogger(__name__)
 
+#: How an accepted step was found: "" the subproblem's own, "corrected" moved onto the
+#: dynamics after a rejection, "shortened" cut to ``TrustRegion.backtrack`` of its length.
+RecoveryKind = Literal["", "corrected", "shortened"]
+
 
 @dataclass(frozen=True)
 class IterationRecord:
@@ -56,9 +61,9 @@ class IterationRecord:
     discretise_s the FOH discretisation and dense end check, correction_s the correction
     onto the dynamics and the recovery of a rejected step (zero when neither was tried),
     wall_s the whole iteration. ``recovery``:
-    "" for the subproblem's own step; "corrected" or "halved" when it was rejected and
-    :func:`recover` found an acceptable point near it (merit, predicted, actual, ratio
-    and step are then that point's).
+    :data:`RecoveryKind`: "" for the subproblem's own step, else how :func:`recover`
+    found an acceptable point near a rejected one (merit, predicted, actual, ratio and
+    step are then that point's).
     """
 
     iteration: int
@@ -77,7 +82,7 @@ class IterationRecord:
     discretise_s: float
     wall_s: float
     correction_s: float = 0.0
-    recovery: str = ""
+    recovery: RecoveryKind = ""
 
 
 @dataclass(frozen=True)
@@ -226,11 +231,11 @@ def run_scvx(
 @dataclass(frozen=True)
 class Recovery:
     """A point near a rejected step that passes the ratio test: how it was found
-    ("corrected" or "halved"), the point, its evaluation, the predicted and actual
+    (:data:`RecoveryKind`), the point, its evaluation, the predicted and actual
     decrease of the merit, their ratio, the step's length (scaled l1 norm at the node
     that moves most) and the trust-region decision."""
 
-    kind: str
+    kind: RecoveryKind
     X: np.ndarray
     U: np.ndarray
     sigma: np.ndarray
@@ -274,12 +279,12 @@ def recover(setup: SubproblemSetup, providers: list[RowProvider], current: Evalu
         a = rule.backtrack
         X, U, sigma = reference
         moved = (X + a * (sol.X - X), U + a * (sol.U - U), sigma + a * (sol.sigma - sigma))
-        return _judged("halved", setup, providers, current, moved, a * predicted, a * step,
+        return _judged("shortened", setup, providers, current, moved, a * predicted, a * step,
                        min(radius, a * step), rule, scale)
     return None
 
 
-def _judged(kind: str, setup: SubproblemSetup, providers: list[RowProvider],
+def _judged(kind: RecoveryKind, setup: SubproblemSetup, providers: list[RowProvider],
             current: Evaluation, moved: tuple[np.ndarray, np.ndarray, np.ndarray],
             predicted: float, step: float, radius: float, rule: TrustRegion, scale: float
             ) -> Recovery | None:
@@ -375,7 +380,7 @@ TABLE_HEADER = (" it      merit  predicted     actual  ratio   defect violation 
 
 
 #: The iteration table's "acc" column for an accepted step, by its recovery.
-ACCEPTED = {"": "yes", "corrected": "cor", "halved": "cut"}
+ACCEPTED: dict[str, str] = {"": "yes", "corrected": "cor", "shortened": "cut"}
 
 
 def _table_row(r: IterationRecord) -> str:

@@ -268,8 +268,8 @@ def test_trust_radius_follows_the_schedule(linear_plan) -> None:
     assert max(r.trust_radius for r in records) <= rule.maximum_cold
     rule = replace(rule, maximum=rule.maximum_cold)
     for prev, cur in zip(records, records[1:], strict=False):
-        halved = prev.recovery == "halved"
-        region = min(prev.trust_radius, prev.step) if halved else prev.trust_radius
+        shortened = prev.recovery == "shortened"
+        region = min(prev.trust_radius, prev.step) if shortened else prev.trust_radius
         decision = update_radius(prev.ratio, region, rule, prev.step)
         assert decision.accepted == prev.accepted
         # a recovered step never grows the radius

@@ -111,9 +111,9 @@ def test_a_rejected_step_is_cut_in_half_without_the_correction() -> None:
     halving = TrustRegion(second_order_correction=False)
     result = run(PlannerSettings(trust_region=halving), init="linear")
     assert result.status == "converged"
-    assert recovered(result, "halved")
-    check_recovered_steps(result, "halved")
-    for i in recovered(result, "halved"):
+    assert recovered(result, "shortened")
+    check_recovered_steps(result, "shortened")
+    for i in recovered(result, "shortened"):
         r = result.iterations[i]
         assert r.step <= r.trust_radius * (1 + 1e-6) / 2 + 1e-9
     neither = TrustRegion(second_order_correction=False, backtrack=0.0)
