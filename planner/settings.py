@@ -57,7 +57,7 @@ class TrustRegion:
     grow: float = 2.0  #: factor applied to the radius when growing
     second_order_correction: bool = True
     """A rejected step is first moved onto the dynamics linearised at its end (one small
-    QP and a merit evaluation, ~3 ms with the whole car, in place of a solve, ~10 ms) and
+    QP and a merit evaluation, 3-5 ms with the whole car, in place of a solve, 10-15 ms) and
     judged again against its own predicted decrease (:func:`planner.scvx.recover`)."""
     backtrack: float = 0.5
     """Then it is tried at this fraction of its length (the point on the segment from the
