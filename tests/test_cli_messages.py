@@ -384,3 +384,9 @@ def test_training_commands_map_every_flag_to_its_setting(monkeypatch) -> None:
     (bc,) = seen["bc"]
     assert (bc.epochs, bc.episodes, bc.algo, bc.weight_decay, bc.val_fraction, bc.seed,
             bc.net_arch, bc.batch_size) == (2, 3, "tqc", 0.1, 0.2, 4, (8,), 256)
+    assert not bc.gear_head
+    seen.clear()
+    assert train_bc.main(["--dataset", "d", "--out", "o", "--gear-head", "--gear-weight",
+                          "0.3"]) == 2
+    (bc,) = seen["bc"]
+    assert bc.gear_head and bc.gear_weight == 0.3

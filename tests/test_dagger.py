@@ -227,3 +227,14 @@ def test_lidar_range_sets_the_range_of_the_env_family() -> None:
     assert lidar_observation("parking-v0", "lidar", 32, None) == Observation("lidar")
     with pytest.raises(ValueError, match="highway_range_m"):
         lidar_observation("parking-v0", "lidar", 32, -1.0)
+
+
+def test_gear_head_flag_reaches_the_fit(tmp_path) -> None:
+    from agents.learning.dagger import build_parser, settings_from_args
+
+    args = build_parser().parse_args(["--env", ENV, "--out", str(tmp_path), "--gear-head",
+                                      "--gear-weight", "0.5"])
+    fit = settings_from_args(args).fit
+    assert fit.gear_head and fit.gear_weight == 0.5
+    assert not settings_from_args(build_parser().parse_args(
+        ["--env", ENV, "--out", str(tmp_path)])).fit.gear_head

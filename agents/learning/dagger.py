@@ -88,7 +88,7 @@ from agents.common.provenance import git_commit, machine_info, package_versions,
 from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, LabelSettings
 from agents.expert.policy import ExpertSettings
 from agents.expert.tracking import TrackerSettings
-from agents.learning.flags import TRAINING_FLAGS
+from agents.learning.flags import GEAR_HEAD_HELP, IMITATION_FLAGS, TRAINING_FLAGS
 from agents.learning.train_bc import FitSettings, fit_policy, load_transitions
 from agents.policies.sb3 import ALGOS, PolicyLoadError
 from park_env.checks import check_count, check_optional_count
@@ -711,6 +711,7 @@ def format_results(result: DaggerResult) -> str:
 #: (``--fit-seed`` is its own option: ``--seed`` seeds the rollouts).
 FIT_FLAGS = (
     *TRAINING_FLAGS,
+    *IMITATION_FLAGS,
     cli.FieldFlag("--epochs", "epochs", int, "passes over the aggregated labels per round"),
     cli.FieldFlag("--gradient-steps", "gradient_steps", int,
                   "minibatches per round's fit instead of --epochs (rounded up to whole "
@@ -758,6 +759,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-ego-goal", action="store_true",
                    help="feed the network the observation only (without it: also the goal "
                         "and velocity in the car's frame, computed in the network)")
+    p.add_argument("--gear-head", action="store_true", help=GEAR_HEAD_HELP)
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
                    help="episodes each round's policy is evaluated on (0: none)")
     p.add_argument("--eval-seed", type=int, default=d.eval_seed,
@@ -793,6 +795,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         expert=cli.json_object(args.expert, "expert"),
         label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg)),
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
+                        gear_head=args.gear_head,
                         **cli.field_values(args, FIT_FLAGS, FitSettings)),
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, workers=args.workers,
         progress=not args.quiet)

@@ -1,5 +1,5 @@
-"""The command-line options ``agents.train_rl`` and ``agents.train_bc`` share: the same
-settings fields, spelt and explained the same way in both commands."""
+"""The command-line options ``agents.train_rl``, ``agents.train_bc`` and ``agents.dagger``
+share: the same settings fields, spelt and explained the same way in each command."""
 
 from __future__ import annotations
 
@@ -13,3 +13,11 @@ TRAINING_FLAGS = (
     FieldFlag("--threads", "threads", int, "torch CPU threads (None: torch's default)"),
     FieldFlag("--device", "device", str, "torch device"),
 )
+
+#: Options of the imitation commands (``train_bc``, ``dagger``): fields of ``FitSettings``.
+IMITATION_FLAGS = (
+    FieldFlag("--gear-weight", "gear_weight", float,
+              "weight of the gear classifier's cross-entropy (with --gear-head)"),
+)
+GEAR_HEAD_HELP = ("fit a two-mode actor: the gear (forward or reverse) classified and the "
+                  "action regressed for that gear (agents.policies.gear)")

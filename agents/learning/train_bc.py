@@ -58,7 +58,7 @@ from agents.common.envs import EnvIdError
 from agents.common.extras import MissingExtraError, require
 from agents.common.observations import OBSERVATIONS, Observation
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
-from agents.learning.flags import TRAINING_FLAGS
+from agents.learning.flags import GEAR_HEAD_HELP, IMITATION_FLAGS, TRAINING_FLAGS
 from agents.policies.sb3 import (
     ALGOS,
     PolicyLoadError,
@@ -109,6 +109,10 @@ class FitSettings:
         ego_goal: also give the network the goal and the car's velocity in the car's frame
             (:class:`agents.policies.standardise.EgoGoalExtractor`; needs ``standardise``
             and the goal-conditioned keys).
+        gear_head: fit a two-mode actor (:class:`agents.policies.gear.GearActor`): the
+            gear classified, the action regressed for that gear (SAC, Dict observations).
+        gear_weight: weight of the gear classifier's cross-entropy beside the action's
+            mean squared error.
         seed: seed of torch, NumPy (shuffling) and the model.
         device: torch device.
         threads: torch CPU threads (``None``: torch's default).
@@ -123,6 +127,8 @@ class FitSettings:
     weight_decay: float = 0.0
     standardise: bool = True
     ego_goal: bool = False
+    gear_head: bool = False
+    gear_weight: float = 0.1
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
@@ -140,10 +146,12 @@ class FitSettings:
             raise ValueError("ego_goal needs standardise")
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
+        if self.gear_head and (self.algo != "sac" or not self.standardise):
+            raise ValueError("gear_head needs algo 'sac' and standardise")
         check_count(self, ("epochs", "batch_size"))
         check_optional_count(self, ("gradient_steps", "threads"))
         check_positive(self, ("learning_rate",))
-        check_non_negative(self, ("weight_decay",))
+        check_non_negative(self, ("weight_decay", "gear_weight"))
 
 
 @dataclass(frozen=True)
@@ -347,7 +355,9 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
                settings: FitSettings, loss_csv: Path | None = None, progress: bool = True,
                desc: str = "BC", scales: Sequence[float] | None = None) -> FitResult:
     """Fit a fresh SB3 actor's deterministic action ``tanh(mu(obs))`` to ``train_act`` (env
-    actions, scaled to [-1, 1] by the policy) by mean squared error with Adam.
+    actions, scaled to [-1, 1] by the policy) by mean squared error with Adam (with
+    ``settings.gear_head``: a :class:`~agents.policies.gear.GearActor`, see
+    :func:`agents.policies.gear.label_gears`).
 
     ``train_obs`` / ``val_obs`` are dicts of (N, ...) arrays as :func:`load_transitions`
     returns them (key ``"obs"`` for a Box space); the validation loss is NaN without
@@ -389,8 +399,17 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
                          "features_extractor_kwargs": stats}
     elif settings.ego_goal:
         raise ValueError("ego_goal needs a Dict observation with the goal-conditioned keys")
+    policy_class = None
+    if settings.gear_head:
+        if not (isinstance(observation_space, spaces.Dict)
+                and "observation" in observation_space.spaces):
+            raise ValueError("gear_head needs a goal dict observation (its 'observation' key)")
+        from agents.policies.gear import GearSACPolicy  # torch
+
+        policy_class = GearSACPolicy
     model = make_offline_model(observation_space, action_space, settings.algo,
-                               settings.net_arch, settings.seed, settings.device, extractor)
+                               settings.net_arch, settings.seed, settings.device, extractor,
+                               policy_class=policy_class)
     t_obs_train: Any = train_obs
     t_obs_val: Any = val_obs
     if not isinstance(observation_space, spaces.Dict):
@@ -398,23 +417,38 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
     policy, actor = model.policy, model.actor
     device = model.device
 
-    def tensors(obs: Any, act: np.ndarray) -> tuple[Any, torch.Tensor]:
+    def tensors(obs: Any, act: np.ndarray) -> tuple[Any, torch.Tensor, torch.Tensor | None]:
         if isinstance(obs, dict):
             t_obs = {k: torch.as_tensor(v, device=device) for k, v in obs.items()}
         else:
             t_obs = torch.as_tensor(obs, device=device)
         target = np.clip(policy.scale_action(act), -1.0, 1.0).astype(np.float32)
-        return t_obs, torch.as_tensor(target, device=device)
+        reverse = None
+        if settings.gear_head:
+            from agents.policies.gear import label_gears  # torch
+            from agents.policies.standardise import DEFAULT_SCALES  # torch
 
-    t_train_obs, t_train_act = tensors(t_obs_train, train_act)
+            reverse = torch.as_tensor(label_gears(obs["observation"], act,
+                                                  scales or DEFAULT_SCALES), device=device)
+        return t_obs, torch.as_tensor(target, device=device), reverse
+
+    t_train_obs, t_train_act, t_train_rev = tensors(t_obs_train, train_act)
     has_val = len(val_act) > 0
-    t_val_obs, t_val_act = tensors(t_obs_val, val_act) if has_val else (None, None)
+    t_val_obs, t_val_act, t_val_rev = (tensors(t_obs_val, val_act) if has_val
+                                       else (None, None, None))
 
     def take(obs: Any, idx: torch.Tensor) -> Any:
         return {k: v[idx] for k, v in obs.items()} if isinstance(obs, dict) else obs[idx]
 
-    def mse(obs: Any, target: torch.Tensor) -> torch.Tensor:
-        return torch.mean((actor(obs, deterministic=True) - target) ** 2)
+    def loss_of(obs: Any, target: torch.Tensor, reverse: torch.Tensor | None) -> torch.Tensor:
+        """Mean squared error of the action; with the gear head, of the label's gear's
+        head, plus the weighted cross-entropy of the gear."""
+        if reverse is None:
+            return torch.mean((actor(obs, deterministic=True) - target) ** 2)
+        forward, backward, logit, _ = actor.heads(obs)
+        chosen = torch.tanh(torch.where(reverse.unsqueeze(-1), backward, forward))
+        gear = torch.nn.functional.binary_cross_entropy_with_logits(logit, reverse.float())
+        return torch.mean((chosen - target) ** 2) + settings.gear_weight * gear
 
     if loss_csv is not None:
         with loss_csv.open("w", newline="") as f:
@@ -433,7 +467,8 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         total = 0.0
         for start in range(0, n, settings.batch_size):
             idx = order[start:start + settings.batch_size]
-            loss = mse(take(t_train_obs, idx), t_train_act[idx])
+            loss = loss_of(take(t_train_obs, idx), t_train_act[idx],
+                           None if t_train_rev is None else t_train_rev[idx])
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -443,7 +478,7 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         val = math.nan
         if has_val:
             with torch.no_grad():
-                val = float(mse(t_val_obs, t_val_act))
+                val = float(loss_of(t_val_obs, t_val_act, t_val_rev))
         val_losses.append(val)
         if loss_csv is not None:
             with loss_csv.open("a", newline="") as f:
@@ -550,6 +585,7 @@ def train_bc(settings: BCSettings, command: str | None = None) -> BCResult:
 #: Options that set a field of :class:`BCSettings`.
 BC_FLAGS = (
     *TRAINING_FLAGS,
+    *IMITATION_FLAGS,
     FieldFlag("--seed", "seed", int, "seed of torch, NumPy (shuffling) and the model"),
     FieldFlag("--epochs", "epochs", int, "passes over the training transitions"),
     FieldFlag("--episodes", "episodes", int,
@@ -580,6 +616,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ego-goal", action="store_true",
                    help="also feed the goal and velocity in the car's frame (computed in "
                         "the network from the goal keys)")
+    p.add_argument("--gear-head", action="store_true", help=GEAR_HEAD_HELP)
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     cli.add_logging_flags(p, "INFO")
     return p
@@ -593,7 +630,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             dataset_id=args.dataset, out=args.out, env_id=args.env,
             config=cli.json_object(args.config, "config"),
             standardise=not args.no_standardise, ego_goal=args.ego_goal,
-            progress=not args.quiet, overwrite=args.overwrite,
+            gear_head=args.gear_head, progress=not args.quiet, overwrite=args.overwrite,
             **cli.field_values(args, BC_FLAGS, BCSettings),
         )
     except ValueError as error:

@@ -53,6 +53,7 @@ POLICY_FILES = ("model.zip", "policy.zip")
 _POLICY_MODULES = {
     "stable_baselines3.sac.policies": "sac",
     "sb3_contrib.tqc.policies": "tqc",
+    "agents.policies.gear": "sac",  # SAC with the two-mode actor of imitation
 }
 
 
@@ -290,8 +291,9 @@ def layer_widths(net_arch: Sequence[int]) -> tuple[int, ...]:
 def make_offline_model(observation_space: gym.Space, action_space: gym.Space, algo: str = "sac",
                        net_arch: Sequence[int] = (256, 256), seed: int = 0,
                        device: str = "cpu", extractor: dict[str, Any] | None = None,
-                       **kwargs: Any) -> OffPolicyAlgorithm:
-    """A fresh SAC / TQC model with ``MultiInputPolicy`` for these spaces and no env.
+                       policy_class: type | None = None, **kwargs: Any) -> OffPolicyAlgorithm:
+    """A fresh SAC / TQC model with ``MultiInputPolicy`` (or ``policy_class``) for these
+    spaces and no env.
 
     ``extractor`` (``features_extractor_class`` / ``features_extractor_kwargs``, see
     :func:`extractor_kwargs`) goes into the policy kwargs; ``kwargs`` go to the algorithm
@@ -300,7 +302,8 @@ def make_offline_model(observation_space: gym.Space, action_space: gym.Space, al
     """
     cls = algo_class(algo)
     policy_kwargs: dict[str, Any] = {"net_arch": list(net_arch), **(extractor or {})}
-    policy = "MultiInputPolicy" if isinstance(observation_space, spaces.Dict) else "MlpPolicy"
+    policy: str | type = policy_class or (
+        "MultiInputPolicy" if isinstance(observation_space, spaces.Dict) else "MlpPolicy")
     kwargs.setdefault("buffer_size", 1)
     return cls(policy, SpacesEnv(observation_space, action_space), policy_kwargs=policy_kwargs,
                seed=seed, device=device, verbose=0, **kwargs)

@@ -1,0 +1,80 @@
+"""The two-mode (gear) actor: labels, fit and reload (agents.policies.gear)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from agents.learning.train_bc import FitSettings, fit_policy
+from agents.policies.gear import GearActor, label_gears
+from agents.policies.sb3 import load_policy
+
+SCALES = (100.0, 100.0, 5.0, 5.0, 1.0, 1.0)
+
+
+def _rows(speed_mps: float, heading_rad: float) -> np.ndarray:
+    """One ``observation`` row: at the origin, moving at ``speed_mps`` along its heading."""
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    return np.array([0.0, 0.0, speed_mps * c, speed_mps * s, c, s]) / np.asarray(SCALES)
+
+
+def test_gear_follows_the_motion_and_the_acceleration_at_rest() -> None:
+    obs = np.stack([_rows(1.0, 2.0), _rows(-1.0, 2.0), _rows(0.3, -1.0), _rows(0.0, 0.5),
+                    _rows(0.0, 0.5), _rows(0.01, 0.5)])
+    actions = np.array([[-1.0, 0.0],   # braking while moving forward: forward
+                        [1.0, 0.0],    # braking while reversing: reverse
+                        [-0.5, 0.3],
+                        [-0.2, 0.0],   # at rest: the acceleration's sign
+                        [0.2, 0.0],
+                        [0.0, 0.0]])   # at rest, no acceleration: forward
+    assert label_gears(obs, actions, SCALES).tolist() == [False, True, False, True, False,
+                                                          False]
+
+
+def _space() -> spaces.Dict:
+    box = spaces.Box(-np.inf, np.inf, (6,), np.float32)
+    return spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
+
+
+def _bimodal(n: int, seed: int = 0) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """States at rest whose labels are half full forward and half full reverse, the two
+    modes drawn independently of the state (the expert's two manoeuvres of equal length)."""
+    rng = np.random.default_rng(seed)
+    obs = np.stack([_rows(0.0, h) for h in rng.uniform(-0.3, 0.3, n)]).astype(np.float32)
+    goal = np.tile(_rows(0.0, 0.0) + [0.05, 0.0, 0, 0, 0, 0], (n, 1)).astype(np.float32)
+    reverse = rng.random(n) < 0.5
+    actions = np.stack([np.where(reverse, -0.8, 0.8), np.where(reverse, 0.5, -0.5)],
+                       axis=1).astype(np.float32)
+    return {"observation": obs, "achieved_goal": obs, "desired_goal": goal}, actions
+
+
+@pytest.mark.parametrize("gear_head", [False, True])
+def test_a_gear_head_commits_where_mean_squared_error_averages(gear_head: bool,
+                                                               tmp_path) -> None:
+    obs, actions = _bimodal(400)
+    space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    settings = FitSettings(epochs=40, net_arch=(32, 32), batch_size=64, gear_head=gear_head,
+                           threads=1)
+    fitted = fit_policy(_space(), space, obs, actions, {}, np.zeros((0, 2)), settings,
+                        progress=False)
+    model = fitted.model
+    assert isinstance(model.actor, GearActor) == gear_head
+    predicted, _ = model.predict(obs, deterministic=True)
+    acceleration = np.abs(predicted[:, 0])
+    if gear_head:  # a full-throttle label of one gear or the other, and its steering
+        assert np.all(acceleration > 0.6)
+        assert np.allclose(predicted[:, 1], -0.625 * predicted[:, 0], atol=0.15)
+    else:  # the average of the two: it does not move
+        assert np.median(acceleration) < 0.3
+    path = tmp_path / "policy.zip"
+    model.save(path)
+    again, _ = load_policy(path).predict(obs, deterministic=True)
+    np.testing.assert_array_equal(again, predicted)
+
+
+def test_gear_head_needs_sac_and_standardisation() -> None:
+    with pytest.raises(ValueError, match="gear_head"):
+        FitSettings(gear_head=True, algo="tqc")
+    with pytest.raises(ValueError, match="gear_head"):
+        FitSettings(gear_head=True, standardise=False)
