@@ -404,7 +404,8 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         if not (isinstance(observation_space, spaces.Dict)
                 and "observation" in observation_space.spaces):
             raise ValueError("gear_head needs a goal dict observation (its 'observation' key)")
-        from agents.policies.gear import GearSACPolicy  # torch
+        from agents.policies.gear import GearSACPolicy, label_gears  # torch
+        from agents.policies.standardise import DEFAULT_SCALES  # torch
 
         policy_class = GearSACPolicy
     model = make_offline_model(observation_space, action_space, settings.algo,
@@ -425,9 +426,6 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         target = np.clip(policy.scale_action(act), -1.0, 1.0).astype(np.float32)
         reverse = None
         if settings.gear_head:
-            from agents.policies.gear import label_gears  # torch
-            from agents.policies.standardise import DEFAULT_SCALES  # torch
-
             reverse = torch.as_tensor(label_gears(obs["observation"], act,
                                                   scales or DEFAULT_SCALES), device=device)
         return t_obs, torch.as_tensor(target, device=device), reverse
