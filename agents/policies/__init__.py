@@ -7,4 +7,6 @@
 * :mod:`agents.policies.sb3` — learned policies (RL and BC) as SB3 models: build, load,
   run.
 * :mod:`agents.policies.standardise` — observation standardisation inside an SB3 policy.
+* :mod:`agents.policies.gear` — the imitation learners' two-mode actor: a gear
+  classified, the action regressed for that gear.
 """
