@@ -78,3 +78,21 @@ def test_gear_head_needs_sac_and_standardisation() -> None:
         FitSettings(gear_head=True, algo="tqc")
     with pytest.raises(ValueError, match="gear_head"):
         FitSettings(gear_head=True, standardise=False)
+
+
+def test_a_gear_head_actor_is_refused_by_sac_fine_tuning() -> None:
+    from agents.policies.sb3 import (
+        PolicyLoadError,
+        copy_actor,
+        extractor_kwargs,
+        make_offline_model,
+    )
+
+    obs, actions = _bimodal(64)
+    space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    settings = FitSettings(epochs=1, net_arch=(8,), gear_head=True, threads=1)
+    gear = fit_policy(_space(), space, obs, actions, {}, np.zeros((0, 2)), settings,
+                      progress=False).model
+    plain = make_offline_model(_space(), space, net_arch=(8,), extractor=extractor_kwargs(gear))
+    with pytest.raises(PolicyLoadError, match="gear-head"):
+        copy_actor(gear, plain, "the BC policy")

@@ -321,9 +321,13 @@ def copy_actor(source: OffPolicyAlgorithm, target: OffPolicyAlgorithm,
     """Copy the actor weights of ``source`` into ``target`` (same spaces and network).
 
     Raises:
-        PolicyLoadError: the two actors have different shapes.
+        PolicyLoadError: the two actors have different parts or shapes.
     """
     src, dst = source.actor.state_dict(), target.actor.state_dict()
+    if set(src) != set(dst):
+        parts = ", ".join(sorted(set(src) ^ set(dst)))
+        raise PolicyLoadError(f"the actor of {name} does not fit: other parts ({parts}); a "
+                              "two-mode gear-head actor cannot be fine-tuned by SAC")
     shapes_src = {k: tuple(v.shape) for k, v in src.items()}
     shapes_dst = {k: tuple(v.shape) for k, v in dst.items()}
     if shapes_src != shapes_dst:
