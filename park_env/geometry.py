@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import shapely
 
-from park_env.kinematics import footprint_corners
+from park_env.kinematics import footprint_corners, wrap_angle
 
 if TYPE_CHECKING:  # annotation only: park_env.scenario imports this module
     from park_env.scenario import Scenario
@@ -91,7 +91,7 @@ class CollisionChecker:
         ca, cb = clear[owner], clear[owner + 1]
         for _ in range(max_halvings + 1):
             step = b - a
-            step[:, 2] = np.angle(np.exp(1j * step[:, 2]))  # the short way round
+            step[:, 2] = wrap_angle(step[:, 2])  # the short way round
             moved = np.hypot(step[:, 0], step[:, 1]) + np.abs(step[:, 2]) * reach
             open_ = ca + cb <= moved
             owner, a, b, ca, cb, step = (x[open_] for x in (owner, a, b, ca, cb, step))

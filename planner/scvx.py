@@ -98,13 +98,15 @@ class ScvxResult:
 @dataclass(frozen=True)
 class Evaluation:
     """A path judged by the nonlinear merit: its FOH model, merit and smooth cost, scaled
-    dynamics defects (M, n_x) and the path-constraint violation of each interval (m)."""
+    dynamics defects (M, n_x), the merit's share from them (``defect_penalty``) and the
+    path-constraint violation of each interval (m)."""
 
     disc: Discretisation
     merit: float
     smooth: float
     defect: np.ndarray
     violation: np.ndarray
+    defect_penalty: float
 
 
 def evaluate(setup: SubproblemSetup, providers: list[RowProvider], X: np.ndarray,
@@ -119,8 +121,9 @@ def evaluate(setup: SubproblemSetup, providers: list[RowProvider], X: np.ndarray
         violation = np.zeros(len(Xa))
     smooth = setup.cost_terms(X, U, sigma)
     w = setup.weights
-    merit = smooth + w.virtual_control * defect.sum() + w.buffer * violation.sum()
-    return Evaluation(disc, float(merit), smooth, defect, violation)
+    defect_penalty = float(w.virtual_control * defect.sum())
+    merit = smooth + defect_penalty + w.buffer * violation.sum()
+    return Evaluation(disc, float(merit), smooth, defect, violation, defect_penalty)
 
 
 def run_scvx(
@@ -267,8 +270,8 @@ def recover(setup: SubproblemSetup, providers: list[RowProvider], current: Evalu
     if not math.isfinite(candidate.merit):
         return None
     # only a step that its defects alone made worse can be saved by removing them
-    defect_penalty = setup.weights.virtual_control * float(candidate.defect.sum())
-    if rule.second_order_correction and candidate.merit - defect_penalty < current.merit:
+    if (rule.second_order_correction
+            and candidate.merit - candidate.defect_penalty < current.merit):
         moved = dynamics_correction(setup, sol.X, sol.U, sol.sigma, candidate.disc)
         if moved is not None:
             found = _judged("corrected", setup, providers, current, moved, predicted, step,
