@@ -238,3 +238,28 @@ def test_gear_head_flag_reaches_the_fit(tmp_path) -> None:
     assert fit.gear_head and fit.gear_weight == 0.5
     assert not settings_from_args(build_parser().parse_args(
         ["--env", ENV, "--out", str(tmp_path)])).fit.gear_head
+
+
+def test_expert_noise_moves_the_car_but_not_the_labels(tmp_path) -> None:
+    """DART: the executed action is the label plus clipped noise, seeded by the episode;
+    the labels are the expert's clean actions for the states the noise led to."""
+    clean, noisy, again = (tmp_path / name for name in ("clean", "noisy", "again"))
+    dagger(tiny(clean, rounds=1))
+    dagger(tiny(noisy, rounds=1, expert_noise=0.3))
+    dagger(tiny(again, rounds=1, expert_noise=0.3))
+    for ec, en, ea in zip(load_round(clean, 0).iterate_episodes(),
+                          load_round(noisy, 0).iterate_episodes(),
+                          load_round(again, 0).iterate_episodes(), strict=True):
+        executed = en.infos["executed_action"][1:]
+        assert np.array_equal(ec.infos["executed_action"][1:], ec.actions)
+        assert np.all(np.abs(executed) <= 1.0)
+        assert np.abs(executed - en.actions).mean() > 0.1  # σ 0.3, some of it clipped
+        assert np.array_equal(en.actions, ea.actions)  # seeded
+        assert np.array_equal(executed, ea.infos["executed_action"][1:])
+    with pytest.raises(ValueError, match="expert_noise"):
+        tiny(tmp_path, expert_noise=-0.1)
+    from agents.learning.dagger import build_parser, settings_from_args
+
+    args = build_parser().parse_args(["--env", ENV, "--out", str(tmp_path),
+                                      "--expert-noise", "0.2"])
+    assert settings_from_args(args).expert_noise == 0.2

@@ -21,7 +21,12 @@ Round ``i`` = 0, 1, ...:
    ``--beta-decay``, imitation's ``ExponentialBetaSchedule``): round 0 is the expert
    alone; ``p = 0`` lets the learner drive alone from round 1 (then round ``i + 1``'s
    rollouts measure policy ``i`` on seeds it has never seen); ``p = 1`` lets the expert
-   drive always, which is behaviour cloning on the labeller's episodes.
+   drive always, which is behaviour cloning on the labeller's episodes. With
+   ``--expert-noise σ`` the expert's executed action gets Gaussian noise of σ (in the
+   normalised action's units, clipped to the action space; a generator seeded by
+   ``(S, i, k, 1)``) while its label stays clean: the car is pushed off the plan and the
+   labels show the expert bringing it back (DART, Laskey et al., 2017), at the cost of
+   no extra labels.
 2. **Labels.** The round's episodes are kept in seed order until ``--label-budget``
    labels in all rounds are reached (the episode that crosses it is cut there, marked
    truncated); no round starts once the budget is spent.
@@ -91,7 +96,7 @@ from agents.expert.tracking import TrackerSettings
 from agents.learning.flags import GEAR_HEAD_HELP, IMITATION_FLAGS, TRAINING_FLAGS
 from agents.learning.train_bc import FitSettings, fit_policy, load_transitions
 from agents.policies.sb3 import ALGOS, PolicyLoadError
-from park_env.checks import check_count, check_optional_count
+from park_env.checks import check_count, check_non_negative, check_optional_count
 from planner import PlannerSettings
 
 log = logging.getLogger(__name__)
@@ -149,6 +154,8 @@ class DaggerSettings:
             :class:`planner.PlannerSettings`, :class:`TrackerSettings`,
             :class:`ExpertSettings` that differ from the defaults).
         label: when the labeller replans (:class:`LabelSettings`).
+        expert_noise: σ of the Gaussian noise added to the expert's executed actions
+            (normalised action units; 0: none), not to its labels (see the module doc).
         fit: how each round's policy is fitted (:class:`FitSettings`).
         eval_episodes: episodes each round's policy is evaluated on (0: none).
         eval_seed: seed of the first evaluation episode (keep it apart from the
@@ -171,6 +178,7 @@ class DaggerSettings:
     tracker: Mapping[str, Any] = field(default_factory=dict)
     expert: Mapping[str, Any] = field(default_factory=dict)
     label: LabelSettings = field(default_factory=LabelSettings)
+    expert_noise: float = 0.0
     fit: FitSettings = field(default_factory=lambda: FitSettings(ego_goal=True, threads=1))
     eval_episodes: int = 0
     eval_seed: int = 1_000_000
@@ -184,6 +192,7 @@ class DaggerSettings:
         check_count(self, ("rounds", "episodes", "label_budget", "workers"))
         check_optional_count(self, ("max_steps",))
         check_count(self, ("eval_episodes",), minimum=0)
+        check_non_negative(self, ("expert_noise",))
         PlannerSettings(**self.planner)  # bad fields fail here, before any worker starts
         TrackerSettings(**self.tracker)
         ExpertSettings(**self.expert)
@@ -264,6 +273,8 @@ class RolloutWorker:
         env, labeller = self.env, self.labeller
         learner = self.learner(task.learner)
         coin = np.random.default_rng([self.settings.seed, task.round_index, task.index])
+        noise = np.random.default_rng([self.settings.seed, task.round_index, task.index, 1])
+        low, high = env.action_space.low, env.action_space.high
         limit = self.settings.max_steps
         t0 = time.perf_counter()
         env.action_space.seed(task.seed)
@@ -286,6 +297,10 @@ class RolloutWorker:
             expert_acts = learner is None or coin.random() < task.beta
             if expert_acts:
                 action = label.action
+                if self.settings.expert_noise > 0.0:
+                    action = np.clip(action + noise.normal(0.0, self.settings.expert_noise,
+                                                           action.shape), low, high
+                                     ).astype(np.float32)
             else:
                 t_call = time.perf_counter()
                 action = np.asarray(learner(obs), dtype=np.float32).reshape(label.action.shape)
@@ -749,6 +764,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=d.max_steps,
                    help="most steps per episode (0: the env's own limit)")
     cli.add_settings_flags(p)
+    p.add_argument("--expert-noise", type=float, default=d.expert_noise,
+                   help="σ of Gaussian noise on the expert's executed actions (normalised "
+                        "units), not on its labels (DART; 0: none)")
     p.add_argument("--tube", type=float, default=lab.tube_m,
                    help="lateral distance from the expert's plan (m) beyond which it replans")
     p.add_argument("--tube-deg", type=float, default=math.degrees(lab.tube_rad),
@@ -794,6 +812,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         tracker=cli.json_object(args.tracker, "tracker"),
         expert=cli.json_object(args.expert, "expert"),
         label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg)),
+        expert_noise=args.expert_noise,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head,
                         **cli.field_values(args, FIT_FLAGS, FitSettings)),
