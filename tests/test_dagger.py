@@ -97,6 +97,37 @@ def test_labeller_tracks_its_plan_and_replans_off_the_tube() -> None:
                        settings=LabelSettings(tube_m=0.3))
 
 
+def test_labeller_replans_where_the_learner_stopped_the_car() -> None:
+    """With a rest speed, the states where the learner's braking left the car at rest on
+    the plan (inside the tube) are labelled by new plans; without one, by the held plan."""
+    def sources(settings: LabelSettings) -> list[str]:
+        env = Observation().make_env(ENV)
+        try:
+            obs, _ = env.reset(seed=0)
+            labeller = ExpertLabeller(env, settings=settings)
+            labeller.reset()
+            seen = []
+            for step in range(12):
+                braking = 4 <= step < 10  # the learner brakes along the plan and holds
+                label = labeller.label(obs, learner_drove=braking and step > 4)
+                seen.append(label.source)
+                speed = labeller.expert.adapter.state().speed
+                action = label.action.copy()
+                if braking:  # park_env: -1 takes 0.2 m/s off in a step
+                    action[0] = np.clip(-speed / 0.2, -1.0, 1.0)
+                obs, *_ = env.step(action)
+            return seen
+        finally:
+            env.close()
+
+    assert sources(LabelSettings())[1:] == ["tracked"] * 11
+    stopped = sources(LabelSettings(rest_speed=0.1))
+    assert stopped[:7] == ["replanned"] + ["tracked"] * 6  # 0.28 m/s at step 6
+    assert stopped[7:10] == ["replanned"] * 3 and stopped[10:] == ["tracked"] * 2
+    with pytest.raises(ValueError, match="rest_speed"):
+        LabelSettings(rest_speed=-1.0)
+
+
 @pytest.fixture(scope="module")
 def resumed(tmp_path_factory) -> tuple[Path, Path]:
     """One run made as round 0 then resumed for round 1, one made in one go."""

@@ -15,6 +15,13 @@ end of *its* episode, not its action for the learner's state. So every label is 
 for that state, and the planner (0.1–1 s a call) runs only when the learner has left
 the plan, not at every step.
 
+With :attr:`LabelSettings.rest_speed`, a state where a step of the learner left the car
+(nearly) at rest is labelled by a plan made for it too, even inside the tube. At rest is
+where the expert's plan decides the gear and which way round the car goes, and a held
+plan decides it by its phase (before or after a cusp), which the learner cannot see: a
+learner stopped mid-manoeuvre would be labelled by the plan it has fallen out of, and
+two stops at one state by two plans.
+
 The tube is tighter than the expert's own replanning thresholds (``replan_error_m``,
 ``replan_heading_rad``), so the expert never starts its brake-then-replan manoeuvre for
 a tracking error while labelling: that manoeuvre exists because the planner plans from
@@ -34,7 +41,7 @@ import numpy as np
 
 from agents.expert.policy import ExpertPolicy, ExpertSettings
 from agents.expert.tracking import TrackerSettings
-from park_env.checks import check_count, check_positive
+from park_env.checks import check_count, check_non_negative, check_positive
 from planner import PlannerSettings
 
 #: Where a label came from: the plan being tracked, a plan made for this state, or no
@@ -53,15 +60,20 @@ class LabelSettings:
         tube_rad: largest heading error from the plan (rad), likewise.
         retry_steps: after the expert found no plan, labels (of brake-and-hold) before
             planning is tried again.
+        rest_speed: replan from a state where the learner's step left the car at most
+            this fast (m/s), inside the tube too (``None``: never; see the module doc).
     """
 
     tube_m: float = 0.3
     tube_rad: float = math.radians(10.0)
     retry_steps: int = 5
+    rest_speed: float | None = None
 
     def __post_init__(self) -> None:
         check_positive(self, ("tube_m", "tube_rad"))
         check_count(self, ("retry_steps",))
+        if self.rest_speed is not None:
+            check_non_negative(self, ("rest_speed",))
 
 
 @dataclass(frozen=True)
@@ -116,9 +128,10 @@ class ExpertLabeller:
         self.expert.reset()
         self._since_failure = 0
 
-    def label(self, observation: Any) -> Label:
+    def label(self, observation: Any, learner_drove: bool = False) -> Label:
         """The expert's action for the env's state now (``observation`` is only used for
-        its batch shape, as the expert reads the env itself)."""
+        its batch shape, as the expert reads the env itself); ``learner_drove``: the
+        step into this state was the learner's (see :attr:`LabelSettings.rest_speed`)."""
         expert = self.expert
         if expert.info.gave_up:
             self._since_failure += 1
@@ -131,10 +144,15 @@ class ExpertLabeller:
             error = expert.tracking_error
             inside = error is None or (abs(error.lateral_m) <= self.settings.tube_m
                                        and abs(error.heading_rad) <= self.settings.tube_rad)
-            if inside and not (expert.done and not expert.adapter.is_parked()):
+            rest = self.settings.rest_speed
+            stopped_by_learner = (rest is not None and learner_drove
+                                  and abs(expert.adapter.state().speed) <= rest)
+            if (inside and not stopped_by_learner
+                    and not (expert.done and not expert.adapter.is_parked())):
                 return Label(action, "tracked")
-            # left the tube, or the expert holds still off the goal (its corrections of
-            # the plan it was tracking are spent): plan from this state
+            # left the tube, stopped by the learner, or the expert holds still off the
+            # goal (its corrections of the plan it was tracking are spent): plan from
+            # this state
             expert.reset()
             calls, spent = 0, 0.0
             action = self._act(observation)

@@ -292,7 +292,7 @@ class RolloutWorker:
         crashes = [bool(info.get("crashed", False))]
         planning = learner_time = 0.0
         while True:
-            label = labeller.label(obs)
+            label = labeller.label(obs, learner_drove=learner_acted[-1])
             planning += label.planning_time_s
             expert_acts = learner is None or coin.random() < task.beta
             if expert_acts:
@@ -771,6 +771,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lateral distance from the expert's plan (m) beyond which it replans")
     p.add_argument("--tube-deg", type=float, default=math.degrees(lab.tube_rad),
                    help="heading error (deg) beyond which it replans")
+    p.add_argument("--rest-speed", type=float, default=lab.rest_speed,
+                   help="the expert replans from every state where the learner's step left "
+                        "the car at most this fast (m/s), inside the tube too (None: never)")
     cli.add_field_flags(p, FIT_FLAGS, FitSettings)
     p.set_defaults(threads=f.threads)  # DAgger's own default: one core per process
     p.add_argument("--fit-seed", type=int, default=f.seed, help="seed of each round's fit")
@@ -811,7 +814,8 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         planner=cli.json_object(args.planner, "planner"),
         tracker=cli.json_object(args.tracker, "tracker"),
         expert=cli.json_object(args.expert, "expert"),
-        label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg)),
+        label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg),
+                            rest_speed=args.rest_speed),
         expert_noise=args.expert_noise,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head,
