@@ -294,3 +294,19 @@ def test_expert_noise_moves_the_car_but_not_the_labels(tmp_path) -> None:
     args = build_parser().parse_args(["--env", ENV, "--out", str(tmp_path),
                                       "--expert-noise", "0.2"])
     assert settings_from_args(args).expert_noise == 0.2
+
+
+def test_a_run_recorded_before_a_setting_existed_resumes_with_its_default(tmp_path) -> None:
+    from agents.learning.dagger import _check_out
+
+    settings = tiny(tmp_path / "old")
+    _check_out(settings)
+    path = settings.out / "dagger.json"
+    record = json.loads(path.read_text())
+    del record["settings"]["expert_noise"], record["settings"]["label"]["rest_speed"]
+    path.write_text(json.dumps(record))
+    _check_out(settings)  # the missing settings are taken at their defaults
+    with pytest.raises(DaggerError, match="expert_noise"):
+        _check_out(replace(settings, expert_noise=0.2))
+    with pytest.raises(DaggerError, match="label"):
+        _check_out(replace(settings, label=LabelSettings(rest_speed=0.1)))

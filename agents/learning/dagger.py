@@ -496,7 +496,8 @@ def _check_out(settings: DaggerSettings) -> None:
     path = settings.out / "dagger.json"
     mine = settings.record()
     if path.is_file():
-        theirs = json.loads(path.read_text()).get("settings", {})
+        theirs = _with_defaults(json.loads(path.read_text()).get("settings", {}),
+                                DaggerSettings(settings.env_id, settings.out).record())
         differ = sorted(k for k in set(mine) | set(theirs)
                         if k not in RESUMABLE and k != "out" and mine.get(k) != theirs.get(k))
         if differ:
@@ -505,6 +506,14 @@ def _check_out(settings: DaggerSettings) -> None:
                 f"); resume it with the same settings or choose another --out")
     settings.out.mkdir(parents=True, exist_ok=True)
     write_json(path, {"settings": mine, "updated": datetime.now(UTC).isoformat(timespec="seconds")})
+
+
+def _with_defaults(recorded: Any, defaults: Any) -> Any:
+    """``recorded`` settings with those it lacks (added since it was written) at their
+    defaults, so that a run made before a setting existed can be resumed."""
+    if not (isinstance(recorded, dict) and isinstance(defaults, dict)):
+        return recorded
+    return {**defaults, **{k: _with_defaults(v, defaults.get(k)) for k, v in recorded.items()}}
 
 
 def _finished(out: Path, round_index: int) -> dict[str, Any] | None:
