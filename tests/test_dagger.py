@@ -310,3 +310,26 @@ def test_a_run_recorded_before_a_setting_existed_resumes_with_its_default(tmp_pa
         _check_out(replace(settings, expert_noise=0.2))
     with pytest.raises(DaggerError, match="label"):
         _check_out(replace(settings, label=LabelSettings(rest_speed=0.1)))
+
+
+def test_the_labellers_expert_does_not_take_the_learner_for_noise() -> None:
+    """A learner steering off the expert's commands (inside the tube) grows the error
+    bound of an adapting expert, not that of the labeller's (fixed margin)."""
+    def bound_after_weaving(settings: LabelSettings) -> float:
+        env = Observation().make_env(ENV)
+        try:
+            obs, _ = env.reset(seed=0)
+            labeller = ExpertLabeller(env, settings=settings)
+            labeller.reset()
+            for step in range(10):
+                label = labeller.label(obs, learner_drove=step > 0)
+                action = label.action.copy()
+                action[1] = 0.3 * (-1) ** step  # weave: the steering is not the expert's
+                obs, *_ = env.step(action)
+            return labeller.expert._bound().at_rest_m
+        finally:
+            env.close()
+
+    base = ExpertSettings().margin.error_at_rest_m
+    assert bound_after_weaving(LabelSettings()) == base
+    assert bound_after_weaving(LabelSettings(fixed_margin=False)) > 2 * base

@@ -22,6 +22,14 @@ plan decides it by its phase (before or after a cusp), which the learner cannot 
 learner stopped mid-manoeuvre would be labelled by the plan it has fallen out of, and
 two stops at one state by two plans.
 
+The labeller's expert keeps the margins of an unperturbed car
+(:attr:`LabelSettings.fixed_margin`). Left to itself it reads every step as its own: the
+gap between its command and the learner's steering as steering noise, the learner's
+deviations as its tracking errors, and it grows its error bound and curvature margin
+(:mod:`agents.expert.margin`), slowing down and braking to replan, until its labels
+creep or stand still wherever a learner has driven, or the noise of
+``agents.dagger --expert-noise`` has acted.
+
 The tube is tighter than the expert's own replanning thresholds (``replan_error_m``,
 ``replan_heading_rad``), so the expert never starts its brake-then-replan manoeuvre for
 a tracking error while labelling: that manoeuvre exists because the planner plans from
@@ -33,7 +41,7 @@ planning is tried again after :attr:`LabelSettings.retry_steps` labels.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -62,12 +70,17 @@ class LabelSettings:
             planning is tried again.
         rest_speed: replan from a state where the learner's step left the car at most
             this fast (m/s), inside the tube too (``None``: never; see the module doc).
+        fixed_margin: the expert's error bound and curvature margin stay those of an
+            unperturbed car (``ExpertSettings.noise_curvature_share`` and the margin
+            rule's ``observed_factor`` and ``curvature_noise_gain_m2`` set to 0), rather
+            than grow with what the learner's steps look like to it (module doc).
     """
 
     tube_m: float = 0.3
     tube_rad: float = math.radians(10.0)
     retry_steps: int = 5
     rest_speed: float | None = None
+    fixed_margin: bool = True
 
     def __post_init__(self) -> None:
         check_positive(self, ("tube_m", "tube_rad"))
@@ -119,6 +132,11 @@ class ExpertLabeller:
                 f"{math.degrees(self.settings.tube_rad):.1f} deg) must lie inside the "
                 f"expert's replanning thresholds ({expert_settings.replan_error_m} m, "
                 f"{math.degrees(expert_settings.replan_heading_rad):.1f} deg)")
+        if self.settings.fixed_margin:
+            expert_settings = replace(
+                expert_settings, noise_curvature_share=0.0,
+                margin=replace(expert_settings.margin, observed_factor=0.0,
+                               curvature_noise_gain_m2=0.0))
         self.expert = ExpertPolicy(env, planner_settings, tracker_settings=tracker_settings,
                                    settings=expert_settings)
         self._since_failure = 0
