@@ -113,7 +113,7 @@ class ExpertLabeller:
     Args:
         env: the env (the expert reads its internals).
         planner_settings, tracker_settings, expert_settings: the expert's settings.
-        settings: the tube and the retry interval.
+        settings: the tube, the retry interval, the rest speed and the fixed margin.
 
     Raises:
         ValueError: the tube is wider than the expert's own replanning thresholds.
