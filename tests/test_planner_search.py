@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from park_env.geometry import CollisionChecker
+from park_env.kinematics import arc_step
 from park_env.scenario import Scenario
 from park_env.scenes import make_scene
 from park_env.vehicle import TPCAP_CAR
@@ -54,6 +55,29 @@ def test_fast_checker_agrees_with_the_exact_one(scene: Scenario) -> None:
     low, high = fast.disc_bounds(grid)
     np.testing.assert_array_equal(fast.collides(grid, (low, high)), exact.reshape(50, 100))
     np.testing.assert_array_equal(fast.room(grid, low), fast.room(grid))
+
+
+@pytest.mark.parametrize("scene", [wall_scene(), make_scene("bay", 3), make_scene("lot", 2)],
+                         ids=lambda s: s.name)
+def test_path_and_first_collision_tests_agree_with_the_pose_test(scene: Scenario) -> None:
+    """``paths_collide`` and ``first_collision`` skip exact tests the field makes needless;
+    their answers are those of the pose-by-pose test."""
+    rng = np.random.default_rng(2)
+    b = scene.bounds
+    starts = np.column_stack([rng.uniform(b[0], b[2], 60), rng.uniform(b[1], b[3], 60),
+                              rng.uniform(-4.0, 4.0, 60)])
+    s = np.linspace(0.0, 6.0, 40)
+    paths = np.stack([arc_step(np.broadcast_to(p, (len(s), 3)), s, k, 1.0)
+                      for p, k in zip(starts, rng.uniform(-0.2, 0.2, 60), strict=True)])
+    fast = FastCollisionChecker(scene)
+    each = fast.collides(paths)  # (60, 40)
+    assert 0 < each.any(axis=1).mean() < 1
+    np.testing.assert_array_equal(fast.paths_collide(paths), each.any(axis=1))
+    np.testing.assert_array_equal(fast.paths_collide(paths.reshape(6, 10, 40, 3)),
+                                  each.any(axis=1).reshape(6, 10))
+    for path, hits in zip(paths, each, strict=True):
+        first = fast.first_collision(path, chunk=3)
+        assert first == (int(np.argmax(hits)) if hits.any() else None)
 
 
 def test_distance_field_bounds_the_true_distance() -> None:

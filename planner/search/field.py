@@ -62,19 +62,22 @@ class DistanceField:
         ny = math.ceil((ymax - ymin + 2 * pad) / resolution)
         xs = origin[0] + (np.arange(nx) + 0.5) * resolution
         ys = origin[1] + (np.arange(ny) + 0.5) * resolution
-        gx, gy = np.meshgrid(xs, ys, indexing="ij")
         # A cell is blocked if any point of it may be an obstacle's: its centre lies within
-        # half a diagonal of an obstacle or of the outside of the region.
+        # half a diagonal of an obstacle or of the outside of the region. Each obstacle is
+        # tested only on the cells of its bounding box (most of the grid is far from all).
         reach = resolution * math.sqrt(0.5)
-        inside = shapely.box(xmin, ymin, xmax, ymax).buffer(-reach, join_style="mitre")
-        blocked = np.ones_like(gx, dtype=bool)
-        if not inside.is_empty:
-            blocked = ~shapely.contains_xy(inside, gx, gy)
-        if scenario.obstacles:
-            obstacles = shapely.union_all([shapely.Polygon(p) for p in scenario.obstacles])
-            grown = obstacles.buffer(reach)
-            shapely.prepare(grown)
-            blocked |= shapely.intersects_xy(grown, gx, gy)
+        inside_x = (xs > xmin + reach) & (xs < xmax - reach)
+        inside_y = (ys > ymin + reach) & (ys < ymax - reach)
+        blocked = ~(inside_x[:, None] & inside_y[None, :])
+        for polygon in scenario.obstacles:
+            grown = shapely.Polygon(polygon).buffer(reach)
+            x0, y0, x1, y1 = grown.bounds
+            i0, i1 = np.searchsorted(xs, x0), np.searchsorted(xs, x1, side="right")
+            j0, j1 = np.searchsorted(ys, y0), np.searchsorted(ys, y1, side="right")
+            if i0 < i1 and j0 < j1:
+                shapely.prepare(grown)
+                gx, gy = np.meshgrid(xs[i0:i1], ys[j0:j1], indexing="ij")
+                blocked[i0:i1, j0:j1] |= shapely.intersects_xy(grown, gx, gy)
         distance = distance_transform_edt(~blocked) * resolution
         return cls(origin, float(resolution), distance)
 
@@ -172,3 +175,41 @@ class FastCollisionChecker:
             self.exact_checks += int(unsure.sum())
             hit[unsure] = self.exact.collides(flat[unsure])
         return hit.reshape(poses.shape[:-1])
+
+    def paths_collide(self, paths: np.ndarray,
+                      bounds: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Boolean per path (..., n, 3): any of its poses collides (exact, as
+        :meth:`collides`); the exact test runs only on the undecided poses of paths on
+        which the field finds no certain hit. ``bounds``: the poses' :meth:`disc_bounds`."""
+        paths = np.asarray(paths, dtype=float)
+        flat = paths.reshape(-1, paths.shape[-2], 3)
+        if bounds is None:
+            low, high = self.disc_bounds(flat)
+        else:
+            low, high = (b.reshape(flat.shape[:2] + (-1,)) for b in bounds)
+        clear = np.all(low >= self.discs.cover, axis=-1)
+        hit = np.any(high < self.discs.inside, axis=-1) & ~clear
+        out = hit.any(axis=1)
+        path, pose = np.nonzero(~clear & ~out[:, None])
+        if len(path):
+            self.exact_checks += len(path)
+            out[path[self.exact.collides(flat[path, pose])]] = True
+        return out.reshape(paths.shape[:-2])
+
+    def first_collision(self, poses: np.ndarray, chunk: int = 40) -> int | None:
+        """Index of the first colliding pose of a sequence (n, 3), or None (exact): the
+        field decides most poses at once, and the undecided ones before its first certain
+        hit are tested exactly ``chunk`` at a time, in order, until one collides."""
+        poses = np.asarray(poses, dtype=float)
+        low, high = self.disc_bounds(poses)
+        clear = np.all(low >= self.discs.cover, axis=1)
+        certain = np.flatnonzero(np.any(high < self.discs.inside, axis=1) & ~clear)
+        end = int(certain[0]) if len(certain) else len(poses)
+        unsure = np.flatnonzero(~clear[:end])
+        for start in range(0, len(unsure), chunk):
+            part = unsure[start:start + chunk]
+            self.exact_checks += len(part)
+            found = np.flatnonzero(self.exact.collides(poses[part]))
+            if len(found):
+                return int(part[found[0]])
+        return end if len(certain) else None

@@ -205,8 +205,8 @@ class HybridAStar:
         clear = inside.copy()
         low, high = self.checker.disc_bounds(world)  # (primitives, samples, discs)
         if np.any(inside):
-            clear[inside] = ~self.checker.collides(world[inside], (low[inside], high[inside])
-                                                   ).any(axis=1)
+            clear[inside] = ~self.checker.paths_collide(world[inside],
+                                                        (low[inside], high[inside]))
         if not np.any(clear):
             return []
         g = node.g + self.motion_cost
@@ -239,14 +239,10 @@ class HybridAStar:
         room = {}
         for direction in (1, -1):
             for turn, sign in (("left", 1.0), ("right", -1.0), ("straight", 0.0)):
-                room[direction, turn] = math.inf
-                for chunk in np.array_split(back, math.ceil(len(back) / 40)):  # 2 m at a time
-                    poses = arc_step(np.broadcast_to(goal, (len(chunk), 3)),
-                                     -direction * chunk, sign * self.kmax, 1.0)
-                    hit = np.flatnonzero(self.checker.collides(poses))
-                    if len(hit):
-                        room[direction, turn] = float(chunk[hit[0]])
-                        break
+                poses = arc_step(np.broadcast_to(goal, (len(back), 3)), -direction * back,
+                                 sign * self.kmax, 1.0)
+                hit = self.checker.first_collision(poses)
+                room[direction, turn] = math.inf if hit is None else float(back[hit])
         return room
 
     def _shot(self, pose: np.ndarray, goal: np.ndarray,
@@ -258,10 +254,10 @@ class HybridAStar:
         last = next((seg for seg in reversed(path.segments) if abs(seg.length) > 1e-9), None)
         if last is not None and abs(last.length) >= approach[int(last.direction), last.type]:
             return None
-        if np.any(self.checker.collides(Route.from_rs(path, step=0.5).poses[1:])):
+        if self.checker.paths_collide(Route.from_rs(path, step=0.5).poses[1:]):
             return None
         route = Route.from_rs(path, step=0.1)
-        if np.any(self.checker.collides(route.poses[1:])):
+        if self.checker.paths_collide(route.poses[1:]):
             return None
         return route
 
