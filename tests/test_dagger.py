@@ -25,6 +25,7 @@ from agents.learning.dagger import (
     keep_within_budget,
     load_round,
     main,
+    moving_replans,
     round_dir,
 )
 from agents.learning.train_bc import FitSettings
@@ -83,6 +84,8 @@ def test_labeller_tracks_its_plan_and_replans_off_the_tube() -> None:
             label = labeller.label(obs)
             sources.append(label.source)
             assert label.action.shape == (2,) and np.all(np.abs(label.action) <= 1.0)
+            assert label.speed == labeller.expert.adapter.state().speed
+            assert step > 0 or label.speed == 0.0  # a plan from rest, then under way
             # drive the labels, but swerve at full lock for four steps
             action = np.array([1.0, -1.0], np.float32) if 3 <= step < 7 else label.action
             obs, _, terminated, truncated, _ = env.step(action)
@@ -171,6 +174,42 @@ def test_labels_aggregate_across_rounds(resumed) -> None:
     assert run["labels"] == second["labels_total"] == second["fit_transitions"] == len(labels)
 
 
+def test_the_fit_can_leave_out_the_replans_of_moving_cars(resumed) -> None:
+    out, _ = resumed
+    _, every, _ = aggregate(out, 2)
+    _, kept, _ = aggregate(out, 2, drop_replans_above=0.05)
+    source, speed = [], []
+    for i in range(2):
+        for episode in load_round(out, i).iterate_episodes():
+            n = len(episode.actions)
+            source.append(episode.infos["label_source"][1:n + 1])
+            speed.append(episode.infos["label_speed"][1:n + 1])
+            assert episode.infos["label_speed"][0] == 0.0  # the reset entry
+    source, speed = np.concatenate(source), np.concatenate(speed)
+    moving = (source == LABEL_SOURCES.index("replanned")) & (np.abs(speed) > 0.05)
+    assert np.any(speed != 0.0) and np.all(np.isfinite(speed))
+    assert moving.any() and not moving.all()  # the learner's round replanned under way
+    assert np.array_equal(kept, every[~moving])
+    _, none_dropped, _ = aggregate(out, 2, drop_replans_above=100.0)
+    assert np.array_equal(none_dropped, every)
+
+
+def test_moving_replans_need_recorded_speeds() -> None:
+    class Episode:
+        actions = np.zeros((2, 2))
+        infos = {"label_source": np.array([-1, 1, 1])}
+
+    class OldDataset:
+        id = "labels-v0"
+        episode_indices = np.arange(1)
+
+        def iterate_episodes(self, indices):
+            return iter([Episode()])
+
+    with pytest.raises(DaggerError, match="before labels recorded the car's speed"):
+        moving_replans(OldDataset(), 0.3)
+
+
 def test_resume_keeps_finished_rounds(resumed, tmp_path) -> None:
     out, _ = resumed
     mtime = int((out.parent / "round0.mtime").read_text())
@@ -225,6 +264,8 @@ def test_settings_refuse_bad_values(tmp_path) -> None:
         tiny(tmp_path, max_steps=0)
     with pytest.raises(TypeError):
         tiny(tmp_path, planner={"no_such_field": 1})
+    with pytest.raises(ValueError, match="drop_replans_above"):
+        tiny(tmp_path, drop_replans_above=-0.1)
     assert math.isclose(tiny(tmp_path).beta(2), 0.25)
 
 

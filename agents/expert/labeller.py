@@ -97,11 +97,13 @@ class Label:
         action: the env action (normalised, as ``env.step`` takes it).
         source: one of :data:`LABEL_SOURCES`.
         planning_time_s: wall time spent planning for this label (s; 0 when tracked).
+        speed: the car's signed speed at the labelled state (m/s).
     """
 
     action: np.ndarray
     source: LabelSource
     planning_time_s: float = 0.0
+    speed: float = 0.0
 
 
 class ExpertLabeller:
@@ -151,10 +153,11 @@ class ExpertLabeller:
         its batch shape, as the expert reads the env itself); ``learner_drove``: the
         step into this state was the learner's (see :attr:`LabelSettings.rest_speed`)."""
         expert = self.expert
+        speed = expert.adapter.state().speed
         if expert.info.gave_up:
             self._since_failure += 1
             if self._since_failure < self.settings.retry_steps:
-                return Label(self._act(observation), "no_plan")
+                return Label(self._act(observation), "no_plan", speed=speed)
             expert.reset()  # try again from here
         calls, spent = expert.info.planner_calls, expert.info.planning_time_s
         action = self._act(observation)
@@ -163,11 +166,10 @@ class ExpertLabeller:
             inside = error is None or (abs(error.lateral_m) <= self.settings.tube_m
                                        and abs(error.heading_rad) <= self.settings.tube_rad)
             rest = self.settings.rest_speed
-            stopped_by_learner = (rest is not None and learner_drove
-                                  and abs(expert.adapter.state().speed) <= rest)
+            stopped_by_learner = rest is not None and learner_drove and abs(speed) <= rest
             if (inside and not stopped_by_learner
                     and not (expert.done and not expert.adapter.is_parked())):
-                return Label(action, "tracked")
+                return Label(action, "tracked", speed=speed)
             # left the tube, stopped by the learner, or the expert holds still off the
             # goal (its corrections of the plan it was tracking are spent): plan from
             # this state
@@ -178,8 +180,8 @@ class ExpertLabeller:
         planning = info.planning_time_s - spent
         if info.gave_up:
             self._since_failure = 0
-            return Label(action, "no_plan", planning)
-        return Label(action, "replanned", planning)
+            return Label(action, "no_plan", planning, speed)
+        return Label(action, "replanned", planning, speed)
 
     def _act(self, observation: Any) -> np.ndarray:
         return np.asarray(self.expert(observation), dtype=np.float32)

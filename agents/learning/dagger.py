@@ -36,9 +36,13 @@ Round ``i`` = 0, 1, ...:
    learner is trained on; ``infos`` hold per step ``executed_action`` (the action the
    env was stepped with), ``learner_acted``, ``label_source`` (an index into
    :data:`~agents.expert.labeller.LABEL_SOURCES`; -1 at the reset entry, which has no
-   label), ``is_success`` and ``crashed``; the episode metadata the seed, ``beta`` and
+   label), ``label_speed`` (the car's speed at the labelled state, m/s; 0 at the reset
+   entry), ``is_success`` and ``crashed``; the episode metadata the seed, ``beta`` and
    the episode's outcome.
 4. **Training.** A fresh policy is fitted to the labels of rounds ``0..i``
+   (without, with ``--drop-replans-above V``, the labels of new plans made where the car
+   moved faster than V m/s: a plan starts from rest, so they brake hard where the held
+   plan's labels of like states drive on, and the learner is taught both)
    (:func:`agents.learning.train_bc.fit_policy`, the network and loss of behaviour
    cloning; ``--epochs`` etc.; the network also gets the goal and velocity in the car's
    frame, :class:`~agents.policies.standardise.EgoGoalExtractor`, unless
@@ -156,6 +160,9 @@ class DaggerSettings:
         label: when the labeller replans (:class:`LabelSettings`).
         expert_noise: σ of the Gaussian noise added to the expert's executed actions
             (normalised action units; 0: none), not to its labels (see the module doc).
+        drop_replans_above: leave out of every fit the labels made by a new plan at a
+            state where the car moved faster than this (m/s; ``None``: keep every label;
+            see the module doc).
         fit: how each round's policy is fitted (:class:`FitSettings`).
         eval_episodes: episodes each round's policy is evaluated on (0: none).
         eval_seed: seed of the first evaluation episode (keep it apart from the
@@ -179,6 +186,7 @@ class DaggerSettings:
     expert: Mapping[str, Any] = field(default_factory=dict)
     label: LabelSettings = field(default_factory=LabelSettings)
     expert_noise: float = 0.0
+    drop_replans_above: float | None = None
     fit: FitSettings = field(default_factory=lambda: FitSettings(ego_goal=True, threads=1))
     eval_episodes: int = 0
     eval_seed: int = 1_000_000
@@ -193,6 +201,8 @@ class DaggerSettings:
         check_optional_count(self, ("max_steps",))
         check_count(self, ("eval_episodes",), minimum=0)
         check_non_negative(self, ("expert_noise",))
+        if self.drop_replans_above is not None:
+            check_non_negative(self, ("drop_replans_above",))
         PlannerSettings(**self.planner)  # bad fields fail here, before any worker starts
         TrackerSettings(**self.tracker)
         ExpertSettings(**self.expert)
@@ -285,6 +295,7 @@ class RolloutWorker:
         executed: list[np.ndarray] = [np.zeros(env.action_space.shape, np.float32)]
         learner_acted = [False]
         sources = [-1]
+        speeds = [0.0]
         rewards: list[float] = []
         terminations: list[bool] = []
         truncations: list[bool] = []
@@ -312,6 +323,7 @@ class RolloutWorker:
             executed.append(np.asarray(action, dtype=np.float32))
             learner_acted.append(not expert_acts)
             sources.append(LABEL_SOURCES.index(label.source))
+            speeds.append(label.speed)
             rewards.append(float(reward))
             terminations.append(bool(terminated))
             truncations.append(truncated)
@@ -333,6 +345,7 @@ class RolloutWorker:
             infos={"executed_action": np.stack(executed),
                    "learner_acted": np.asarray(learner_acted),
                    "label_source": np.asarray(sources, dtype=np.int8),
+                   "label_speed": np.asarray(speeds, dtype=np.float32),
                    "is_success": np.asarray(successes), "crashed": np.asarray(crashes)},
             outcome=outcome, wall_s=time.perf_counter() - t0)
         return LabelledEpisode(record, planning, learner_time)
@@ -454,19 +467,44 @@ def write_round_dataset(settings: DaggerSettings, round_index: int,
         env.close()
 
 
-def aggregate(out: Path, rounds: int) -> tuple[dict[str, np.ndarray], np.ndarray, Any]:
+def aggregate(out: Path, rounds: int, drop_replans_above: float | None = None
+              ) -> tuple[dict[str, np.ndarray], np.ndarray, Any]:
     """(observations, labels) of rounds ``0..rounds-1`` concatenated in round order, and
-    round 0's dataset (for its spaces)."""
+    round 0's dataset (for its spaces); without the labels that a new plan made at a
+    state where the car moved faster than ``drop_replans_above`` m/s (``None``: all)."""
     parts = [load_round(out, i) for i in range(rounds)]
     obs_parts: list[dict[str, np.ndarray]] = []
     act_parts: list[np.ndarray] = []
     for dataset in parts:
         obs, act = load_transitions(dataset, np.arange(dataset.total_episodes))
+        if drop_replans_above is not None:
+            keep = ~moving_replans(dataset, drop_replans_above)
+            obs, act = {k: v[keep] for k, v in obs.items()}, act[keep]
         obs_parts.append(obs)
         act_parts.append(act)
     keys = list(obs_parts[0])
     observations = {k: np.concatenate([p[k] for p in obs_parts]) for k in keys}
     return observations, np.concatenate(act_parts), parts[0]
+
+
+def moving_replans(dataset: Any, speed: float) -> np.ndarray:
+    """Per label of ``dataset`` (in :func:`load_transitions` order): made by a new plan at
+    a state where the car moved faster than ``speed`` (m/s).
+
+    Raises:
+        DaggerError: the dataset was written before labels recorded the car's speed.
+    """
+    replanned = LABEL_SOURCES.index("replanned")
+    masks = []
+    for episode in dataset.iterate_episodes(dataset.episode_indices):
+        if "label_speed" not in episode.infos:
+            raise DaggerError(f"{dataset.id}: written before labels recorded the car's "
+                              "speed; roll this round out again to drop moving replans")
+        n = len(episode.actions)  # info k + 1 is that of label k (info 0: the reset)
+        source = np.asarray(episode.infos["label_source"])[1:n + 1]
+        moving = np.abs(np.asarray(episode.infos["label_speed"])[1:n + 1]) > speed
+        masks.append((source == replanned) & moving)
+    return np.concatenate(masks) if masks else np.zeros(0, bool)
 
 
 # ---------------------------------------------------------------------------- rounds
@@ -540,7 +578,8 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
         write_json(partial, info)
     rollout_wall = info.get("rollout_wall_s", time.perf_counter() - t0)
 
-    observations, labels, first = aggregate(settings.out, round_index + 1)
+    observations, labels, first = aggregate(settings.out, round_index + 1,
+                                            settings.drop_replans_above)
     log.info("round %d: fitting on %d labels", round_index, len(labels))
     fitted = fit_policy(first.observation_space, first.action_space, observations, labels,
                         {}, np.zeros((0,) + labels.shape[1:], np.float32), settings.fit,
@@ -783,6 +822,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rest-speed", type=float, default=lab.rest_speed,
                    help="the expert replans from every state where the learner's step left "
                         "the car at most this fast (m/s), inside the tube too (None: never)")
+    p.add_argument("--drop-replans-above", type=float, default=d.drop_replans_above,
+                   metavar="V",
+                   help="leave out of every fit the labels of new plans made where the car "
+                        "moved faster than V m/s (None: keep all)")
     cli.add_field_flags(p, FIT_FLAGS, FitSettings)
     p.set_defaults(threads=f.threads)  # DAgger's own default: one core per process
     p.add_argument("--fit-seed", type=int, default=f.seed, help="seed of each round's fit")
@@ -825,7 +868,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         expert=cli.json_object(args.expert, "expert"),
         label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg),
                             rest_speed=args.rest_speed),
-        expert_noise=args.expert_noise,
+        expert_noise=args.expert_noise, drop_replans_above=args.drop_replans_above,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head,
                         **cli.field_values(args, FIT_FLAGS, FitSettings)),
