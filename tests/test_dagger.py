@@ -21,12 +21,14 @@ from agents.learning.dagger import (
     DaggerError,
     DaggerSettings,
     aggregate,
+    build_parser,
     dagger,
     keep_within_budget,
     load_round,
     main,
     moving_replans,
     round_dir,
+    settings_from_args,
 )
 from agents.learning.train_bc import FitSettings
 
@@ -252,6 +254,10 @@ def test_cli_runs_and_refuses_bad_values(tmp_path, capsys, monkeypatch) -> None:
     with pytest.raises(SystemExit):
         main(["--env", ENV, "--out", str(out), "--beta-decay", "2", "--quiet"])
     assert "beta decay must be in [0, 1]" in capsys.readouterr().err
+    args = build_parser().parse_args(["--env", ENV, "--out", "x", "--drop-replans-above", "0.3"])
+    assert settings_from_args(args).drop_replans_above == 0.3
+    assert settings_from_args(build_parser().parse_args(
+        ["--env", ENV, "--out", "x"])).drop_replans_above is None
     assert main(["--env", "ParkEnv/Nowhere-v0", "--out", str(tmp_path / "x"),
                  "--quiet"]) == 2
     assert "Nowhere" in capsys.readouterr().err

@@ -40,9 +40,6 @@ Round ``i`` = 0, 1, ...:
    entry), ``is_success`` and ``crashed``; the episode metadata the seed, ``beta`` and
    the episode's outcome.
 4. **Training.** A fresh policy is fitted to the labels of rounds ``0..i``
-   (without, with ``--drop-replans-above V``, the labels of new plans made where the car
-   moved faster than V m/s: a plan starts from rest, so they brake hard where the held
-   plan's labels of like states drive on, and the learner is taught both)
    (:func:`agents.learning.train_bc.fit_policy`, the network and loss of behaviour
    cloning; ``--epochs`` etc.; the network also gets the goal and velocity in the car's
    frame, :class:`~agents.policies.standardise.EgoGoalExtractor`, unless
@@ -50,6 +47,10 @@ Round ``i`` = 0, 1, ...:
    ``round.json`` (the round's numbers). With ``--eval-episodes N`` the new policy is
    evaluated on ``N`` seeded episodes from ``--eval-seed`` (:mod:`agents.evaluation`)
    and ``OUT/curve.csv`` gets a row: labels so far against success and crashes.
+   With ``--drop-replans-above V`` the fits leave out the labels of new plans made where
+   the car moved faster than V m/s: a plan starts from rest, so those labels brake hard
+   where the held plan's labels of like states drive on, and the learner would be
+   taught both.
 
 At the end ``OUT/policy.zip`` is the last round's policy and ``OUT/run.json`` describes
 the run (``agents.evaluate --policy OUT`` and the benchmark read it, including the
