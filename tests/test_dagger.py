@@ -308,8 +308,6 @@ def test_lidar_range_sets_the_range_of_the_env_family() -> None:
 
 
 def test_gear_head_flag_reaches_the_fit(tmp_path) -> None:
-    from agents.learning.dagger import build_parser, settings_from_args
-
     args = build_parser().parse_args(["--env", ENV, "--out", str(tmp_path), "--gear-head",
                                       "--gear-weight", "0.5"])
     fit = settings_from_args(args).fit
@@ -336,8 +334,6 @@ def test_expert_noise_moves_the_car_but_not_the_labels(tmp_path) -> None:
         assert np.array_equal(executed, ea.infos["executed_action"][1:])
     with pytest.raises(ValueError, match="expert_noise"):
         tiny(tmp_path, expert_noise=-0.1)
-    from agents.learning.dagger import build_parser, settings_from_args
-
     args = build_parser().parse_args(["--env", ENV, "--out", str(tmp_path),
                                       "--expert-noise", "0.2"])
     assert settings_from_args(args).expert_noise == 0.2

@@ -180,8 +180,8 @@ class ExpertLabeller:
         planning = info.planning_time_s - spent
         if info.gave_up:
             self._since_failure = 0
-            return Label(action, "no_plan", planning, speed)
-        return Label(action, "replanned", planning, speed)
+            return Label(action, "no_plan", planning, speed=speed)
+        return Label(action, "replanned", planning, speed=speed)
 
     def _act(self, observation: Any) -> np.ndarray:
         return np.asarray(self.expert(observation), dtype=np.float32)

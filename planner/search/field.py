@@ -168,8 +168,7 @@ class FastCollisionChecker:
             low, high = self.disc_bounds(flat)
         else:
             low, high = (b.reshape(len(flat), -1) for b in bounds)
-        clear = np.all(low >= self.discs.cover, axis=1)
-        hit = np.any(high < self.discs.inside, axis=1) & ~clear
+        clear, hit = self._decided(low, high)
         unsure = ~clear & ~hit
         if np.any(unsure):
             self.exact_checks += int(unsure.sum())
@@ -187,8 +186,7 @@ class FastCollisionChecker:
             low, high = self.disc_bounds(flat)
         else:
             low, high = (b.reshape(flat.shape[:2] + (-1,)) for b in bounds)
-        clear = np.all(low >= self.discs.cover, axis=-1)
-        hit = np.any(high < self.discs.inside, axis=-1) & ~clear
+        clear, hit = self._decided(low, high)
         out = hit.any(axis=1)
         path, pose = np.nonzero(~clear & ~out[:, None])
         if len(path):
@@ -201,9 +199,8 @@ class FastCollisionChecker:
         field decides most poses at once, and the undecided ones before its first certain
         hit are tested exactly ``chunk`` at a time, in order, until one collides."""
         poses = np.asarray(poses, dtype=float)
-        low, high = self.disc_bounds(poses)
-        clear = np.all(low >= self.discs.cover, axis=1)
-        certain = np.flatnonzero(np.any(high < self.discs.inside, axis=1) & ~clear)
+        clear, hit = self._decided(*self.disc_bounds(poses))
+        certain = np.flatnonzero(hit)
         end = int(certain[0]) if len(certain) else len(poses)
         unsure = np.flatnonzero(~clear[:end])
         for start in range(0, len(unsure), chunk):
@@ -213,3 +210,10 @@ class FastCollisionChecker:
             if len(found):
                 return int(part[found[0]])
         return end if len(certain) else None
+
+    def _decided(self, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the field decides of poses with disc bounds ``low``, ``high`` (..., discs):
+        certainly clear (every covering disc clears) and certainly hitting (an inner disc
+        touches), each (...); the rest need the exact test."""
+        clear = np.all(low >= self.discs.cover, axis=-1)
+        return clear, np.any(high < self.discs.inside, axis=-1) & ~clear
