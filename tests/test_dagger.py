@@ -196,6 +196,30 @@ def test_the_fit_can_leave_out_the_replans_of_moving_cars(resumed) -> None:
     assert np.array_equal(none_dropped, every)
 
 
+def test_a_refit_fits_another_runs_labels_without_rolling_out(resumed, tmp_path) -> None:
+    source, _ = resumed
+    out = tmp_path / "refit"
+    args = build_parser().parse_args(["--env", ENV, "--out", str(out), "--refit-from",
+                                      str(source)])
+    assert settings_from_args(args).refit_from == source.absolute()
+    wider = replace(tiny(out, refit_from=source), fit=replace(tiny(out).fit, net_arch=(24,)))
+    result = dagger(wider)
+    assert not any(round_dir(out, i).joinpath("labels-v0").exists() for i in range(2))
+    for i in range(2):
+        mine = json.loads((round_dir(out, i) / "round.json").read_text())
+        theirs = json.loads((round_dir(source, i) / "round.json").read_text())
+        for key in ("beta", "episodes", "labels", "labels_total", "success_rate", "sources"):
+            assert mine[key] == theirs[key]
+        assert mine["fit_transitions"] == theirs["fit_transitions"]
+    from agents.policies.sb3 import load_sb3_model
+
+    assert load_sb3_model(result.policy_path).policy_kwargs["net_arch"] == [24]
+    with pytest.raises(DaggerError, match="no finished round 2 to refit"):
+        dagger(replace(tiny(tmp_path / "more", refit_from=source), rounds=3))
+    with pytest.raises(ValueError, match="another run's folder"):
+        tiny(source, refit_from=source)
+
+
 def test_moving_replans_need_recorded_speeds() -> None:
     class Episode:
         actions = np.zeros((2, 2))
@@ -309,9 +333,9 @@ def test_lidar_range_sets_the_range_of_the_env_family() -> None:
 
 def test_gear_head_flag_reaches_the_fit(tmp_path) -> None:
     args = build_parser().parse_args(["--env", ENV, "--out", str(tmp_path), "--gear-head",
-                                      "--gear-weight", "0.5"])
+                                      "--gear-weight", "0.5", "--start-heads"])
     fit = settings_from_args(args).fit
-    assert fit.gear_head and fit.gear_weight == 0.5
+    assert fit.gear_head and fit.gear_weight == 0.5 and fit.start_heads
     assert not settings_from_args(build_parser().parse_args(
         ["--env", ENV, "--out", str(tmp_path)])).fit.gear_head
 

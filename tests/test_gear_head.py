@@ -73,11 +73,51 @@ def test_a_gear_head_commits_where_mean_squared_error_averages(gear_head: bool,
     np.testing.assert_array_equal(again, predicted)
 
 
+def _stop_and_start(n: int, seed: int = 0) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Reversing labels at the same poses: a third start to reverse from rest, a third
+    brake to a stop while reversing slowly (0.05-0.3 m/s), a third cruise (0.3-2 m/s)."""
+    rng = np.random.default_rng(seed)
+    kind = np.arange(n) % 3  # 0: at rest, 1: braking, 2: cruising
+    speed = np.where(kind == 0, 0.0, np.where(kind == 1, rng.uniform(-0.3, -0.05, n),
+                                              rng.uniform(-2.0, -0.3, n)))
+    obs = np.stack([_rows(v, h) for v, h in zip(speed, rng.uniform(-0.3, 0.3, n), strict=True)])
+    obs = obs.astype(np.float32)
+    goal = np.tile(_rows(0.0, 0.0) + [-0.05, 0.0, 0, 0, 0, 0], (n, 1)).astype(np.float32)
+    acceleration = np.select([kind == 0, kind == 1], [-0.8, 0.8], 0.0)
+    actions = np.stack([acceleration, np.zeros(n)], axis=1).astype(np.float32)
+    return {"observation": obs, "achieved_goal": obs, "desired_goal": goal}, actions
+
+
+@pytest.mark.parametrize("start_heads", [False, True])
+def test_start_heads_start_a_car_that_one_gear_head_leaves_standing(start_heads: bool,
+                                                                   tmp_path) -> None:
+    obs, actions = _stop_and_start(400)
+    space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    settings = FitSettings(epochs=40, net_arch=(32, 32), batch_size=64, gear_head=True,
+                           start_heads=start_heads, threads=1)
+    model = fit_policy(_space(), space, obs, actions, {}, np.zeros((0, 2)), settings,
+                       progress=False).model
+    assert label_gears(obs["observation"], actions, SCALES).all()  # every label: reverse
+    predicted, _ = model.predict(obs, deterministic=True)
+    at_rest, braking = actions[:, 0] < 0, actions[:, 0] > 0
+    assert np.median(predicted[braking, 0]) > 0.3  # either way, the braking is there
+    if start_heads:  # full reverse from rest
+        assert np.all(predicted[at_rest, 0] < -0.6)
+    else:  # one head fits both, a few cm/s apart: little acceleration from rest
+        assert np.median(np.abs(predicted[at_rest, 0])) < 0.5
+    path = tmp_path / "policy.zip"
+    model.save(path)
+    again, _ = load_policy(path).predict(obs, deterministic=True)
+    np.testing.assert_array_equal(again, predicted)
+
+
 def test_gear_head_needs_sac_and_standardisation() -> None:
     with pytest.raises(ValueError, match="gear_head"):
         FitSettings(gear_head=True, algo="tqc")
     with pytest.raises(ValueError, match="gear_head"):
         FitSettings(gear_head=True, standardise=False)
+    with pytest.raises(ValueError, match="start_heads needs gear_head"):
+        FitSettings(start_heads=True)
 
 
 def test_a_gear_head_actor_is_refused_by_sac_fine_tuning() -> None:

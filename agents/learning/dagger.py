@@ -61,6 +61,13 @@ observation option, :mod:`agents.common.observations`).
 interrupted before its dataset was written runs again, one interrupted while training
 trains again. Every other setting must equal the one in ``OUT/dagger.json``.
 
+**Refitting.** ``--refit-from DIR`` fits each round of this run on the round datasets of
+the finished DAgger run in ``DIR`` (rounds ``0..i`` for round ``i``, its rollouts' numbers
+copied into ``round.json``) instead of rolling out: the same labels, fitted with this
+run's settings (another network or head, another ``--drop-replans-above``), with no
+expert and no env, so a change to the fit is measured on exactly the labels it was
+compared with. Later rounds' data still come from ``DIR``'s learners, not this run's.
+
 **Determinism.** An episode depends only on its seed, the round's ``beta`` and the
 learner of the previous round; plans depend only on the scene and the settings (the
 planner keeps no state between calls); the fit is seeded. So the same command gives the
@@ -98,7 +105,12 @@ from agents.common.provenance import git_commit, machine_info, package_versions,
 from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, LabelSettings
 from agents.expert.policy import ExpertSettings
 from agents.expert.tracking import TrackerSettings
-from agents.learning.flags import GEAR_HEAD_HELP, IMITATION_FLAGS, TRAINING_FLAGS
+from agents.learning.flags import (
+    GEAR_HEAD_HELP,
+    IMITATION_FLAGS,
+    START_HEADS_HELP,
+    TRAINING_FLAGS,
+)
 from agents.learning.train_bc import FitSettings, fit_policy, load_transitions
 from agents.policies.sb3 import ALGOS, PolicyLoadError
 from park_env.checks import check_count, check_non_negative, check_optional_count
@@ -165,6 +177,9 @@ class DaggerSettings:
             state where the car moved faster than this (m/s; ``None``: keep every label;
             see the module doc).
         fit: how each round's policy is fitted (:class:`FitSettings`).
+        refit_from: the folder of another DAgger run whose round datasets each round
+            fits instead of rolling out its own (``None``: roll out): the same labels
+            fitted another way (the module doc's "Refitting").
         eval_episodes: episodes each round's policy is evaluated on (0: none).
         eval_seed: seed of the first evaluation episode (keep it apart from the
             rollouts' seeds).
@@ -189,6 +204,7 @@ class DaggerSettings:
     expert_noise: float = 0.0
     drop_replans_above: float | None = None
     fit: FitSettings = field(default_factory=lambda: FitSettings(ego_goal=True, threads=1))
+    refit_from: Path | None = None
     eval_episodes: int = 0
     eval_seed: int = 1_000_000
     workers: int = 1
@@ -196,6 +212,10 @@ class DaggerSettings:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out).absolute())  # Minari needs it absolute
+        if self.refit_from is not None:
+            object.__setattr__(self, "refit_from", Path(self.refit_from).absolute())
+            if self.refit_from == self.out:
+                raise ValueError("refit_from must be another run's folder than out")
         for name in ("config", "planner", "tracker", "expert"):
             object.__setattr__(self, name, dict(getattr(self, name) or {}))
         check_count(self, ("rounds", "episodes", "label_budget", "workers"))
@@ -571,7 +591,12 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
     beta = settings.beta(round_index)
     partial = folder / "rollouts.json"
     t0 = time.perf_counter()
-    if dataset_path(settings.out, round_index).is_dir() and partial.is_file():
+    labelled = settings.refit_from or settings.out  # where the round datasets are
+    if settings.refit_from is not None:
+        info = _source_round(settings.refit_from, round_index)
+        beta = info["beta"]
+        log.info("round %d: fitting the labels of %s", round_index, settings.refit_from)
+    elif dataset_path(settings.out, round_index).is_dir() and partial.is_file():
         info = json.loads(partial.read_text())  # rolled out before an interruption
         log.info("round %d: dataset already written, training only", round_index)
     else:
@@ -579,7 +604,7 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
         write_json(partial, info)
     rollout_wall = info.get("rollout_wall_s", time.perf_counter() - t0)
 
-    observations, labels, first = aggregate(settings.out, round_index + 1,
+    observations, labels, first = aggregate(labelled, round_index + 1,
                                             settings.drop_replans_above)
     log.info("round %d: fitting on %d labels", round_index, len(labels))
     fitted = fit_policy(first.observation_space, first.action_space, observations, labels,
@@ -606,6 +631,18 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
                                        "finished": datetime.now(UTC).isoformat(timespec="seconds")})
     partial.unlink(missing_ok=True)
     return result
+
+
+def _source_round(source: Path, round_index: int) -> dict[str, Any]:
+    """The rollout numbers of round ``round_index`` of the finished run in ``source``.
+
+    Raises:
+        DaggerError: ``source`` has no finished round ``round_index`` with a dataset.
+    """
+    info = _finished(source, round_index)
+    if info is None or not dataset_path(source, round_index).is_dir():
+        raise DaggerError(f"{source} has no finished round {round_index} to refit")
+    return info
 
 
 def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_before: int,
@@ -834,6 +871,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="feed the network the observation only (without it: also the goal "
                         "and velocity in the car's frame, computed in the network)")
     p.add_argument("--gear-head", action="store_true", help=GEAR_HEAD_HELP)
+    p.add_argument("--start-heads", action="store_true", help=START_HEADS_HELP)
+    p.add_argument("--refit-from", type=Path, metavar="DIR",
+                   help="fit each round on the round datasets of the DAgger run in DIR "
+                        "instead of rolling out (the same labels, fitted with these "
+                        "settings)")
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
                    help="episodes each round's policy is evaluated on (0: none)")
     p.add_argument("--eval-seed", type=int, default=d.eval_seed,
@@ -871,8 +913,9 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
                             rest_speed=args.rest_speed),
         expert_noise=args.expert_noise, drop_replans_above=args.drop_replans_above,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
-                        gear_head=args.gear_head,
+                        gear_head=args.gear_head, start_heads=args.start_heads,
                         **cli.field_values(args, FIT_FLAGS, FitSettings)),
+        refit_from=args.refit_from,
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, workers=args.workers,
         progress=not args.quiet)
 

@@ -21,3 +21,5 @@ IMITATION_FLAGS = (
 )
 GEAR_HEAD_HELP = ("fit a two-mode actor: the gear (forward or reverse) classified and the "
                   "action regressed for that gear (agents.policies.gear)")
+START_HEADS_HELP = ("with --gear-head: a car at rest takes its action from two heads of its "
+                    "own, one per gear, fitted to the labels at rest only")

@@ -58,7 +58,12 @@ from agents.common.envs import EnvIdError
 from agents.common.extras import MissingExtraError, require
 from agents.common.observations import OBSERVATIONS, Observation
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
-from agents.learning.flags import GEAR_HEAD_HELP, IMITATION_FLAGS, TRAINING_FLAGS
+from agents.learning.flags import (
+    GEAR_HEAD_HELP,
+    IMITATION_FLAGS,
+    START_HEADS_HELP,
+    TRAINING_FLAGS,
+)
 from agents.policies.sb3 import (
     ALGOS,
     PolicyLoadError,
@@ -113,6 +118,9 @@ class FitSettings:
             gear classified, the action regressed for that gear (SAC, Dict observations).
         gear_weight: weight of the gear classifier's cross-entropy beside the action's
             mean squared error.
+        start_heads: with ``gear_head``, a car at rest takes its action from heads of
+            its own, one per gear, fitted to the labels at rest only (see
+            :mod:`agents.policies.gear`).
         seed: seed of torch, NumPy (shuffling) and the model.
         device: torch device.
         threads: torch CPU threads (``None``: torch's default).
@@ -129,6 +137,7 @@ class FitSettings:
     ego_goal: bool = False
     gear_head: bool = False
     gear_weight: float = 0.1
+    start_heads: bool = False
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
@@ -148,6 +157,8 @@ class FitSettings:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
         if self.gear_head and (self.algo != "sac" or not self.standardise):
             raise ValueError("gear_head needs algo 'sac' and standardise")
+        if self.start_heads and not self.gear_head:
+            raise ValueError("start_heads needs gear_head")
         check_count(self, ("epochs", "batch_size"))
         check_optional_count(self, ("gradient_steps", "threads"))
         check_positive(self, ("learning_rate",))
@@ -399,7 +410,7 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
                          "features_extractor_kwargs": stats}
     elif settings.ego_goal:
         raise ValueError("ego_goal needs a Dict observation with the goal-conditioned keys")
-    policy_class = None
+    policy_class, policy_kwargs = None, {}
     if settings.gear_head:
         if not (isinstance(observation_space, spaces.Dict)
                 and "observation" in observation_space.spaces):
@@ -408,9 +419,12 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         from agents.policies.standardise import DEFAULT_SCALES  # torch
 
         policy_class = GearSACPolicy
+        if settings.start_heads:
+            policy_kwargs = {"start_heads": True,
+                             "scales": [float(v) for v in (scales or DEFAULT_SCALES)]}
     model = make_offline_model(observation_space, action_space, settings.algo,
                                settings.net_arch, settings.seed, settings.device, extractor,
-                               policy_class=policy_class)
+                               policy_class=policy_class, policy_kwargs=policy_kwargs)
     t_obs_train: Any = train_obs
     t_obs_val: Any = val_obs
     if not isinstance(observation_space, spaces.Dict):
@@ -615,6 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also feed the goal and velocity in the car's frame (computed in "
                         "the network from the goal keys)")
     p.add_argument("--gear-head", action="store_true", help=GEAR_HEAD_HELP)
+    p.add_argument("--start-heads", action="store_true", help=START_HEADS_HELP)
     p.add_argument("--overwrite", action="store_true", help="replace a run in --out")
     cli.add_logging_flags(p, "INFO")
     return p
@@ -628,7 +643,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             dataset_id=args.dataset, out=args.out, env_id=args.env,
             config=cli.json_object(args.config, "config"),
             standardise=not args.no_standardise, ego_goal=args.ego_goal,
-            gear_head=args.gear_head, progress=not args.quiet, overwrite=args.overwrite,
+            gear_head=args.gear_head, start_heads=args.start_heads,
+            progress=not args.quiet, overwrite=args.overwrite,
             **cli.field_values(args, BC_FLAGS, BCSettings),
         )
     except ValueError as error:

@@ -7,6 +7,14 @@ by mean squared error averages the two labels: it accelerates neither way and st
 classifier picks the gear (forward or reverse) and that gear's head gives the action, so
 each head only ever sees labels of one gear.
 
+With ``start_heads`` a car at rest (slower than
+:data:`~agents.common.observations.GEAR_SPEED`) takes its action from a third and a fourth
+head, one per gear, that see only the labels of cars at rest. Without them a gear's head
+fits, a few cm/s apart, the labels that brake the car to a stop in that gear and those
+that start it from rest in that gear, of opposite signs: their average is no
+acceleration, and a learner that stops there stays stopped (the stall of DAgger's
+learners at a cusp).
+
 The gear of a label (:func:`label_gears`) is the direction the expert drives in from that
 state: the car's own when it moves (a braking label in forward motion is a forward
 label), the sign of the label's acceleration at rest.
@@ -27,6 +35,7 @@ from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, Actor, SACP
 from torch import nn
 
 from agents.common.observations import GEAR_SPEED
+from agents.policies.standardise import DEFAULT_SCALES
 
 
 def label_gears(observation: np.ndarray, actions: np.ndarray,
@@ -48,6 +57,13 @@ def label_gears(observation: np.ndarray, actions: np.ndarray,
     return np.where(np.abs(speed) >= GEAR_SPEED, speed < 0.0, acceleration < 0.0)
 
 
+def signed_speed(observation: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
+    """The car's speed along its heading (m/s, (B,)) from the goal dict's ``observation``
+    rows ``[x, y, vx, vy, cos_h, sin_h]`` divided by ``scales``."""
+    o = observation * scales
+    return o[:, 2] * o[:, 4] + o[:, 3] * o[:, 5]
+
+
 class GearActor(Actor):
     """SAC's actor with a reverse head and a gear classifier (see the module doc).
 
@@ -56,24 +72,42 @@ class GearActor(Actor):
     ``tanh`` of the chosen head's output; the stochastic action samples SAC's squashed
     Gaussian around it (the spread is not fitted by imitation).
 
+    Args:
+        start_heads: a car at rest takes its action from ``mu_start`` (forward) or
+            ``mu_start_reverse`` (see the module doc).
+        scales: the observation's divisors of ``[x, y, vx, vy, cos_h, sin_h]``, to read
+            the car's speed with ``start_heads``.
+
     Raises:
         ValueError: with gSDE (``use_sde``), which this head does not support.
     """
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, start_heads: bool = False,
+                 scales: Sequence[float] = DEFAULT_SCALES, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         if self.use_sde:
             raise ValueError("GearActor does not support gSDE (use_sde)")
         width = self.net_arch[-1] if self.net_arch else self.features_dim
         self.mu_reverse = nn.Linear(width, self.mu.out_features)
         self.gear_logit = nn.Linear(width, 1)
+        self.start_heads = start_heads
+        if start_heads:
+            self.mu_start = nn.Linear(width, self.mu.out_features)
+            self.mu_start_reverse = nn.Linear(width, self.mu.out_features)
+            self.register_buffer("scales", torch.as_tensor(np.asarray(scales, np.float32)))
 
     def heads(self, obs: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(forward, reverse, reverse_logit, latent)``: both heads' pre-``tanh`` actions
-        (B, A), the log-odds of reverse (B,) and the last hidden layer (B, W)."""
+        """``(forward, reverse, reverse_logit, latent)``: both gears' pre-``tanh`` actions
+        (B, A) (with ``start_heads``, a car at rest's from the start heads), the log-odds
+        of reverse (B,) and the last hidden layer (B, W)."""
         latent = self.latent_pi(self.extract_features(obs, self.features_extractor))
-        return (self.mu(latent), self.mu_reverse(latent),
-                self.gear_logit(latent).squeeze(-1), latent)
+        forward, reverse = self.mu(latent), self.mu_reverse(latent)
+        if self.start_heads:
+            at_rest = (signed_speed(obs["observation"], self.scales).abs()
+                       < GEAR_SPEED).unsqueeze(-1)
+            forward = torch.where(at_rest, self.mu_start(latent), forward)
+            reverse = torch.where(at_rest, self.mu_start_reverse(latent), reverse)
+        return forward, reverse, self.gear_logit(latent).squeeze(-1), latent
 
     def get_action_dist_params(self, obs: Any
                                ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
@@ -84,11 +118,23 @@ class GearActor(Actor):
 
 
 class GearSACPolicy(SACPolicy):
-    """SAC's policy whose actor is a :class:`GearActor` (the critics are SAC's)."""
+    """SAC's policy whose actor is a :class:`GearActor` (the critics are SAC's);
+    ``start_heads`` and ``scales`` go to the actor."""
+
+    def __init__(self, *args: Any, start_heads: bool = False,
+                 scales: Sequence[float] = DEFAULT_SCALES, **kwargs: Any) -> None:
+        # set before SACPolicy's __init__, which builds the actor
+        object.__setattr__(self, "_gear_kwargs",
+                           {"start_heads": start_heads, "scales": tuple(scales)})
+        super().__init__(*args, **kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), **self._gear_kwargs}
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> GearActor:
         if features_extractor is None:
             features_extractor = self.make_features_extractor()
-        kwargs = {**self.actor_kwargs, "features_extractor": features_extractor,
+        kwargs = {**self.actor_kwargs, **self._gear_kwargs,
+                  "features_extractor": features_extractor,
                   "features_dim": features_extractor.features_dim}
         return GearActor(**kwargs).to(self.device)

@@ -291,17 +291,21 @@ def layer_widths(net_arch: Sequence[int]) -> tuple[int, ...]:
 def make_offline_model(observation_space: gym.Space, action_space: gym.Space, algo: str = "sac",
                        net_arch: Sequence[int] = (256, 256), seed: int = 0,
                        device: str = "cpu", extractor: dict[str, Any] | None = None,
-                       policy_class: type | None = None, **kwargs: Any) -> OffPolicyAlgorithm:
+                       policy_class: type | None = None,
+                       policy_kwargs: dict[str, Any] | None = None,
+                       **kwargs: Any) -> OffPolicyAlgorithm:
     """A fresh SAC / TQC model with ``MultiInputPolicy`` (or ``policy_class``) for these
     spaces and no env.
 
     ``extractor`` (``features_extractor_class`` / ``features_extractor_kwargs``, see
-    :func:`extractor_kwargs`) goes into the policy kwargs; ``kwargs`` go to the algorithm
+    :func:`extractor_kwargs`) and ``policy_kwargs`` (the policy class's own, e.g.
+    :class:`~agents.policies.gear.GearSACPolicy`'s) go into the policy kwargs, saved with
+    the model; ``kwargs`` go to the algorithm
     (e.g. ``gamma``); the replay buffer is kept to one transition since the model is not
     trained online here.
     """
     cls = algo_class(algo)
-    policy_kwargs: dict[str, Any] = {"net_arch": list(net_arch), **(extractor or {})}
+    policy_kwargs = {"net_arch": list(net_arch), **(extractor or {}), **(policy_kwargs or {})}
     policy: str | type = policy_class or (
         "MultiInputPolicy" if isinstance(observation_space, spaces.Dict) else "MlpPolicy")
     kwargs.setdefault("buffer_size", 1)
