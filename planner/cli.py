@@ -114,12 +114,17 @@ def _limits_text(plan: Plan) -> str:
     return "exceeds " + ", ".join(plan.limits.violations)
 
 
+#: ``--first-gear``'s choices, as ``PlannerSettings.first_direction``.
+FIRST_GEARS: dict[str, int | None] = {"any": None, "forward": 1, "reverse": -1}
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
         settings = PlannerSettings(init=args.init, backend=args.backend, solver=args.solver,
                                    sections=args.sections, nodes_per_section=args.nodes,
                                    time_budget_s=args.time_budget, model=args.model,
-                                   polish=args.polish)
+                                   polish=args.polish,
+                                   first_direction=FIRST_GEARS[args.first_gear])
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -237,6 +242,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--polish", type=float, default=defaults.polish, metavar="FACTOR",
                    help="solve the first converged plan once more with FACTOR times the "
                    "nodes (e.g. 1.5) and keep the shorter; 0: off")
+    p.add_argument("--first-gear", choices=tuple(FIRST_GEARS), default="any",
+                   help="the gear the plan begins in: that of a car already moving, which "
+                   "then drives on rather than braking to turn back")
     p.add_argument("--plot", help="PNG picture of the plan (with several scenarios: any "
                    "value writes NAME.png beside each NAME.json)")
     p.set_defaults(func=cmd_plan)

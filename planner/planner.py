@@ -120,16 +120,18 @@ class Planner:
         """
         start, goal = np.array(scenario.start), np.array(scenario.goal)
         vehicle = scenario.vehicle
+        first = settings.first_direction
         if settings.directions is not None:
             patterns = [settings.directions]
         else:
-            patterns = direction_candidates(start, goal, settings.sections)[:4]
+            patterns = [p for p in direction_candidates(start, goal, settings.sections)
+                        if first in (None, p[0])][:4]
         tried: set[tuple[int, ...]] = set()
         searched_in_vain = False  # the global search ran and found no route
 
         def wanted(guess: Guess) -> bool:
-            ok = guess.directions not in tried and (settings.directions is None
-                                                    or guess.directions == settings.directions)
+            ok = (guess.directions not in tried and first in (None, guess.directions[0])
+                  and (settings.directions is None or guess.directions == settings.directions))
             tried.add(guess.directions)
             return ok
 
@@ -138,13 +140,15 @@ class Planner:
             # Reeds-Shepp words: a few hundred poses at once, which the exact checker
             # answers faster than the search's distance field can be built
             direct = clear_reeds_shepp_route(start, goal, R, checker.exact.collides,
-                                             settings.max_sections)
+                                             settings.max_sections, first_direction=first)
             if direct is None and scenario.obstacles:
                 found = search_route(scenario, settings.search, settings.search_levels,
-                                     checker)
+                                     checker, first_direction=first)
                 log.info("global search: %s (%s)", found.status, found.reason)
                 if found.status == "exhausted":
-                    raise NoRouteError(f"no route: the global search {found.reason}")
+                    gear = "" if first is None else \
+                        f" that begins {'forward' if first > 0 else 'in reverse'}"
+                    raise NoRouteError(f"no route{gear}: the global search {found.reason}")
                 if found.route is None:
                     notes.append(f"the global search found no route ({found.reason})")
                     searched_in_vain = True
@@ -161,7 +165,8 @@ class Planner:
             for guess in reeds_shepp_guesses(layout, start, goal, R, vehicle.max_speed,
                                              checker.exact.collides,
                                              max_sections=settings.max_sections,
-                                             car_length=vehicle.length):
+                                             car_length=vehicle.length,
+                                             first_direction=first):
                 if wanted(guess):
                     yield "rs", guess
             if searched_in_vain and tried and not settings.linear_fallback:

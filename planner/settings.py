@@ -121,6 +121,11 @@ class PlannerSettings:
     directions: tuple[int, ...] | None = None
     """Driving direction per section (+1 forward, -1 reverse); ``None`` chooses it (from
     the Reeds-Shepp gear pattern, or by trying a few patterns)."""
+    first_direction: int | None = None
+    """The first section's driving direction (+1 forward, -1 reverse; ``None``: free):
+    for a car that is already moving, the gear it moves in, so that the plan drives on
+    rather than braking to turn back. Every warm start (Reeds-Shepp words, the global
+    search's route, straight lines) then begins in this gear."""
     backend: Backend = "direct"
     """``"direct"`` (the subproblem assembled with numpy and handed to the solver's own
     API; no compilation) or ``"cvxpy"`` (the cvxpy specification, compiled once per
@@ -249,6 +254,13 @@ class PlannerSettings:
                 or any(d not in (1, -1) for d in self.directions)):
             raise ValueError(f"directions must be {self.sections} values of +1/-1, "
                              f"got {self.directions}")
+        if self.first_direction not in (None, 1, -1):
+            raise ValueError(f"first_direction must be +1, -1 or None, "
+                             f"got {self.first_direction!r}")
+        if (self.first_direction is not None and self.directions is not None
+                and self.directions[0] != self.first_direction):
+            raise ValueError(f"directions {self.directions} begin against first_direction "
+                             f"{self.first_direction}")
 
     def with_(self, **changes: Any) -> PlannerSettings:
         return replace(self, **changes)

@@ -180,12 +180,19 @@ class Route:
                      np.vstack([self.poses, P2]), tuple(groups))
 
 
-def _words(start, goal, turn_radius, max_groups: int, max_words: int) -> Iterator[Route]:
+def starts_in(route: Route, direction: int | None) -> bool:
+    """Whether ``route`` begins in gear ``direction`` (+1 / -1; ``None``: any)."""
+    return direction is None or route.groups[0][0] == direction
+
+
+def _words(start, goal, turn_radius, max_groups: int, max_words: int,
+           first_direction: int | None = None) -> Iterator[Route]:
     """The ``max_words`` shortest Reeds-Shepp words, shortest first, sampled as they are
-    asked for, without those that have more than ``max_groups`` gear groups."""
+    asked for, without those that have more than ``max_groups`` gear groups or begin in
+    another gear than ``first_direction``."""
     routes = (Route.from_rs(p) for p in reeds_shepp_candidates(start, goal, turn_radius)
               [:max_words])
-    return (r for r in routes if len(r.groups) <= max_groups)
+    return (r for r in routes if len(r.groups) <= max_groups and starts_in(r, first_direction))
 
 
 def _is_clear(collides: Callable[[np.ndarray], np.ndarray], poses: np.ndarray) -> bool:
@@ -195,25 +202,31 @@ def _is_clear(collides: Callable[[np.ndarray], np.ndarray], poses: np.ndarray) -
 
 
 def _first_clear_word(start, goal, turn_radius, collides, max_groups: int,
-                      max_words: int) -> Route | None:
+                      max_words: int, first_direction: int | None = None) -> Route | None:
     """The shortest collision-free word of :func:`_words`, or None."""
-    return next((r for r in _words(start, goal, turn_radius, max_groups, max_words)
+    return next((r for r in _words(start, goal, turn_radius, max_groups, max_words,
+                                   first_direction)
                  if _is_clear(collides, r.poses)), None)
 
 
 def clear_reeds_shepp_route(start: np.ndarray, goal: np.ndarray, turn_radius: float,
                             collides: Callable[[np.ndarray], np.ndarray], max_groups: int,
-                            max_words: int = 24) -> Route | None:
+                            max_words: int = 24, first_direction: int | None = None
+                            ) -> Route | None:
     """The shortest collision-free Reeds-Shepp word with at most ``max_groups`` gear
-    groups among the ``max_words`` shortest, or None: the direct route, when there is one."""
-    return _first_clear_word(start, goal, turn_radius, collides, max_groups, max_words)
+    groups (beginning in gear ``first_direction``, if given) among the ``max_words``
+    shortest, or None: the direct route, when there is one."""
+    return _first_clear_word(start, goal, turn_radius, collides, max_groups, max_words,
+                             first_direction)
 
 
-def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: int):
+def _best_word(start, goal, turn_radius, collides, max_groups: int, max_words: int,
+               first_direction: int | None = None):
     """(route, colliding samples) of the shortest collision-free word, else the least
-    colliding one; ``(None, inf)`` when no word has at most ``max_groups`` gear groups."""
+    colliding one; ``(None, inf)`` when no word has at most ``max_groups`` gear groups
+    (and begins in gear ``first_direction``)."""
     routes: list[Route] = []
-    for route in _words(start, goal, turn_radius, max_groups, max_words):
+    for route in _words(start, goal, turn_radius, max_groups, max_words, first_direction):
         if collides is None or _is_clear(collides, route.poses):
             return route, 0
         routes.append(route)
@@ -272,6 +285,7 @@ def reeds_shepp_guesses(
     layout: Layout, start: np.ndarray, goal: np.ndarray, turn_radius: float, max_speed: float,
     collides: Callable[[np.ndarray], np.ndarray] | None = None, max_words: int = 24,
     max_sections: int | None = None, car_length: float | None = None, alternatives: int = 2,
+    first_direction: int | None = None,
 ) -> Iterator[Guess]:
     """Warm starts on Reeds-Shepp routes, best first; none if no route fits
     ``max_sections``.
@@ -286,7 +300,9 @@ def reeds_shepp_guesses(
 
     Then (computed only when asked for, i.e. when planning from the first one failed) up
     to ``alternatives`` collision-free routes with other gear patterns, cheapest first. A
-    tight kerb-side gap, for one, may need a back-forth-back the shortest word lacks."""
+    tight kerb-side gap, for one, may need a back-forth-back the shortest word lacks.
+
+    With ``first_direction`` (+1 / -1) every route begins in that gear."""
     max_sections = max(max_sections or layout.sections, layout.sections)
     scales = (2 * turn_radius,) if car_length is None else (car_length, 2 * turn_radius)
 
@@ -297,7 +313,8 @@ def reeds_shepp_guesses(
             second = _first_clear_word(via, goal, turn_radius, collides, max_sections, 6)
             if second is None:
                 continue
-            first = _first_clear_word(start, via, turn_radius, collides, max_sections, 6)
+            first = _first_clear_word(start, via, turn_radius, collides, max_sections, 6,
+                                      first_direction)
             if first is None:
                 continue
             joined = first.then(second)
@@ -309,7 +326,8 @@ def reeds_shepp_guesses(
         return route_guess(Layout.uniform(sections, layout.section_nodes[0]), route, start,
                            goal, turn_radius, max_speed)
 
-    route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words)
+    route, hits = _best_word(start, goal, turn_radius, collides, max_sections, max_words,
+                             first_direction)
     clear: list[Route] | None = None  # the detours through _via_poses, once searched
     if collides is not None and hits > 0:
         clear = sorted(detours(_via_poses(start, goal, scales)), key=lambda r: r.cost)
@@ -326,7 +344,8 @@ def reeds_shepp_guesses(
     if car_length is not None:
         clear += detours(_angled_vias(start, goal, car_length))
     words = [Route.from_rs(p) for p in reeds_shepp_candidates(start, goal, turn_radius)[:max_words]]
-    clear += [w for w in words if len(w.groups) <= max_sections and _is_clear(collides, w.poses)]
+    clear += [w for w in words if len(w.groups) <= max_sections
+              and starts_in(w, first_direction) and _is_clear(collides, w.poses)]
     tried = {first.directions}
     for other in sorted(clear, key=lambda r: r.cost):
         candidate = guess(other)

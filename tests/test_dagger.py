@@ -133,6 +133,43 @@ def test_labeller_replans_where_the_learner_stopped_the_car() -> None:
         LabelSettings(rest_speed=-1.0)
 
 
+def test_labeller_keeps_the_gear_of_a_car_moving_against_its_plan() -> None:
+    """The learner drives back along a forward plan: with a keep-gear speed the state is
+    labelled by a new plan that begins in reverse once the car reverses faster than it;
+    without, by the held plan, which brakes (accelerates forward) until the car leaves the
+    tube."""
+    def run(settings: LabelSettings) -> list[tuple[str, float, int | None, float]]:
+        env = Observation().make_env(ENV)
+        try:
+            obs, _ = env.reset(seed=0)
+            labeller = ExpertLabeller(env, settings=settings)
+            labeller.reset()
+            seen = []
+            for step in range(10):
+                label = labeller.label(obs, learner_drove=step > 3)
+                seen.append((label.source, label.speed, labeller.expert.plan_direction,
+                             float(label.action[0])))
+                action = label.action.copy()
+                if step >= 3:  # park_env: full reverse takes 0.2 m/s a step
+                    action[0] = -1.0
+                obs, *_ = env.step(action)
+            return seen
+        finally:
+            env.close()
+
+    held = run(LabelSettings())
+    assert held[0][2] == 1  # the plan drives forward first
+    assert [s for s, *_ in held[1:]] == ["tracked"] * 9
+    assert all(a > 0 for _, v, _, a in held if v < -0.3)  # braking the reversing car
+    kept = run(LabelSettings(keep_gear_speed=0.3))
+    first = next(i for i, (_, v, _, _) in enumerate(kept) if v < -0.3)
+    assert kept[first][0] == "replanned" and kept[first][2] == -1 and kept[first][3] < 0
+    assert [s for s, *_ in kept[first + 1:]] == ["tracked"] * (9 - first)
+    assert kept[:first] == held[:first]
+    with pytest.raises(ValueError, match="keep_gear_speed"):
+        LabelSettings(keep_gear_speed=-1.0)
+
+
 @pytest.fixture(scope="module")
 def resumed(tmp_path_factory) -> tuple[Path, Path]:
     """One run made as round 0 then resumed for round 1, one made in one go."""
@@ -278,8 +315,10 @@ def test_cli_runs_and_refuses_bad_values(tmp_path, capsys, monkeypatch) -> None:
     with pytest.raises(SystemExit):
         main(["--env", ENV, "--out", str(out), "--beta-decay", "2", "--quiet"])
     assert "beta decay must be in [0, 1]" in capsys.readouterr().err
-    args = build_parser().parse_args(["--env", ENV, "--out", "x", "--drop-replans-above", "0.3"])
+    args = build_parser().parse_args(["--env", ENV, "--out", "x", "--drop-replans-above", "0.3",
+                                      "--keep-gear-speed", "0.4"])
     assert settings_from_args(args).drop_replans_above == 0.3
+    assert settings_from_args(args).label.keep_gear_speed == 0.4
     assert settings_from_args(build_parser().parse_args(
         ["--env", ENV, "--out", "x"])).drop_replans_above is None
     assert main(["--env", "ParkEnv/Nowhere-v0", "--out", str(tmp_path / "x"),

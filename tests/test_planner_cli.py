@@ -75,3 +75,13 @@ def test_plan_polish_is_a_flag_and_a_bad_factor_a_one_line_error(tmp_path: Path)
     bad = _run("plan", "parallel", "--out", str(tmp_path / "x.json"), "--polish", "0.5",
                cwd=tmp_path)
     assert bad.returncode == 2 and "polish" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_plan_first_gear_sets_the_gear_the_plan_begins_in(tmp_path: Path) -> None:
+    for gear, direction in (("forward", 1), ("reverse", -1)):
+        out = tmp_path / f"{gear}.json"
+        result = _run("plan", "paper_reverse:1", "--out", str(out), "--first-gear", gear,
+                      cwd=tmp_path)
+        assert result.returncode == 0, result.stderr
+        plan = json.loads(out.read_text())
+        assert plan["status"] == "converged" and plan["directions"][0] == direction

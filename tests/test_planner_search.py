@@ -245,3 +245,32 @@ def test_a_finer_lattice_follows_only_a_search_exhausted_both_ways() -> None:
     two = search_route(narrow_door_scene(), coarse, levels=2)
     assert one.status == two.status == "exhausted"
     assert two.expansions > one.expansions
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_searched_route_begins_in_the_gear_asked_for(seed: int) -> None:
+    """Bay 0 and 1 are searched out of the bay (from the goal) in reverse, bay 2 forward:
+    each gear asked for is the route's first, from whichever end it was found."""
+    scene = make_scene("bay", seed)
+    free = search_route(scene)
+    for gear in (1, -1):
+        result = search_route(scene, first_direction=gear)
+        assert result.status == "found", result.reason
+        assert result.route.groups[0][0] == gear
+        assert not CollisionChecker(scene).collides(result.route.poses).any()
+        if gear == free.route.groups[0][0]:
+            np.testing.assert_array_equal(result.route.poses, free.route.poses)
+
+
+def test_no_route_in_the_gear_asked_for_is_proven_for_that_gear_only() -> None:
+    """Nose to a wall 0.3 m ahead with the goal behind: no route leaves forward."""
+    scene = Scenario(start=(0.0, 0.0, 0.0), goal=(-8.0, 0.0, 0.0), vehicle=TPCAP_CAR,
+                     obstacles=(box(TPCAP_CAR.front_overhang + TPCAP_CAR.wheelbase + 0.3, -9.0,
+                                    9.0, 9.0),),
+                     bounds=(-12.0, -9.0, 12.0, 9.0), collision_model="footprint",
+                     name="nose_to_wall").validate()
+    coarse = SearchSettings(xy_resolution_m=1.0, heading_bins=36, step_m=1.2)
+    assert search_route(scene, coarse, levels=1, first_direction=-1).status == "found"
+    blocked = search_route(scene, coarse, levels=1, first_direction=1)
+    assert blocked.status == "other_gear"  # found from the goal, leaving forward: no proof
+    assert blocked.route is None

@@ -15,6 +15,7 @@ from planner.discretisation import Layout, discretise
 from planner.model import KinematicCar
 from planner.warm_start import (
     Route,
+    clear_reeds_shepp_route,
     direction_candidates,
     linear_guess,
     reeds_shepp_candidates,
@@ -371,3 +372,39 @@ def test_exact_optimum_is_sometimes_shorter_than_rsplans_default() -> None:
         if reeds_shepp_length(start, goal, radius) < default.total_length - 1e-6:
             shorter += 1
     assert shorter >= 3
+
+
+@pytest.mark.parametrize(("scene", "seed"), [("paper_reverse", 1), ("bay", 0), ("parallel", 2)])
+def test_a_plan_for_a_moving_car_begins_in_its_gear(scene: str, seed: int) -> None:
+    """The free plan of each scene begins in reverse; asked to, the planner drives on
+    forward first (Reeds-Shepp words, the search's route and straight lines alike)."""
+    from park_env.scenes import make_scene
+    from planner import Planner, PlannerSettings
+
+    scenario = make_scene(scene, seed=seed)
+    planner = Planner()
+    free = planner.plan(scenario)
+    assert free.converged and free.directions[0] == -1
+    for gear in (1, -1):
+        plan = planner.plan(scenario, PlannerSettings(first_direction=gear))
+        assert plan.converged and plan.collision_free, plan.reason
+        assert plan.directions[0] == gear
+    again = planner.plan(scenario, PlannerSettings(first_direction=-1))
+    assert again.path_length_m == free.path_length_m  # the free plan's gear: the same plan
+
+
+def test_reeds_shepp_words_can_be_asked_to_begin_in_a_gear() -> None:
+    start, goal = np.array([0.0, 0.0, 0.0]), np.array([-3.0, 1.0, 0.3])
+    for gear in (1, -1):
+        route = clear_reeds_shepp_route(start, goal, 4.0, lambda p: np.zeros(len(p), bool), 3,
+                                        first_direction=gear)
+        assert route is not None and route.groups[0][0] == gear
+
+
+def test_first_direction_is_checked() -> None:
+    from planner import PlannerSettings
+
+    with pytest.raises(ValueError, match="first_direction must be"):
+        PlannerSettings(first_direction=0)
+    with pytest.raises(ValueError, match="begin against first_direction"):
+        PlannerSettings(sections=3, directions=(1, -1, -1), first_direction=-1)

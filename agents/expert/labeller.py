@@ -22,6 +22,15 @@ plan decides it by its phase (before or after a cusp), which the learner cannot 
 learner stopped mid-manoeuvre would be labelled by the plan it has fallen out of, and
 two stops at one state by two plans.
 
+With :attr:`LabelSettings.keep_gear_speed`, a car moving faster than that is labelled by
+plans that begin in the gear it moves in: a new plan made for a moving car (it left the
+tube) drives on and turns back later rather than braking at once, and a car moving
+against the gear of the plan's segment (the learner chose the other of two manoeuvres
+of about equal length) is labelled by such a plan, not by the held plan's hard braking.
+A plan starts from rest, so the gear is the one thing about the car's motion that a plan
+from a moving car must keep; where no plan in that gear converges, a plan in either gear
+labels the state.
+
 The labeller's expert keeps the margins of an unperturbed car
 (:attr:`LabelSettings.fixed_margin`). Left to itself it reads every step as its own: the
 gap between its command and the learner's steering as steering noise, the learner's
@@ -70,6 +79,8 @@ class LabelSettings:
             planning is tried again.
         rest_speed: replan from a state where the learner's step left the car at most
             this fast (m/s), inside the tube too (``None``: never; see the module doc).
+        keep_gear_speed: above this speed (m/s) the labels come from plans that begin in
+            the gear the car moves in (``None``: plans of either gear; see the module doc).
         fixed_margin: the expert's error bound and curvature margin stay those of an
             unperturbed car (``ExpertSettings.noise_curvature_share`` and the margin
             rule's ``observed_factor`` and ``curvature_noise_gain_m2`` set to 0), rather
@@ -80,6 +91,7 @@ class LabelSettings:
     tube_rad: float = math.radians(10.0)
     retry_steps: int = 5
     rest_speed: float | None = None
+    keep_gear_speed: float | None = None
     fixed_margin: bool = True
 
     def __post_init__(self) -> None:
@@ -87,6 +99,8 @@ class LabelSettings:
         check_count(self, ("retry_steps",))
         if self.rest_speed is not None:
             check_non_negative(self, ("rest_speed",))
+        if self.keep_gear_speed is not None:
+            check_non_negative(self, ("keep_gear_speed",))
 
 
 @dataclass(frozen=True)
@@ -158,8 +172,9 @@ class ExpertLabeller:
             self._since_failure += 1
             if self._since_failure < self.settings.retry_steps:
                 return Label(self._act(observation), "no_plan", speed=speed)
-            expert.reset()  # try again from here
-        calls, spent = expert.info.planner_calls, expert.info.planning_time_s
+            return self._replan(observation, speed)  # try again from here
+        calls = expert.info.planner_calls
+        spent = expert.info.planning_time_s
         action = self._act(observation)
         if expert.info.planner_calls == calls:  # the plan it holds gave the command
             error = expert.tracking_error
@@ -167,21 +182,41 @@ class ExpertLabeller:
                                        and abs(error.heading_rad) <= self.settings.tube_rad)
             rest = self.settings.rest_speed
             stopped_by_learner = rest is not None and learner_drove and abs(speed) <= rest
-            if (inside and not stopped_by_learner
+            keep = self.settings.keep_gear_speed
+            gear = expert.plan_direction
+            against_plan = keep is not None and gear is not None and gear * speed < -keep
+            if (inside and not stopped_by_learner and not against_plan
                     and not (expert.done and not expert.adapter.is_parked())):
                 return Label(action, "tracked", speed=speed)
-            # left the tube, stopped by the learner, or the expert holds still off the
-            # goal (its corrections of the plan it was tracking are spent): plan from
-            # this state
-            expert.reset()
-            calls, spent = 0, 0.0
+            # left the tube, stopped by the learner, moving against the plan's gear, or
+            # the expert holds still off the goal (its corrections of the plan it was
+            # tracking are spent): plan from this state
+            return self._replan(observation, speed)
+        return self._outcome(action, expert.info.planning_time_s - spent, speed)
+
+    def _replan(self, observation: Any, speed: float) -> Label:
+        """The first command of a new plan from this state: one that begins in the car's
+        gear when it moves faster than ``keep_gear_speed``, else (or when there is no
+        such plan) one of either gear."""
+        expert = self.expert
+        keep = self.settings.keep_gear_speed
+        planning = 0.0
+        if keep is not None and abs(speed) > keep:
+            expert.reset(first_direction=1 if speed > 0 else -1)
             action = self._act(observation)
-        info = expert.info
-        planning = info.planning_time_s - spent
-        if info.gave_up:
+            if not expert.info.gave_up:
+                return self._outcome(action, expert.info.planning_time_s, speed)
+            planning = expert.info.planning_time_s
+        expert.reset()
+        action = self._act(observation)
+        return self._outcome(action, planning + expert.info.planning_time_s, speed)
+
+    def _outcome(self, action: np.ndarray, planning_s: float, speed: float) -> Label:
+        """The label of a state for which the expert has just planned."""
+        if self.expert.info.gave_up:
             self._since_failure = 0
-            return Label(action, "no_plan", planning, speed=speed)
-        return Label(action, "replanned", planning, speed=speed)
+            return Label(action, "no_plan", planning_s, speed=speed)
+        return Label(action, "replanned", planning_s, speed=speed)
 
     def _act(self, observation: Any) -> np.ndarray:
         return np.asarray(self.expert(observation), dtype=np.float32)

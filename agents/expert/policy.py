@@ -191,6 +191,7 @@ class _Episode:
     checked_at_rest_m: float = 0.0  # the error bound at rest the envelope was made for
     clearance: tuple[np.ndarray, ...] = ()  # body clearance per segment sample (m)
     envelope: tuple[np.ndarray, ...] = ()  # allowed speed per segment sample (m/s)
+    first_direction: int | None = None  # the gear the next plan begins in (None: free)
 
 
 class ExpertPolicy:
@@ -254,9 +255,11 @@ class ExpertPolicy:
         """The action for ``observation`` (see :meth:`predict`)."""
         return self.predict(observation)[0]
 
-    def reset(self) -> None:
-        """Forget the current episode: the next call reads the env and plans afresh."""
-        self._episode = _Episode()
+    def reset(self, first_direction: int | None = None) -> None:
+        """Forget the current episode: the next call reads the env and plans afresh, with
+        ``first_direction`` (+1 / -1) a plan that begins in that gear (a car that is
+        moving drives on in its gear rather than braking to turn back)."""
+        self._episode = _Episode(first_direction=first_direction)
 
     @property
     def adapter(self) -> EnvAdapter:
@@ -280,6 +283,15 @@ class ExpertPolicy:
         plan = self._episode.plan
         return plan.trajectory.poses if plan is not None and plan.trajectory is not None \
             else None
+
+    @property
+    def plan_direction(self) -> int | None:
+        """The gear (+1 forward, -1 reverse) of the plan's segment being tracked (``None``
+        without a tracker)."""
+        tracker = self._episode.tracker
+        if tracker is None:
+            return None
+        return int(tracker.reference.segments[tracker.segment_index].direction)
 
     @property
     def tracking_error(self) -> TrackingError | None:
@@ -558,7 +570,14 @@ class ExpertPolicy:
     def _plan_from_here(self, adapter: EnvAdapter, why: str, give_up: bool = True) -> bool:
         """Plan from the car's pose; on success install a tracker and return True. When
         no plan converges the expert gives up (unless ``why`` is ``"correct"`` or not
-        ``give_up``: then the current plan and tracker stay as they were)."""
+        ``give_up``: then the current plan and tracker stay as they were). The gear asked
+        for by :meth:`reset` holds for this planning only: later plans start from rest."""
+        try:
+            return self._plan_and_install(adapter, why, give_up)
+        finally:
+            self._episode.first_direction = None
+
+    def _plan_and_install(self, adapter: EnvAdapter, why: str, give_up: bool) -> bool:
         ep = self._episode
         try:
             scenario = adapter.scenario()
@@ -663,6 +682,8 @@ class ExpertPolicy:
         base = self.planner_settings
         if margin is not None and margin > base.margin:
             base = base.with_(margin=float(margin))
+        if ep.first_direction is not None:
+            base = base.with_(first_direction=ep.first_direction)
         noise_margin = self._noise_curvature_margin(scenario.vehicle)
         for index, changes in enumerate(cfg.fallbacks[:attempts]):
             if index > 0 and time.perf_counter() - started > cfg.max_planning_time_s:

@@ -860,6 +860,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rest-speed", type=float, default=lab.rest_speed,
                    help="the expert replans from every state where the learner's step left "
                         "the car at most this fast (m/s), inside the tube too (None: never)")
+    p.add_argument("--keep-gear-speed", type=float, default=lab.keep_gear_speed, metavar="V",
+                   help="label a car moving faster than V m/s with plans that begin in the "
+                        "gear it moves in, also where it moves against the held plan's gear "
+                        "(None: plans of either gear)")
     p.add_argument("--drop-replans-above", type=float, default=d.drop_replans_above,
                    metavar="V",
                    help="leave out of every fit the labels of new plans made where the car "
@@ -910,7 +914,8 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         tracker=cli.json_object(args.tracker, "tracker"),
         expert=cli.json_object(args.expert, "expert"),
         label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg),
-                            rest_speed=args.rest_speed),
+                            rest_speed=args.rest_speed,
+                            keep_gear_speed=args.keep_gear_speed),
         expert_noise=args.expert_noise, drop_replans_above=args.drop_replans_above,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head, start_heads=args.start_heads,

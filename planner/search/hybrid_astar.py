@@ -29,9 +29,9 @@ from park_env.kinematics import arc_step, wrap_angle
 from park_env.scenario import Scenario
 from planner.search.field import FastCollisionChecker, search_region
 from planner.search.heuristic import GoalDistance
-from planner.warm_start import CUSP_COST_M, Route, reeds_shepp_path
+from planner.warm_start import CUSP_COST_M, Route, reeds_shepp_path, starts_in
 
-SearchStatus = Literal["found", "exhausted", "expansion_limit", "start_blocked"]
+SearchStatus = Literal["found", "exhausted", "expansion_limit", "start_blocked", "other_gear"]
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,9 @@ class SearchResult:
 
     Attributes:
         status: ``"found"``; ``"exhausted"`` (every reachable cell visited, no route);
-            ``"expansion_limit"``; ``"start_blocked"`` (the start pose collides).
+            ``"expansion_limit"``; ``"start_blocked"`` (the start pose collides);
+            ``"other_gear"`` (the search from the goal found a route only in the gear
+            that ``first_direction`` excludes).
         reason: in words.
         route: the route, start to goal, or None.
         expansions: nodes expanded.
@@ -132,9 +134,10 @@ class HybridAStar:
         self.motion_cost = s.step_m * (gear + s.steer_cost_m * np.abs(self.curvatures) / self.kmax)
 
     # ------------------------------------------------------------------ public
-    def search(self, start: np.ndarray | None = None, goal: np.ndarray | None = None
-               ) -> SearchResult:
-        """A route from ``start`` to ``goal`` (default: the scenario's)."""
+    def search(self, start: np.ndarray | None = None, goal: np.ndarray | None = None,
+               first_direction: int | None = None) -> SearchResult:
+        """A route from ``start`` to ``goal`` (default: the scenario's), beginning in gear
+        ``first_direction`` (+1 / -1; ``None``: either)."""
         s = self.settings
         start = np.asarray(self.scenario.start if start is None else start, dtype=float)
         goal = np.asarray(self.scenario.goal if goal is None else goal, dtype=float)
@@ -164,11 +167,13 @@ class HybridAStar:
                                     "expansions", None, expansions - 1)
             if expansions % s.analytic_every == 1 or self._in_sight(node.pose, goal, heuristic):
                 tail = self._shot(node.pose, goal, approach)
-                if tail is not None:
+                if tail is not None and (index > 0 or starts_in(tail, first_direction)):
                     return SearchResult("found", f"found after {expansions} expansions",
                                         self._route(nodes, index, tail), expansions)
             for child in self._children(node, index, heuristic):
                 g, h, motion, direction, curvature = child
+                if index == 0 and first_direction not in (None, direction):
+                    continue
                 key = self._cell(motion[-1])
                 if key in closed or g >= best_g.get(key, math.inf) - 1e-9:
                     continue
@@ -289,7 +294,8 @@ class HybridAStar:
 
 
 def search_route(scenario: Scenario, settings: SearchSettings | None = None,
-                 levels: int = 2, checker: FastCollisionChecker | None = None) -> SearchResult:
+                 levels: int = 2, checker: FastCollisionChecker | None = None,
+                 first_direction: int | None = None) -> SearchResult:
     """Search on up to ``levels`` lattices, each twice as fine as the last, until one
     finds a route. The result is the first route found; else ``"exhausted"`` when both
     directions of the last lattice were, and the other direction's verdict when not.
@@ -298,7 +304,12 @@ def search_route(scenario: Scenario, settings: SearchSettings | None = None,
     tight gap more easily than it shoots into one, and the path out, driven backwards,
     is a path in. Only when both directions are exhausted does the next lattice start: a
     finer lattice can pass a gap the coarse one proved closed, but where the coarse search
-    ran out of expansions, the finer one, with shorter steps, covers less ground still."""
+    ran out of expansions, the finer one, with shorter steps, covers less ground still.
+
+    With ``first_direction`` the route begins in that gear: the search from the start
+    leaves it only in that gear, and a route found from the goal counts only if it
+    leaves the start in it (status ``"other_gear"`` otherwise, which proves nothing).
+    ``"exhausted"`` then proves that no route begins in that gear."""
     settings = settings or SearchSettings()
     checker = checker or FastCollisionChecker(scenario, resolution=settings.field_resolution_m)
     start, goal = np.asarray(scenario.start, float), np.asarray(scenario.goal, float)
@@ -313,8 +324,12 @@ def search_route(scenario: Scenario, settings: SearchSettings | None = None,
                 result = search.search(start=goal, goal=start)
                 if result.route is not None:
                     result = replace(result, route=_retrace(result.route, start, goal))
+                    if not starts_in(result.route, first_direction):
+                        result = SearchResult("other_gear", "the route found from the goal "
+                                              "leaves the start in the other gear", None,
+                                              result.expansions)
             else:
-                result = search.search()
+                result = search.search(first_direction=first_direction)
             total += result.expansions
             if result.status == "found":
                 return replace(result, expansions=total)
