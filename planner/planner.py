@@ -116,7 +116,8 @@ class Planner:
         patterns; then straight lines, except after a global search that found no route
         (unless ``linear_fallback``). A search that proves there is no route at its
         finest resolution raises :class:`NoRouteError`; one that ends without a route
-        otherwise says why in ``notes``.
+        otherwise says why in ``notes``. With ``settings.first_direction`` every guess
+        begins in that gear (and the proof is of no route that begins in it).
         """
         start, goal = np.array(scenario.start), np.array(scenario.goal)
         vehicle = scenario.vehicle

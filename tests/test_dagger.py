@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from agents.common.observations import RANGES_KEY, Observation
-from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, LabelSettings
+from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, Label, LabelSettings
 from agents.expert.policy import ExpertSettings
 from agents.learning.collect import EpisodeRecord
 from agents.learning.dagger import (
@@ -102,28 +102,41 @@ def test_labeller_tracks_its_plan_and_replans_off_the_tube() -> None:
                        settings=LabelSettings(tube_m=0.3))
 
 
+def _label_states(settings: LabelSettings, steps: int, learner_drove, drive
+                  ) -> list[tuple[Label, int | None]]:
+    """Label ``steps`` states of ``ENV`` (seed 0), each with the held plan's gear after
+    labelling; ``learner_drove(step)`` is passed to the labeller and ``drive(step, label,
+    speed)`` gives the action executed."""
+    env = Observation().make_env(ENV)
+    try:
+        obs, _ = env.reset(seed=0)
+        labeller = ExpertLabeller(env, settings=settings)
+        labeller.reset()
+        seen = []
+        for step in range(steps):
+            label = labeller.label(obs, learner_drove=learner_drove(step))
+            seen.append((label, labeller.expert.plan_direction))
+            obs, *_ = env.step(drive(step, label, labeller.expert.adapter.state().speed))
+        return seen
+    finally:
+        env.close()
+
+
 def test_labeller_replans_where_the_learner_stopped_the_car() -> None:
     """With a rest speed, the states where the learner's braking left the car at rest on
     the plan (inside the tube) are labelled by new plans; without one, by the held plan."""
+    def braking(step: int) -> bool:  # the learner brakes along the plan and holds
+        return 4 <= step < 10
+
+    def drive(step: int, label: Label, speed: float) -> np.ndarray:
+        action = label.action.copy()
+        if braking(step):  # park_env: -1 takes 0.2 m/s off in a step
+            action[0] = np.clip(-speed / 0.2, -1.0, 1.0)
+        return action
+
     def sources(settings: LabelSettings) -> list[str]:
-        env = Observation().make_env(ENV)
-        try:
-            obs, _ = env.reset(seed=0)
-            labeller = ExpertLabeller(env, settings=settings)
-            labeller.reset()
-            seen = []
-            for step in range(12):
-                braking = 4 <= step < 10  # the learner brakes along the plan and holds
-                label = labeller.label(obs, learner_drove=braking and step > 4)
-                seen.append(label.source)
-                speed = labeller.expert.adapter.state().speed
-                action = label.action.copy()
-                if braking:  # park_env: -1 takes 0.2 m/s off in a step
-                    action[0] = np.clip(-speed / 0.2, -1.0, 1.0)
-                obs, *_ = env.step(action)
-            return seen
-        finally:
-            env.close()
+        seen = _label_states(settings, 12, lambda step: braking(step) and step > 4, drive)
+        return [label.source for label, _ in seen]
 
     assert sources(LabelSettings())[1:] == ["tracked"] * 11
     stopped = sources(LabelSettings(rest_speed=0.1))
@@ -138,24 +151,15 @@ def test_labeller_keeps_the_gear_of_a_car_moving_against_its_plan() -> None:
     labelled by a new plan that begins in reverse once the car reverses faster than it;
     without, by the held plan, which brakes (accelerates forward) until the car leaves the
     tube."""
+    def drive(step: int, label: Label, speed: float) -> np.ndarray:
+        action = label.action.copy()
+        if step >= 3:  # park_env: full reverse takes 0.2 m/s a step
+            action[0] = -1.0
+        return action
+
     def run(settings: LabelSettings) -> list[tuple[str, float, int | None, float]]:
-        env = Observation().make_env(ENV)
-        try:
-            obs, _ = env.reset(seed=0)
-            labeller = ExpertLabeller(env, settings=settings)
-            labeller.reset()
-            seen = []
-            for step in range(10):
-                label = labeller.label(obs, learner_drove=step > 3)
-                seen.append((label.source, label.speed, labeller.expert.plan_direction,
-                             float(label.action[0])))
-                action = label.action.copy()
-                if step >= 3:  # park_env: full reverse takes 0.2 m/s a step
-                    action[0] = -1.0
-                obs, *_ = env.step(action)
-            return seen
-        finally:
-            env.close()
+        return [(label.source, label.speed, gear, float(label.action[0]))
+                for label, gear in _label_states(settings, 10, lambda step: step > 3, drive)]
 
     held = run(LabelSettings())
     assert held[0][2] == 1  # the plan drives forward first

@@ -49,28 +49,34 @@ def _bimodal(n: int, seed: int = 0) -> tuple[dict[str, np.ndarray], np.ndarray]:
     return {"observation": obs, "achieved_goal": obs, "desired_goal": goal}, actions
 
 
+def _fit_and_predict(obs: dict[str, np.ndarray], actions: np.ndarray, tmp_path,
+                     **fit: bool) -> tuple[object, np.ndarray]:
+    """A small actor fitted to the labels, and its actions on ``obs``, which the saved and
+    reloaded policy repeats exactly."""
+    space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    settings = FitSettings(epochs=40, net_arch=(32, 32), batch_size=64, threads=1, **fit)
+    model = fit_policy(_space(), space, obs, actions, {}, np.zeros((0, 2)), settings,
+                       progress=False).model
+    predicted, _ = model.predict(obs, deterministic=True)
+    path = tmp_path / "policy.zip"
+    model.save(path)
+    again, _ = load_policy(path).predict(obs, deterministic=True)
+    np.testing.assert_array_equal(again, predicted)
+    return model, predicted
+
+
 @pytest.mark.parametrize("gear_head", [False, True])
 def test_a_gear_head_commits_where_mean_squared_error_averages(gear_head: bool,
                                                                tmp_path) -> None:
     obs, actions = _bimodal(400)
-    space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-    settings = FitSettings(epochs=40, net_arch=(32, 32), batch_size=64, gear_head=gear_head,
-                           threads=1)
-    fitted = fit_policy(_space(), space, obs, actions, {}, np.zeros((0, 2)), settings,
-                        progress=False)
-    model = fitted.model
+    model, predicted = _fit_and_predict(obs, actions, tmp_path, gear_head=gear_head)
     assert isinstance(model.actor, GearActor) == gear_head
-    predicted, _ = model.predict(obs, deterministic=True)
     acceleration = np.abs(predicted[:, 0])
     if gear_head:  # a full-throttle label of one gear or the other, and its steering
         assert np.all(acceleration > 0.6)
         assert np.allclose(predicted[:, 1], -0.625 * predicted[:, 0], atol=0.15)
     else:  # the average of the two: it does not move
         assert np.median(acceleration) < 0.3
-    path = tmp_path / "policy.zip"
-    model.save(path)
-    again, _ = load_policy(path).predict(obs, deterministic=True)
-    np.testing.assert_array_equal(again, predicted)
 
 
 def _stop_and_start(n: int, seed: int = 0) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -92,23 +98,16 @@ def _stop_and_start(n: int, seed: int = 0) -> tuple[dict[str, np.ndarray], np.nd
 def test_start_heads_start_a_car_that_one_gear_head_leaves_standing(start_heads: bool,
                                                                    tmp_path) -> None:
     obs, actions = _stop_and_start(400)
-    space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-    settings = FitSettings(epochs=40, net_arch=(32, 32), batch_size=64, gear_head=True,
-                           start_heads=start_heads, threads=1)
-    model = fit_policy(_space(), space, obs, actions, {}, np.zeros((0, 2)), settings,
-                       progress=False).model
     assert label_gears(obs["observation"], actions, SCALES).all()  # every label: reverse
-    predicted, _ = model.predict(obs, deterministic=True)
+    model, predicted = _fit_and_predict(obs, actions, tmp_path, gear_head=True,
+                                        start_heads=start_heads)
+    assert model.actor.start_heads == start_heads
     at_rest, braking = actions[:, 0] < 0, actions[:, 0] > 0
     assert np.median(predicted[braking, 0]) > 0.3  # either way, the braking is there
     if start_heads:  # full reverse from rest
         assert np.all(predicted[at_rest, 0] < -0.6)
     else:  # one head fits both, a few cm/s apart: little acceleration from rest
         assert np.median(np.abs(predicted[at_rest, 0])) < 0.5
-    path = tmp_path / "policy.zip"
-    model.save(path)
-    again, _ = load_policy(path).predict(obs, deterministic=True)
-    np.testing.assert_array_equal(again, predicted)
 
 
 def test_gear_head_needs_sac_and_standardisation() -> None:

@@ -51,15 +51,15 @@ def label_gears(observation: np.ndarray, actions: np.ndarray,
     A car moving at :data:`~agents.common.observations.GEAR_SPEED` (m/s) or faster is in
     the gear it moves in; slower, the label's acceleration decides (none: forward).
     """
-    o = np.asarray(observation, dtype=float) * np.asarray(scales, dtype=float)
-    speed = o[:, 2] * o[:, 4] + o[:, 3] * o[:, 5]  # along the heading (m/s)
+    speed = signed_speed(np.asarray(observation, dtype=float), np.asarray(scales, dtype=float))
     acceleration = np.asarray(actions, dtype=float)[:, 0]
     return np.where(np.abs(speed) >= GEAR_SPEED, speed < 0.0, acceleration < 0.0)
 
 
-def signed_speed(observation: torch.Tensor, scales: torch.Tensor) -> torch.Tensor:
+def signed_speed(observation: Any, scales: Any) -> Any:
     """The car's speed along its heading (m/s, (B,)) from the goal dict's ``observation``
-    rows ``[x, y, vx, vy, cos_h, sin_h]`` divided by ``scales``."""
+    rows ``[x, y, vx, vy, cos_h, sin_h]`` divided by ``scales`` (NumPy arrays or torch
+    tensors, both of one kind)."""
     o = observation * scales
     return o[:, 2] * o[:, 4] + o[:, 3] * o[:, 5]
 
