@@ -343,9 +343,8 @@ def reeds_shepp_guesses(
         clear = list(detours(_via_poses(start, goal, scales)))
     if car_length is not None:
         clear += detours(_angled_vias(start, goal, car_length))
-    words = [Route.from_rs(p) for p in reeds_shepp_candidates(start, goal, turn_radius)[:max_words]]
-    clear += [w for w in words if len(w.groups) <= max_sections
-              and starts_in(w, first_direction) and _is_clear(collides, w.poses)]
+    clear += [w for w in _words(start, goal, turn_radius, max_sections, max_words,
+                                first_direction) if _is_clear(collides, w.poses)]
     tried = {first.directions}
     for other in sorted(clear, key=lambda r: r.cost):
         candidate = guess(other)

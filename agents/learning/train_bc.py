@@ -391,10 +391,12 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
     if settings.threads is not None:
         torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
+    from agents.policies.standardise import DEFAULT_SCALES  # torch
+
+    divisors = [float(v) for v in (scales or DEFAULT_SCALES)]
     extractor = None
     if settings.standardise and isinstance(observation_space, spaces.Dict):
         from agents.policies.standardise import (  # torch
-            DEFAULT_SCALES,
             EgoGoalExtractor,
             StandardisedExtractor,
             statistics,
@@ -404,7 +406,7 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         if settings.ego_goal:
             extractor = {"features_extractor_class": EgoGoalExtractor,
                          "features_extractor_kwargs": {
-                             **stats, "scales": [float(v) for v in (scales or DEFAULT_SCALES)]}}
+                             **stats, "scales": divisors}}
         else:
             extractor = {"features_extractor_class": StandardisedExtractor,
                          "features_extractor_kwargs": stats}
@@ -416,12 +418,10 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
                 and "observation" in observation_space.spaces):
             raise ValueError("gear_head needs a goal dict observation (its 'observation' key)")
         from agents.policies.gear import GearSACPolicy, label_gears  # torch
-        from agents.policies.standardise import DEFAULT_SCALES  # torch
 
         policy_class = GearSACPolicy
         if settings.start_heads:
-            policy_kwargs = {"start_heads": True,
-                             "scales": [float(v) for v in (scales or DEFAULT_SCALES)]}
+            policy_kwargs = {"start_heads": True, "scales": divisors}
     model = make_offline_model(observation_space, action_space, settings.algo,
                                settings.net_arch, settings.seed, settings.device, extractor,
                                policy_class=policy_class, policy_kwargs=policy_kwargs)
@@ -440,8 +440,8 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         target = np.clip(policy.scale_action(act), -1.0, 1.0).astype(np.float32)
         reverse = None
         if settings.gear_head:
-            reverse = torch.as_tensor(label_gears(obs["observation"], act,
-                                                  scales or DEFAULT_SCALES), device=device)
+            reverse = torch.as_tensor(label_gears(obs["observation"], act, divisors),
+                                      device=device)
         return t_obs, torch.as_tensor(target, device=device), reverse
 
     t_train_obs, t_train_act, t_train_rev = tensors(t_obs_train, train_act)
