@@ -35,8 +35,8 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 
 
 #: (scene, method) of the lidar learners whose policies are committed in benchmarks/baselines.
-LIDAR_POLICIES = {("parking_cars", "bc_lidar"), ("parking_cars", "dagger"),
-                  ("parking_cars", "sb3_lidar")}
+LIDAR_POLICIES = {("parking", "dagger"), ("parking_cars", "bc_lidar"),
+                  ("parking_cars", "dagger"), ("parking_cars", "sb3_lidar")}
 
 
 def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None:
@@ -157,6 +157,33 @@ def test_resume_repairs_a_torn_header_and_refuses_a_broken_file(tmp_path: Path) 
         run_benchmark(small(out, resume=True))
 
 
+def test_resume_upgrades_an_earlier_version_and_keeps_its_rows(tmp_path: Path,
+                                                               caplog) -> None:
+    """An episodes.csv written before a column was added is not taken for a torn file:
+    --resume rewrites it in this version's columns, every earlier value kept."""
+    settings = small(tmp_path, methods=("rs_blind",))
+    run_benchmark(settings)
+    path = tmp_path / "episodes.csv"
+    new = read_csv(path)
+    earlier = [c for c in benchmark.EPISODE_COLUMNS if c not in benchmark.ADDED_COLUMNS]
+    with path.open("w", newline="") as f:  # the same episodes as an earlier version wrote
+        writer = csv.writer(f)
+        writer.writerows([earlier, *([e[c] for c in earlier] for e in new)])
+    with caplog.at_level(logging.WARNING, logger="agents.benchmark.run"):
+        rows = run_benchmark(replace(settings, resume=True))
+    assert any("earlier version" in r.getMessage() for r in caplog.records)
+    assert not any("torn" in r.getMessage() for r in caplog.records)
+    upgraded = read_csv(path)
+    assert list(upgraded[0]) == list(benchmark.EPISODE_COLUMNS)
+    for before, after in zip(new, upgraded, strict=True):  # no episode run again or lost
+        assert {c: after[c] for c in earlier} == {c: before[c] for c in earlier}
+        assert after["episode_return"] == "nan"
+    assert [r["episodes"] for r in rows] == [2]
+    path.write_text(",".join(earlier[:-1]) + "\n")  # a column lost: not an earlier version
+    with pytest.raises(benchmark.BenchmarkError, match="--overwrite"):
+        benchmark.read_episodes(path)
+
+
 def test_same_seed_gives_the_same_episodes(tmp_path: Path) -> None:
     a = run_benchmark(small(tmp_path / "a", methods=("scvx_rs",)))
     b = run_benchmark(small(tmp_path / "b", methods=("scvx_rs",)))
@@ -243,17 +270,25 @@ def test_method_registry_has_one_entry_per_method() -> None:
         method("teleport")
 
 
-def test_imitation_curve_draws_dagger_rounds_and_the_bc_point(tmp_path: Path) -> None:
-    from agents.benchmark.plots import imitation_curve_figure
+def test_imitation_curve_draws_each_evaluated_round(tmp_path: Path) -> None:
+    from agents.benchmark.plots import evaluated_rounds, imitation_curve_figure
 
-    header = "round,labels,episodes,eval_episodes,success_rate,crash_rate,mean_policy_ms_per_step\n"
-    dagger, bc = tmp_path / "dagger", tmp_path / "bc"
-    for folder, rows in ((dagger, ["0,100,2,2,0.5,0.5,1.0", "1,200,2,2,1.0,0.0,1.0"]),
-                         (bc, ["0,200,6,2,0.5,0.0,1.0"])):
-        folder.mkdir()
-        (folder / "curve.csv").write_text(header + "\n".join(rows) + "\n")
+    def run(folder: Path, rounds: list[tuple[int, tuple[float, float] | None]]) -> Path:
+        for i, (labels, evaluation) in enumerate(rounds):
+            round_folder = folder / f"round_{i:02d}"
+            round_folder.mkdir(parents=True)
+            (round_folder / "round.json").write_text(json.dumps({"labels_total": labels}))
+            if evaluation is not None:  # a round not evaluated has no eval.json
+                (round_folder / "eval.json").write_text(json.dumps(
+                    {"success_rate": evaluation[0], "crash_rate": evaluation[1]}))
+        return folder
+
+    dagger = run(tmp_path / "dagger", [(100, (0.5, 0.5)), (200, None), (300, (0.975, 0.01))])
+    bc = run(tmp_path / "bc", [(300, (0.8, 0.15))])
+    assert evaluated_rounds(dagger) == [(100, 50.0, 50.0), (300, 97.5, 1.0)]
     out = tmp_path / "curve.png"
     assert imitation_curve_figure({"parking_cars": dagger}, None, out, {"parking_cars": bc})
     assert out.stat().st_size > 1000
+    assert evaluated_rounds(tmp_path / "none") == []
     assert not imitation_curve_figure({"parking_cars": tmp_path / "none"}, None,
                                       tmp_path / "no.png")

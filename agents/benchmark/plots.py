@@ -172,14 +172,20 @@ def rl_curve_figure(sb3_run: Path, rows: Sequence[Mapping[str, Any]], path: Path
     return True
 
 
-def _read_curve(run: Path) -> list[tuple[int, float, float]]:
-    """(labels, success %, crashes %) of the evaluated rows of a DAgger run's curve.csv."""
-    path = run / "curve.csv"
-    if not path.is_file():
-        return []
-    with path.open(newline="") as f:
-        return [(int(r["labels"]), 100 * float(r["success_rate"]), 100 * float(r["crash_rate"]))
-                for r in csv.DictReader(f) if r["success_rate"] not in ("", None)]
+def evaluated_rounds(run: Path) -> list[tuple[int, float, float]]:
+    """(expert labels so far, success %, crashes %) of each evaluated round of an
+    ``agents.dagger`` run: the round's ``round_XX/eval.json`` (written by the run with
+    ``--eval-episodes``, or afterwards by ``agents evaluate --json`` on the round's
+    policy) at the label count of its ``round.json``."""
+    points = []
+    for folder in sorted(run.glob("round_*")):
+        record, report = folder / "round.json", folder / "eval.json"
+        if record.is_file() and report.is_file():
+            evaluation = json.loads(report.read_text())
+            points.append((int(json.loads(record.read_text())["labels_total"]),
+                           100 * float(evaluation["success_rate"]),
+                           100 * float(evaluation["crash_rate"])))
+    return points
 
 
 def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None,
@@ -191,7 +197,7 @@ def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None
     curves: dict[str, list[tuple[int, float, float]]] = {}
     seen: set[Path] = set()
     for scene, run in dagger_runs.items():  # scenes sharing a run draw it once
-        if run.resolve() not in seen and (curve := _read_curve(run)):
+        if run.resolve() not in seen and (curve := evaluated_rounds(run)):
             seen.add(run.resolve())
             curves[scene] = curve
     if not curves:
@@ -204,7 +210,7 @@ def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None
         left.plot(labels, success, "o-", color=colour, label=f"{_label(scene)}: success")
         left.plot(labels, crashes, "x:", color=colour, lw=1, label=f"{_label(scene)}: crashes")
         bc = (bc_runs or {}).get(scene)
-        if bc is not None and (points := _read_curve(bc)):
+        if bc is not None and (points := evaluated_rounds(bc)):
             left.plot([p[0] for p in points], [p[1] for p in points], "s", color=colour,
                       mfc="none", label=f"{_label(scene)}: BC, same labels: success")
             left.plot([p[0] for p in points], [p[2] for p in points], "+", color=colour,

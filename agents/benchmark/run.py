@@ -88,6 +88,9 @@ SUMMARY_COLUMNS = (
 )
 EPISODE_FIELDS = tuple(f.name for f in fields(EpisodeResult))
 EPISODE_COLUMNS = ("scene", "method", *EPISODE_FIELDS)
+#: Columns of ``episodes.csv`` added since its first version, with the value that the
+#: rows of an earlier file get (:func:`read_episodes`).
+ADDED_COLUMNS: dict[str, str] = {"episode_return": "nan"}
 
 
 class BenchmarkError(RuntimeError):
@@ -320,34 +323,43 @@ def read_episodes(path: Path) -> list[dict[str, Any]]:
 
     A torn last row (a run killed while writing it: no line end, or too few fields) is
     dropped with a warning, and the file rewritten without it, so that its episode runs
-    again and later rows start on a line of their own; a torn header is written again.
+    again and later rows start on a line of their own; a torn header is written again. A
+    file of an earlier version, without the columns of :data:`ADDED_COLUMNS`, is
+    rewritten in this version's columns, its rows given those columns' old values.
 
     Raises:
-        BenchmarkError: the file is not an episodes.csv of this version, or a row
-            before the last is malformed.
+        BenchmarkError: the file is not an episodes.csv of this or an earlier version, or
+            a row before the last is malformed.
     """
     with path.open(newline="") as f:
         text = f.read()
     records = list(csv.reader(io.StringIO(text)))
     torn = bool(text) and not text.endswith("\n")
     header, rows = (records[0], records[1:]) if records else ([], [])
-    if rows and (torn or len(rows[-1]) != len(EPISODE_COLUMNS)):
+    columns = list(EPISODE_COLUMNS)
+    if not rows and header != columns and (torn or not header):  # killed while writing it
+        header, torn = columns, True
+    earlier = [c for c in columns if c not in ADDED_COLUMNS]
+    if header not in (columns, earlier):
+        raise BenchmarkError(f"{path} is not an episodes.csv of this version (columns "
+                             f"{header[:4]}...); pass --overwrite to start again")
+    if rows and (torn or len(rows[-1]) != len(header)):
         log.warning("%s: dropped its torn last row (a run was stopped while writing it): "
                     "%.60r; that episode runs again", path, text.splitlines()[-1])
         rows = rows[:-1]
         torn = True
-    elif header != list(EPISODE_COLUMNS) and (torn or not header):  # killed while writing it
-        header, torn = list(EPISODE_COLUMNS), True
-    if header != list(EPISODE_COLUMNS):
-        raise BenchmarkError(f"{path} is not an episodes.csv of this version (columns "
-                             f"{header[:4]}...); pass --overwrite to start again")
     for line, row in enumerate(rows, start=2):
-        if len(row) != len(EPISODE_COLUMNS):
+        if len(row) != len(header):
             raise BenchmarkError(f"{path}: row {line} has {len(row)} fields, not "
-                                 f"{len(EPISODE_COLUMNS)}; pass --overwrite to start again")
-    if torn:
-        _write_atomic(path, _csv_text([EPISODE_COLUMNS, *rows]))
-    return [_parse_episode(dict(zip(EPISODE_COLUMNS, row, strict=True))) for row in rows]
+                                 f"{len(header)}; pass --overwrite to start again")
+    if header != columns:
+        log.warning("%s: written by an earlier version; rewritten with the columns added "
+                    "since (%s) at their old values", path, ", ".join(ADDED_COLUMNS))
+        rows = [[dict(zip(header, row, strict=True)).get(c, ADDED_COLUMNS.get(c, ""))
+                 for c in columns] for row in rows]
+    if torn or header != columns:
+        _write_atomic(path, _csv_text([columns, *rows]))
+    return [_parse_episode(dict(zip(columns, row, strict=True))) for row in rows]
 
 
 _BOOL = {"True": True, "False": False}
