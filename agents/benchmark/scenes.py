@@ -53,7 +53,7 @@ _NO_LIDAR_TRAINED = dict.fromkeys(LIDAR_METHODS, _NO_LIDAR_POLICY)
 
 SCENES = (
     Scene("parking", "parking-v0 (walls)", "parking-v0",
-          skipped={m: _LIDAR_NOT_COMMITTED for m in ("bc_lidar", "sb3_lidar")}),
+          skipped=dict.fromkeys(("bc_lidar", "sb3_lidar"), _LIDAR_NOT_COMMITTED)),
     Scene("parking_cars", "parking-v0, 10 parked cars", "parking-v0", {"vehicles_count": 10},
           bc_run="parking"),
     Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0",
