@@ -122,16 +122,20 @@ class Planner:
         start, goal = np.array(scenario.start), np.array(scenario.goal)
         vehicle = scenario.vehicle
         first = settings.first_direction
+
+        def begins_right(directions: tuple[int, ...]) -> bool:
+            return first in (None, directions[0])
+
         if settings.directions is not None:
             patterns = [settings.directions]
         else:
             patterns = [p for p in direction_candidates(start, goal, settings.sections)
-                        if first in (None, p[0])][:4]
+                        if begins_right(p)][:4]
         tried: set[tuple[int, ...]] = set()
         searched_in_vain = False  # the global search ran and found no route
 
         def wanted(guess: Guess) -> bool:
-            ok = (guess.directions not in tried and first in (None, guess.directions[0])
+            ok = (guess.directions not in tried and begins_right(guess.directions)
                   and (settings.directions is None or guess.directions == settings.directions))
             tried.add(guess.directions)
             return ok

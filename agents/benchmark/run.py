@@ -339,8 +339,8 @@ def read_episodes(path: Path) -> list[dict[str, Any]]:
     columns = list(EPISODE_COLUMNS)
     if not rows and header != columns and (torn or not header):  # killed while writing it
         header, torn = columns, True
-    earlier = [c for c in columns if c not in ADDED_COLUMNS]
-    if header not in (columns, earlier):
+    earlier = header == [c for c in columns if c not in ADDED_COLUMNS]
+    if header != columns and not earlier:
         raise BenchmarkError(f"{path} is not an episodes.csv of this version (columns "
                              f"{header[:4]}...); pass --overwrite to start again")
     if rows and (torn or len(rows[-1]) != len(header)):
@@ -352,12 +352,12 @@ def read_episodes(path: Path) -> list[dict[str, Any]]:
         if len(row) != len(header):
             raise BenchmarkError(f"{path}: row {line} has {len(row)} fields, not "
                                  f"{len(header)}; pass --overwrite to start again")
-    if header != columns:
+    if earlier:
         log.warning("%s: written by an earlier version; rewritten with the columns added "
                     "since (%s) at their old values", path, ", ".join(ADDED_COLUMNS))
-        rows = [[dict(zip(header, row, strict=True)).get(c, ADDED_COLUMNS.get(c, ""))
+        rows = [[dict(zip(header, row, strict=True)).get(c, ADDED_COLUMNS.get(c))
                  for c in columns] for row in rows]
-    if torn or header != columns:
+    if torn or earlier:
         _write_atomic(path, _csv_text([columns, *rows]))
     return [_parse_episode(dict(zip(columns, row, strict=True))) for row in rows]
 

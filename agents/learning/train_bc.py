@@ -391,22 +391,20 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
     if settings.threads is not None:
         torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
-    from agents.policies.standardise import DEFAULT_SCALES  # torch
+    from agents.policies.standardise import (  # torch
+        DEFAULT_SCALES,
+        EgoGoalExtractor,
+        StandardisedExtractor,
+        statistics,
+    )
 
     divisors = [float(v) for v in (scales or DEFAULT_SCALES)]
     extractor = None
     if settings.standardise and isinstance(observation_space, spaces.Dict):
-        from agents.policies.standardise import (  # torch
-            EgoGoalExtractor,
-            StandardisedExtractor,
-            statistics,
-        )
-
         stats = statistics(train_obs)
         if settings.ego_goal:
             extractor = {"features_extractor_class": EgoGoalExtractor,
-                         "features_extractor_kwargs": {
-                             **stats, "scales": divisors}}
+                         "features_extractor_kwargs": {**stats, "scales": divisors}}
         else:
             extractor = {"features_extractor_class": StandardisedExtractor,
                          "features_extractor_kwargs": stats}
