@@ -107,7 +107,7 @@ class _Block:
     """Rows of affine expressions ``sum_k vals[r, k] z[cols[r, k]] + const[r]``."""
 
     def __init__(self) -> None:
-        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.rows = 0
 
     def add(self, cols: np.ndarray, vals: np.ndarray | float = 1.0,
@@ -117,24 +117,22 @@ class _Block:
         cols = np.asarray(cols)
         if cols.ndim == 1:
             cols = cols[:, None]
-        vals = np.broadcast_to(np.asarray(vals, dtype=float), cols.shape)
-        const = np.broadcast_to(np.asarray(const, dtype=float), (cols.shape[0],))
-        self.parts.append((cols, vals, const))
-        self.rows += cols.shape[0]
+        count, terms = cols.shape
+        full_vals = np.empty(cols.shape)
+        full_vals[...] = vals
+        full_const = np.empty(count)
+        full_const[...] = const
+        rows = np.repeat(np.arange(self.rows, self.rows + count), terms)
+        self.parts.append((rows, cols.ravel(), full_vals.ravel(), full_const))
+        self.rows += count
 
     def triplets(self, sign: float, first_row: int) -> tuple[np.ndarray, ...]:
         """Rows, columns and values of ``sign * E`` (its rows numbered from ``first_row``)
         and ``-sign * f``: with sign +1 an equality's part of ``A, b``, with -1 a cone's."""
         if not self.parts:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros(0)
-        rows = np.concatenate([np.repeat(np.arange(c.shape[0]), c.shape[1])
-                               for c, _, _ in self.parts])
-        starts = np.repeat(np.cumsum([0] + [c.shape[0] for c, _, _ in self.parts[:-1]]),
-                           [c.size for c, _, _ in self.parts])
-        cols = np.concatenate([c.ravel() for c, _, _ in self.parts])
-        vals = np.concatenate([v.ravel() for _, v, _ in self.parts])
-        const = np.concatenate([f for _, _, f in self.parts])
-        return rows + starts + first_row, cols, sign * vals, -sign * const
+        rows, cols, vals, const = (np.concatenate(x) for x in zip(*self.parts, strict=True))
+        return rows + first_row, cols, sign * vals, -sign * const
 
 
 def binding_rows(sub: ConvexSubproblem) -> np.ndarray:

@@ -134,7 +134,7 @@ def discretise(
         dPsi[:, :, m_:p_] += B * (1.0 - lam)
         dPsi[:, :, p_:s_] += B * lam
         dPsi[:, :, s_] += S
-        return sig[:, None] * model.dynamics(x, u), dPsi
+        return sig[:, None] * S, dPsi  # S = dF/dsigma = f
 
     x = X[k0].copy()
     Psi = np.zeros((M, n_x, n_x + 2 * n_u + 1))

@@ -106,7 +106,8 @@ class CarModel(Protocol):
 
     def jacobians(self, x: np.ndarray, u: np.ndarray,
                   sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """dF/dx (n, n_x, n_x), dF/du (n, n_x, n_u), dF/dsigma (n, n_x) of F = sigma f."""
+        """dF/dx (n, n_x, n_x), dF/du (n, n_x, n_u), dF/dsigma (n, n_x) of F = sigma f;
+        the last is f itself, which the discretisation takes as the rate."""
 
     def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
         """Box bounds of every node; ``directions`` (N,) is +1 / -1, the gear of each
@@ -184,7 +185,8 @@ class KinematicCar:
         B[:, 1, 0] = sigma * s
         B[:, 2, 0] = sigma * kappa
         B[:, 2, 1] = sigma * v
-        S = np.stack([v * c, v * s, v * kappa], axis=1)
+        S = np.empty((n, 3))  # the dynamics, from the same sine and cosine
+        S[:, 0], S[:, 1], S[:, 2] = v * c, v * s, v * kappa
         return A, B, S
 
     def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
@@ -357,7 +359,10 @@ class RateLimitedCar:
         B = np.zeros((n, 5, 2))
         B[:, 3, 0] = sigma
         B[:, 4, 1] = sigma
-        return A, B, self.dynamics(x, u)
+        f = np.empty((n, 5))  # the dynamics, from the same sines and cosines
+        f[:, 0], f[:, 1], f[:, 2] = v * c, v * s, v * t / L
+        f[:, 3:] = u
+        return A, B, f
 
     def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
         N = len(directions)
