@@ -110,6 +110,31 @@ class Discretisation:
     defects: np.ndarray
 
 
+def propagate(model: CarModel, layout: Layout, X: np.ndarray, U: np.ndarray,
+              sigma: np.ndarray, substeps: int = 4) -> np.ndarray:
+    """The nonlinear end state (M, n_x) of every interval from its start node: the state
+    part of :func:`discretise`'s integration alone (the same arithmetic, so the same
+    numbers), which is all the merit needs."""
+    k0, k1 = layout.interval_start, layout.interval_end
+    sig = sigma[layout.interval_section][:, None]
+    u0, u1 = U[k0], U[k1]
+    h = 1.0 / layout.intervals_in_section[:, None] / substeps
+
+    def rate(lam: float, x: np.ndarray) -> np.ndarray:
+        return sig * model.dynamics(x, (1.0 - lam) * u0 + lam * u1)
+
+    x = X[k0].copy()
+    dl = 1.0 / substeps
+    for step in range(substeps):
+        lam = step * dl
+        dx1 = rate(lam, x)
+        dx2 = rate(lam + dl / 2, x + h / 2 * dx1)
+        dx3 = rate(lam + dl / 2, x + h / 2 * dx2)
+        dx4 = rate(lam + dl, x + h * dx3)
+        x = x + h / 6 * (dx1 + 2 * dx2 + 2 * dx3 + dx4)
+    return x
+
+
 def discretise(
     model: CarModel, layout: Layout, X: np.ndarray, U: np.ndarray, sigma: np.ndarray,
     substeps: int = 4,

@@ -170,7 +170,9 @@ class KinematicCar:
     def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         v, kappa = u[:, 0], u[:, 1]
         th = x[:, 2]
-        return np.stack([v * np.cos(th), v * np.sin(th), v * kappa], axis=1)
+        f = np.empty((x.shape[0], 3))
+        f[:, 0], f[:, 1], f[:, 2] = v * np.cos(th), v * np.sin(th), v * kappa
+        return f
 
     def jacobians(self, x: np.ndarray, u: np.ndarray,
                   sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -343,8 +345,11 @@ class RateLimitedCar:
 
     def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         th, v, steer = x[:, 2], x[:, 3], x[:, 4]
-        return np.stack([v * np.cos(th), v * np.sin(th), v * np.tan(steer) / self.wheelbase,
-                         u[:, 0], u[:, 1]], axis=1)
+        f = np.empty((x.shape[0], 5))
+        f[:, 0], f[:, 1] = v * np.cos(th), v * np.sin(th)
+        f[:, 2] = v * np.tan(steer) / self.wheelbase
+        f[:, 3:] = u
+        return f
 
     def jacobians(self, x: np.ndarray, u: np.ndarray,
                   sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -34,6 +34,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -41,7 +42,7 @@ import numpy as np
 from planner.backend import SubproblemSolver
 from planner.constraints.rows import RowProvider, stack_rows
 from planner.correction import dynamics_correction
-from planner.discretisation import Discretisation, discretise
+from planner.discretisation import Discretisation, discretise, propagate
 from planner.settings import PlannerSettings, TrustRegion
 from planner.subproblem import SubproblemError, SubproblemSetup, SubproblemSolution
 from planner.trust_region import Decision, update_radius
@@ -97,23 +98,32 @@ class ScvxResult:
 
 @dataclass(frozen=True)
 class Evaluation:
-    """A path judged by the nonlinear merit: its FOH model, merit and smooth cost, scaled
-    dynamics defects (M, n_x), the merit's share from them (``defect_penalty``) and the
-    path-constraint violation of each interval (m)."""
+    """A path ``(X, U, sigma)`` judged by the nonlinear merit: its merit and smooth cost,
+    scaled dynamics defects (M, n_x), the merit's share from them (``defect_penalty``)
+    and the path-constraint violation of each interval (m). Its FOH model, ``disc``, is
+    computed when first asked for: the merit needs only the propagation, and most
+    judged paths are never linearised (rejected steps, the converged one)."""
 
-    disc: Discretisation
+    setup: SubproblemSetup
+    X: np.ndarray
+    U: np.ndarray
+    sigma: np.ndarray
     merit: float
     smooth: float
     defect: np.ndarray
     violation: np.ndarray
     defect_penalty: float
 
+    @cached_property
+    def disc(self) -> Discretisation:
+        return discretise(self.setup.model, self.setup.layout, self.X, self.U, self.sigma)
+
 
 def evaluate(setup: SubproblemSetup, providers: list[RowProvider], X: np.ndarray,
              U: np.ndarray, sigma: np.ndarray) -> Evaluation:
     """The merit of ``(X, U, sigma)`` (see the module docstring)."""
-    disc = discretise(setup.model, setup.layout, X, U, sigma)
-    defect = np.abs(disc.defects / setup.scaling.Dx)
+    defects = propagate(setup.model, setup.layout, X, U, sigma) - X[setup.layout.interval_end]
+    defect = np.abs(defects / setup.scaling.Dx)
     Xa, Xb = X[setup.point_a], X[setup.point_b]
     if providers:
         violation = np.max(np.stack([p.violation(Xa, Xb) for p in providers]), axis=0)
@@ -123,7 +133,8 @@ def evaluate(setup: SubproblemSetup, providers: list[RowProvider], X: np.ndarray
     w = setup.weights
     defect_penalty = float(w.virtual_control * defect.sum())
     merit = smooth + defect_penalty + w.buffer * violation.sum()
-    return Evaluation(disc, float(merit), smooth, defect, violation, defect_penalty)
+    return Evaluation(setup, X, U, sigma, float(merit), smooth, defect, violation,
+                      defect_penalty)
 
 
 def run_scvx(

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from planner.discretisation import Layout
+from planner.discretisation import Layout, propagate
 from planner.discretisation import discretise as discretise_model
-from planner.model import KinematicCar
+from planner.model import KinematicCar, RateLimitedCar
 
 CAR = KinematicCar()
 dynamics, jacobians = CAR.dynamics, CAR.jacobians
@@ -169,6 +169,21 @@ def test_foh_propagation_matches_fine_integration(seed: int, substeps: int, atol
     np.testing.assert_allclose(disc.propagated, fine, rtol=0, atol=atol)
     np.testing.assert_allclose(disc.defects, fine - X[layout.interval_start + 1],
                                rtol=0, atol=atol)
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("model", [KinematicCar(), RateLimitedCar(2.7)], ids=["kinematic",
+                                                                            "rate_limited"])
+def test_propagate_is_the_state_part_of_the_discretisation(seed: int, model) -> None:
+    """The merit's propagation alone gives the discretisation's end states bit for bit,
+    for every model (its dynamics and its Jacobians' dF/dsigma are the same numbers)."""
+    rng = np.random.default_rng(seed)
+    layout, X, U, sigma = random_reference(rng, layout=Layout((12, 5, 9)))
+    if model.n_x == 5:  # speed and steering states, acceleration and steering-rate controls
+        X = np.column_stack([X, rng.uniform(-1, 1, (layout.nodes, 2))])
+        U = rng.uniform(-1, 1, (layout.nodes, 2))
+    np.testing.assert_array_equal(propagate(model, layout, X, U, sigma),
+                                  discretise_model(model, layout, X, U, sigma).propagated)
 
 
 def test_foh_is_first_order_hold_not_zero_order_hold() -> None:
