@@ -6,8 +6,9 @@ converged also means within the limits the car model keeps), the share of succes
 plans within all the vehicle's limits (speed, acceleration, steering, steering rate),
 the planning time **cold** (a fresh ``Planner`` for the scene) and **warm** (the
 worker's ``Planner`` that has planned other scenes before), median and p95, each
-iteration split into assembly, solve, discretisation and the rest, iterations, cusps,
-and the path length against the Reeds-Shepp optimum (the obstacle-free lower bound).
+iteration split into assembly, solve, the merit's evaluation ("discretise"), the
+correction and the rest, iterations, cusps, and the path length against the
+Reeds-Shepp optimum (the obstacle-free lower bound).
 The cold and the warm plan of a scene must be the same plan bit for bit; the bench
 counts any that differ. Reference suites run the cvxpy backend, the other solvers, the
 l-inf trust region and every row kept on the first seeds of the same scenes, each

@@ -56,7 +56,7 @@ class Timings:
 
     build_s: float = 0.0  #: compiling cvxpy problems (cvxpy backend only)
     assembly_s: float = 0.0  #: assembling the solver's data
-    discretise_s: float = 0.0  #: discretisation
+    discretise_s: float = 0.0  #: the merit's evaluations (propagation, dense end check)
     solve_s: float = 0.0  #: solver calls
     total_s: float = 0.0  #: the whole call
 

@@ -59,7 +59,8 @@ class IterationRecord:
     """One SCvx iteration (one row of the ``-v`` iteration log).
 
     Times (s): assembly_s builds the solver's data, solve_s is the solver call,
-    discretise_s the FOH discretisation and dense end check, correction_s the correction
+    discretise_s the merit's evaluation of the candidate (its nodes'
+    propagation) and the dense end check, correction_s the correction
     onto the dynamics and the recovery of a rejected step (zero when neither was tried),
     wall_s the whole iteration. ``recovery``:
     :data:`RecoveryKind`: "" for the subproblem's own step, else how :func:`recover`
