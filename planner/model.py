@@ -168,10 +168,14 @@ class KinematicCar:
     n_u = 2
 
     def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        v, kappa = u[:, 0], u[:, 1]
-        th = x[:, 2]
-        f = np.empty((x.shape[0], 3))
-        f[:, 0], f[:, 1], f[:, 2] = v * np.cos(th), v * np.sin(th), v * kappa
+        return self._rate(u[:, 0], u[:, 1], np.cos(x[:, 2]), np.sin(x[:, 2]))
+
+    @staticmethod
+    def _rate(v: np.ndarray, kappa: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """f from the speed, curvature and the heading's cosine and sine (shared with the
+        Jacobians, which need the same sines)."""
+        f = np.empty((len(v), 3))
+        f[:, 0], f[:, 1], f[:, 2] = v * c, v * s, v * kappa
         return f
 
     def jacobians(self, x: np.ndarray, u: np.ndarray,
@@ -187,9 +191,7 @@ class KinematicCar:
         B[:, 1, 0] = sigma * s
         B[:, 2, 0] = sigma * kappa
         B[:, 2, 1] = sigma * v
-        S = np.empty((n, 3))  # the dynamics, from the same sine and cosine
-        S[:, 0], S[:, 1], S[:, 2] = v * c, v * s, v * kappa
-        return A, B, S
+        return A, B, self._rate(v, kappa, c, s)
 
     def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
         N = len(directions)
@@ -344,10 +346,15 @@ class RateLimitedCar:
         self.wheelbase = float(wheelbase)
 
     def dynamics(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        th, v, steer = x[:, 2], x[:, 3], x[:, 4]
-        f = np.empty((x.shape[0], 5))
-        f[:, 0], f[:, 1] = v * np.cos(th), v * np.sin(th)
-        f[:, 2] = v * np.tan(steer) / self.wheelbase
+        th = x[:, 2]
+        return self._rate(x[:, 3], np.cos(th), np.sin(th), np.tan(x[:, 4]), u)
+
+    def _rate(self, v: np.ndarray, c: np.ndarray, s: np.ndarray, t: np.ndarray,
+              u: np.ndarray) -> np.ndarray:
+        """f from the speed, the heading's cosine and sine, the steering's tangent and the
+        controls (shared with the Jacobians, which need the same values)."""
+        f = np.empty((len(v), 5))
+        f[:, 0], f[:, 1], f[:, 2] = v * c, v * s, v * t / self.wheelbase
         f[:, 3:] = u
         return f
 
@@ -364,10 +371,7 @@ class RateLimitedCar:
         B = np.zeros((n, 5, 2))
         B[:, 3, 0] = sigma
         B[:, 4, 1] = sigma
-        f = np.empty((n, 5))  # the dynamics, from the same sines and cosines
-        f[:, 0], f[:, 1], f[:, 2] = v * c, v * s, v * t / L
-        f[:, 3:] = u
-        return A, B, f
+        return A, B, self._rate(v, c, s, t, u)
 
     def bounds(self, vehicle: Vehicle, directions: np.ndarray) -> NodeBounds:
         N = len(directions)

@@ -102,8 +102,9 @@ class Evaluation:
     """A path ``(X, U, sigma)`` judged by the nonlinear merit: its merit and smooth cost,
     scaled dynamics defects (M, n_x), the merit's share from them (``defect_penalty``)
     and the path-constraint violation of each interval (m). Its FOH model, ``disc``, is
-    computed when first asked for: the merit needs only the propagation, and most
-    judged paths are never linearised (rejected steps, the converged one)."""
+    computed when first asked for (unless ``known_disc`` holds it already): the merit needs
+    only the propagation, and most judged paths are never linearised (rejected steps, the
+    converged one)."""
 
     setup: SubproblemSetup
     X: np.ndarray
@@ -114,16 +115,24 @@ class Evaluation:
     defect: np.ndarray
     violation: np.ndarray
     defect_penalty: float
+    known_disc: Discretisation | None = None
 
     @cached_property
     def disc(self) -> Discretisation:
+        if self.known_disc is not None:
+            return self.known_disc
         return discretise(self.setup.model, self.setup.layout, self.X, self.U, self.sigma)
 
 
 def evaluate(setup: SubproblemSetup, providers: list[RowProvider], X: np.ndarray,
-             U: np.ndarray, sigma: np.ndarray) -> Evaluation:
-    """The merit of ``(X, U, sigma)`` (see the module docstring)."""
-    defects = propagate(setup.model, setup.layout, X, U, sigma) - X[setup.layout.interval_end]
+             U: np.ndarray, sigma: np.ndarray, linearise: bool = False) -> Evaluation:
+    """The merit of ``(X, U, sigma)`` (see the module docstring). ``linearise``: the path
+    is certain to be linearised about (the loop's first reference), so its FOH model is
+    computed now and its end states, the same numbers, taken from it."""
+    disc = discretise(setup.model, setup.layout, X, U, sigma) if linearise else None
+    ends = disc.propagated if disc is not None else propagate(setup.model, setup.layout, X,
+                                                              U, sigma)
+    defects = ends - X[setup.layout.interval_end]
     defect = np.abs(defects / setup.scaling.Dx)
     Xa, Xb = X[setup.point_a], X[setup.point_b]
     if providers:
@@ -135,7 +144,7 @@ def evaluate(setup: SubproblemSetup, providers: list[RowProvider], X: np.ndarray
     defect_penalty = float(w.virtual_control * defect.sum())
     merit = smooth + defect_penalty + w.buffer * violation.sum()
     return Evaluation(setup, X, U, sigma, float(merit), smooth, defect, violation,
-                      defect_penalty)
+                      defect_penalty, disc)
 
 
 def run_scvx(
@@ -153,7 +162,7 @@ def run_scvx(
     safety net only.
     """
     sc = setup.scaling
-    current = evaluate(setup, providers, X, U, sigma)
+    current = evaluate(setup, providers, X, U, sigma, linearise=True)
     tr = settings.trust_region
     radius = tr.initial_cold if cold_start else tr.initial
     if cold_start:
