@@ -271,7 +271,7 @@ def test_method_registry_has_one_entry_per_method() -> None:
 
 
 def test_imitation_curve_draws_each_evaluated_round(tmp_path: Path) -> None:
-    from agents.benchmark.plots import evaluated_rounds, imitation_curve_figure
+    from agents.benchmark.plots import evaluated_rounds, imitation_curve_figure, returned_round
 
     def run(folder: Path, rounds: list[tuple[int, tuple[float, float] | None]]) -> Path:
         for i, (labels, evaluation) in enumerate(rounds):
@@ -286,6 +286,11 @@ def test_imitation_curve_draws_each_evaluated_round(tmp_path: Path) -> None:
     dagger = run(tmp_path / "dagger", [(100, (0.5, 0.5)), (200, None), (300, (0.975, 0.01))])
     bc = run(tmp_path / "bc", [(300, (0.8, 0.15))])
     assert evaluated_rounds(dagger) == [(100, 50.0, 50.0), (300, 97.5, 1.0)]
+    assert returned_round(dagger) is None  # no run.json
+    (dagger / "run.json").write_text(json.dumps({"rounds": 3}))
+    assert returned_round(dagger) == (300, 97.5)  # recorded before selection: the last
+    (dagger / "run.json").write_text(json.dumps({"selected_round": 0}))
+    assert returned_round(dagger) == (100, 50.0)
     out = tmp_path / "curve.png"
     assert imitation_curve_figure({"parking_cars": dagger}, None, out, {"parking_cars": bc})
     assert out.stat().st_size > 1000

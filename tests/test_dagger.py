@@ -20,7 +20,9 @@ from agents.learning.dagger import (
     BetaSchedule,
     DaggerError,
     DaggerSettings,
+    RoundResult,
     aggregate,
+    best_round,
     build_parser,
     dagger,
     keep_within_budget,
@@ -300,6 +302,61 @@ def test_rounds_are_seeded(resumed) -> None:
     pa = load_sb3_model(a / "policy.zip").actor.state_dict()
     pb = load_sb3_model(b / "policy.zip").actor.state_dict()
     assert all(np.array_equal(pa[k].numpy(), pb[k].numpy()) for k in pa)
+
+
+def _round(index: int, success: float | None, crash: float = 0.0) -> RoundResult:
+    ev = None if success is None else {"episodes": 10, "seed": 1, "success_rate": success,
+                                       "crash_rate": crash, "policy_ms_per_step": 1.0}
+    return RoundResult(index, 1.0, 1, 1, 1, 0.0, 0.0, 0.0, {}, 0.0, 0.0, 0.0, 0.0, 0.0, ev)
+
+
+def test_best_round_ranks_success_then_crashes_then_lateness() -> None:
+    assert best_round([_round(0, 0.9), _round(1, 0.8), _round(2, 0.85)]).round_index == 0
+    assert best_round([_round(0, 0.9, 0.1), _round(1, 0.9, 0.05), _round(2, 0.9, 0.1)]
+                      ).round_index == 1
+    assert best_round([_round(0, 0.9), _round(1, 0.9)]).round_index == 1
+    with pytest.raises(ValueError, match=r"rounds \[1\] have no evaluation"):
+        best_round([_round(0, 0.9), _round(1, None)])
+
+
+def test_select_best_evaluates_the_rounds_and_returns_the_best(resumed, tmp_path,
+                                                               monkeypatch) -> None:
+    """A finished run resumed with ``select="best"``: each round is evaluated on the
+    validation seeds, and the run returns round 0's policy when round 0 did better (its
+    success is raised above the real evaluation's here, so the choice is not the last)."""
+    import shutil
+
+    import agents.learning.dagger as dagger_module
+
+    out = tmp_path / "selected"
+    shutil.copytree(resumed[0], out)
+    last = json.loads((out / "run.json").read_text())
+    assert last["select"] == "last" and last["selected_round"] == 1
+    evaluate = dagger_module.evaluate_policy
+    evaluated = []
+
+    def round_0_best(settings, policy):
+        report = evaluate(settings, policy)
+        evaluated.append(policy.parent.name)
+        return {**report, "success_rate": 1.0 if policy.parent.name == "round_00" else 0.5}
+
+    monkeypatch.setattr(dagger_module, "evaluate_policy", round_0_best)
+    result = dagger(tiny(out, eval_episodes=2, eval_seed=500, select="best"))
+    assert evaluated == ["round_00", "round_01"] and result.selected_round == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["select"] == "best" and run["selected_round"] == 0
+    assert (out / "policy.zip").read_bytes() == (round_dir(out, 0) / "policy.zip").read_bytes()
+    for i in range(2):  # the finished rounds' records hold their validation
+        info = json.loads((round_dir(out, i) / "round.json").read_text())
+        assert (info["eval"]["episodes"], info["eval"]["seed"]) == (2, 500)
+        report = json.loads((round_dir(out, i) / "eval.json").read_text())
+        assert report["seed"] == 500 and report["success_rate"] == info["eval"]["success_rate"]
+    dagger(tiny(out, eval_episodes=2, eval_seed=500, select="best"))
+    assert len(evaluated) == 2  # evaluated once: a resumed run reuses the validation
+    with pytest.raises(ValueError, match="set eval_episodes"):
+        tiny(out, select="best")
+    with pytest.raises(ValueError, match="select must be one of"):
+        tiny(out, select="first")
 
 
 def test_label_budget_stops_the_rounds(tmp_path) -> None:

@@ -8,8 +8,9 @@
 * ``rl_curve.png`` — the SB3 baseline's evaluation success against env steps of
   training, with the expert's and BC's success on ``parking-v0`` as lines.
 * ``imitation_curve.png`` — DAgger's evaluation success against the expert labels it
-  used (one line per scene with a DAgger run holding a ``curve.csv``), beside the SB3
-  baseline's success against env steps.
+  used (one line per scene with a DAgger run holding a ``curve.csv``; a ring marks the
+  round whose policy the run returns), beside the SB3 baseline's success against env
+  steps.
 """
 
 from __future__ import annotations
@@ -188,6 +189,25 @@ def evaluated_rounds(run: Path) -> list[tuple[int, float, float]]:
     return points
 
 
+def returned_round(run: Path) -> tuple[int, float] | None:
+    """(expert labels, success %) of the evaluated round whose policy an ``agents.dagger``
+    run returns (``run.json``'s ``selected_round``; the last round for runs recorded
+    before it was written), or ``None``."""
+    try:
+        info = json.loads((run / "run.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    rounds = sorted(run.glob("round_*"))
+    index = info.get("selected_round", len(rounds) - 1)
+    if not 0 <= index < len(rounds):
+        return None
+    record, report = rounds[index] / "round.json", rounds[index] / "eval.json"
+    if not (record.is_file() and report.is_file()):
+        return None
+    return (int(json.loads(record.read_text())["labels_total"]),
+            100 * float(json.loads(report.read_text())["success_rate"]))
+
+
 def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None,
                            path: Path, bc_runs: Mapping[str, Path] | None = None) -> bool:
     """DAgger's success against expert labels beside SB3's against env steps; ``False``
@@ -209,6 +229,9 @@ def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None
         colour = colours[k % len(colours)]
         left.plot(labels, success, "o-", color=colour, label=f"{_label(scene)}: success")
         left.plot(labels, crashes, "x:", color=colour, lw=1, label=f"{_label(scene)}: crashes")
+        if (returned := returned_round(dagger_runs[scene])) is not None:
+            left.plot(*returned, "o", ms=12, mfc="none", color=colour,
+                      label=f"{_label(scene)}: the policy the run returns")
         bc = (bc_runs or {}).get(scene)
         if bc is not None and (points := evaluated_rounds(bc)):
             left.plot([p[0] for p in points], [p[1] for p in points], "s", color=colour,

@@ -52,8 +52,13 @@ Round ``i`` = 0, 1, ...:
    where the held plan's labels of like states drive on, and the learner would be
    taught both.
 
-At the end ``OUT/policy.zip`` is the last round's policy and ``OUT/run.json`` describes
-the run (``agents.evaluate --policy OUT`` and the benchmark read it, including the
+At the end ``OUT/policy.zip`` is the last round's policy (``--select last``, the
+``imitation`` package's convention) or, with ``--select best``, the round's policy that did
+best on the validation episodes (Ross et al.'s Algorithm 3.1 returns the best policy on
+validation): the most successes in ``--eval-episodes`` episodes from ``--eval-seed``, then
+the fewest crashes, then the later round (:func:`best_round`); a finished round without
+that evaluation is evaluated first. ``OUT/run.json`` describes the run and names that
+round (``agents.evaluate --policy OUT`` and the benchmark read it, including the
 observation option, :mod:`agents.common.observations`).
 
 **Resume.** Run the same command again (``--rounds`` may be raised, and
@@ -124,7 +129,10 @@ DATASET_ID = "labels-v0"
 CURVE_COLUMNS = ("round", "labels", "episodes", "eval_episodes", "success_rate",
                  "crash_rate", "mean_policy_ms_per_step")
 #: Settings that may differ when a run is resumed.
-RESUMABLE = ("rounds", "label_budget", "workers", "progress", "eval_episodes")
+RESUMABLE = ("rounds", "label_budget", "workers", "progress", "eval_episodes", "eval_seed",
+             "select")
+#: Which round's policy a run returns (see the module doc).
+SELECTIONS = ("last", "best")
 
 
 class DaggerError(RuntimeError):
@@ -182,7 +190,10 @@ class DaggerSettings:
             fitted another way (the module doc's "Refitting").
         eval_episodes: episodes each round's policy is evaluated on (0: none).
         eval_seed: seed of the first evaluation episode (keep it apart from the
-            rollouts' seeds).
+            rollouts' seeds and from any test seeds).
+        select: ``"last"``: the run returns the last round's policy; ``"best"``: the
+            round's policy that did best on the evaluation episodes (needs
+            ``eval_episodes``; :func:`best_round`).
         workers: rollout processes (1: this process).
         progress: progress bars on stderr.
     """
@@ -207,6 +218,7 @@ class DaggerSettings:
     refit_from: Path | None = None
     eval_episodes: int = 0
     eval_seed: int = 1_000_000
+    select: str = "last"
     workers: int = 1
     progress: bool = True
 
@@ -222,6 +234,11 @@ class DaggerSettings:
         check_optional_count(self, ("max_steps",))
         check_count(self, ("eval_episodes",), minimum=0)
         check_non_negative(self, ("expert_noise",))
+        if self.select not in SELECTIONS:
+            raise ValueError(f"select must be one of {SELECTIONS}, got {self.select!r}")
+        if self.select == "best" and self.eval_episodes == 0:
+            raise ValueError("select='best' compares the rounds on validation episodes: "
+                             "set eval_episodes (--eval-episodes) above 0")
         if self.drop_replans_above is not None:
             check_non_negative(self, ("drop_replans_above",))
         PlannerSettings(**self.planner)  # bad fields fail here, before any worker starts
@@ -722,11 +739,12 @@ def _curve_row(result: RoundResult) -> list[Any]:
 @dataclass(frozen=True)
 class DaggerResult:
     """What :func:`dagger` produced: the rounds (finished earlier ones included), the final
-    policy zip and ``run.json``."""
+    policy zip, ``run.json`` and the round whose policy that is."""
 
     rounds: tuple[RoundResult, ...]
     policy_path: Path
     run_json: Path
+    selected_round: int
 
 
 def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult:
@@ -766,8 +784,13 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
         learner = round_dir(out, i) / "policy.zip"
     if learner is None:
         raise DaggerError("no round was run")
+    chosen = results[-1]
+    if settings.select == "best":
+        results = [_validated(settings, r) for r in results]
+        chosen = best_round(results)
+        log.info("round %d did best on the validation episodes", chosen.round_index)
     final = out / "policy.zip"
-    shutil.copyfile(learner, final)
+    shutil.copyfile(round_dir(out, chosen.round_index) / "policy.zip", final)
     run_json = out / "run.json"
     write_json(run_json, {
         "command": command or cli.command_line("agents.dagger", None), "status": "finished",
@@ -775,6 +798,7 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
         "observation": settings.observation.record(), "rounds": len(results),
         "train_episodes": sum(r.episodes for r in results), "labels": labels,
         "steps": labels, "beta": [r.beta for r in results],
+        "select": settings.select, "selected_round": chosen.round_index,
         "settings": settings.record(), "round_results": [asdict(r) for r in results],
         "wall_time_s": sum(r.rollout_wall_s + r.train_wall_s for r in results),
         "this_invocation_wall_s": time.perf_counter() - t0,
@@ -783,7 +807,37 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
         "files": {"policy": "policy.zip", "rounds": [round_dir(out, r.round_index).name
                                                      for r in results]},
     })
-    return DaggerResult(tuple(results), final, run_json)
+    return DaggerResult(tuple(results), final, run_json, chosen.round_index)
+
+
+def _validated(settings: DaggerSettings, result: RoundResult) -> RoundResult:
+    """``result`` with its policy's evaluation on the settings' validation episodes,
+    made now (and recorded in the round's ``eval.json`` and ``round.json``) if the
+    round was not evaluated on exactly those."""
+    ev = result.eval
+    if ev is not None and (ev["episodes"], ev["seed"]) == (settings.eval_episodes,
+                                                           settings.eval_seed):
+        return result
+    folder = round_dir(settings.out, result.round_index)
+    report = evaluate_policy(settings, folder / "policy.zip")
+    write_json(folder / "eval.json", report)
+    info = json.loads((folder / "round.json").read_text())
+    write_json(folder / "round.json", {**info, "eval": _eval_summary(report)})
+    return replace(result, eval=_eval_summary(report))
+
+
+def best_round(results: Sequence[RoundResult]) -> RoundResult:
+    """The round whose policy did best on its evaluation: the highest success rate, then
+    the lowest crash rate, then the later round (more labels behind it).
+
+    Raises:
+        ValueError: a round has no evaluation.
+    """
+    missing = [r.round_index for r in results if r.eval is None]
+    if missing:
+        raise ValueError(f"rounds {missing} have no evaluation to compare")
+    return max(results, key=lambda r: (r.eval["success_rate"], -r.eval["crash_rate"],
+                                       r.round_index))
 
 
 def _round_from_json(info: Mapping[str, Any]) -> RoundResult:
@@ -804,7 +858,8 @@ def format_results(result: DaggerResult) -> str:
             f"no plan {r.sources.get('no_plan', 0)}), rollouts {r.success_rate:.1%} success "
             f"{r.crash_rate:.1%} crashes ({r.learner_fraction:.0%} learner steps), "
             f"{r.rollout_wall_s:.0f} s + fit {r.train_wall_s:.0f} s{evaluation}")
-    lines.append(f"wrote {result.policy_path} and {result.run_json}")
+    lines.append(f"wrote {result.policy_path} (round {result.selected_round}'s policy) and "
+                 f"{result.run_json}")
     return "\n".join(lines)
 
 
@@ -884,6 +939,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="episodes each round's policy is evaluated on (0: none)")
     p.add_argument("--eval-seed", type=int, default=d.eval_seed,
                    help="seed of the first evaluation episode")
+    p.add_argument("--select", choices=SELECTIONS, default=d.select,
+                   help="the policy the run returns: the last round's, or the round's that "
+                        "did best on the --eval-episodes validation episodes (Ross et al.)")
     p.add_argument("--workers", type=cli.positive_int, default=d.workers,
                    help="rollout processes (1: this process)")
     cli.add_logging_flags(p)
@@ -921,7 +979,8 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
                         gear_head=args.gear_head, start_heads=args.start_heads,
                         **cli.field_values(args, FIT_FLAGS, FitSettings)),
         refit_from=args.refit_from,
-        eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, workers=args.workers,
+        eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, select=args.select,
+        workers=args.workers,
         progress=not args.quiet)
 
 
