@@ -359,6 +359,18 @@ def test_select_best_evaluates_the_rounds_and_returns_the_best(resumed, tmp_path
         tiny(out, select="first")
 
 
+def test_mirrored_labels_fit_four_times_the_expert_labels(tmp_path) -> None:
+    pytest.importorskip("highway_env")
+    out = tmp_path / "mirrored"
+    result = dagger(tiny(out, env_id="parking-v0", rounds=1, episodes=1, max_steps=6,
+                         mirror_labels=True))
+    info = json.loads((round_dir(out, 0) / "round.json").read_text())
+    assert result.rounds[0].labels == info["labels_total"] == 6
+    assert info["fit_transitions"] == 4 * 6
+    with pytest.raises(ValueError, match="mirror_labels needs parking-v0"):
+        tiny(tmp_path, mirror_labels=True)
+
+
 def test_label_budget_stops_the_rounds(tmp_path) -> None:
     result = dagger(tiny(tmp_path / "budget", rounds=3, label_budget=15))
     assert [r.labels for r in result.rounds] == [15]

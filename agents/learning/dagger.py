@@ -50,7 +50,9 @@ Round ``i`` = 0, 1, ...:
    With ``--drop-replans-above V`` the fits leave out the labels of new plans made where
    the car moved faster than V m/s: a plan starts from rest, so those labels brake hard
    where the held plan's labels of like states drive on, and the learner would be
-   taught both.
+   taught both. With ``--mirror-labels`` (``parking-v0`` only) each fit also takes the
+   three mirror images of every label in the lot's symmetries
+   (:mod:`agents.learning.symmetry`): four times the data from the same expert labels.
 
 At the end ``OUT/policy.zip`` is the last round's policy (``--select last``, the
 ``imitation`` package's convention) or, with ``--select best``, the round's policy that did
@@ -116,6 +118,7 @@ from agents.learning.flags import (
     START_HEADS_HELP,
     TRAINING_FLAGS,
 )
+from agents.learning.symmetry import SYMMETRIC_ENV, lot_images
 from agents.learning.train_bc import FitSettings, fit_policy, load_transitions
 from agents.policies.sb3 import ALGOS, PolicyLoadError
 from park_env.checks import check_count, check_non_negative, check_optional_count
@@ -184,6 +187,9 @@ class DaggerSettings:
         drop_replans_above: leave out of every fit the labels made by a new plan at a
             state where the car moved faster than this (m/s; ``None``: keep every label;
             see the module doc).
+        mirror_labels: fit on every label and its three images in the lot's mirror
+            symmetries (:func:`agents.learning.symmetry.lot_images`; ``parking-v0``
+            only): the labels counted against the budget stay the expert's.
         fit: how each round's policy is fitted (:class:`FitSettings`).
         refit_from: the folder of another DAgger run whose round datasets each round
             fits instead of rolling out its own (``None``: roll out): the same labels
@@ -214,6 +220,7 @@ class DaggerSettings:
     label: LabelSettings = field(default_factory=LabelSettings)
     expert_noise: float = 0.0
     drop_replans_above: float | None = None
+    mirror_labels: bool = False
     fit: FitSettings = field(default_factory=lambda: FitSettings(ego_goal=True, threads=1))
     refit_from: Path | None = None
     eval_episodes: int = 0
@@ -234,6 +241,9 @@ class DaggerSettings:
         check_optional_count(self, ("max_steps",))
         check_count(self, ("eval_episodes",), minimum=0)
         check_non_negative(self, ("expert_noise",))
+        if self.mirror_labels and self.env_id != SYMMETRIC_ENV:
+            raise ValueError(f"mirror_labels needs {SYMMETRIC_ENV}'s symmetric lot, not "
+                             f"{self.env_id!r}")
         if self.select not in SELECTIONS:
             raise ValueError(f"select must be one of {SELECTIONS}, got {self.select!r}")
         if self.select == "best" and self.eval_episodes == 0:
@@ -623,6 +633,8 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
 
     observations, labels, first = aggregate(labelled, round_index + 1,
                                             settings.drop_replans_above)
+    if settings.mirror_labels:
+        observations, labels = lot_images(observations, labels)
     log.info("round %d: fitting on %d labels", round_index, len(labels))
     fitted = fit_policy(first.observation_space, first.action_space, observations, labels,
                         {}, np.zeros((0,) + labels.shape[1:], np.float32), settings.fit,
@@ -931,6 +943,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "and velocity in the car's frame, computed in the network)")
     p.add_argument("--gear-head", action="store_true", help=GEAR_HEAD_HELP)
     p.add_argument("--start-heads", action="store_true", help=START_HEADS_HELP)
+    p.add_argument("--mirror-labels", action="store_true",
+                   help="fit on every label and its three mirror images in parking-v0's "
+                        "symmetric lot (agents.learning.symmetry)")
     p.add_argument("--refit-from", type=Path, metavar="DIR",
                    help="fit each round on the round datasets of the DAgger run in DIR "
                         "instead of rolling out (the same labels, fitted with these "
@@ -975,6 +990,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
                             rest_speed=args.rest_speed,
                             keep_gear_speed=args.keep_gear_speed),
         expert_noise=args.expert_noise, drop_replans_above=args.drop_replans_above,
+        mirror_labels=args.mirror_labels,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head, start_heads=args.start_heads,
                         **cli.field_values(args, FIT_FLAGS, FitSettings)),
