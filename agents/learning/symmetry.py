@@ -5,10 +5,11 @@
 and the car starts at the origin with any heading; parked cars and goals fill random
 spots. The mirror image of an episode about the ``y`` axis (``x -> -x``, heading ``h ->
 pi - h``), about the ``x`` axis (``y -> -y``, ``h -> -h``) or both (a half turn) is
-therefore an episode of the same env, and the expert's label at a mirrored state is the
-mirrored label: the acceleration unchanged, the steering negated by a mirror (not by the
-half turn). :func:`lot_images` adds those three images of every labelled state: four
-times the fit's data from the same expert labels.
+therefore an episode of the same env, and the image of the expert's label does in the
+mirrored episode what the label did in its own: the acceleration unchanged, the steering
+negated by a mirror (not by the half turn). (The expert planning the mirrored scene
+afresh might pick another, equally good manoeuvre.) :func:`lot_images` adds those three
+images of every labelled state: four times the fit's data from the same expert labels.
 
 In the ``lidar`` observation (:mod:`agents.common.observations`) the kinematic rows
 ``[x, y, vx, vy, cos_h, sin_h]`` of ``observation``, ``achieved_goal`` and
