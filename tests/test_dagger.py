@@ -353,6 +353,9 @@ def test_select_best_evaluates_the_rounds_and_returns_the_best(resumed, tmp_path
         assert report["seed"] == 500 and report["success_rate"] == info["eval"]["success_rate"]
     dagger(tiny(out, eval_episodes=2, eval_seed=500, select="best"))
     assert len(evaluated) == 2  # evaluated once: a resumed run reuses the validation
+    (round_dir(out, 1) / "policy.zip").unlink()  # as in a folder of committed records
+    with pytest.raises(DaggerError, match="round 1 has no policy.zip"):
+        dagger(tiny(out, eval_episodes=3, eval_seed=500, select="best"))
     with pytest.raises(ValueError, match="set eval_episodes"):
         tiny(out, select="best")
     with pytest.raises(ValueError, match="select must be one of"):

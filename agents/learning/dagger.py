@@ -825,12 +825,19 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
 def _validated(settings: DaggerSettings, result: RoundResult) -> RoundResult:
     """``result`` with its policy's evaluation on the settings' validation episodes,
     made now (and recorded in the round's ``eval.json`` and ``round.json``) if the
-    round was not evaluated on exactly those."""
+    round was not evaluated on exactly those.
+
+    Raises:
+        DaggerError: the round's policy is not in its folder.
+    """
     ev = result.eval
     if ev is not None and (ev["episodes"], ev["seed"]) == (settings.eval_episodes,
                                                            settings.eval_seed):
         return result
     folder = round_dir(settings.out, result.round_index)
+    if not (folder / "policy.zip").is_file():
+        raise DaggerError(f"round {result.round_index} has no policy.zip in {folder} to "
+                          "validate (--select best evaluates every round's policy)")
     report = evaluate_policy(settings, folder / "policy.zip")
     write_json(folder / "eval.json", report)
     info = json.loads((folder / "round.json").read_text())
