@@ -173,20 +173,24 @@ def rl_curve_figure(sb3_run: Path, rows: Sequence[Mapping[str, Any]], path: Path
     return True
 
 
+def _round_point(folder: Path) -> tuple[int, float, float] | None:
+    """(expert labels so far, success %, crashes %) of one round folder of an
+    ``agents.dagger`` run, or ``None`` when it lacks ``round.json`` or ``eval.json``."""
+    record, report = folder / "round.json", folder / "eval.json"
+    if not (record.is_file() and report.is_file()):
+        return None
+    evaluation = json.loads(report.read_text())
+    return (int(json.loads(record.read_text())["labels_total"]),
+            100 * float(evaluation["success_rate"]), 100 * float(evaluation["crash_rate"]))
+
+
 def evaluated_rounds(run: Path) -> list[tuple[int, float, float]]:
     """(expert labels so far, success %, crashes %) of each evaluated round of an
     ``agents.dagger`` run: the round's ``round_XX/eval.json`` (written by the run with
     ``--eval-episodes``, or afterwards by ``agents evaluate --json`` on the round's
     policy) at the label count of its ``round.json``."""
-    points = []
-    for folder in sorted(run.glob("round_*")):
-        record, report = folder / "round.json", folder / "eval.json"
-        if record.is_file() and report.is_file():
-            evaluation = json.loads(report.read_text())
-            points.append((int(json.loads(record.read_text())["labels_total"]),
-                           100 * float(evaluation["success_rate"]),
-                           100 * float(evaluation["crash_rate"])))
-    return points
+    points = [_round_point(folder) for folder in sorted(run.glob("round_*"))]
+    return [p for p in points if p is not None]
 
 
 def returned_round(run: Path) -> tuple[int, float] | None:
@@ -199,13 +203,8 @@ def returned_round(run: Path) -> tuple[int, float] | None:
         return None
     rounds = sorted(run.glob("round_*"))
     index = info.get("selected_round", len(rounds) - 1)
-    if not 0 <= index < len(rounds):
-        return None
-    record, report = rounds[index] / "round.json", rounds[index] / "eval.json"
-    if not (record.is_file() and report.is_file()):
-        return None
-    return (int(json.loads(record.read_text())["labels_total"]),
-            100 * float(json.loads(report.read_text())["success_rate"]))
+    point = _round_point(rounds[index]) if 0 <= index < len(rounds) else None
+    return None if point is None else point[:2]
 
 
 def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None,

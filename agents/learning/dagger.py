@@ -794,7 +794,7 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
         results.append(result)
         labels = result.labels_total
         learner = round_dir(out, i) / "policy.zip"
-    if learner is None:
+    if not results:
         raise DaggerError("no round was run")
     chosen = results[-1]
     if settings.select == "best":
@@ -839,10 +839,11 @@ def _validated(settings: DaggerSettings, result: RoundResult) -> RoundResult:
         raise DaggerError(f"round {result.round_index} has no policy.zip in {folder} to "
                           "validate (--select best evaluates every round's policy)")
     report = evaluate_policy(settings, folder / "policy.zip")
+    summary = _eval_summary(report)
     write_json(folder / "eval.json", report)
     info = json.loads((folder / "round.json").read_text())
-    write_json(folder / "round.json", {**info, "eval": _eval_summary(report)})
-    return replace(result, eval=_eval_summary(report))
+    write_json(folder / "round.json", {**info, "eval": summary})
+    return replace(result, eval=summary)
 
 
 def best_round(results: Sequence[RoundResult]) -> RoundResult:
