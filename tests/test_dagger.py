@@ -374,6 +374,22 @@ def test_mirrored_labels_fit_four_times_the_expert_labels(tmp_path) -> None:
         tiny(tmp_path, mirror_labels=True)
 
 
+def test_a_symmetrised_learner_drives_validates_and_is_returned(tmp_path) -> None:
+    pytest.importorskip("highway_env")
+    from agents.policies.sb3 import load_policy
+    from agents.policies.symmetric import SymmetrisedPolicy
+
+    out = tmp_path / "symmetrised"
+    result = dagger(tiny(out, env_id="parking-v0", rounds=2, episodes=1, max_steps=6,
+                         symmetrise=True, eval_episodes=1))
+    assert result.rounds[1].learner_fraction > 0  # round 1: the learner drove
+    assert json.loads(result.run_json.read_text())["symmetrise"] is True
+    assert json.loads((round_dir(out, 1) / "eval.json").read_text())["symmetrised"] is True
+    assert isinstance(load_policy(result.policy_path), SymmetrisedPolicy)
+    with pytest.raises(ValueError, match="symmetrise needs parking-v0"):
+        tiny(tmp_path, symmetrise=True)
+
+
 def test_label_budget_stops_the_rounds(tmp_path) -> None:
     result = dagger(tiny(tmp_path / "budget", rounds=3, label_budget=15))
     assert [r.labels for r in result.rounds] == [15]

@@ -28,6 +28,7 @@ neither the env nor the policy's actions (only the wall time).
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -63,6 +64,7 @@ from agents.evaluation.summary import summarise
 from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
 from agents.policies.factory import EXPERT, make_policy
 from agents.policies.sb3 import PolicyLoadError
+from agents.policies.symmetric import SymmetrisedPolicy
 
 
 def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] | None = None,
@@ -73,7 +75,8 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
              video: str | Path | None = None,
              video_settings: VideoSettings | None = None,
              observation: Observation | None = None,
-             perturbations: Perturbations | None = None) -> dict[str, Any]:
+             perturbations: Perturbations | None = None,
+             symmetrise: bool | None = None) -> dict[str, Any]:
     """Evaluate ``policy`` on ``episodes`` seeded episodes of ``env_id``; see the module doc.
 
     ``observation`` is what the policy observes (:mod:`agents.common.observations`;
@@ -83,6 +86,8 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     ``video_settings`` says, are recorded into that file (written as soon as they are
     done); the env is then made with ``render_mode="rgb_array"``. ``perturbations``
     (:mod:`agents.common.perturbations`) make a noisy world, seeded by each episode's seed.
+    ``symmetrise``: a learned policy acts on the lot's four images of each observation
+    (:mod:`agents.policies.symmetric`; ``None``: as its ``run.json`` says).
 
     Returns the report: the summary of :func:`summarise` plus ``env``, ``config``,
     ``seed``, ``policy``, ``perturbations`` (every field), the expert's settings (for the
@@ -113,7 +118,7 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
         env = make_perturbed_env(env_id, env_config, perturbations, observation)
     try:
         env.reset(seed=seed)  # highway-env builds its road on reset
-        pol = make_policy(policy, env, planner, tracker, expert)
+        pol = make_policy(policy, env, planner, tracker, expert, symmetrise)
         results: list[EpisodeResult] = []
         t0 = time.perf_counter()
         bar = tqdm(range(episodes), desc=f"{policy} on {env_id}", unit="ep",
@@ -141,7 +146,7 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     report: dict[str, Any] = summarise(results).to_report()
     report.update({
         "env": env_id, "config": dict(config or {}), "seed": seed, "policy": policy,
-        "observation": observation.record(),
+        "observation": observation.record(), "symmetrised": isinstance(pol, SymmetrisedPolicy),
         "perturbations": perturbations.to_dict(), "stop_at_success": stop_at_success,
     })
     if policy == EXPERT:
@@ -177,6 +182,9 @@ def format_report(report: dict[str, Any]) -> str:
     ]
     perturbed = {k: v for k, v in report.get("perturbations", {}).items()
                  if v != getattr(Perturbations(), k)}
+    if report.get("symmetrised"):
+        lines.append("  symmetrised: the policy acts on the lot's four images of each "
+                     "observation (agents.policies.symmetric)")
     if perturbed:
         lines.append(f"  perturbations {json.dumps(perturbed)}")
     if not expert and report.get("stop_at_success"):
@@ -239,6 +247,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--observation", choices=OBSERVATIONS,
                         help="what the policy observes (agents.common.observations; None: "
                              "the option its run.json names, 'goal' for the expert)")
+    parser.add_argument("--symmetrise", action=argparse.BooleanOptionalAction,
+                        help="a learned policy acts on the four images of each observation "
+                             "in parking-v0's symmetric lot and takes their middle action "
+                             "(agents.policies.symmetric; None: as its run.json says)")
     add_settings_flags(parser)
     parser.add_argument("--stop-at-success", action="store_true",
                         help="end the expert's episodes at the env's own termination "
@@ -288,6 +300,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=not args.quiet,
             video=args.video, video_settings=video_settings, perturbations=perturbations,
             observation=_observation(args.observation, args.policy),
+            symmetrise=args.symmetrise,
         )
     except (FileNotFoundError, PolicyLoadError, EnvIdError, MissingExtraError,
             ValueError) as error:

@@ -190,6 +190,10 @@ class DaggerSettings:
         mirror_labels: fit on every label and its three images in the lot's mirror
             symmetries (:func:`agents.learning.symmetry.lot_images`; ``parking-v0``
             only): the labels counted against the budget stay the expert's.
+        symmetrise: the learner acts on the four images of each observation in the lot
+            (:class:`agents.policies.symmetric.SymmetrisedPolicy`; ``parking-v0``
+            only): in the rollouts, in the validation and as the returned policy
+            (``run.json`` says so, and :func:`agents.policies.sb3.load_policy` reads it).
         fit: how each round's policy is fitted (:class:`FitSettings`).
         refit_from: the folder of another DAgger run whose round datasets each round
             fits instead of rolling out its own (``None``: roll out): the same labels
@@ -221,6 +225,7 @@ class DaggerSettings:
     expert_noise: float = 0.0
     drop_replans_above: float | None = None
     mirror_labels: bool = False
+    symmetrise: bool = False
     fit: FitSettings = field(default_factory=lambda: FitSettings(ego_goal=True, threads=1))
     refit_from: Path | None = None
     eval_episodes: int = 0
@@ -241,9 +246,10 @@ class DaggerSettings:
         check_optional_count(self, ("max_steps",))
         check_count(self, ("eval_episodes",), minimum=0)
         check_non_negative(self, ("expert_noise",))
-        if self.mirror_labels and self.env_id != SYMMETRIC_ENV:
-            raise ValueError(f"mirror_labels needs {SYMMETRIC_ENV}'s symmetric lot, not "
-                             f"{self.env_id!r}")
+        for name in ("mirror_labels", "symmetrise"):
+            if getattr(self, name) and self.env_id != SYMMETRIC_ENV:
+                raise ValueError(f"{name} needs {SYMMETRIC_ENV}'s symmetric lot, not "
+                                 f"{self.env_id!r}")
         if self.select not in SELECTIONS:
             raise ValueError(f"select must be one of {SELECTIONS}, got {self.select!r}")
         if self.select == "best" and self.eval_episodes == 0:
@@ -320,7 +326,7 @@ class RolloutWorker:
         if path != self._learner_path:
             from agents.policies.sb3 import load_policy
 
-            self._learner = load_policy(path, self.env)
+            self._learner = load_policy(path, self.env, symmetrise=self.settings.symmetrise)
             self._learner_path = path
         return self._learner
 
@@ -729,7 +735,8 @@ def evaluate_policy(settings: DaggerSettings, policy: Path) -> dict[str, Any]:
 
     return evaluate(settings.env_id, settings.eval_episodes, settings.eval_seed,
                     dict(settings.config), str(policy), stop_at_success=True,
-                    progress=settings.progress, observation=settings.observation)
+                    progress=settings.progress, observation=settings.observation,
+                    symmetrise=settings.symmetrise)
 
 
 def _eval_summary(report: Mapping[str, Any] | None) -> dict[str, Any] | None:
@@ -807,7 +814,8 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
     write_json(run_json, {
         "command": command or cli.command_line("agents.dagger", None), "status": "finished",
         "method": "dagger", "env": settings.env_id, "config": dict(settings.config),
-        "observation": settings.observation.record(), "rounds": len(results),
+        "observation": settings.observation.record(), "symmetrise": settings.symmetrise,
+        "rounds": len(results),
         "train_episodes": sum(r.episodes for r in results), "labels": labels,
         "steps": labels, "beta": [r.beta for r in results],
         "select": settings.select, "selected_round": chosen.round_index,
@@ -954,6 +962,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mirror-labels", action="store_true",
                    help="fit on every label and its three mirror images in parking-v0's "
                         "symmetric lot (agents.learning.symmetry)")
+    p.add_argument("--symmetrise", action="store_true",
+                   help="the learner acts on the four images of each observation in "
+                        "parking-v0's symmetric lot and takes their middle action, in the "
+                        "rollouts, the validation and as the returned policy "
+                        "(agents.policies.symmetric)")
     p.add_argument("--refit-from", type=Path, metavar="DIR",
                    help="fit each round on the round datasets of the DAgger run in DIR "
                         "instead of rolling out (the same labels, fitted with these "
@@ -998,7 +1011,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
                             rest_speed=args.rest_speed,
                             keep_gear_speed=args.keep_gear_speed),
         expert_noise=args.expert_noise, drop_replans_above=args.drop_replans_above,
-        mirror_labels=args.mirror_labels,
+        mirror_labels=args.mirror_labels, symmetrise=args.symmetrise,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head, start_heads=args.start_heads,
                         **cli.field_values(args, FIT_FLAGS, FitSettings)),

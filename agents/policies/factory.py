@@ -19,17 +19,20 @@ EXPERT = "expert"
 
 def make_policy(name: str | Path, env: gym.Env, planner: dict[str, Any] | None = None,
                 tracker: dict[str, Any] | None = None,
-                expert: dict[str, Any] | None = None) -> ParkingPolicy:
+                expert: dict[str, Any] | None = None,
+                symmetrise: bool | None = None) -> ParkingPolicy:
     """``"expert"`` (its settings as plain dicts), or the path of a model zip or run folder
     written by ``agents.train_rl`` / ``agents.train_bc`` (loaded with SB3, the ``rl``
-    extra).
+    extra; ``symmetrise`` as :func:`agents.policies.sb3.load_policy` takes it).
 
 
     Raises:
         FileNotFoundError / agents.policies.sb3.PolicyLoadError: the model cannot be loaded.
     """
     if str(name) != EXPERT:
-        return load_policy(name, env)
+        return load_policy(name, env, symmetrise=symmetrise)
+    if symmetrise:
+        raise ValueError("only a learned policy can be symmetrised, not the expert")
     return ExpertPolicy(
         env,
         planner_settings=PlannerSettings(**(planner or {})),

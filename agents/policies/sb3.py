@@ -219,7 +219,8 @@ class SB3Policy:
         return f"SB3Policy({self.algo.upper()}, {str(self.path) if self.path else None!r})"
 
 
-def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu") -> SB3Policy:
+def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu",
+                symmetrise: bool | None = None) -> SB3Policy:
     """Load a policy saved by :mod:`agents.learning.train_rl` or :mod:`agents.learning.train_bc`.
 
     Args:
@@ -227,6 +228,10 @@ def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu
         env: when given, the policy's observation and action spaces must have the same
             keys and shapes as this env's.
         device: torch device (``"cpu"``).
+        symmetrise: act on the four images of each observation in ``parking-v0``'s
+            symmetric lot (:class:`agents.policies.symmetric.SymmetrisedPolicy`);
+            ``None``: as the ``run.json`` beside the model says (``"symmetrise"``; no
+            record: not).
 
     Returns:
         An :class:`SB3Policy` (``predict(obs, deterministic=True) -> (action, state)``).
@@ -238,24 +243,32 @@ def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu
     """
     p = resolve_policy_path(path)
     model = load_sb3_model(p, device=device)
+    record = _run_record(p)
     if env is not None:
         check_spaces(f"policy {p}", model.observation_space, model.action_space, env)
-        _warn_on_other_env(p, env)
-    return SB3Policy(model, p, detect_algo(p))
+        trained_on = record.get("env")
+        if env.spec is not None and trained_on and trained_on != env.spec.id:
+            log.warning("policy %s was trained on %s, running it on %s", p, trained_on,
+                        env.spec.id)
+    if symmetrise is None:
+        symmetrise = bool(record.get("symmetrise", False))
+    if not symmetrise:
+        return SB3Policy(model, p, detect_algo(p))
+    from agents.policies.symmetric import SymmetrisedPolicy, check_symmetric_env
+
+    if env is not None:
+        check_symmetric_env(env.spec.id if env.spec is not None else None)
+    return SymmetrisedPolicy(model, p, detect_algo(p))
 
 
-def _warn_on_other_env(path: Path, env: gym.Env) -> None:
-    """Log a warning when the run.json beside ``path`` names another env id."""
+def _run_record(path: Path) -> dict[str, Any]:
+    """The ``run.json`` beside the model zip at ``path`` ({} when there is none)."""
     run = path.parent / "run.json"
-    if env.spec is None or not run.is_file():
-        return
     try:
-        trained_on = json.loads(run.read_text()).get("env")
+        record = json.loads(run.read_text()) if run.is_file() else {}
     except (OSError, json.JSONDecodeError):
-        return
-    if trained_on and trained_on != env.spec.id:
-        log.warning("policy %s was trained on %s, running it on %s", path, trained_on,
-                    env.spec.id)
+        return {}
+    return record if isinstance(record, dict) else {}
 
 
 class SpacesEnv(gym.Env):
