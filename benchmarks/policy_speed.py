@@ -3,7 +3,8 @@
 Usage::
 
     python benchmarks/policy_speed.py --policy benchmarks/baselines/dagger/parking_cars \\
-        [--env parking-v0] [--config '{"vehicles_count": 10}'] [--calls 500] [--repeats 5]
+        [--env parking-v0] [--config '{"vehicles_count": 10}'] [--calls 500] [--repeats 5] \\
+        [--symmetrise]
 
 The policy (:func:`agents.policies.sb3.load_policy`) is called ``--calls`` times on the
 first observation of a seeded episode (seed 0) of the env its ``run.json`` observes
@@ -30,6 +31,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="JSON object: env config")
     parser.add_argument("--calls", type=int, default=500, help="calls per repeat")
     parser.add_argument("--repeats", type=int, default=5, help="repeats (the median is shown)")
+    parser.add_argument("--symmetrise", action=argparse.BooleanOptionalAction,
+                        help="act on the lot's four images of each observation "
+                             "(agents.policies.symmetric; None: as its run.json says)")
     args = parser.parse_args(argv)
     if args.calls < 1 or args.repeats < 1:
         parser.error("--calls and --repeats must be >= 1")
@@ -42,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     env = policy_observation(args.policy).make_env(args.env, json.loads(args.config))
     try:
         obs, _ = env.reset(seed=0)
-        policy = load_policy(args.policy, env)
+        policy = load_policy(args.policy, env, symmetrise=args.symmetrise)
         for _ in range(50):
             policy(obs)
         wall, cpu = [], []
@@ -54,7 +58,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             cpu.append((time.process_time() - c0) / args.calls * 1e3)
     finally:
         env.close()
-    print(f"{args.policy}: CPU {statistics.median(cpu):.3f} ms per call, wall "
+    print(f"{policy!r}: CPU {statistics.median(cpu):.3f} ms per call, wall "
           f"{statistics.median(wall):.3f} ms per call (medians of {args.repeats} x "
           f"{args.calls} calls, 1 torch thread)")
     return 0

@@ -385,6 +385,7 @@ def test_a_symmetrised_learner_drives_validates_and_is_returned(tmp_path) -> Non
     assert result.rounds[1].learner_fraction > 0  # round 1: the learner drove
     assert json.loads(result.run_json.read_text())["symmetrise"] is True
     assert json.loads((round_dir(out, 1) / "eval.json").read_text())["symmetrised"] is True
+    assert result.rounds[1].eval["symmetrised"] is True
     assert isinstance(load_policy(result.policy_path), SymmetrisedPolicy)
     with pytest.raises(ValueError, match="symmetrise needs parking-v0"):
         tiny(tmp_path, symmetrise=True)

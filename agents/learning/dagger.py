@@ -53,6 +53,10 @@ Round ``i`` = 0, 1, ...:
    taught both. With ``--mirror-labels`` (``parking-v0`` only) each fit also takes the
    three mirror images of every label in the lot's symmetries
    (:mod:`agents.learning.symmetry`): four times the data from the same expert labels.
+   With ``--symmetrise`` (``parking-v0`` only) the learner acts on the four images of
+   each observation and takes their middle action
+   (:class:`agents.policies.symmetric.SymmetrisedPolicy`): in the rollouts, the
+   validation and as the returned policy (``run.json``'s ``"symmetrise"``).
 
 At the end ``OUT/policy.zip`` is the last round's policy (``--select last``, the
 ``imitation`` package's convention) or, with ``--select best``, the round's policy that did
@@ -743,6 +747,7 @@ def _eval_summary(report: Mapping[str, Any] | None) -> dict[str, Any] | None:
     if report is None:
         return None
     return {"episodes": report["episodes"], "seed": report["seed"],
+            "symmetrised": report.get("symmetrised", False),
             "success_rate": report["success_rate"], "crash_rate": report["crash_rate"],
             "policy_ms_per_step": report["policy_ms_per_step"]}
 
@@ -833,14 +838,14 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
 def _validated(settings: DaggerSettings, result: RoundResult) -> RoundResult:
     """``result`` with its policy's evaluation on the settings' validation episodes,
     made now (and recorded in the round's ``eval.json`` and ``round.json``) if the
-    round was not evaluated on exactly those.
+    round was not evaluated on exactly those, symmetrised as the settings say.
 
     Raises:
         DaggerError: the round's policy is not in its folder.
     """
     ev = result.eval
-    if ev is not None and (ev["episodes"], ev["seed"]) == (settings.eval_episodes,
-                                                           settings.eval_seed):
+    if ev is not None and (ev["episodes"], ev["seed"], ev.get("symmetrised", False)) == (
+            settings.eval_episodes, settings.eval_seed, settings.symmetrise):
         return result
     folder = round_dir(settings.out, result.round_index)
     if not (folder / "policy.zip").is_file():

@@ -9,4 +9,6 @@
 * :mod:`agents.policies.standardise` — observation standardisation inside an SB3 policy.
 * :mod:`agents.policies.gear` — the imitation learners' two-mode actor: a gear
   classified, the action regressed for that gear.
+* :mod:`agents.policies.symmetric` — a learned policy made exactly symmetric in
+  ``parking-v0``'s lot: the middle action of the four images of what it sees.
 """
