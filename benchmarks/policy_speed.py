@@ -6,7 +6,7 @@ Usage::
         [--env parking-v0] [--config '{"vehicles_count": 10}'] [--calls 500] [--repeats 5] \\
         [--symmetrise]
 
-The policy (:func:`agents.policies.sb3.load_policy`) is called ``--calls`` times on the
+The policy (:func:`agents.policies.factory.make_policy`) is called ``--calls`` times on the
 first observation of a seeded episode (seed 0) of the env its ``run.json`` observes
 (:func:`agents.common.observations.policy_observation`), after 50 warm-up calls; the
 figures are medians over ``--repeats`` runs, in ms per call. The CPU time
@@ -40,13 +40,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     from agents.common.observations import policy_observation
-    from agents.policies.sb3 import load_policy
+    from agents.policies.factory import make_policy
 
     torch.set_num_threads(1)
     env = policy_observation(args.policy).make_env(args.env, json.loads(args.config))
     try:
         obs, _ = env.reset(seed=0)
-        policy = load_policy(args.policy, env, symmetrise=args.symmetrise)
+        policy = make_policy(args.policy, env, symmetrise=args.symmetrise)
         for _ in range(50):
             policy(obs)
         wall, cpu = [], []

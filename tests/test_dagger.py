@@ -376,7 +376,7 @@ def test_mirrored_labels_fit_four_times_the_expert_labels(tmp_path) -> None:
 
 def test_a_symmetrised_learner_drives_validates_and_is_returned(tmp_path) -> None:
     pytest.importorskip("highway_env")
-    from agents.policies.sb3 import load_policy
+    from agents.policies.factory import make_policy
     from agents.policies.symmetric import SymmetrisedPolicy
 
     out = tmp_path / "symmetrised"
@@ -386,7 +386,11 @@ def test_a_symmetrised_learner_drives_validates_and_is_returned(tmp_path) -> Non
     assert json.loads(result.run_json.read_text())["symmetrise"] is True
     assert json.loads((round_dir(out, 1) / "eval.json").read_text())["symmetrised"] is True
     assert result.rounds[1].eval["symmetrised"] is True
-    assert isinstance(load_policy(result.policy_path), SymmetrisedPolicy)
+    env = Observation("lidar", beams=8).make_env("parking-v0", {})
+    try:
+        assert isinstance(make_policy(result.policy_path, env), SymmetrisedPolicy)
+    finally:
+        env.close()
     with pytest.raises(ValueError, match="symmetrise needs parking-v0"):
         tiny(tmp_path, symmetrise=True)
 

@@ -12,7 +12,7 @@ from gymnasium import spaces
 from agents.common.observations import GEAR_KEY, RANGES_KEY
 from agents.learning.symmetry import IMAGES, mirrored
 from agents.policies.factory import make_policy
-from agents.policies.sb3 import PolicyLoadError, SB3Policy, load_policy
+from agents.policies.sb3 import PolicyLoadError, SB3Policy
 from agents.policies.symmetric import SymmetrisedPolicy
 
 
@@ -79,12 +79,19 @@ def _saved_model(folder) -> None:
 
 def test_loading_symmetrises_as_asked_or_as_the_run_record_says(tmp_path) -> None:
     pytest.importorskip("stable_baselines3")
+    pytest.importorskip("highway_env")
+    import gymnasium as gym
+
     _saved_model(tmp_path)
-    assert type(load_policy(tmp_path)) is SB3Policy  # no run.json: plain
-    assert isinstance(load_policy(tmp_path, symmetrise=True), SymmetrisedPolicy)
-    (tmp_path / "run.json").write_text(json.dumps({"symmetrise": True}))
-    assert isinstance(load_policy(tmp_path), SymmetrisedPolicy)
-    assert type(load_policy(tmp_path, symmetrise=False)) is SB3Policy
+    env = gym.make("parking-v0")
+    try:
+        assert type(make_policy(tmp_path, env)) is SB3Policy  # no run.json: plain
+        assert isinstance(make_policy(tmp_path, env, symmetrise=True), SymmetrisedPolicy)
+        (tmp_path / "run.json").write_text(json.dumps({"symmetrise": True}))
+        assert isinstance(make_policy(tmp_path, env), SymmetrisedPolicy)
+        assert type(make_policy(tmp_path, env, symmetrise=False)) is SB3Policy
+    finally:
+        env.close()
 
 
 def test_only_a_learned_policy_in_the_symmetric_lot_is_symmetrised(tmp_path) -> None:
@@ -99,6 +106,6 @@ def test_only_a_learned_policy_in_the_symmetric_lot_is_symmetrised(tmp_path) -> 
     env = gym.make("ParkEnv/Bay-v0")
     try:
         with pytest.raises(PolicyLoadError, match="symmetric lot"):
-            load_policy(tmp_path, env, symmetrise=True)
+            make_policy(tmp_path, env, symmetrise=True)
     finally:
         env.close()

@@ -533,10 +533,12 @@ def run_benchmark(settings: BenchmarkSettings) -> list[dict[str, Any]]:
 
 
 def _results(tasks: Sequence[Task], workers: int) -> Generator[TaskResult, None, None]:
-    """Task results as they finish: here (one worker) or in spawned processes."""
-    if workers == 1 or len(tasks) <= 1:
-        return (run_task(task) for task in tasks)
+    """Task results as they finish: here (one worker) or in spawned processes, each with
+    torch on one core when learned policies run (their compute per step is one core's)."""
     learned = any(METHOD_BY_NAME[t.method].learned for t in tasks)
+    if workers == 1 or len(tasks) <= 1:
+        _init_worker(learned)
+        return (run_task(task) for task in tasks)
     return results_as_completed(run_task, tasks, workers, BenchmarkError, _init_worker,
                                 (learned,))
 

@@ -197,7 +197,7 @@ class DaggerSettings:
         symmetrise: the learner acts on the four images of each observation in the lot
             (:class:`agents.policies.symmetric.SymmetrisedPolicy`; ``parking-v0``
             only): in the rollouts, in the validation and as the returned policy
-            (``run.json`` says so, and :func:`agents.policies.sb3.load_policy` reads it).
+            (``run.json`` says so, and :func:`agents.policies.factory.make_policy` reads it).
         fit: how each round's policy is fitted (:class:`FitSettings`).
         refit_from: the folder of another DAgger run whose round datasets each round
             fits instead of rolling out its own (``None``: roll out): the same labels
@@ -328,9 +328,9 @@ class RolloutWorker:
         if path is None:
             return None
         if path != self._learner_path:
-            from agents.policies.sb3 import load_policy
+            from agents.policies.factory import make_policy
 
-            self._learner = load_policy(path, self.env, symmetrise=self.settings.symmetrise)
+            self._learner = make_policy(path, self.env, symmetrise=self.settings.symmetrise)
             self._learner_path = path
         return self._learner
 

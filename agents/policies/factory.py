@@ -10,7 +10,8 @@ import gymnasium as gym
 from agents.expert.policy import ExpertPolicy, ExpertSettings
 from agents.expert.tracking import TrackerSettings
 from agents.policies.contract import ParkingPolicy
-from agents.policies.sb3 import load_policy
+from agents.policies.sb3 import load_policy, run_record
+from agents.policies.symmetric import symmetrised
 from planner import PlannerSettings
 
 #: The name :func:`make_policy` gives the planner-based expert.
@@ -23,14 +24,19 @@ def make_policy(name: str | Path, env: gym.Env, planner: dict[str, Any] | None =
                 symmetrise: bool | None = None) -> ParkingPolicy:
     """``"expert"`` (its settings as plain dicts), or the path of a model zip or run folder
     written by ``agents.train_rl`` / ``agents.train_bc`` (loaded with SB3, the ``rl``
-    extra; ``symmetrise`` as :func:`agents.policies.sb3.load_policy` takes it).
+    extra). ``symmetrise``: the learned policy acts on the four images of each
+    observation in ``parking-v0``'s lot (:mod:`agents.policies.symmetric`); ``None``: as
+    the ``run.json`` beside the model says (``"symmetrise"``; no record: not).
 
 
     Raises:
         FileNotFoundError / agents.policies.sb3.PolicyLoadError: the model cannot be loaded.
     """
     if str(name) != EXPERT:
-        return load_policy(name, env, symmetrise=symmetrise)
+        policy = load_policy(name, env)
+        if symmetrise is None:
+            symmetrise = bool(run_record(policy.path).get("symmetrise", False))
+        return symmetrised(policy, env) if symmetrise else policy
     if symmetrise:
         raise ValueError("only a learned policy can be symmetrised, not the expert")
     return ExpertPolicy(

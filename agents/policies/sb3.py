@@ -219,8 +219,7 @@ class SB3Policy:
         return f"SB3Policy({self.algo.upper()}, {str(self.path) if self.path else None!r})"
 
 
-def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu",
-                symmetrise: bool | None = None) -> SB3Policy:
+def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu") -> SB3Policy:
     """Load a policy saved by :mod:`agents.learning.train_rl` or :mod:`agents.learning.train_bc`.
 
     Args:
@@ -228,10 +227,6 @@ def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu
         env: when given, the policy's observation and action spaces must have the same
             keys and shapes as this env's.
         device: torch device (``"cpu"``).
-        symmetrise: act on the four images of each observation in ``parking-v0``'s
-            symmetric lot (:class:`agents.policies.symmetric.SymmetrisedPolicy`);
-            ``None``: as the ``run.json`` beside the model says (``"symmetrise"``; no
-            record: not).
 
     Returns:
         An :class:`SB3Policy` (``predict(obs, deterministic=True) -> (action, state)``).
@@ -243,27 +238,20 @@ def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu
     """
     p = resolve_policy_path(path)
     model = load_sb3_model(p, device=device)
-    record = _run_record(p)
     if env is not None:
         check_spaces(f"policy {p}", model.observation_space, model.action_space, env)
-        trained_on = record.get("env")
+        trained_on = run_record(p).get("env")
         if env.spec is not None and trained_on and trained_on != env.spec.id:
             log.warning("policy %s was trained on %s, running it on %s", p, trained_on,
                         env.spec.id)
-    if symmetrise is None:
-        symmetrise = bool(record.get("symmetrise", False))
-    if not symmetrise:
-        return SB3Policy(model, p, detect_algo(p))
-    from agents.policies.symmetric import SymmetrisedPolicy, check_symmetric_env
-
-    if env is not None:
-        check_symmetric_env(env.spec.id if env.spec is not None else None)
-    return SymmetrisedPolicy(model, p, detect_algo(p))
+    return SB3Policy(model, p, detect_algo(p))
 
 
-def _run_record(path: Path) -> dict[str, Any]:
-    """The ``run.json`` beside the model zip at ``path`` ({} when there is none)."""
-    run = path.parent / "run.json"
+def run_record(path: str | Path) -> dict[str, Any]:
+    """The ``run.json`` beside the model zip at ``path`` (or in the run folder ``path``;
+    {} when there is none or it cannot be read)."""
+    p = Path(path)
+    run = (p if p.is_dir() else p.parent) / "run.json"
     try:
         record = json.loads(run.read_text()) if run.is_file() else {}
     except (OSError, json.JSONDecodeError):

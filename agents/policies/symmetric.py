@@ -13,30 +13,39 @@ far. The four actions form one orbit of the lot's symmetry group whatever the st
 so the policy is equivariant by construction: the action in a mirrored state is the
 mirrored action.
 
-:func:`agents.policies.sb3.load_policy` wraps a model in it when asked
+:func:`agents.policies.factory.make_policy` wraps a model in it when asked
 (``symmetrise=True``, ``agents.evaluate --symmetrise``) or when the ``run.json`` beside
 the model says ``"symmetrise": true`` (``agents.dagger --symmetrise`` writes it).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from agents.learning.symmetry import IMAGES, SYMMETRIC_ENV, mirrored
 from agents.policies.sb3 import PolicyLoadError, SB3Policy
 
+if TYPE_CHECKING:
+    import gymnasium as gym
+
 #: Whether each of the four images (the identity first, then :data:`IMAGES`) is a
 #: mirror, which negates the steering.
 _REFLECTS = np.array([False] + [sx * sy < 0 for sx, sy in IMAGES])
 
 
-def check_symmetric_env(env_id: str | None) -> None:
-    """Raise :class:`PolicyLoadError` unless ``env_id`` is the env whose lot is symmetric."""
-    if env_id != SYMMETRIC_ENV:
+def symmetrised(policy: SB3Policy, env: gym.Env | None = None) -> SymmetrisedPolicy:
+    """``policy`` acting on the lot's four images of each observation.
+
+    Raises:
+        PolicyLoadError: ``env`` is given and is not ``parking-v0``, whose lot is symmetric.
+    """
+    env_id = env.spec.id if env is not None and env.spec is not None else None
+    if env is not None and env_id != SYMMETRIC_ENV:
         raise PolicyLoadError(f"a symmetrised policy needs {SYMMETRIC_ENV}'s symmetric lot, "
                               f"not {env_id!r}")
+    return SymmetrisedPolicy(policy.model, policy.path, policy.algo)
 
 
 class SymmetrisedPolicy(SB3Policy):
