@@ -33,6 +33,7 @@ from pathlib import Path
 import gymnasium as gym
 
 from agents.benchmark.scenes import Scene
+from agents.common.provenance import run_record_path
 from agents.expert.policy import ExpertPolicy
 from agents.policies.contract import ParkingPolicy
 from agents.policies.factory import EXPERT, make_policy
@@ -194,10 +195,9 @@ def training_record(path: str | Path) -> TrainingRecord:
     Raises:
         FileNotFoundError: no run.json there (the message names the path).
     """
-    p = Path(path)
-    run = (p if p.is_dir() else p.parent) / "run.json"
+    run = run_record_path(path)
     if not run.is_file():
-        raise FileNotFoundError(f"no run.json beside the model {p}")
+        raise FileNotFoundError(f"no run.json beside the model {path}")
     info = json.loads(run.read_text())
     env, wall = str(info.get("env") or ""), float(info.get("wall_time_s") or 0.0)
     if info.get("method") == "dagger":  # agents.dagger

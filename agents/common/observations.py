@@ -36,7 +36,6 @@ on.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
@@ -49,6 +48,7 @@ from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 
 from agents.common.envs import make_env
+from agents.common.provenance import read_run_record
 from park_env.checks import check_count, unknown_names
 
 #: The observation options, the default first.
@@ -278,12 +278,4 @@ def policy_observation(path: str | Path) -> Observation:
     Raises:
         ValueError: the run.json names an unknown option.
     """
-    p = Path(path)
-    run = (p if p.is_dir() else p.parent) / "run.json"
-    if not run.is_file():
-        return Observation()
-    try:
-        record = json.loads(run.read_text()).get("observation")
-    except (OSError, json.JSONDecodeError):
-        return Observation()
-    return Observation.from_record(record)
+    return Observation.from_record(read_run_record(path).get("observation"))

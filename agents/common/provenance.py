@@ -53,6 +53,24 @@ def machine_info() -> dict[str, Any]:
             "platform": platform.platform(), "processor": platform.processor() or None}
 
 
+def run_record_path(path: str | Path) -> Path:
+    """Where the ``run.json`` of a model zip at ``path`` is: beside it, or in the run
+    folder ``path``."""
+    p = Path(path)
+    return (p if p.is_dir() else p.parent) / "run.json"
+
+
+def read_run_record(path: str | Path) -> dict[str, Any]:
+    """The ``run.json`` of the model zip or run folder at ``path`` ({} when there is none
+    or it cannot be read)."""
+    run = run_record_path(path)
+    try:
+        record = json.loads(run.read_text()) if run.is_file() else {}
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return record if isinstance(record, dict) else {}
+
+
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """Write ``data`` as indented JSON (NaN and inf as null), atomically."""
     tmp = path.with_suffix(path.suffix + ".tmp")

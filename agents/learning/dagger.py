@@ -747,7 +747,7 @@ def _eval_summary(report: Mapping[str, Any] | None) -> dict[str, Any] | None:
     if report is None:
         return None
     return {"episodes": report["episodes"], "seed": report["seed"],
-            "symmetrised": report.get("symmetrised", False),
+            "symmetrised": report["symmetrised"],
             "success_rate": report["success_rate"], "crash_rate": report["crash_rate"],
             "policy_ms_per_step": report["policy_ms_per_step"]}
 

@@ -7,10 +7,11 @@ from typing import Any
 
 import gymnasium as gym
 
+from agents.common.provenance import read_run_record
 from agents.expert.policy import ExpertPolicy, ExpertSettings
 from agents.expert.tracking import TrackerSettings
 from agents.policies.contract import ParkingPolicy
-from agents.policies.sb3 import load_policy, run_record
+from agents.policies.sb3 import load_policy
 from agents.policies.symmetric import symmetrised
 from planner import PlannerSettings
 
@@ -35,7 +36,7 @@ def make_policy(name: str | Path, env: gym.Env, planner: dict[str, Any] | None =
     if str(name) != EXPERT:
         policy = load_policy(name, env)
         if symmetrise is None:
-            symmetrise = bool(run_record(policy.path).get("symmetrise", False))
+            symmetrise = bool(read_run_record(policy.path).get("symmetrise", False))
         return symmetrised(policy, env) if symmetrise else policy
     if symmetrise:
         raise ValueError("only a learned policy can be symmetrised, not the expert")

@@ -38,6 +38,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.common.extras import require
+from agents.common.provenance import read_run_record
 from agents.policies.contract import PolicyInfo
 
 if TYPE_CHECKING:
@@ -240,23 +241,11 @@ def load_policy(path: str | Path, env: gym.Env | None = None, device: str = "cpu
     model = load_sb3_model(p, device=device)
     if env is not None:
         check_spaces(f"policy {p}", model.observation_space, model.action_space, env)
-        trained_on = run_record(p).get("env")
+        trained_on = read_run_record(p).get("env")
         if env.spec is not None and trained_on and trained_on != env.spec.id:
             log.warning("policy %s was trained on %s, running it on %s", p, trained_on,
                         env.spec.id)
     return SB3Policy(model, p, detect_algo(p))
-
-
-def run_record(path: str | Path) -> dict[str, Any]:
-    """The ``run.json`` beside the model zip at ``path`` (or in the run folder ``path``;
-    {} when there is none or it cannot be read)."""
-    p = Path(path)
-    run = (p if p.is_dir() else p.parent) / "run.json"
-    try:
-        record = json.loads(run.read_text()) if run.is_file() else {}
-    except (OSError, json.JSONDecodeError):
-        return {}
-    return record if isinstance(record, dict) else {}
 
 
 class SpacesEnv(gym.Env):
