@@ -2,6 +2,7 @@
 
     python -m agents demo out/demo
     python -m agents evaluate --env ParkEnv/Bay-v0 --episodes 20
+    python -m agents pool report_a.json report_b.json
     python -m agents collect --env ParkEnv/Bay-v0 --episodes 100 --out park/bay-expert-v0
     python -m agents train-rl --algo tqc --env parking-v0 --steps 100000 --out out/rl
     python -m agents train-bc --dataset park/bay-expert-v0 --out out/bc
@@ -22,6 +23,7 @@ from collections.abc import Sequence
 COMMANDS = {
     "demo": ("agents.demo", "the planner's figures and the expert's recorded episodes"),
     "evaluate": ("agents.evaluation.evaluate", "a policy on seeded episodes: report, video"),
+    "pool": ("agents.evaluation.pool", "one summary, with intervals, of several evaluations"),
     "collect": ("agents.learning.collect", "expert rollouts as a Minari dataset"),
     "train-rl": ("agents.learning.train_rl", "the SB3 SAC / TQC + HER baseline"),
     "train-bc": ("agents.learning.train_bc", "behaviour cloning from a Minari dataset"),

@@ -258,6 +258,11 @@ def test_summary_means_count_successful_episodes_only() -> None:
     assert row["path_length_m"] == 10.0 and row["time_to_park_s"] == 5.0
     assert row["cusps"] == 1.0 and row["time_to_success_s"] == 4.0
     assert row["policy_ms_per_step"] == pytest.approx(1.0)
+    # each rate with its 95 % interval, in the table too: 1 of 2 is 9-91 %
+    assert (row["success_low"], row["success_high"]) == pytest.approx((0.0945, 0.9055),
+                                                                      abs=1e-4)
+    assert (row["crash_low"], row["crash_high"]) == (row["success_low"], row["success_high"])
+    assert "| 50 % (9–91) | 50 % | 50 % (9–91) |" in benchmark.markdown_table([row])
 
 
 def test_method_registry_has_one_entry_per_method() -> None:

@@ -401,6 +401,23 @@ def test_label_budget_stops_the_rounds(tmp_path) -> None:
     assert result.rounds[0].labels_total == 15
 
 
+def test_rollouts_stop_once_the_budget_is_in_hand(tmp_path, monkeypatch) -> None:
+    import agents.learning.dagger as dagger_module
+
+    real, ran = dagger_module.run_episodes, []
+
+    def counted(settings, tasks):
+        for episode in real(settings, tasks):
+            ran.append(episode.record.index)
+            yield episode
+
+    monkeypatch.setattr(dagger_module, "run_episodes", counted)
+    # the first episode's 12 steps hold the 10 labels: the other four never run
+    result = dagger(tiny(tmp_path / "stop", rounds=1, episodes=5, label_budget=10))
+    assert [r.labels for r in result.rounds] == [10] and result.rounds[0].episodes == 1
+    assert ran == [0]
+
+
 def test_cli_runs_and_refuses_bad_values(tmp_path, capsys, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     out = Path("cli")  # relative: Minari is given it absolute

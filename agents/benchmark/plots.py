@@ -1,6 +1,7 @@
 """The benchmark's figures (matplotlib, files only).
 
-* ``success.png`` — success (solid) and strict parking (hatched) per scene and method.
+* ``success.png`` — success (solid, its 95 % interval as a line) and strict parking
+  (hatched) per scene and method.
 * ``path_length.png`` — distributions of the driven path length (m) of successful
   episodes, per scene and method.
 * ``trajectories.png`` — rear-axle paths of every method over the same episodes (rows:
@@ -64,13 +65,18 @@ def success_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
         by_scene = {r["scene"]: r for r in rows if r["method"] == method}
         success = [100 * by_scene[s]["success_rate"] if s in by_scene else np.nan for s in scenes]
         parked = [100 * by_scene[s]["parked_rate"] if s in by_scene else np.nan for s in scenes]
+        low = [100 * by_scene[s].get("success_low", np.nan) if s in by_scene else np.nan
+               for s in scenes]
+        high = [100 * by_scene[s].get("success_high", np.nan) if s in by_scene else np.nan
+                for s in scenes]
         pos = x - 0.4 + width * (k + 0.5)
         ax.bar(pos, success, width, color=_colour(method), alpha=0.45, label=_method_label(method))
         ax.bar(pos, parked, width, color="none", edgecolor=_colour(method), hatch="///", lw=0)
+        ax.vlines(pos, low, high, color=_colour(method), lw=1)
     ax.set_xticks(x, [_label(s) for s in scenes], rotation=15, ha="right", fontsize=8)
     ax.set_ylabel("episodes [%]")
     ax.set_ylim(0, 105)
-    ax.set_title("success (bars) and strict parking (hatched)")
+    ax.set_title("success (bars, 95 % interval as a line) and strict parking (hatched)")
     ax.legend(fontsize=7, ncol=3, loc="lower center", bbox_to_anchor=(0.5, 1.08))
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -17,8 +17,9 @@ Episode ``i`` of every scene is ``env.reset(seed=S + i)`` for every method, and 
 :func:`agents.evaluation.rollout.run_episode`: the experts drive until parked (strict test), learned
 policies until the env's own success termination (they never say they are done), so
 strict parking is the expert's measure and success the env's. Per scene and method the
-table gives success (the env's ``is_success``), strict parking, crash rate, mean path
-length, cusps and time to success of the successful episodes, mean time to park of the
+table gives success (the env's ``is_success``), strict parking, crash rate (success and
+crashes with their 95 % Wilson intervals, :func:`~agents.evaluation.summary.rate_interval`),
+mean path length, cusps and time to success of the successful episodes, mean time to park of the
 parked ones, compute time of the policy per env step (planning included) and the env
 steps (and expert episodes) of training used.
 
@@ -83,7 +84,8 @@ CHUNK_EPISODES = 25  # episodes per worker task (one policy, planner build, mode
 
 SUMMARY_COLUMNS = (
     "scene", "method", "episodes", "success_rate", "parked_rate", "crash_rate",
-    "path_length_m", "cusps", "time_to_success_s", "time_to_park_s", "policy_ms_per_step",
+    "success_low", "success_high", "crash_low", "crash_high", "path_length_m", "cusps",
+    "time_to_success_s", "time_to_park_s", "policy_ms_per_step",
     "train_env_steps", "expert_episodes", "expert_labels", "note",
 )
 EPISODE_FIELDS = tuple(f.name for f in fields(EpisodeResult))
@@ -188,6 +190,8 @@ def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]]
         "scene": scene.name, "method": method, "episodes": summary.episodes,
         "success_rate": summary.success_rate, "parked_rate": summary.parked_rate,
         "crash_rate": summary.crash_rate,
+        "success_low": summary.success_interval[0], "success_high": summary.success_interval[1],
+        "crash_low": summary.crash_interval[0], "crash_high": summary.crash_interval[1],
         "path_length_m": summary.mean_success_path_length_m,
         "cusps": summary.mean_success_cusps,
         "time_to_success_s": summary.mean_time_to_success_s,
@@ -203,6 +207,17 @@ def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]]
         if record.trained_on and record.trained_on != scene.env_id:
             row["note"] = f"trained on {record.trained_on}"
     return row
+
+
+def _cell(row: dict[str, Any], key: str, kind: str) -> str:
+    """One table cell; a rate (``kind="rate"``) with its 95 % interval: ``99 % (95–100)``."""
+    if kind == "label":
+        return METHOD_BY_NAME[row["method"]].label
+    if kind == "rate" and row["episodes"]:
+        name = key.removesuffix("_rate")
+        return (f"{_fmt(row[key], 'pct')} ({100 * row[f'{name}_low']:.0f}–"
+                f"{100 * row[f'{name}_high']:.0f})")
+    return _fmt(row[key], "pct" if kind == "rate" else kind)
 
 
 def _fmt(value: Any, kind: str) -> str:
@@ -221,8 +236,9 @@ def _fmt(value: Any, kind: str) -> str:
 
 MARKDOWN_COLUMNS = (  # (key, header, format)
     ("method", "method", "label"), ("episodes", "episodes", "int"),
-    ("success_rate", "success", "pct"), ("parked_rate", "strict parking", "pct"),
-    ("crash_rate", "crash", "pct"), ("path_length_m", "path length (m)", "f1"),
+    ("success_rate", "success (95 % interval)", "rate"),
+    ("parked_rate", "strict parking", "pct"), ("crash_rate", "crash (95 % interval)", "rate"),
+    ("path_length_m", "path length (m)", "f1"),
     ("cusps", "cusps", "f1"), ("time_to_success_s", "time to success (s)", "f1"),
     ("time_to_park_s", "time to park (s)", "f1"),
     ("policy_ms_per_step", "compute per step (ms)", "f2"),
@@ -245,8 +261,7 @@ def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
         parts.append("| " + " | ".join(h for _, h, _ in MARKDOWN_COLUMNS) + " |")
         parts.append("|" + "|".join("---" for _ in MARKDOWN_COLUMNS) + "|")
         for r in mine:
-            cells = [METHOD_BY_NAME[r["method"]].label if kind == "label" else _fmt(r[key], kind)
-                     for key, _, kind in MARKDOWN_COLUMNS]
+            cells = [_cell(r, key, kind) for key, _, kind in MARKDOWN_COLUMNS]
             parts.append("| " + " | ".join(cells) + " |")
         parts.append("")
     return "\n".join(parts)

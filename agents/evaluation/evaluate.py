@@ -58,9 +58,10 @@ from agents.common.perturbations import (
     make_perturbed_env,
     perturbations_from_args,
 )
+from agents.common.provenance import file_sha256
 from agents.evaluation import video as video_files
 from agents.evaluation.rollout import EpisodeResult, run_episode
-from agents.evaluation.summary import summarise
+from agents.evaluation.summary import rate_text, summarise
 from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
 from agents.policies.factory import EXPERT, make_policy
 from agents.policies.sb3 import PolicyLoadError
@@ -90,7 +91,8 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     (:mod:`agents.policies.symmetric`; ``None``: as its ``run.json`` says).
 
     Returns the report: the summary of :func:`summarise` plus ``env``, ``config``,
-    ``seed``, ``policy``, ``perturbations`` (every field), the expert's settings (for the
+    ``seed``, ``policy``, ``policy_sha256`` (the model file's, None for the expert),
+    ``perturbations`` (every field), the expert's settings (for the
     expert only), ``wall_time_s`` and ``per_episode`` (dicts), and ``video`` /
     ``video_frames`` when a video was written.
 
@@ -144,8 +146,10 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     finally:
         env.close()
     report: dict[str, Any] = summarise(results).to_report()
+    model_path = getattr(pol, "path", None)
     report.update({
         "env": env_id, "config": dict(config or {}), "seed": seed, "policy": policy,
+        "policy_sha256": file_sha256(model_path) if model_path is not None else None,
         "observation": observation.record(), "symmetrised": isinstance(pol, SymmetrisedPolicy),
         "perturbations": perturbations.to_dict(), "stop_at_success": stop_at_success,
     })
@@ -191,8 +195,8 @@ def format_report(report: dict[str, Any]) -> str:
         lines.append("  episodes end at the env's own termination (a learned policy never "
                      "says it is done)")
     lines += [
-        f"  success (env's is_success) {report['success_rate']:.1%}   strict parked "
-        f"{report['parked_rate']:.1%}   crashes {report['crash_rate']:.1%}",
+        f"  success (env's is_success) {rate_text(report, 'success')}   strict parked "
+        f"{report['parked_rate']:.1%}   crashes {rate_text(report, 'crash')}",
     ]
     if expert:
         lines += [

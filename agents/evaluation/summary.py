@@ -6,7 +6,10 @@ evaluations all read an :class:`EpisodeSummary`, so a rate or a mean means the s
 each. Means skip values that are not finite (an episode that never parked has no time
 to park), so each mean is over the episodes that have the value; the ``success_...``
 means are over the successful episodes only (the benchmark's columns, which compare
-methods on what they achieved), the plain ones over every episode.
+methods on what they achieved), the plain ones over every episode. Success and crash
+rates come with their 95 % Wilson score interval (:func:`rate_interval`): from 200
+episodes a measured 97 % says the rate lies in 93.6-98.6 %, and two policies' rates are
+told apart only where their intervals do not overlap.
 """
 
 from __future__ import annotations
@@ -21,6 +24,25 @@ import numpy as np
 
 from agents.evaluation.rollout import EpisodeResult
 
+#: Confidence of the intervals on rates.
+CONFIDENCE = 0.95
+
+
+def rate_interval(count: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """The Wilson score interval (scipy's ``binomtest``) of a rate of ``count`` in ``n``
+    independent episodes: where the true rate lies with ``confidence``. Unlike the normal
+    approximation it stays inside [0, 1] and is not empty at 0 or ``n`` successes.
+
+    Raises:
+        ValueError: ``n`` < 1 or ``count`` outside [0, n].
+    """
+    from scipy.stats import binomtest  # scipy.stats takes 0.3 s to import: only when asked
+
+    if n < 1 or not 0 <= count <= n:
+        raise ValueError(f"a rate needs 0 <= count <= n and n >= 1, got {count} of {n}")
+    ci = binomtest(count, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
 
 def finite_mean(values: Iterable[float | None]) -> float:
     """The mean of the finite values (NaN when there are none)."""
@@ -33,13 +55,16 @@ class EpisodeSummary:
     """Rates (in [0, 1]) and means over a set of episodes; NaN where no episode has a value.
 
     Lengths in m, times in s, angles in deg. ``failures`` counts the failure classes
-    (``{"crash": 2, ...}``; parked episodes are not counted).
+    (``{"crash": 2, ...}``; parked episodes are not counted). ``success_interval`` and
+    ``crash_interval`` are the rates' :data:`CONFIDENCE` intervals (:func:`rate_interval`).
     """
 
     episodes: int
     success_rate: float
     parked_rate: float
     crash_rate: float
+    success_interval: tuple[float, float]
+    crash_interval: tuple[float, float]
     mean_path_length_m: float
     mean_success_path_length_m: float
     mean_plan_path_length_m: float
@@ -69,6 +94,15 @@ class EpisodeSummary:
                 for k, v in asdict(self).items()}
 
 
+def rate_text(report: dict[str, Any], name: str) -> str:
+    """``"97.0 % (93.6-98.6)"``: the rate ``{name}_rate`` of a report or summary dict with
+    its interval (computed from the rate and ``episodes`` for a report written before
+    reports held intervals)."""
+    rate, n = report[f"{name}_rate"], int(report["episodes"])
+    low, high = report.get(f"{name}_interval") or rate_interval(round(rate * n), n)
+    return f"{100 * rate:.1f} % ({100 * low:.1f}\u2013{100 * high:.1f})"
+
+
 def summarise(results: Sequence[EpisodeResult]) -> EpisodeSummary:
     """The :class:`EpisodeSummary` of ``results`` (see the module doc for which episodes
     each mean is over).
@@ -83,11 +117,14 @@ def summarise(results: Sequence[EpisodeResult]) -> EpisodeSummary:
     parked = [r for r in results if r.parked]
     planning = [r.planning_time_s for r in results]
     steps = sum(r.steps for r in results)
+    crashes = sum(r.crashed for r in results)
     return EpisodeSummary(
         episodes=n,
         success_rate=len(succeeded) / n,
         parked_rate=len(parked) / n,
-        crash_rate=sum(r.crashed for r in results) / n,
+        crash_rate=crashes / n,
+        success_interval=rate_interval(len(succeeded), n),
+        crash_interval=rate_interval(crashes, n),
         mean_path_length_m=finite_mean(r.path_length_m for r in results),
         mean_success_path_length_m=finite_mean(r.path_length_m for r in succeeded),
         mean_plan_path_length_m=finite_mean(r.plan_path_length_m for r in results),

@@ -29,7 +29,8 @@ Round ``i`` = 0, 1, ...:
    no extra labels.
 2. **Labels.** The round's episodes are kept in seed order until ``--label-budget``
    labels in all rounds are reached (the episode that crosses it is cut there, marked
-   truncated); no round starts once the budget is spent.
+   truncated); the round's rollouts stop there (the expert labels no state that the
+   budget would leave out) and no round starts once the budget is spent.
 3. **Dataset.** The kept episodes are a Minari dataset (written by
    :func:`agents.learning.collect.write_dataset`) in ``OUT/round_II/`` (a Minari datasets
    root; id :data:`DATASET_ID`). Its ``actions`` are the expert's labels, what the
@@ -465,6 +466,15 @@ def keep_within_budget(episodes: Sequence[Any], budget: int) -> list[Any]:
     return kept
 
 
+def seed_order_prefix(done: Mapping[int, Any]) -> list[Any]:
+    """The finished episodes of a round (by their index in the round) from the first on,
+    up to the first one not finished yet: those whose labels the budget counts first."""
+    prefix: list[Any] = []
+    while len(prefix) in done:
+        prefix.append(done[len(prefix)])
+    return prefix
+
+
 def _cut(record: Any, steps: int) -> Any:
     """The first ``steps`` steps of ``record`` (its last step then truncated)."""
     def head(value: Any, n: int) -> Any:
@@ -689,6 +699,7 @@ def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_be
     seeds = settings.round_seeds(round_index)
     tasks = [EpisodeTask(round_index, k, seed, beta, str(learner) if learner else None)
              for k, seed in enumerate(seeds)]
+    left = settings.label_budget - labels_before
     done: dict[int, LabelledEpisode] = {}
     bar = tqdm(total=len(tasks), desc=f"round {round_index} (beta {beta:.3g})", unit="ep",
                disable=not settings.progress, file=sys.stderr)
@@ -704,14 +715,15 @@ def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_be
                             success=f"{sum(o['success'] for o in outs) / n:.0%}",
                             crash=f"{sum(o['crashed'] for o in outs) / n:.0%}",
                             replans=sum(o["replanned"] for o in outs))
+            if sum(e.record.steps for e in seed_order_prefix(done)) >= left:
+                break  # the budget is in hand: every later episode would be cut away
     finally:
         bar.close()
         with contextlib.suppress(Exception):
             stream.close()
     wall = time.perf_counter() - t0
-    ordered = [done[k] for k in range(len(tasks))]
-    kept = keep_within_budget([e.record for e in ordered],
-                              settings.label_budget - labels_before)
+    ordered = seed_order_prefix(done)
+    kept = keep_within_budget([e.record for e in ordered], left)
     if not kept:
         raise DaggerError(f"round {round_index}: the label budget is spent")
     shutil.rmtree(dataset_path(settings.out, round_index), ignore_errors=True)
@@ -721,7 +733,7 @@ def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_be
     learner_steps = sum(o["learner_steps"] for o in outs)
     learner_time = sum(e.learner_time_s for e in ordered[:len(kept)])
     return {
-        "episodes": len(kept), "episodes_run": len(ordered), "labels": steps,
+        "episodes": len(kept), "episodes_run": len(done), "labels": steps,
         "success_rate": sum(o["success"] for o in outs) / len(outs),
         "crash_rate": sum(o["crashed"] for o in outs) / len(outs),
         "learner_fraction": learner_steps / max(steps, 1),
