@@ -4,6 +4,7 @@ and seeded rounds (same command, same datasets and policies)."""
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from dataclasses import replace
@@ -351,6 +352,10 @@ def test_select_best_evaluates_the_rounds_and_returns_the_best(resumed, tmp_path
         assert (info["eval"]["episodes"], info["eval"]["seed"]) == (2, 500)
         report = json.loads((round_dir(out, i) / "eval.json").read_text())
         assert report["seed"] == 500 and report["success_rate"] == info["eval"]["success_rate"]
+    with (out / "curve.csv").open(newline="") as f:  # and the curve shows it
+        curve = list(csv.DictReader(f))
+    assert [(r["eval_episodes"], r["success_rate"]) for r in curve] == [("2", "1.0"),
+                                                                         ("2", "0.5")]
     dagger(tiny(out, eval_episodes=2, eval_seed=500, select="best"))
     assert len(evaluated) == 2  # evaluated once: a resumed run reuses the validation
     (round_dir(out, 1) / "policy.zip").unlink()  # as in a folder of committed records

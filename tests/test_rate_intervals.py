@@ -124,3 +124,7 @@ def test_pool_command_prints_and_writes(tmp_path, capsys) -> None:
         main([paths[0], paths[0]])
     assert exit_info.value.code == 2
     assert "in two reports" in capsys.readouterr().err
+    (tmp_path / "other.json").write_text(json.dumps({"seed": 0}))
+    with pytest.raises(SystemExit):
+        main(["--same-policy", str(tmp_path / "other.json")])
+    assert "not an agents evaluate report" in capsys.readouterr().err

@@ -118,7 +118,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         reports = [json.loads(path.read_text()) for path in args.reports]
         pooled = pool(reports, same_policy=args.same_policy)
-    except (OSError, json.JSONDecodeError, KeyError, PoolError) as error:
+    except KeyError as missing:
+        parser.exit(2, f"python -m agents pool: error: not an agents evaluate report "
+                       f"(no {missing} entry)\n")
+    except (OSError, json.JSONDecodeError, PoolError) as error:
         parser.exit(2, f"python -m agents pool: error: {error}\n")
     print(format_pooled(pooled))
     if args.json is not None:

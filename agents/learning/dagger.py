@@ -771,6 +771,16 @@ def _curve_row(result: RoundResult) -> list[Any]:
             ev.get("policy_ms_per_step", "")]
 
 
+def _write_curve(path: Path, results: Sequence[RoundResult]) -> None:
+    """``curve.csv`` of ``results``, replaced all at once."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(CURVE_COLUMNS)
+        writer.writerows(_curve_row(r) for r in results)
+    tmp.replace(path)
+
+
 # ---------------------------------------------------------------------------- the run
 @dataclass(frozen=True)
 class DaggerResult:
@@ -825,6 +835,8 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
         results = [_validated(settings, r) for r in results]
         chosen = best_round(results)
         log.info("round %d did best on the validation episodes", chosen.round_index)
+        # rounds validated only now (finished before --select best) get their numbers
+        _write_curve(out / "curve.csv", results)
     final = out / "policy.zip"
     shutil.copyfile(round_dir(out, chosen.round_index) / "policy.zip", final)
     run_json = out / "run.json"
