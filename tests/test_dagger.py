@@ -76,6 +76,8 @@ def test_label_budget_keeps_whole_episodes_then_cuts_one() -> None:
     assert cut.infos["crashed"].shape == (4,)
     assert cut.outcome == {"steps": 3, "cut_at_budget": True}
     assert keep_within_budget([_record(0, 5)], 0) == []
+    driven = replace(_record(0, 5), outcome={"steps": 5, "learner_steps": 5})
+    assert keep_within_budget([driven], 2)[0].outcome["learner_steps"] == 2  # not 5 of 2
 
 
 def test_labeller_tracks_its_plan_and_replans_off_the_tube() -> None:

@@ -486,6 +486,8 @@ def _cut(record: Any, steps: int) -> Any:
     truncations[-1] = True
     terminations = np.asarray(record.terminations[:steps])
     outcome = {**record.outcome, "steps": steps, "cut_at_budget": True}
+    if "learner_steps" in outcome:  # exact when one of the two drove all the steps
+        outcome["learner_steps"] = min(outcome["learner_steps"], steps)
     return replace(record, observations=head(record.observations, steps + 1),
                    actions=np.asarray(record.actions)[:steps],
                    rewards=np.asarray(record.rewards)[:steps], terminations=terminations,
