@@ -8,8 +8,8 @@ from dataclasses import asdict
 
 import pytest
 
-from agents.evaluation.pool import PoolError, episode_from_report, main, pool
-from agents.evaluation.rollout import EpisodeResult
+from agents.evaluation.pool import PoolError, main, pool
+from agents.evaluation.rollout import EpisodeResult, episode_from_record
 from agents.evaluation.summary import rate_interval, rate_text, summarise
 
 
@@ -101,10 +101,10 @@ def test_pool_refuses_what_would_mix_or_double_count() -> None:
     assert pool([plain, earlier])["episodes"] == 2
 
 
-def test_episode_from_report_turns_null_back_into_nan() -> None:
+def test_episode_from_record_turns_null_back_into_nan() -> None:
     row = _report(0, [(False, True)])["per_episode"][0]
     assert row["time_to_success_s"] is None
-    episode = episode_from_report(row)
+    episode = episode_from_record(row)
     assert episode.time_to_success_s != episode.time_to_success_s  # NaN
     assert episode.crashed and episode.seed == 0
 

@@ -44,7 +44,7 @@ import os
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Generator, Iterable, Sequence
+from collections.abc import Generator, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -63,7 +63,8 @@ from agents.common.envs import rollout_config
 from agents.common.extras import MissingExtraError, require
 from agents.common.observations import Observation, policy_observation
 from agents.common.processes import results_as_completed
-from agents.evaluation.rollout import EpisodeResult, run_episode
+from agents.common.provenance import csv_text, write_text_atomic
+from agents.evaluation.rollout import EpisodeResult, episode_from_record, run_episode
 from agents.evaluation.summary import summarise
 from agents.expert.adapters import make_adapter
 from agents.policies.sb3 import resolve_policy_path
@@ -174,18 +175,12 @@ def check_requirements(settings: BenchmarkSettings) -> None:
 
 
 # --------------------------------------------------------------------------- tables
-def episode_result(row: dict[str, Any]) -> EpisodeResult:
-    """The :class:`EpisodeResult` of an ``episodes.csv`` row (its ``scene`` and ``method``
-    left out)."""
-    return EpisodeResult(**{name: row[name] for name in EPISODE_FIELDS})
-
-
 def summarise_cell(scene: Scene, method: str, episodes: Sequence[dict[str, Any]],
                    model: Path | None) -> dict[str, Any]:
     """One table row from the episode rows of a scene and method: the
     :func:`~agents.evaluation.summary.summarise` of the episodes (path length, cusps and
     time to success over the successful ones) and the model's training record."""
-    summary = summarise([episode_result(e) for e in episodes])
+    summary = summarise([episode_from_record(e) for e in episodes])
     row: dict[str, Any] = {
         "scene": scene.name, "method": method, "episodes": summary.episodes,
         "success_rate": summary.success_rate, "parked_rate": summary.parked_rate,
@@ -287,7 +282,7 @@ class Output:
         if self.episodes_csv.exists():
             self.episodes = read_episodes(self.episodes_csv)
         else:
-            _write_atomic(self.episodes_csv, _csv_text([EPISODE_COLUMNS]))
+            write_text_atomic(self.episodes_csv, csv_text([EPISODE_COLUMNS]))
         if self.traces_json.exists():
             self.traces = json.loads(self.traces_json.read_text())
 
@@ -299,7 +294,7 @@ class Output:
         rows = [{"scene": result.task.scene.name, "method": result.task.method, **asdict(e)}
                 for e in result.episodes]
         with self.episodes_csv.open("a", newline="") as f:  # whole rows, on disk now
-            f.write(_csv_text([[row[k] for k in EPISODE_COLUMNS] for row in rows]))
+            f.write(csv_text([[row[k] for k in EPISODE_COLUMNS] for row in rows]))
             f.flush()
             os.fsync(f.fileno())
         self.episodes += rows
@@ -311,26 +306,9 @@ class Output:
             tmp.replace(self.traces_json)
 
     def write_tables(self, rows: Sequence[dict[str, Any]], header: str) -> None:
-        _write_atomic(self.out / "results.csv", _csv_text(
+        write_text_atomic(self.out / "results.csv", csv_text(
             [SUMMARY_COLUMNS, *([row[k] for k in SUMMARY_COLUMNS] for row in rows)]))
-        _write_atomic(self.out / "results.md", header + "\n\n" + markdown_table(rows))
-
-
-def _csv_text(rows: Iterable[Sequence[Any]]) -> str:
-    """``rows`` as CSV text (the csv module's dialect: quoted as needed, CRLF ends)."""
-    buffer = io.StringIO()
-    csv.writer(buffer).writerows(rows)
-    return buffer.getvalue()
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Replace ``path`` with ``text`` all at once (a temporary file, fsync, rename)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(path)
+        write_text_atomic(self.out / "results.md", header + "\n\n" + markdown_table(rows))
 
 
 def read_episodes(path: Path) -> list[dict[str, Any]]:
@@ -373,7 +351,7 @@ def read_episodes(path: Path) -> list[dict[str, Any]]:
         rows = [[dict(zip(header, row, strict=True)).get(c, ADDED_COLUMNS.get(c))
                  for c in columns] for row in rows]
     if torn or earlier:
-        _write_atomic(path, _csv_text([columns, *rows]))
+        write_text_atomic(path, csv_text([columns, *rows]))
     return [_parse_episode(dict(zip(columns, row, strict=True))) for row in rows]
 
 

@@ -1,15 +1,17 @@
 """What a run records about where it ran: package versions, git commit, machine; and the
-atomic JSON writer the run records use (``run.json`` of training, dataset metadata)."""
+atomic writers its records use (``run.json`` of training, dataset metadata, CSV tables)."""
 
 from __future__ import annotations
 
+import csv
 import hashlib
+import io
 import json
 import math
 import os
 import platform
 import subprocess
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -80,6 +82,23 @@ def read_run_record(path: str | Path) -> dict[str, Any]:
     except (OSError, json.JSONDecodeError):
         return {}
     return record if isinstance(record, dict) else {}
+
+
+def csv_text(rows: Iterable[Sequence[Any]]) -> str:
+    """``rows`` as CSV text (the csv module's dialect: quoted as needed, CRLF ends)."""
+    buffer = io.StringIO()
+    csv.writer(buffer).writerows(rows)
+    return buffer.getvalue()
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` all at once (a temporary file, fsync, rename)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    tmp.replace(path)
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:

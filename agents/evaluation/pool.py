@@ -17,31 +17,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from collections.abc import Sequence
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 from agents.common.provenance import write_json
-from agents.evaluation.rollout import EpisodeResult
+from agents.evaluation.rollout import EpisodeResult, episode_from_record
 from agents.evaluation.summary import CONFIDENCE, rate_text, summarise
 
 #: Report entries that must agree for two reports to be pooled (and the model: see
 #: :func:`pool`).
 SAME = ("env", "config", "symmetrised", "observation", "perturbations", "stop_at_success")
-_FLOATS = {f.name for f in fields(EpisodeResult) if f.type in ("float", float)}
 
 
 class PoolError(ValueError):
     """The reports cannot be pooled (the message says why)."""
-
-
-def episode_from_report(row: dict[str, Any]) -> EpisodeResult:
-    """The :class:`EpisodeResult` of one of a report's ``per_episode`` dicts (JSON's
-    ``null`` back to NaN)."""
-    return EpisodeResult(**{f.name: (math.nan if f.name in _FLOATS and row[f.name] is None
-                                     else row[f.name]) for f in fields(EpisodeResult)})
 
 
 def _entry(report: dict[str, Any], key: str) -> Any:
@@ -80,7 +70,7 @@ def pool(reports: Sequence[dict[str, Any]], same_policy: bool = False) -> dict[s
     seen: set[int] = set()
     episodes: list[EpisodeResult] = []
     for report in reports:
-        mine = [episode_from_report(row) for row in report["per_episode"]]
+        mine = [episode_from_record(row) for row in report["per_episode"]]
         twice = seen & {e.seed for e in mine}
         if twice:
             raise PoolError(f"seed {min(twice)} is in two reports: an episode would count twice")

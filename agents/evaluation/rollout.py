@@ -35,7 +35,9 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
 
 import gymnasium as gym
 
@@ -83,6 +85,17 @@ class EpisodeResult:
     gave_up: bool
     failure: str
     reason: str
+
+
+_FLOAT_FIELDS = {f.name for f in fields(EpisodeResult) if f.type in ("float", float)}
+
+
+def episode_from_record(row: Mapping[str, Any]) -> EpisodeResult:
+    """The :class:`EpisodeResult` of a record of one: a report's ``per_episode`` dict or
+    an ``episodes.csv`` row (other keys, such as its scene and method, left out; JSON's
+    ``null`` back to NaN)."""
+    return EpisodeResult(**{f.name: (math.nan if f.name in _FLOAT_FIELDS and row[f.name] is None
+                                     else row[f.name]) for f in fields(EpisodeResult)})
 
 
 def run_episode(env: gym.Env, policy: ParkingPolicy, seed: int, stop_at_success: bool = False,

@@ -92,7 +92,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
 import json
 import logging
 import math
@@ -113,7 +112,14 @@ from agents.common.envs import EnvIdError, check_env_config
 from agents.common.extras import MissingExtraError, require
 from agents.common.observations import OBSERVATIONS, Observation, is_park_env
 from agents.common.processes import results_as_completed
-from agents.common.provenance import git_commit, machine_info, package_versions, write_json
+from agents.common.provenance import (
+    csv_text,
+    git_commit,
+    machine_info,
+    package_versions,
+    write_json,
+    write_text_atomic,
+)
 from agents.expert.labeller import LABEL_SOURCES, ExpertLabeller, LabelSettings
 from agents.expert.policy import ExpertSettings
 from agents.expert.tracking import TrackerSettings
@@ -774,13 +780,8 @@ def _curve_row(result: RoundResult) -> list[Any]:
 
 
 def _write_curve(path: Path, results: Sequence[RoundResult]) -> None:
-    """``curve.csv`` of ``results``, replaced all at once."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(CURVE_COLUMNS)
-        writer.writerows(_curve_row(r) for r in results)
-    tmp.replace(path)
+    """``curve.csv``: a row per round of ``results``, the file replaced all at once."""
+    write_text_atomic(path, csv_text([CURVE_COLUMNS, *map(_curve_row, results)]))
 
 
 # ---------------------------------------------------------------------------- the run
@@ -823,10 +824,7 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
                 log.info("label budget of %d spent after %d rounds", settings.label_budget, i)
                 break
             result = run_round(settings, i, labels, learner)
-            with (out / "curve.csv").open("a", newline="") as f:
-                if f.tell() == 0:
-                    csv.writer(f).writerow(CURVE_COLUMNS)
-                csv.writer(f).writerow(_curve_row(result))
+            _write_curve(out / "curve.csv", [*results, result])
         results.append(result)
         labels = result.labels_total
         learner = round_dir(out, i) / "policy.zip"
