@@ -103,6 +103,9 @@ def reeds_shepp_candidates(start: np.ndarray, goal: np.ndarray, turn_radius: flo
     return sorted(paths, key=lambda p: p.total_length)
 
 
+#: Curvature sign of an rsplan segment type (times 1 / turn radius).
+_CURVATURE = {"left": 1.0, "right": -1.0, "straight": 0.0}
+
 #: Metres a gear change is worth when ranking detours (as Hybrid A*'s switch cost): each
 #: one adds a section to the problem and a stop to the manoeuvre.
 CUSP_COST_M = 2.0
@@ -133,31 +136,42 @@ class Route:
 
     @classmethod
     def from_rs(cls, path, step: float = 0.1) -> Route:
-        """Sample an rsplan path analytically, every ``step`` m or less (vectorised).
+        """Sample an rsplan path analytically, every ``step`` m or less (one vectorised
+        arc per sample, each from its segment's start pose).
 
         In rsplan a segment of type left/right/straight has curvature +1/R, -1/R or 0
-        whatever its gear, and moves ``direction * |length|`` along the path.
+        whatever its gear, and moves ``direction * |length|`` along the path. A segment
+        of length L gets ``max(1, ceil(L / step))`` samples after its start, evenly spaced
+        and the last exactly at L (``np.linspace``'s numbers).
         """
-        pose = np.asarray(path.start_pose, dtype=float)
-        chunks, s_parts, groups = [pose[None]], [np.zeros(1)], []
-        travelled = 0.0
-        for seg in path.segments:
-            length = abs(float(seg.length))
-            if length <= 1e-9:
-                continue
-            kappa = {"left": 1.0, "right": -1.0, "straight": 0.0}[seg.type] / seg.turn_radius
-            d = int(seg.direction)
-            ds = np.linspace(0.0, length, max(2, math.ceil(length / step) + 1))[1:]
-            chunks.append(arc_step(np.broadcast_to(pose, (len(ds), 3)), d * ds, kappa, 1.0))
-            s_parts.append(travelled + ds)
-            pose = chunks[-1][-1]
-            travelled += length
+        start = np.asarray(path.start_pose, dtype=float)
+        segments = [(int(seg.direction), _CURVATURE[seg.type] / seg.turn_radius,
+                     abs(float(seg.length)))
+                    for seg in path.segments if abs(float(seg.length)) > 1e-9]
+        if not segments:
+            return cls(np.zeros(1), start[None], ((1, 0.0),))
+        direction, kappa, length = (np.array(v) for v in zip(*segments, strict=True))
+        count = np.array([max(1, math.ceil(L / step)) for L in length])
+        last = np.cumsum(count) - 1  # each segment's last sample
+        of = np.repeat(np.arange(len(segments)), count)  # the segment of every sample
+        ds = (np.arange(count.sum()) - (last - count + 1)[of] + 1) * (length / count)[of]
+        ds[last] = length
+        # each segment starts where the one before it ends
+        origin = np.empty((len(segments), 3))
+        x, y, heading = start
+        for i, (d, k, L) in enumerate(segments):
+            origin[i] = x, y, heading
+            x, y, heading = _arc_end(x, y, heading, d * L, k)
+        poses = arc_step(origin[of], direction[of] * ds, kappa[of], 1.0)
+        travelled = np.concatenate([[0.0], np.cumsum(length)[:-1]])
+        groups: list[list] = []
+        for d, _, L in segments:
             if groups and groups[-1][0] == d:
-                groups[-1][1] += length
+                groups[-1][1] += L
             else:
-                groups.append([d, length])
-        return cls(np.concatenate(s_parts), np.vstack(chunks),
-                   tuple((d, length) for d, length in groups) or ((1, 0.0),))
+                groups.append([d, L])
+        return cls(np.concatenate([np.zeros(1), travelled[of] + ds]),
+                   np.vstack([start[None], poses]), tuple((d, L) for d, L in groups))
 
     def reversed(self) -> Route:
         """The same path driven from its end back to its start: poses in reverse order,
@@ -178,6 +192,17 @@ class Route:
             groups += other.groups
         return Route(np.concatenate([self.s, self.length + other.s[1:]]),
                      np.vstack([self.poses, P2]), tuple(groups))
+
+
+def _arc_end(x: float, y: float, heading: float, ds: float,
+             kappa: float) -> tuple[float, float, float]:
+    """:func:`~park_env.kinematics.arc_step` of one pose, on numpy scalars (the same
+    arithmetic, so the same numbers, without its array overhead)."""
+    dth = ds * kappa
+    half = 0.5 * dth
+    chord = ds * np.sinc(half / np.pi)
+    mid = heading + half
+    return x + chord * np.cos(mid), y + chord * np.sin(mid), heading + dth
 
 
 def starts_in(route: Route, direction: int | None) -> bool:

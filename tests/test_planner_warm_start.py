@@ -10,7 +10,7 @@ import pytest
 import rsplan
 import shapely
 
-from park_env.kinematics import wrap_angle
+from park_env.kinematics import arc_step, wrap_angle
 from planner.discretisation import Layout, discretise
 from planner.model import KinematicCar
 from planner.warm_start import (
@@ -77,6 +77,31 @@ def test_route_from_rs_follows_rsplans_own_waypoints(start, goal, radius) -> Non
     pts = shapely.points([(w.x, w.y) for w in path.waypoints()])
     # chords of 0.1 m on an arc of radius R stray from it by at most 0.1^2 / (8 R)
     assert shapely.distance(line, pts).max() < 0.1**2 / (8 * radius) + 1e-9
+
+
+@pytest.mark.parametrize(("start", "goal", "radius"), QUERIES[:10])
+@pytest.mark.parametrize("step", [0.1, 0.5])
+def test_route_from_rs_is_each_segment_sampled_on_its_own_arc(start, goal, radius,
+                                                              step) -> None:
+    """The vectorised sampling gives the numbers of sampling each segment alone:
+    ``np.linspace`` along it, one ``arc_step`` from where the segment before ended."""
+    for path in reeds_shepp_candidates(start, goal, radius)[:4]:
+        pose, poses, s, travelled = np.asarray(path.start_pose, float), [], [0.0], 0.0
+        poses.append(pose[None])
+        for seg in path.segments:
+            length = abs(float(seg.length))
+            if length <= 1e-9:
+                continue
+            kappa = {"left": 1.0, "right": -1.0, "straight": 0.0}[seg.type] / seg.turn_radius
+            ds = np.linspace(0.0, length, max(2, math.ceil(length / step) + 1))[1:]
+            poses.append(arc_step(np.broadcast_to(pose, (len(ds), 3)),
+                                  int(seg.direction) * ds, kappa, 1.0))
+            pose = poses[-1][-1]
+            s.extend(travelled + ds)
+            travelled += length
+        route = Route.from_rs(path, step=step)
+        assert np.array_equal(route.poses, np.vstack(poses))
+        assert np.array_equal(route.s, np.array(s))
 
 
 @pytest.mark.parametrize(("start", "goal", "radius"), QUERIES)
