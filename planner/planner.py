@@ -207,6 +207,17 @@ class Planner:
         built = solver.build_s
         result = run_scvx(setup, solver, providers, X, U, guess.sigma, settings, deadline,
                           cold_start=cold)
+        if result.status == "solver_error" and not result.iterations:
+            # the first subproblem had no answer: a guess just outside the rows between
+            # nodes may leave it no feasible point within the trust region (kerb-side
+            # gaps, the steering at full lock); from inside them all it has one
+            inside = setup.clip(X, U, guess.sigma, exact=True)
+            if not all(np.array_equal(new, old) for new, old in zip(inside, (X, U),
+                                                                     strict=True)):
+                log.info("first subproblem failed (%s); again from the guess clipped "
+                         "inside the rows between nodes", result.reason)
+                result = run_scvx(setup, solver, providers, *inside, guess.sigma, settings,
+                                  deadline, cold_start=cold)
         return result, solver.build_s - built
 
     def _plan_attempts(self, scenario: Scenario, settings: PlannerSettings, t_start: float,

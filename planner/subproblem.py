@@ -22,6 +22,7 @@ in cvxpy, the readable specification and a selectable backend.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -44,6 +45,36 @@ class SubproblemError(RuntimeError):
 #: The rows of :class:`BoundRows` use the reference's interval durations times this: above
 #: 1, so that they still suffice when the step lengthens the sections a little.
 BETWEEN_NODES_FACTOR = 1.1
+
+
+#: Sweeps of :func:`bounded_changes` for a guess, and for one clipped exactly.
+GUESS_SWEEPS, EXACT_SWEEPS = 2, 100
+
+
+def bounded_changes(u: np.ndarray, a: np.ndarray, b: np.ndarray, allowed: np.ndarray,
+                    exact: bool = False) -> np.ndarray:
+    """``u`` (N,) with its changes over the intervals m (node ``a_m`` to ``b_m``, in node
+    order) cut towards ``|u[a_m] - u[b_m]| <= allowed_m``: each sweep visits the intervals
+    in order and cuts a change that is too large, the two ends meeting half way. A cut
+    moves the neighbours, so two sweeps leave some changes a little too large (about a
+    hundredth of a radian of steering on the bay and kerb scenes), which the first SCvx
+    steps mend. ``exact``: sweeps until none is left (at most ``EXACT_SWEEPS``), then a
+    forward pass that clamps each node to the reach of the one before it, so that every
+    bound holds."""
+    u = u.copy()
+    for _ in range(EXACT_SWEEPS if exact else GUESS_SWEEPS):
+        if np.all(np.abs(u[a] - u[b]) <= allowed):
+            return u
+        for m in range(len(a)):
+            change = u[a[m]] - u[b[m]]
+            if abs(change) > allowed[m]:
+                middle = (u[a[m]] + u[b[m]]) / 2
+                half = math.copysign(allowed[m] / 2, change)
+                u[a[m]], u[b[m]] = middle + half, middle - half
+    if exact:
+        for m in range(len(a)):
+            u[b[m]] = min(max(u[b[m]], u[a[m]] - allowed[m]), u[a[m]] + allowed[m])
+    return u
 
 
 @dataclass(frozen=True)
@@ -293,25 +324,20 @@ class SubproblemSetup:
                          rows.gb * sc.Du[c],
                          rows.e - rows.gx * sc.Cx[s] - (rows.ga + rows.gb) * sc.Cu[c])
 
-    def clip(self, X: np.ndarray, U: np.ndarray,
-             sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """A guess moved inside the box bounds and the :class:`BoundRows` (a reference
-        outside them cannot be converged to): where a held state is too near its bound
-        for the change of its rate over an interval, the change is cut (the rates meet
-        half way; the states stay, so joins and rests still hold)."""
+    def clip(self, X: np.ndarray, U: np.ndarray, sigma: np.ndarray,
+             exact: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """A guess moved inside the box bounds and towards the :class:`BoundRows` (a
+        reference outside them cannot be converged to): where a held state is too near
+        its bound for the change of its rate over an interval, the change is cut
+        (:func:`bounded_changes`, inside them all with ``exact``; the states stay, so
+        joins and rests still hold)."""
         X, U = self.bounds.clip(X, U)
         c = self._reach(sigma)
         a, b = self.layout.interval_start, self.layout.interval_end
         for i, j in self._held_pairs():
             lo, hi = self.bounds.x_lo[:, i], self.bounds.x_hi[:, i]
-            room = np.minimum(hi - X[:, i], X[:, i] - lo)  # (N,) m, rad, ...
-            for m in np.tile(np.arange(len(a)), 2):  # two sweeps: a cut moves the neighbours
-                allowed = min(room[a[m]], room[b[m]]) / c[m]
-                change = U[a[m], j] - U[b[m], j]
-                if abs(change) > allowed:
-                    middle = (U[a[m], j] + U[b[m], j]) / 2
-                    half = np.copysign(allowed / 2, change)
-                    U[a[m], j], U[b[m], j] = middle + half, middle - half
+            room = np.minimum(hi - X[:, i], X[:, i] - lo)  # (N,) m, rad, ...: >= 0, clipped
+            U[:, j] = bounded_changes(U[:, j], a, b, np.minimum(room[a], room[b]) / c, exact)
         return X, U
 
     def unscaled(self, point: ScaledPoint) -> SubproblemSolution:

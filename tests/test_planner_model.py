@@ -114,3 +114,55 @@ def test_both_backends_agree_on_a_five_state_subproblem() -> None:
     assert direct.cost == pytest.approx(reference.cost, rel=1e-7)
     assert discretise(setup.model, setup.layout, X, U, sigma).defects.shape == (
         setup.layout.intervals, 5)
+
+
+def between_node_slack(setup, X: np.ndarray, U: np.ndarray, sigma: np.ndarray) -> float:
+    """The smallest slack of the guess in the rows between nodes (negative: broken)."""
+    rows = setup.bound_rows(sigma)
+    a, b = setup.layout.interval_start, setup.layout.interval_end
+    node = np.where(rows.at_end[None, :], b[:, None], a[:, None])
+    value = (rows.gx * X[node, rows.state[None, :]] + rows.ga * U[a][:, rows.control]
+             + rows.gb * U[b][:, rows.control] - rows.e)
+    return float(value.min())
+
+
+def test_bounded_changes_meets_every_bound_when_exact() -> None:
+    from planner.subproblem import bounded_changes
+
+    rng = np.random.default_rng(3)
+    a = np.concatenate([np.arange(0, 9), np.arange(10, 19)])  # two sections of 10 nodes
+    b = a + 1
+    for _ in range(200):
+        u = rng.normal(size=20)
+        allowed = rng.uniform(0.0, 0.5, len(a)) * (rng.uniform(size=len(a)) > 0.3)
+        rough = bounded_changes(u, a, b, allowed)
+        exact = bounded_changes(u, a, b, allowed, exact=True)
+        assert np.all(np.abs(exact[a] - exact[b]) <= allowed + 1e-12)
+        # a change within its bound is left alone, the input is not written to
+        assert not np.shares_memory(exact, u)
+        ok = np.abs(u[a] - u[b]) <= allowed
+        if ok.all():
+            assert np.array_equal(rough, u) and np.array_equal(exact, u)
+
+
+def test_an_exact_clip_puts_the_guess_inside_the_rows_between_nodes() -> None:
+    setup, _, _, _, sigma = rate_limited_problem()
+    start, goal = np.array([0.0, 0.0, 0.0]), np.array([6.0, 4.0, 1.0])
+    guess = lift_guess(reeds_shepp_guess(Layout.uniform(3, 16), start, goal,
+                                         CAR.min_turning_radius, CAR.max_speed), CAR)
+    X, U = setup.clip(guess.X.copy(), guess.U.copy(), sigma)
+    assert between_node_slack(setup, X, U, sigma) < -1e-3  # two sweeps leave some
+    X, U = setup.clip(guess.X.copy(), guess.U.copy(), sigma, exact=True)
+    assert between_node_slack(setup, X, U, sigma) >= -1e-9
+
+
+def test_a_first_subproblem_without_answer_is_solved_again_from_an_exact_clip() -> None:
+    """Kerb-side gap seed 9: the searched route, clipped by two sweeps, left the first
+    subproblem infeasible and the plan fell back on a Reeds-Shepp detour; clipped
+    exactly, the searched route converges in the first attempt."""
+    from park_env.scenes import make_scene
+    from planner.planner import Planner
+
+    plan = Planner(PlannerSettings()).plan(make_scene("parallel", 9))
+    assert plan.converged and plan.collision_free, plan.reason
+    assert plan.attempts == 1 and plan.init == "search"
