@@ -35,6 +35,13 @@ _FAR = 1e3  # offset of a padding row that can never bind (m)
 _NEAR_M = 2.0
 
 
+def _planar_norm(v: np.ndarray) -> np.ndarray:
+    """Lengths of 2-vectors along the last axis: ``np.linalg.norm(v, axis=-1)``'s numbers
+    (the sum of two squares, rooted), without its reduction over a short axis."""
+    x, y = v[..., 0], v[..., 1]
+    return np.sqrt(x * x + y * y)
+
+
 def body_points(scenario: Scenario) -> np.ndarray:
     """Body-frame points kept clear: the four corners, or the rear-axle centre alone."""
     if scenario.collision_model == "point":
@@ -133,8 +140,8 @@ class KeepOutZones:
         # only the pieces whose bounding circle comes within _NEAR_M of the car's get the
         # exact test; the others are far: no row of theirs can bind
         car_c = pts.mean(axis=1)
-        car_r = np.linalg.norm(pts - car_c[:, None], axis=-1).max(axis=1)
-        gap = (np.linalg.norm(car_c[:, None] - self.centres[None], axis=-1)
+        car_r = _planar_norm(pts - car_c[:, None]).max(axis=1)
+        gap = (_planar_norm(car_c[:, None] - self.centres[None])
                - car_r[:, None] - self.radii[None])  # (Q, P), a lower bound on the distance
         K = int(min(P, max(self.slots, np.count_nonzero(gap < _NEAR_M, axis=1).max())))
         near = (np.argsort(gap, axis=1, kind="stable")[:, :K] if K < P
@@ -146,13 +153,16 @@ class KeepOutZones:
         if len(self.body) > 1:
             for x in poses:
                 c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
-                car = np.stack([np.stack([c, s], 1), np.stack([-s, c], 1),
-                                np.stack([-c, -s], 1), np.stack([s, -c], 1)], axis=1)
-                cand.append(np.broadcast_to(-car[:, None], (N, K, 4, 2)))
+                towards_car = np.empty((N, 4, 2))  # minus the outward normals of its sides
+                towards_car[:, 0, 0], towards_car[:, 0, 1] = -c, -s
+                towards_car[:, 1, 0], towards_car[:, 1, 1] = s, -c
+                towards_car[:, 2, 0], towards_car[:, 2, 1] = c, s
+                towards_car[:, 3, 0], towards_car[:, 3, 1] = -s, c
+                cand.append(np.broadcast_to(towards_car[:, None], (N, K, 4, 2)))
         # (c) vertex-to-point directions (closest features that are two vertices)
         d = pts[:, None, None, :, :] - V[:, :, :, None, :]  # (N, K, m, C, 2)
         d = d.reshape(N, K, m * C, 2)
-        d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+        d = d / np.maximum(_planar_norm(d), 1e-12)[..., None]
         cand.append(d)
         axes = np.concatenate(cand, axis=2)  # (N, K, A, 2)
         A = axes.shape[2]
