@@ -56,9 +56,8 @@ def bounded_changes(u: np.ndarray, a: np.ndarray, b: np.ndarray, allowed: np.nda
     """``u`` (N,) with its changes over the intervals m (node ``a_m`` to ``b_m``, in node
     order) cut towards ``|u[a_m] - u[b_m]| <= allowed_m``: each sweep visits the intervals
     in order and cuts a change that is too large, the two ends meeting half way. A cut
-    moves the neighbours, so two sweeps leave some changes a little too large (about a
-    hundredth of a radian of steering on the bay and kerb scenes), which the first SCvx
-    steps mend. ``exact``: sweeps until none is left (at most ``EXACT_SWEEPS``), then a
+    moves the neighbours, so two sweeps leave some changes a little too large, which the
+    first SCvx steps mend. ``exact``: sweeps until none is left (at most ``EXACT_SWEEPS``), then a
     forward pass that clamps each node to the reach of the one before it, so that every
     bound holds."""
     u = u.copy()
