@@ -210,7 +210,7 @@ class Planner:
         if result.status == "solver_error" and not result.iterations:
             # the first subproblem had no answer: a guess just outside the rows between
             # nodes may leave it no feasible point within the trust region (kerb-side
-            # gaps, the steering at full lock); from inside them all it has one
+            # gaps, the steering at full lock), so solve it from inside them all
             inside = setup.clip(X, U, guess.sigma, exact=True)
             if not all(np.array_equal(new, old) for new, old in zip(inside, (X, U),
                                                                      strict=True)):

@@ -57,9 +57,9 @@ def bounded_changes(u: np.ndarray, a: np.ndarray, b: np.ndarray, allowed: np.nda
     order) cut towards ``|u[a_m] - u[b_m]| <= allowed_m``: each sweep visits the intervals
     in order and cuts a change that is too large, the two ends meeting half way. A cut
     moves the neighbours, so two sweeps leave some changes a little too large, which the
-    first SCvx steps mend. ``exact``: sweeps until none is left (at most ``EXACT_SWEEPS``), then a
-    forward pass that clamps each node to the reach of the one before it, so that every
-    bound holds."""
+    first SCvx steps mend. ``exact``: sweeps until none is left (at most
+    ``EXACT_SWEEPS``), then a forward pass that clamps each node to the reach of the one
+    before it, so that every bound holds."""
     u = u.copy()
     for _ in range(EXACT_SWEEPS if exact else GUESS_SWEEPS):
         if np.all(np.abs(u[a] - u[b]) <= allowed):
