@@ -94,6 +94,18 @@ def arc_step(
     return np.stack([x + chord * np.cos(mid), y + chord * np.sin(mid), th + dth], axis=-1)
 
 
+def arc_end(x: float, y: float, heading: float, ds: float,
+            kappa: float) -> tuple[float, float, float]:
+    """:func:`arc_step` of one pose over an arc of signed length ``ds`` (m) and curvature
+    ``kappa`` (1/m), on numpy scalars: the same arithmetic, so the same numbers to the
+    bit, without the array overhead (for a few poses in a row, each from the last)."""
+    dth = ds * kappa
+    half = 0.5 * dth
+    chord = ds * np.sinc(half / np.pi)
+    mid = heading + half
+    return x + chord * np.cos(mid), y + chord * np.sin(mid), heading + dth
+
+
 def steer_from_curvature(curvature: np.ndarray | float, vehicle: Vehicle) -> np.ndarray | float:
     """Front-wheel steering angle (rad) that gives a path curvature (1/m)."""
     return np.arctan(np.asarray(curvature) * vehicle.wheelbase)

@@ -17,7 +17,7 @@ import rsplan
 import rsplan.curves
 import rsplan.helpers
 
-from park_env.kinematics import arc_step, wrap_angle
+from park_env.kinematics import arc_end, arc_step, wrap_angle
 from planner.discretisation import Layout
 
 
@@ -161,7 +161,7 @@ class Route:
         x, y, heading = start
         for i, (d, k, L) in enumerate(segments):
             origin[i] = x, y, heading
-            x, y, heading = _arc_end(x, y, heading, d * L, k)
+            x, y, heading = arc_end(x, y, heading, d * L, k)
         poses = arc_step(origin[of], direction[of] * ds, kappa[of], 1.0)
         travelled = np.concatenate([[0.0], np.cumsum(length)[:-1]])
         groups: list[list] = []
@@ -192,17 +192,6 @@ class Route:
             groups += other.groups
         return Route(np.concatenate([self.s, self.length + other.s[1:]]),
                      np.vstack([self.poses, P2]), tuple(groups))
-
-
-def _arc_end(x: float, y: float, heading: float, ds: float,
-             kappa: float) -> tuple[float, float, float]:
-    """:func:`~park_env.kinematics.arc_step` of one pose, on numpy scalars (the same
-    arithmetic, so the same numbers, without its array overhead)."""
-    dth = ds * kappa
-    half = 0.5 * dth
-    chord = ds * np.sinc(half / np.pi)
-    mid = heading + half
-    return x + chord * np.cos(mid), y + chord * np.sin(mid), heading + dth
 
 
 def starts_in(route: Route, direction: int | None) -> bool:

@@ -62,14 +62,21 @@ def test_the_general_rollout_matches_the_kinematic_closed_form() -> None:
     np.testing.assert_allclose(general, exact, atol=1e-8)
 
 
-def rate_limited_problem():
-    """A free query for the TPCAP car: the kinematic Reeds-Shepp guess, lifted to the
-    rate-limited car's states (speed, steering) and controls (their rates)."""
-    from planner.subproblem import SubproblemSetup
-
+def rate_limited_guess():
+    """A free query for the TPCAP car (start, goal) and its kinematic Reeds-Shepp guess,
+    lifted to the rate-limited car's states (speed, steering) and controls (their rates)."""
     start, goal = np.array([0.0, 0.0, 0.0]), np.array([6.0, 4.0, 1.0])
     guess = lift_guess(reeds_shepp_guess(Layout.uniform(3, 16), start, goal, CAR.min_turning_radius,
                                          CAR.max_speed), CAR)
+    return start, goal, guess
+
+
+def rate_limited_problem():
+    """The set-up of :func:`rate_limited_guess` for the rate-limited car, and the guess
+    clipped."""
+    from planner.subproblem import SubproblemSetup
+
+    start, _, guess = rate_limited_guess()
     layout = Layout.uniform(len(guess.directions), 16)
     model = RateLimitedCar(CAR.wheelbase)
     settings = PlannerSettings(max_iterations=60)
@@ -147,9 +154,7 @@ def test_bounded_changes_meets_every_bound_when_exact() -> None:
 
 def test_an_exact_clip_puts_the_guess_inside_the_rows_between_nodes() -> None:
     setup, _, _, _, sigma = rate_limited_problem()
-    start, goal = np.array([0.0, 0.0, 0.0]), np.array([6.0, 4.0, 1.0])
-    guess = lift_guess(reeds_shepp_guess(Layout.uniform(3, 16), start, goal,
-                                         CAR.min_turning_radius, CAR.max_speed), CAR)
+    _, _, guess = rate_limited_guess()
     X, U = setup.clip(guess.X.copy(), guess.U.copy(), sigma)
     assert between_node_slack(setup, X, U, sigma) < -1e-3  # two sweeps leave some
     X, U = setup.clip(guess.X.copy(), guess.U.copy(), sigma, exact=True)

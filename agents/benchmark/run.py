@@ -301,9 +301,7 @@ class Output:
         if result.traces:
             key = f"{result.task.scene.name}/{result.task.method}"
             self.traces.setdefault(key, {}).update({str(s): t for s, t in result.traces.items()})
-            tmp = self.traces_json.with_suffix(".json.tmp")
-            tmp.write_text(json.dumps(self.traces))
-            tmp.replace(self.traces_json)
+            write_text_atomic(self.traces_json, json.dumps(self.traces))
 
     def write_tables(self, rows: Sequence[dict[str, Any]], header: str) -> None:
         write_text_atomic(self.out / "results.csv", csv_text(

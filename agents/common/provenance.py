@@ -103,9 +103,7 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """Write ``data`` as indented JSON (NaN and inf as null), atomically."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(_json_safe(data), indent=2) + "\n")
-    tmp.replace(path)
+    write_text_atomic(path, json.dumps(_json_safe(data), indent=2) + "\n")
 
 
 def _json_safe(value: Any) -> Any:
