@@ -241,6 +241,15 @@ def run_scvx(
             discretise_s, time.perf_counter() - t_iteration, correction_s, recovery,
         ))
         log.debug("%s", _table_row(records[-1]))
+        if verdict is None and decision.accepted and stalled(records, settings) and not (
+                current.violation.max() <= settings.violation_tolerance
+                and _dynamically_feasible(setup, settings, X, U, sigma, current.defect)):
+            verdict = ("local_minimum", f"stalled: the merit fell by less than "
+                       f"{settings.stall_fraction:.0%} over the last {settings.stall_steps} "
+                       f"accepted steps, with dynamics defect "
+                       f"{np.max(current.defect * sc.Dx):.2e} and constraint violation "
+                       f"{current.violation.max():.2e} m (a local minimum that is not a "
+                       "feasible path)")
         if verdict is not None:
             status, reason = verdict[0], verdict[1].format(it=it)
             break
@@ -364,6 +373,17 @@ def little_to_gain(settings: PlannerSettings, current: Evaluation, step: float,
 def stationary(settings: PlannerSettings, predicted: float, scale: float) -> bool:
     """The subproblem predicts (almost) no decrease of the merit: SCvx has stopped."""
     return predicted <= settings.stationary_tolerance * scale
+
+
+def stalled(records: list[IterationRecord], settings: PlannerSettings) -> bool:
+    """The merit fell by at most ``stall_fraction`` of itself over the last
+    ``stall_steps`` accepted steps (0 steps: never)."""
+    merits = [r.merit for r in records if r.accepted]
+    steps = settings.stall_steps
+    if steps == 0 or len(merits) <= steps:
+        return False
+    before, now = merits[-steps - 1], merits[-1]
+    return before - now <= settings.stall_fraction * abs(before)
 
 
 def trust_region_collapsed(records: list[IterationRecord], radius: float,

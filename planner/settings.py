@@ -187,6 +187,14 @@ class PlannerSettings:
     """A step whose predicted merit decrease is below this fraction of the merit is
     stationary: the loop stops there, converged when the path is feasible at the nodes,
     stalled otherwise."""
+    stall_steps: int = 3
+    stall_fraction: float = 0.02
+    """An attempt whose merit fell by at most ``stall_fraction`` of itself over its last
+    ``stall_steps`` accepted steps, with a path that is not yet feasible, stops there
+    (``"local_minimum"``, stalled) and the next warm start is tried: such attempts crawl
+    on to a trust-region collapse, 4-10 more iterations, without reaching a feasible
+    path. On the 200-seed bench's scenes no attempt that converged had such a plateau
+    (0 steps: off)."""
     margin: float = 0.02
     """Clearance kept from obstacles at nodes (m), on top of exact geometry."""
     obstacle_slots: int = 3
@@ -223,6 +231,7 @@ class PlannerSettings:
                                 ("shared_nodes_max", 3, MAX_NODES_PER_SECTION),
                                 ("shared_nodes_first", 3, MAX_NODES_PER_SECTION),
                                 ("max_iterations", 1, 10_000),
+                                ("stall_steps", 0, 10_000),
                                 ("search_levels", 1, 4),
                                 ("polish_max_nodes", 3, 10_000)):
             value = getattr(self, name)
@@ -241,6 +250,9 @@ class PlannerSettings:
         if not (self.polish == 0.0 or 1.0 <= self.polish <= 4.0):  # also refuses NaN
             raise ValueError(f"polish must be 0 (off) or a node factor in [1, 4], "
                              f"got {self.polish!r}")
+        if not 0.0 <= self.stall_fraction <= 1.0:  # also refuses NaN
+            raise ValueError("stall_fraction must be a fraction in [0, 1], "
+                             f"got {self.stall_fraction!r}")
         if not 0.0 <= self.correction_tolerance <= 1.0:  # also refuses NaN
             raise ValueError("correction_tolerance must be a fraction in [0, 1], "
                              f"got {self.correction_tolerance!r}")

@@ -62,6 +62,35 @@ def test_stalled_when_stationary_and_infeasible(monkeypatch) -> None:
     assert result.status == "local_minimum" and result.reason.startswith("stalled")
 
 
+def test_an_attempt_that_stalls_infeasible_stops_there(monkeypatch) -> None:
+    """Never feasible, and any plateau counts (fraction 1, over one step): the loop stops
+    at its second accepted step, stalled; stall_steps 0 turns the rule off."""
+    monkeypatch.setattr(scvx, "_dynamically_feasible", lambda *args: False)
+    infeasible = PlannerSettings(defect_tolerance=0.0, stall_steps=1, stall_fraction=1.0)
+    result = run(infeasible)
+    assert result.status == "local_minimum", result.reason
+    assert result.reason.startswith("stalled: the merit fell by less than 100% over the "
+                                    "last 1 accepted steps")
+    assert sum(r.accepted for r in result.iterations) == 2
+    assert result.iterations[-1].accepted
+    off = run(dataclasses.replace(infeasible, stall_steps=0))
+    assert sum(r.accepted for r in off.iterations) > 2
+
+
+def test_a_feasible_path_is_never_called_stalled() -> None:
+    """The same loose rule on a path that becomes feasible: the plan is the default's."""
+    loose, default = run(PlannerSettings(stall_steps=1, stall_fraction=1.0)), run()
+    assert loose.status == default.status == "converged"
+    np.testing.assert_array_equal(loose.X, default.X)
+
+
+@pytest.mark.parametrize("bad", [{"stall_fraction": 1.5}, {"stall_fraction": math.nan},
+                                 {"stall_steps": -1}])
+def test_stall_settings_are_checked(bad) -> None:
+    with pytest.raises(ValueError, match="stall_"):
+        PlannerSettings(**bad)
+
+
 def test_trust_region_collapse() -> None:
     """A solver whose every step makes the merit worse: rejected until the radius is at
     its floor twice."""
