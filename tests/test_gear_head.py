@@ -135,3 +135,44 @@ def test_a_gear_head_actor_is_refused_by_sac_fine_tuning() -> None:
     plain = make_offline_model(_space(), space, net_arch=(8,), extractor=extractor_kwargs(gear))
     with pytest.raises(PolicyLoadError, match="gear-head"):
         copy_actor(gear, plain, "the BC policy")
+
+
+def test_labels_near_an_obstacle_weigh_more_in_the_loss() -> None:
+    """With ``near_weight`` the loss is the weighted mean of the labels' squared errors,
+    a label counting 1 + near_weight times when its shortest beam reads at most
+    ``near_range``; without it the plain mean. (A learning rate of ~0 and one batch: the
+    recorded loss is the initial actor's.)"""
+    import torch
+
+    rng = np.random.default_rng(3)
+    n = 64
+    obs, _ = _bimodal(n)
+    ranges = rng.uniform(0.2, 1.0, (n, 8)).astype(np.float32)
+    near = np.arange(n) < 16
+    ranges[near, 3] = 0.05  # one beam close to an obstacle
+    obs = {**obs, "ranges": ranges}
+    box = spaces.Box(0.0, 1.0, (8,), np.float32)
+    space = spaces.Dict({**_space().spaces, "ranges": box})
+    actions = rng.uniform(-1.0, 1.0, (n, 2)).astype(np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    losses = {}
+    for weight in (0.0, 4.0):
+        settings = FitSettings(epochs=1, net_arch=(16,), batch_size=n, learning_rate=1e-12,
+                               threads=1, near_weight=weight, near_range=0.1)
+        fitted = fit_policy(space, action_space, obs, actions, {}, np.zeros((0, 2)),
+                            settings, progress=False)
+        with torch.no_grad():
+            tensors = {k: torch.as_tensor(v) for k, v in obs.items()}
+            predicted = fitted.model.actor(tensors, deterministic=True).numpy()
+        per_label = np.mean((predicted - actions) ** 2, axis=1)  # actions are in [-1, 1]
+        weights = np.where(near, 1.0 + weight, 1.0)
+        np.testing.assert_allclose(fitted.train_losses[0],
+                                   np.sum(weights * per_label) / np.sum(weights), rtol=1e-4)
+        losses[weight] = fitted.train_losses[0]
+    assert losses[4.0] != pytest.approx(losses[0.0], rel=1e-3)
+    assert FitSettings(near_weight=2.0).label_weights(obs).tolist() == \
+        np.where(near, 3.0, 1.0).tolist()
+    with pytest.raises(ValueError, match="range beams"):
+        FitSettings(near_weight=1.0).label_weights({"observation": obs["observation"]})
+    with pytest.raises(ValueError, match="near_range"):
+        FitSettings(near_range=1.5)

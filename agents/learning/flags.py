@@ -18,6 +18,11 @@ TRAINING_FLAGS = (
 IMITATION_FLAGS = (
     FieldFlag("--gear-weight", "gear_weight", float,
               "weight of the gear classifier's cross-entropy (with --gear-head)"),
+    FieldFlag("--near-weight", "near_weight", float,
+              "a label whose shortest range beam reads at most --near-range counts 1 + this "
+              "many times in the loss (lidar observation; 0: all alike)"),
+    FieldFlag("--near-range", "near_range", float,
+              "that reading, a fraction of the beam range (0.1: 3 m in parking-v0)"),
 )
 GEAR_HEAD_HELP = ("fit a two-mode actor: the gear (forward or reverse) classified and the "
                   "action regressed for that gear (agents.policies.gear)")

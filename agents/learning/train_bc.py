@@ -56,7 +56,7 @@ from agents.common import cli
 from agents.common.cli import FieldFlag
 from agents.common.envs import EnvIdError
 from agents.common.extras import MissingExtraError, require
-from agents.common.observations import OBSERVATIONS, Observation
+from agents.common.observations import OBSERVATIONS, RANGES_KEY, Observation
 from agents.common.provenance import git_commit, machine_info, package_versions, write_json
 from agents.learning.flags import (
     GEAR_HEAD_HELP,
@@ -121,6 +121,11 @@ class FitSettings:
         start_heads: with ``gear_head``, a car at rest takes its action from heads of
             its own, one per gear, fitted to the labels at rest only (see
             :mod:`agents.policies.gear`).
+        near_weight: a label whose shortest range beam (the ``"ranges"`` key of the
+            ``lidar`` observation) reads at most ``near_range`` counts ``1 +
+            near_weight`` times in the loss: the few labels close to an obstacle, where
+            an error is a crash, weigh more (0: every label alike).
+        near_range: that reading, as a fraction of the beam range (the key's own unit).
         seed: seed of torch, NumPy (shuffling) and the model.
         device: torch device.
         threads: torch CPU threads (``None``: torch's default).
@@ -138,6 +143,8 @@ class FitSettings:
     gear_head: bool = False
     gear_weight: float = 0.1
     start_heads: bool = False
+    near_weight: float = 0.0
+    near_range: float = 0.1
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
@@ -162,7 +169,24 @@ class FitSettings:
         check_count(self, ("epochs", "batch_size"))
         check_optional_count(self, ("gradient_steps", "threads"))
         check_positive(self, ("learning_rate",))
-        check_non_negative(self, ("weight_decay", "gear_weight"))
+        check_non_negative(self, ("weight_decay", "gear_weight", "near_weight"))
+        if not 0.0 <= self.near_range <= 1.0:  # also refuses NaN
+            raise ValueError(f"near_range must be a fraction of the beam range in [0, 1], "
+                             f"got {self.near_range!r}")
+
+    def label_weights(self, obs: Any) -> np.ndarray | None:
+        """Each label's weight in the loss (see ``near_weight``), or None when all are 1.
+
+        Raises:
+            ValueError: ``near_weight`` is set but the observation has no range beams.
+        """
+        if self.near_weight == 0.0:
+            return None
+        if not isinstance(obs, dict) or RANGES_KEY not in obs:
+            raise ValueError(f"near_weight needs the range beams of the lidar observation "
+                             f"(key {RANGES_KEY!r})")
+        near = np.min(obs[RANGES_KEY], axis=1) <= self.near_range
+        return np.where(near, 1.0 + self.near_weight, 1.0).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -430,7 +454,8 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
     policy, actor = model.policy, model.actor
     device = model.device
 
-    def tensors(obs: Any, act: np.ndarray) -> tuple[Any, torch.Tensor, torch.Tensor | None]:
+    def tensors(obs: Any, act: np.ndarray) -> tuple[Any, torch.Tensor, torch.Tensor | None,
+                                                    torch.Tensor | None]:
         if isinstance(obs, dict):
             t_obs = {k: torch.as_tensor(v, device=device) for k, v in obs.items()}
         else:
@@ -440,25 +465,41 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         if settings.gear_head:
             reverse = torch.as_tensor(label_gears(obs["observation"], act, divisors),
                                       device=device)
-        return t_obs, torch.as_tensor(target, device=device), reverse
+        weights = settings.label_weights(obs)
+        if weights is not None:
+            weights = torch.as_tensor(weights, device=device)
+        return t_obs, torch.as_tensor(target, device=device), reverse, weights
 
-    t_train_obs, t_train_act, t_train_rev = tensors(t_obs_train, train_act)
+    t_train_obs, t_train_act, t_train_rev, t_train_w = tensors(t_obs_train, train_act)
     has_val = len(val_act) > 0
-    t_val_obs, t_val_act, t_val_rev = (tensors(t_obs_val, val_act) if has_val
-                                       else (None, None, None))
+    t_val_obs, t_val_act, t_val_rev, t_val_w = (tensors(t_obs_val, val_act) if has_val
+                                                else (None, None, None, None))
 
     def take(obs: Any, idx: torch.Tensor) -> Any:
         return {k: v[idx] for k, v in obs.items()} if isinstance(obs, dict) else obs[idx]
 
-    def loss_of(obs: Any, target: torch.Tensor, reverse: torch.Tensor | None) -> torch.Tensor:
+    def picked(value: torch.Tensor | None, idx: torch.Tensor) -> torch.Tensor | None:
+        return None if value is None else value[idx]
+
+    def loss_of(obs: Any, target: torch.Tensor, reverse: torch.Tensor | None,
+                weights: torch.Tensor | None) -> torch.Tensor:
         """Mean squared error of the action; with the gear head, of the label's gear's
-        head, plus the weighted cross-entropy of the gear."""
+        head, plus the weighted cross-entropy of the gear. With ``weights`` each label's
+        terms count by its weight (a weighted mean)."""
+        def mean(per_entry: torch.Tensor) -> torch.Tensor:
+            if weights is None:  # as before weights existed, to the bit
+                return torch.mean(per_entry)
+            if per_entry.ndim > 1:
+                per_entry = torch.mean(per_entry, dim=-1)
+            return torch.sum(weights * per_entry) / torch.sum(weights)
+
         if reverse is None:
-            return torch.mean((actor(obs, deterministic=True) - target) ** 2)
+            return mean((actor(obs, deterministic=True) - target) ** 2)
         forward, backward, logit, _ = actor.heads(obs)
         chosen = torch.tanh(torch.where(reverse.unsqueeze(-1), backward, forward))
-        gear = torch.nn.functional.binary_cross_entropy_with_logits(logit, reverse.float())
-        return torch.mean((chosen - target) ** 2) + settings.gear_weight * gear
+        gear = torch.nn.functional.binary_cross_entropy_with_logits(
+            logit, reverse.float(), reduction="none" if weights is not None else "mean")
+        return mean((chosen - target) ** 2) + settings.gear_weight * mean(gear)
 
     if loss_csv is not None:
         with loss_csv.open("w", newline="") as f:
@@ -478,7 +519,7 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         for start in range(0, n, settings.batch_size):
             idx = order[start:start + settings.batch_size]
             loss = loss_of(take(t_train_obs, idx), t_train_act[idx],
-                           None if t_train_rev is None else t_train_rev[idx])
+                           picked(t_train_rev, idx), picked(t_train_w, idx))
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -488,7 +529,7 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
         val = math.nan
         if has_val:
             with torch.no_grad():
-                val = float(loss_of(t_val_obs, t_val_act, t_val_rev))
+                val = float(loss_of(t_val_obs, t_val_act, t_val_rev, t_val_w))
         val_losses.append(val)
         if loss_csv is not None:
             with loss_csv.open("a", newline="") as f:
