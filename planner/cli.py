@@ -194,6 +194,21 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0 if ok == len(summary) else 1
 
 
+def _settings_object(text: str) -> dict[str, Any]:
+    """A JSON object of PlannerSettings fields (argparse type)."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not JSON: {error}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"not a JSON object: {text}")
+    try:
+        PlannerSettings(**value)
+    except (TypeError, ValueError) as error:
+        raise argparse.ArgumentTypeError(f"not planner settings: {error}") from None
+    return value
+
+
 def _bench(args: argparse.Namespace) -> int:
     if args.suite == "planner":
         from planner import planner_bench
@@ -278,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
                    "paper_reverse); 0 skips them")
     b.add_argument("--load", type=int, default=0,
                    help="extra processes kept busy during the run (a loaded machine)")
+    b.add_argument("--planner", type=_settings_object, default={}, metavar="JSON",
+                   help="PlannerSettings fields set in every suite (--suite planner), e.g. "
+                   "'{\"stall_steps\": 0}'")
     b.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"),
                    help="instead of running: list the cases whose status or path length "
                    "differ between two bench.json files")

@@ -228,7 +228,7 @@ class Planner:
         layout = Layout.uniform(settings.sections, settings.nodes_per_section)
         best: Plan | None = None
         attempts = 0
-        totals = {"build": 0.0, "assembly": 0.0, "disc": 0.0, "solve": 0.0}
+        totals = {"build": 0.0, "assembly": 0.0, "disc": 0.0, "solve": 0.0, "iterations": 0}
         fired = False
         notes: list[str] = []
         guesses = self._guesses(scenario, settings, layout, fast, notes)
@@ -275,8 +275,8 @@ class Planner:
                            reason=f"{safety_net_reason(settings)}; best attempt: {best.status}"
                                   f" ({best.reason})")
         # the best attempt was stamped when it finished; the call went on after it
-        return replace(best, timings=replace(best.timings,
-                                             total_s=time.perf_counter() - t_start))
+        return replace(best, total_iterations=int(totals["iterations"]),
+                       timings=replace(best.timings, total_s=time.perf_counter() - t_start))
 
     def _solve_with_repairs(self, model: CarModel, scenario: Scenario,
                             settings: PlannerSettings, guess: Guess, init: str,
@@ -377,6 +377,7 @@ class Planner:
             X=result.X, U=result.U, sigma=result.sigma, directions=guess.directions,
             section_nodes=layout.section_nodes, init=init,
             trajectory=traj, iterations=result.iterations, attempts=attempts,
+            total_iterations=int(totals["iterations"]),
             timings=Timings(totals["build"], totals["assembly"], totals["disc"], totals["solve"],
                             time.perf_counter() - t_start),
             path_length_m=float(lengths.sum()), cusps=count_cusps(traj),
@@ -387,8 +388,10 @@ class Planner:
 
 
 def _add_times(totals: dict[str, float], result: ScvxResult, build_s: float) -> None:
-    """Add one SCvx run's compile time and per-iteration times (s) to ``totals``."""
+    """Add one SCvx run's compile time, per-iteration times (s) and iterations to
+    ``totals``."""
     totals["build"] += build_s
+    totals["iterations"] += len(result.iterations)
     for r in result.iterations:
         totals["assembly"] += r.assembly_s
         totals["disc"] += r.discretise_s

@@ -32,7 +32,7 @@ import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -136,6 +136,7 @@ def _plan_row(suite: Suite, seed: int, plan, scenario: Scenario) -> dict:
         "suite": suite.name, "seed": seed, "status": plan.status, "reason": plan.reason,
         "success": bool(success), "collision_free": plan.collision_free,
         "iterations": len(its), "attempts": plan.attempts,
+        "total_iterations": plan.total_iterations,
         "assembly_s": sum(r.assembly_s for r in its), "solve_s": sum(r.solve_s for r in its),
         "discretise_s": sum(r.discretise_s for r in its),
         "correction_s": sum(r.correction_s for r in its),
@@ -172,12 +173,15 @@ def _plan_cold_and_warm(suite: Suite, seed: int) -> dict:
     return row
 
 
-def _run_case(args: tuple[str, int, tuple[str, ...]]) -> list[dict]:
+def _run_case(args: tuple[str, int, tuple[str, ...], dict[str, Any]]) -> list[dict]:
     """One seed of a suite in a worker, then the same seed in each of ``references``
-    straight after, so that a reference and its base see the same machine load."""
-    suite_name, seed, references = args
+    straight after, so that a reference and its base see the same machine load; every
+    suite's settings with ``overrides`` on top."""
+    suite_name, seed, references, overrides = args
     by_name = {s.name: s for s in SUITES}
-    return [_plan_cold_and_warm(by_name[name], seed) for name in (suite_name, *references)]
+    return [_plan_cold_and_warm(replace(by_name[name], settings=by_name[name].settings
+                                        | overrides), seed)
+            for name in (suite_name, *references)]
 
 
 def _init_worker() -> None:
@@ -208,6 +212,7 @@ def summarise(rows: list[dict]) -> dict:
         "warm_p95_ms": _ms([r["warm_s"] for r in rows], 95),
         "iteration_ms": split,
         "median_iterations": float(np.median([r["iterations"] for r in rows])),
+        "mean_total_iterations": float(np.mean([r["total_iterations"] for r in rows])),
         "median_cusps": float(np.median([r["cusps"] for r in ok])) if ok else math.nan,
         "median_length_ratio": float(np.median(ratios)) if ok else math.nan,
         "within_1pct_of_rs": float(np.mean(ratios <= 1.01)) if ok else math.nan,
@@ -245,8 +250,8 @@ def fresh_process_times(scenes: tuple[str, ...], seeds: int) -> list[dict]:
 def _table(summary: dict[str, dict]) -> str:
     head = ("| suite | cases | success | cold median / p95 ms | warm median / p95 ms | "
             "ms per iteration: assembly / solve / discretise / correction / rest | "
-            "iterations | cusps | "
-            "length / RS | within limits |\n|---|---|---|---|---|---|---|---|---|---|\n")
+            "iterations | all attempts' iterations (mean) | cusps | "
+            "length / RS | within limits |\n|---|---|---|---|---|---|---|---|---|---|---|\n")
     lines = []
     for name, s in summary.items():
         it = s["iteration_ms"]
@@ -256,7 +261,7 @@ def _table(summary: dict[str, dict]) -> str:
             f"{s['warm_median_ms']:.0f} / {s['warm_p95_ms']:.0f} | "
             f"{it['assembly']:.2f} / {it['solve']:.2f} / {it['discretise']:.2f} / "
             f"{it['correction']:.2f} / {it['rest']:.2f} | {s['median_iterations']:.0f} | "
-            f"{s['median_cusps']:.0f} | "
+            f"{s['mean_total_iterations']:.2f} | {s['median_cusps']:.0f} | "
             f"{s['median_length_ratio']:.4f} | {100 * s['within_limits']:.0f} % |")
     return head + "\n".join(lines) + "\n"
 
@@ -314,6 +319,8 @@ def markdown(summary: dict[str, dict], rows: list[dict], fresh: list[dict], meta
         text += "\nFresh processes, `python -m planner plan SCENE:SEED`:\n\n" + _fresh_table(fresh)
     differ = sum(s["cold_differs_from_warm"] for s in summary.values())
     colliding = sum(s["converged_colliding"] for s in summary.values())
+    if meta.get("planner"):
+        text += f"\nEvery suite with the planner settings {json.dumps(meta['planner'])}.\n"
     text += (f"\n{meta['seeds']} seeds per suite, {meta['workers']} worker process(es) on "
              f"{meta['cpus']} CPU(s), {meta['load']} extra busy process(es), "
              f"{meta['wall_s']:.0f} s wall. Success = converged, collision-free on the dense "
@@ -337,14 +344,24 @@ def busy_processes(count: int) -> Iterator[None]:
 
 
 def run(seeds: int, suites: list[str] | None, workers: int, out: Path, load: int = 0,
-        fresh_seeds: int = 0) -> dict:
+        fresh_seeds: int = 0, overrides: dict[str, Any] | None = None) -> dict:
+    """Run the chosen suites (all: None) on ``seeds`` seeds each, every suite's settings
+    with ``overrides`` (PlannerSettings fields) on top; write bench.md and bench.json.
+
+    Raises:
+        SystemExit: no such suite.
+        ValueError / TypeError: ``overrides`` are not valid PlannerSettings.
+    """
+    overrides = dict(overrides or {})
     chosen = [s for s in SUITES if not suites or s.name in suites]
     if not chosen:
         raise SystemExit(f"no such suite; choose from {[s.name for s in SUITES]}")
+    for suite in chosen:  # refuse bad settings before any worker starts
+        PlannerSettings(**(suite.settings | overrides))
     names = {s.name for s in chosen}
     # every base seed, with the references of that base whose cap admits the seed
     cases = [(s.name, seed, tuple(r.name for r in chosen if r.reference_of == s.name
-                                  and seed < (r.max_seeds or seeds)))
+                                  and seed < (r.max_seeds or seeds)), overrides)
              for s in chosen if s.reference_of is None or s.reference_of not in names
              for seed in range(min(seeds, s.max_seeds or seeds))]
     workers = workers or os.cpu_count() or 1
@@ -359,7 +376,8 @@ def run(seeds: int, suites: list[str] | None, workers: int, out: Path, load: int
         fresh = fresh_process_times(("bay", "parallel", "paper_reverse"),
                                     fresh_seeds) if fresh_seeds else []
     meta = {"seeds": seeds, "workers": workers, "cpus": os.cpu_count(), "load": load,
-            "fresh_seeds": fresh_seeds, "wall_s": time.perf_counter() - t0}
+            "fresh_seeds": fresh_seeds, "planner": overrides,
+            "wall_s": time.perf_counter() - t0}
     summary = {s.name: summarise([r for r in rows if r["suite"] == s.name]) for s in chosen}
     (out / "bench.json").write_text(json.dumps({"meta": meta, "summary": summary, "cases": rows,
                                                 "fresh_processes": fresh}, indent=1))
@@ -393,6 +411,7 @@ def main(args) -> int:
         return 0 if lines[-1].endswith(" 0 differ") else 1
     seeds = 10 if args.quick else args.seeds
     fresh = 3 if args.quick else args.fresh_seeds
-    result = run(seeds, args.suites, args.workers, Path(args.out), args.load, fresh)
+    result = run(seeds, args.suites, args.workers, Path(args.out), args.load, fresh,
+                 args.planner)
     print((Path(args.out) / "bench.md").read_text())
     return 0 if all(s["success_rate"] > 0 for s in result["summary"].values()) else 1

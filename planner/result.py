@@ -72,7 +72,9 @@ class Plan:
     ``"bad_input"``); their columns are the model's states and controls
     (:mod:`planner.model`), ``section_nodes`` of them in each section. ``limits``
     measures the dense trajectory against every limit of the vehicle, kept by the model
-    or not (``None`` without a trajectory).
+    or not (``None`` without a trajectory). ``iterations`` are the returned attempt's SCvx
+    iterations; ``total_iterations`` counts those of every attempt (and of the polish):
+    the call's work in a unit that no machine load changes.
     """
 
     status: str
@@ -87,6 +89,7 @@ class Plan:
     trajectory: Trajectory | None = None
     iterations: tuple[IterationRecord, ...] = ()
     attempts: int = 0
+    total_iterations: int = 0
     timings: Timings = field(default_factory=Timings)
     path_length_m: float = math.nan
     cusps: int = 0
@@ -116,6 +119,7 @@ class Plan:
             "scenario": self.scenario_name,
             "iterations": len(self.iterations),
             "attempts": self.attempts,
+            "total_iterations": self.total_iterations,
             "init": self.init,
             "planning_time_s": self.timings.total_s,
             "timings": vars(self.timings),

@@ -16,6 +16,11 @@ steps mostly remove the guess's defects, and their small effect on the smooth co
 nothing about what is left to gain (stopping there left some plans several per cent
 longer).
 
+An attempt whose merit has stopped falling (at most ``stall_fraction`` over its last
+``stall_steps`` accepted steps) while its path is still infeasible ends there, stalled:
+such attempts otherwise crawl on to a trust-region collapse, and the planner's next warm
+start does better.
+
 A rejected step gets two cheap retries before the subproblem is solved again with a
 smaller radius (:func:`recover`): when only its defects made it worse, moved onto the
 dynamics linearised at its end (the same QP; Nocedal & Wright's second-order
@@ -244,7 +249,7 @@ def run_scvx(
         if verdict is None and decision.accepted and stalled(records, settings) and not (
                 current.violation.max() <= settings.violation_tolerance
                 and _dynamically_feasible(setup, settings, X, U, sigma, current.defect)):
-            verdict = ("local_minimum", f"stalled: the merit fell by less than "
+            verdict = ("local_minimum", f"stalled: the merit fell by at most "
                        f"{settings.stall_fraction:.0%} over the last {settings.stall_steps} "
                        f"accepted steps, with dynamics defect "
                        f"{np.max(current.defect * sc.Dx):.2e} and constraint violation "

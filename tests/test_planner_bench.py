@@ -29,3 +29,21 @@ def test_bench_reports_cold_and_warm_and_compares_runs(tmp_path) -> None:
     other = tmp_path / "other.json"
     other.write_text(json.dumps(changed))
     assert bench.compare(path, other)[-1].endswith(" 1 differ")
+
+
+def test_bench_counts_every_attempts_iterations_and_takes_planner_settings(tmp_path) -> None:
+    """Each case counts the SCvx iterations of all its attempts (at least the returned
+    attempt's), and --planner settings reach every suite: a lower max_iterations caps
+    them (the paper's straight line needs more than 3 iterations)."""
+    free = bench.run(2, ["reverse_linear"], workers=1, out=tmp_path / "a")
+    capped = bench.run(2, ["reverse_linear"], workers=1, out=tmp_path / "b",
+                       overrides={"max_iterations": 3})
+    rows = json.loads((tmp_path / "a" / "bench.json").read_text())["cases"]
+    assert all(r["total_iterations"] >= r["iterations"] >= 1 for r in rows)
+    assert free["summary"]["reverse_linear"]["mean_total_iterations"] == \
+        sum(r["total_iterations"] for r in rows) / len(rows)
+    capped_rows = json.loads((tmp_path / "b" / "bench.json").read_text())["cases"]
+    assert all(r["iterations"] <= 3 for r in capped_rows)
+    assert capped["meta"]["planner"] == {"max_iterations": 3}
+    assert '{"max_iterations": 3}' in (tmp_path / "b" / "bench.md").read_text()
+    assert free["summary"]["reverse_linear"]["success_rate"] == 1.0

@@ -69,7 +69,7 @@ def test_an_attempt_that_stalls_infeasible_stops_there(monkeypatch) -> None:
     infeasible = PlannerSettings(defect_tolerance=0.0, stall_steps=1, stall_fraction=1.0)
     result = run(infeasible)
     assert result.status == "local_minimum", result.reason
-    assert result.reason.startswith("stalled: the merit fell by less than 100% over the "
+    assert result.reason.startswith("stalled: the merit fell by at most 100% over the "
                                     "last 1 accepted steps")
     assert sum(r.accepted for r in result.iterations) == 2
     assert result.iterations[-1].accepted
