@@ -192,9 +192,9 @@ class PlannerSettings:
     """An attempt whose merit fell by at most ``stall_fraction`` of itself over its last
     ``stall_steps`` accepted steps, with a path that is not yet feasible, stops there
     (``"local_minimum"``, stalled) and the next warm start is tried: such attempts crawl
-    on to a trust-region collapse, 4-10 more iterations, without reaching a feasible
-    path. On the 200-seed bench's scenes no attempt that converged had such a plateau
-    (0 steps: off)."""
+    on to a trust-region collapse, several more iterations, without reaching a feasible
+    path. On the 200-seed bench it changes no plan and saves up to 7 % of the iterations
+    (README) (0 steps: off)."""
     margin: float = 0.02
     """Clearance kept from obstacles at nodes (m), on top of exact geometry."""
     obstacle_slots: int = 3
