@@ -342,7 +342,7 @@ class Planner:
             return replace(polished, iterations=plan.iterations + polished.iterations)
         reason = plan.reason + (spent if polished.status == "time_limit" else "")
         return replace(plan, reason=reason, attempts=plan.attempts + 1,
-                       timings=polished.timings)
+                       total_iterations=polished.total_iterations, timings=polished.timings)
 
     def _finish(self, model: CarModel, scenario: Scenario, settings: PlannerSettings,
                 result: ScvxResult, guess: Guess, init: str,

@@ -252,6 +252,7 @@ def test_a_polished_plan_is_a_shorter_verified_plan_on_finer_nodes(planner, plan
     assert polished.section_nodes == tuple(math.ceil(1.5 * k) for k in plain.section_nodes)
     assert polished.attempts == plain.attempts + 1
     assert len(polished.iterations) > len(plain.iterations)
+    assert polished.total_iterations > plain.total_iterations >= len(plain.iterations)
     assert polished.timings.total_s >= polished.timings.solve_s > 0
 
 
