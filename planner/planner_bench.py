@@ -386,21 +386,32 @@ def run(seeds: int, suites: list[str] | None, workers: int, out: Path, load: int
 
 
 def compare(first: Path, second: Path) -> list[str]:
-    """The cases whose status or path length differ between two bench runs."""
+    """The cases whose status or path length differ between two bench runs; then, for
+    the suites whose cases both runs counted every attempt's iterations of, their mean
+    over the common cases (the work, which no machine load changes); last the count."""
     def cases(path: Path) -> dict:
         data = json.loads(Path(path).read_text())
         return {(r["suite"], r["seed"]): r for r in data["cases"]}
 
     a, b = cases(first), cases(second)
+    common = sorted(a.keys() & b.keys())
     lines = []
-    for key in sorted(a.keys() & b.keys()):
+    for key in common:
         ra, rb = a[key], b[key]
         same_length = (ra["path_length_m"] == rb["path_length_m"]
                        or (math.isnan(ra["path_length_m"]) and math.isnan(rb["path_length_m"])))
         if ra["status"] != rb["status"] or not same_length:
             lines.append(f"{key[0]} seed {key[1]}: {ra['status']} {ra['path_length_m']!r} vs "
                          f"{rb['status']} {rb['path_length_m']!r}")
-    lines.append(f"{len(a.keys() & b.keys())} common cases, {len(lines)} differ")
+    differ = len(lines)
+    for suite in dict.fromkeys(key[0] for key in common):
+        keys = [k for k in common if k[0] == suite]
+        if all("total_iterations" in a[k] and "total_iterations" in b[k] for k in keys):
+            mean_a = np.mean([a[k]["total_iterations"] for k in keys])
+            mean_b = np.mean([b[k]["total_iterations"] for k in keys])
+            lines.append(f"{suite}: all attempts' iterations {mean_a:.2f} -> {mean_b:.2f} a "
+                         f"plan ({len(keys)} cases)")
+    lines.append(f"{len(common)} common cases, {differ} differ")
     return lines
 
 

@@ -46,4 +46,9 @@ def test_bench_counts_every_attempts_iterations_and_takes_planner_settings(tmp_p
     assert all(r["iterations"] <= 3 for r in capped_rows)
     assert capped["meta"]["planner"] == {"max_iterations": 3}
     assert '{"max_iterations": 3}' in (tmp_path / "b" / "bench.md").read_text()
+    lines = bench.compare(tmp_path / "a" / "bench.json", tmp_path / "b" / "bench.json")
+    capped_mean = sum(r["total_iterations"] for r in capped_rows) / len(capped_rows)
+    assert (f"reverse_linear: all attempts' iterations "
+            f"{free['summary']['reverse_linear']['mean_total_iterations']:.2f} -> "
+            f"{capped_mean:.2f} a plan (2 cases)") in lines
     assert free["summary"]["reverse_linear"]["success_rate"] == 1.0
