@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,6 +103,18 @@ def reeds_shepp_candidates(start: np.ndarray, goal: np.ndarray, turn_radius: flo
     return sorted(paths, key=lambda p: p.total_length)
 
 
+def gear_groups(moves: Iterable[tuple[int, float]]) -> tuple[tuple[int, float], ...]:
+    """``(direction, length m)`` moves, in order, with consecutive moves in one gear
+    merged (their lengths summed in order): a :class:`Route`'s ``groups``."""
+    groups: list[tuple[int, float]] = []
+    for direction, length in moves:
+        if groups and groups[-1][0] == direction:
+            groups[-1] = (direction, groups[-1][1] + length)
+        else:
+            groups.append((direction, length))
+    return tuple(groups)
+
+
 #: Curvature sign of an rsplan segment type (times 1 / turn radius).
 _CURVATURE = {"left": 1.0, "right": -1.0, "straight": 0.0}
 
@@ -164,14 +176,9 @@ class Route:
             x, y, heading = arc_end(x, y, heading, d * L, k)
         poses = arc_step(origin[of], direction[of] * ds, kappa[of], 1.0)
         travelled = np.concatenate([[0.0], np.cumsum(length)[:-1]])
-        groups: list[list] = []
-        for d, _, L in segments:
-            if groups and groups[-1][0] == d:
-                groups[-1][1] += L
-            else:
-                groups.append([d, L])
         return cls(np.concatenate([np.zeros(1), travelled[of] + ds]),
-                   np.vstack([start[None], poses]), tuple((d, L) for d, L in groups))
+                   np.vstack([start[None], poses]),
+                   gear_groups((d, L) for d, _, L in segments))
 
     def reversed(self) -> Route:
         """The same path driven from its end back to its start: poses in reverse order,
@@ -183,15 +190,8 @@ class Route:
         """This route followed by ``other`` (which starts where this one ends)."""
         P2 = other.poses[1:].copy()
         P2[:, 2] += self.poses[-1, 2] - other.poses[0, 2]  # continue the unwrapped heading
-        groups = list(self.groups)
-        first = other.groups[0]
-        if groups[-1][0] == first[0]:
-            groups[-1] = (first[0], groups[-1][1] + first[1])
-            groups += other.groups[1:]
-        else:
-            groups += other.groups
         return Route(np.concatenate([self.s, self.length + other.s[1:]]),
-                     np.vstack([self.poses, P2]), tuple(groups))
+                     np.vstack([self.poses, P2]), gear_groups(self.groups + other.groups))
 
 
 def starts_in(route: Route, direction: int | None) -> bool:

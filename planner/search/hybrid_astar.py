@@ -29,7 +29,7 @@ from park_env.kinematics import arc_step, wrap_angle
 from park_env.scenario import Scenario
 from planner.search.field import FastCollisionChecker, search_region
 from planner.search.heuristic import GoalDistance
-from planner.warm_start import CUSP_COST_M, Route, reeds_shepp_path, starts_in
+from planner.warm_start import CUSP_COST_M, Route, gear_groups, reeds_shepp_path, starts_in
 
 SearchStatus = Literal["found", "exhausted", "expansion_limit", "start_blocked", "other_gear"]
 
@@ -276,20 +276,17 @@ class HybridAStar:
         if not chain:
             return tail
         poses = [nodes[0].pose[None]]
-        s_parts, groups = [np.zeros(1)], []
+        s_parts = [np.zeros(1)]
         travelled = 0.0
         for node in chain:
             samples = len(node.motion)
             poses.append(node.motion)
             s_parts.append(travelled + self.settings.step_m * np.arange(1, samples + 1) / samples)
             travelled += self.settings.step_m
-            if groups and groups[-1][0] == node.direction:
-                groups[-1][1] += self.settings.step_m
-            else:
-                groups.append([node.direction, self.settings.step_m])
         P = np.vstack(poses)
         P[:, 2] = np.unwrap(P[:, 2])
-        head = Route(np.concatenate(s_parts), P, tuple((d, length) for d, length in groups))
+        head = Route(np.concatenate(s_parts), P,
+                     gear_groups((node.direction, self.settings.step_m) for node in chain))
         return head.then(tail)
 
 
