@@ -70,6 +70,24 @@ def _unreachable_reason(scenario: Scenario) -> str | None:
     return None
 
 
+#: The margin kept from obstacles is at most this share of the start's and the goal's
+#: clearance: both poses are fixed, so a margin above their clearance could never be met.
+ENDPOINT_MARGIN_SHARE = 0.5
+
+
+def endpoint_margin(margin: float, checker: CollisionChecker, scenario: Scenario) -> float:
+    """``margin`` (m), or less where the start or the goal is closer than that to an
+    obstacle or bound: then ``ENDPOINT_MARGIN_SHARE`` of that clearance. A start 16 mm
+    from a parked car, under the default 20 mm margin, left every attempt a violation of
+    3.5 mm at the first node that no step could remove (a local minimum, each time)."""
+    clearance = float(np.min(checker.clearance(np.array([scenario.start, scenario.goal]))))
+    if clearance >= margin:
+        return margin
+    log.info("margin %.3f m cut to %.3f m: the start or the goal is %.3f m from an "
+             "obstacle", margin, ENDPOINT_MARGIN_SHARE * clearance, clearance)
+    return ENDPOINT_MARGIN_SHARE * clearance
+
+
 class Planner:
     """Plans parking manoeuvres by SCvx (see the module docstring)."""
 
@@ -232,6 +250,7 @@ class Planner:
         fired = False
         notes: list[str] = []
         guesses = self._guesses(scenario, settings, layout, fast, notes)
+        margin = endpoint_margin(settings.margin, checker, scenario)
         while True:
             try:
                 init, guess = next(guesses)
@@ -254,14 +273,15 @@ class Planner:
                 if nodes != guess.layout.section_nodes:
                     trial = _refine(guess.X, guess.U, guess.sigma, guess, Layout(nodes))
                 trial = _for_model(model, trial, scenario)
-                plan, trial, margin, attempts, cut = self._solve_with_repairs(
-                    model, scenario, settings, trial, init, checker, attempts, totals,
-                    t_start, deadline)
+                plan, trial, solved_margin, attempts, cut = self._solve_with_repairs(
+                    model, scenario, settings, trial, init, checker, margin, attempts,
+                    totals, t_start, deadline)
                 fired = fired or cut
                 if plan.converged:
                     if settings.polish:
-                        plan = self._polish(model, scenario, settings, plan, trial, margin,
-                                            checker, deadline, totals, t_start)
+                        plan = self._polish(model, scenario, settings, plan, trial,
+                                            solved_margin, checker, deadline, totals,
+                                            t_start)
                     return plan
                 if best is None or _rank(plan) > _rank(best):
                     best = plan
@@ -280,13 +300,12 @@ class Planner:
 
     def _solve_with_repairs(self, model: CarModel, scenario: Scenario,
                             settings: PlannerSettings, guess: Guess, init: str,
-                            checker: CollisionChecker, attempts: int,
+                            checker: CollisionChecker, margin: float, attempts: int,
                             totals: dict[str, float], t_start: float, deadline: float
                             ) -> tuple[Plan, Guess, float, int, bool]:
-        """SCvx from ``guess``, repaired while its dense path collides: the last plan, the
-        guess and margin (m) it was solved from, the attempts counted so far, and whether
-        the deadline cut the repairs short."""
-        margin = settings.margin
+        """SCvx from ``guess`` with ``margin`` (m), repaired while its dense path collides:
+        the last plan, the guess and margin (m) it was solved from, the attempts counted
+        so far, and whether the deadline cut the repairs short."""
         plan: Plan | None = None
         cut = False
         for repair in range(settings.repair_attempts + 1):
@@ -307,7 +326,9 @@ class Planner:
                 break
             # Repair: the path is clear at nodes but not between them. Widen the
             # margin first (cheap), then also add nodes; warm-start from this result.
-            margin = settings.repair_margin_growth * margin + settings.repair_margin_step_m
+            margin = endpoint_margin(
+                settings.repair_margin_growth * margin + settings.repair_margin_step_m,
+                checker, scenario)
             nodes = guess.layout.section_nodes
             if repair >= 1:
                 nodes = tuple(_rounded_node_count(int(k * settings.repair_node_growth))

@@ -34,6 +34,7 @@ from agents.learning.dagger import (
     settings_from_args,
 )
 from agents.learning.train_bc import FitSettings
+from planner import Plan
 
 ENV = "ParkEnv/PaperReverse-v0"  # the expert plans it in ~0.05 s
 
@@ -177,6 +178,39 @@ def test_labeller_keeps_the_gear_of_a_car_moving_against_its_plan() -> None:
     assert kept[:first] == held[:first]
     with pytest.raises(ValueError, match="keep_gear_speed"):
         LabelSettings(keep_gear_speed=-1.0)
+
+
+def test_an_expert_that_gave_up_plans_again_only_once_something_changed() -> None:
+    """With a planner that never converges, the car held at rest is planned for once,
+    not every ``retry_steps`` labels (the same input would fail the same way); once the
+    car has moved the expert tries again."""
+    env = Observation().make_env(ENV)
+    try:
+        obs, _ = env.reset(seed=0)
+        labeller = ExpertLabeller(env, settings=LabelSettings(retry_steps=2))
+        asked = []
+
+        def never(scenario, settings=None):
+            asked.append(scenario.start)
+            return Plan("local_minimum", "a planner that never converges", scenario.name)
+
+        labeller.expert.planner.plan = never
+        labeller.reset()
+        sources, calls = [], []
+        for step in range(9):
+            label = labeller.label(obs)
+            sources.append(label.source)
+            calls.append(len(asked))
+            push = np.array([1.0, 0.0], np.float32) if step == 5 else label.action
+            obs, *_ = env.step(push)  # brake-and-hold, but one push forward at step 5
+        assert sources == ["no_plan"] * 9
+        first = calls[0]
+        assert first >= 1  # the first planning and its fallbacks
+        assert calls[:6] == [first] * 6  # at rest: no new planning at steps 2 and 4
+        assert calls[-1] > first  # moved at step 5: planned again at step 6 or 8
+        assert asked[first] != asked[0]  # from where the push left the car
+    finally:
+        env.close()
 
 
 @pytest.fixture(scope="module")

@@ -19,10 +19,11 @@ from park_env.geometry import CollisionChecker
 from park_env.kinematics import wrap_angle
 from park_env.scenario import Scenario
 from park_env.scenes import make_scene
+from park_env.vehicle import TPCAP_CAR
 from planner import Plan, Planner, PlannerSettings
 from planner.discretisation import Layout
 from planner.model import car_model
-from planner.planner import _layout_tries, _section_nodes
+from planner.planner import ENDPOINT_MARGIN_SHARE, _layout_tries, _section_nodes
 from planner.warm_start import Guess
 
 SCENES = ("paper_reverse", "paper_parallel", "bay")
@@ -153,6 +154,24 @@ def test_tight_kerb_gap_is_entered_on_the_searched_route(planner) -> None:
     assert plan.collision_free and plan.goal_error_m < 0.01
     assert plan.init == "search" and plan.attempts == 1
     assert len(set(plan.directions)) == 2  # forward and reverse sections
+
+
+@pytest.mark.parametrize("model", ["kinematic", "rate_limited"])
+@pytest.mark.parametrize("gap_m", [0.01, 0.015])
+def test_a_start_closer_to_an_obstacle_than_the_margin_is_planned(planner, model,
+                                                                   gap_m) -> None:
+    """The start 10-15 mm beside a wall, under the default 20 mm margin: the margin
+    is cut to half the start's clearance (a margin the fixed start breaks could never be
+    met: every attempt ended in a local minimum before), and the plan keeps that much."""
+    half = TPCAP_CAR.width / 2
+    wall = ((-3.0, -3.0), (3.0, -3.0), (3.0, -half - gap_m), (-3.0, -half - gap_m))
+    scenario = Scenario(start=(0.0, 0.0, 0.0), goal=(9.0, 2.0, 0.3), vehicle=TPCAP_CAR,
+                        obstacles=(wall,), bounds=(-10.0, -5.0, 16.0, 8.0))
+    checker = CollisionChecker(scenario)
+    assert checker.clearance(np.array([scenario.start]))[0] == pytest.approx(gap_m)
+    plan = planner.plan(scenario, PlannerSettings(model=model))
+    assert plan.converged and plan.collision_free, plan.reason
+    assert checker.clearance(plan.X[1:, :3]).min() >= ENDPOINT_MARGIN_SHARE * gap_m - 1e-3
 
 
 def test_ecos_solver(planner) -> None:

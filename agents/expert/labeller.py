@@ -44,7 +44,10 @@ The tube is tighter than the expert's own replanning thresholds (``replan_error_
 a tracking error while labelling: that manoeuvre exists because the planner plans from
 rest, and the labeller replans at once instead. When no plan can be made (the expert
 gives up, e.g. from a pose in collision) the label is the expert's brake-and-hold, and
-planning is tried again after :attr:`LabelSettings.retry_steps` labels.
+planning is tried again after :attr:`LabelSettings.retry_steps` labels, unless nothing
+the planner reads has changed since (the same scene, the car in the same state): the
+planner is deterministic, so it would fail there again. An expert that gave up at rest
+and holds still thus plans once, not every few steps to the episode's end.
 """
 
 from __future__ import annotations
@@ -156,11 +159,13 @@ class ExpertLabeller:
         self.expert = ExpertPolicy(env, planner_settings, tracker_settings=tracker_settings,
                                    settings=expert_settings)
         self._since_failure = 0
+        self._failed_at: tuple | None = None  # what the planner read when it last failed
 
     def reset(self) -> None:
         """A new episode: forget the plan."""
         self.expert.reset()
         self._since_failure = 0
+        self._failed_at = None
 
     def label(self, observation: Any, learner_drove: bool = False) -> Label:
         """The expert's action for the env's state now (``observation`` is only used for
@@ -171,6 +176,10 @@ class ExpertLabeller:
         if expert.info.gave_up:
             self._since_failure += 1
             if self._since_failure < self.settings.retry_steps:
+                return Label(self._act(observation), "no_plan", speed=speed)
+            failed = self._failed_at
+            if failed is not None and self._planner_input() == failed:
+                self._since_failure = 0  # nothing changed: the plan would fail again
                 return Label(self._act(observation), "no_plan", speed=speed)
             return self._replan(observation, speed)  # try again from here
         calls = expert.info.planner_calls
@@ -215,8 +224,19 @@ class ExpertLabeller:
         """The label of a state for which the expert has just planned."""
         if self.expert.info.gave_up:
             self._since_failure = 0
+            self._failed_at = self._planner_input()
             return Label(action, "no_plan", planning_s, speed=speed)
         return Label(action, "replanned", planning_s, speed=speed)
+
+    def _planner_input(self) -> tuple | None:
+        """What the expert plans from now: the scene it reads (start pose, goal,
+        obstacles, vehicle) and the car's state; ``None`` when the env cannot be read
+        (the expert then says why when it tries)."""
+        adapter = self.expert.adapter
+        try:
+            return adapter.scenario(), adapter.state()
+        except Exception:  # noqa: BLE001 - the planning attempt reports the error
+            return None
 
     def _act(self, observation: Any) -> np.ndarray:
         return np.asarray(self.expert(observation), dtype=np.float32)
