@@ -36,7 +36,8 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 
 #: (scene, method) of the lidar learners whose policies are committed in benchmarks/baselines.
 LIDAR_POLICIES = {("parking", "dagger"), ("parking_cars", "bc_lidar"),
-                  ("parking_cars", "dagger"), ("parking_cars", "sb3_lidar")}
+                  ("parking_cars", "dagger"), ("parking_cars", "sb3_lidar"),
+                  ("bay", "dagger"), ("parallel", "dagger")}
 
 
 def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None:
@@ -62,7 +63,12 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     ran = [r for r in rows if int(r["episodes"]) > 0]
     assert all(int(r["expert_episodes"]) > 0 for r in ran if r["method"] in ("bc", "dagger"))
     assert all(int(r["expert_labels"]) > 0 for r in ran if r["method"] in ("bc_lidar", "dagger"))
-    assert all(int(r["train_env_steps"]) > 0 for r in ran if r["method"] == "dagger")
+    # a DAgger run's learner drove (env steps) only where it ran learner rounds: the
+    # park_env runs return round 0, where the expert drove every step
+    learner_drove = {"parking": True, "parking_cars": True, "bay": False, "parallel": False}
+    for r in ran:
+        if r["method"] == "dagger":
+            assert (int(r["train_env_steps"]) > 0) == learner_drove[r["scene"]], r["scene"]
     assert all(int(r["train_env_steps"]) == 0 for r in rows
                if r["method"] not in ("sb3", "sb3_lidar", "dagger"))
     episodes = read_csv(out / "episodes.csv")

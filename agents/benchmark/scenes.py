@@ -47,22 +47,27 @@ _LIDAR_NOT_COMMITTED = ("not in the default run: no lidar policy for this scene 
                         "in benchmarks/baselines yet")
 #: The learners that see the lidar observation.
 LIDAR_METHODS = ("bc_lidar", "dagger", "sb3_lidar")
-_NO_LIDAR_RUN = dict.fromkeys(LIDAR_METHODS, _LIDAR_NOT_COMMITTED)
+#: Why BC and SB3 with the lidar do not run on park_env's target scenes: there DAgger
+#: returns its round 0, which is BC with the lidar on the expert's own episodes.
+_DAGGER_IS_BC = ("not in the default run: DAgger's policy here is its round 0, BC with the "
+                 "lidar on the expert's 50,000 labels (no other lidar policy is trained for "
+                 "this scene)")
+_NO_LIDAR_CONTRAST = dict.fromkeys(("bc_lidar", "sb3_lidar"), _LIDAR_NOT_COMMITTED)
+_DAGGER_ONLY = dict.fromkeys(("bc_lidar", "sb3_lidar"), _DAGGER_IS_BC)
 _NO_LIDAR_TRAINED = dict.fromkeys(LIDAR_METHODS, _NO_LIDAR_POLICY)
 
 
 SCENES = (
-    Scene("parking", "parking-v0 (walls)", "parking-v0",
-          skipped=dict.fromkeys(("bc_lidar", "sb3_lidar"), _LIDAR_NOT_COMMITTED)),
+    Scene("parking", "parking-v0 (walls)", "parking-v0", skipped=_NO_LIDAR_CONTRAST),
     Scene("parking_cars", "parking-v0, 10 parked cars", "parking-v0", {"vehicles_count": 10},
           bc_run="parking"),
     Scene("paper_reverse", "paper reverse", "ParkEnv/PaperReverse-v0",
           skipped=_NO_LIDAR_TRAINED),
     Scene("paper_parallel", "paper parallel", "ParkEnv/PaperParallel-v0",
           skipped=_NO_LIDAR_TRAINED),
-    Scene("bay", "bay between cars", "ParkEnv/Bay-v0", skipped=_NO_LIDAR_RUN),
+    Scene("bay", "bay between cars", "ParkEnv/Bay-v0", skipped=_DAGGER_ONLY),
     Scene("parallel", "parallel gap at a kerb", "ParkEnv/Parallel-v0",
-          skipped={**_NO_LIDAR_RUN,
+          skipped={**_DAGGER_ONLY,
                    "scvx_linear": "not in the default run: from a straight line through the "
                                   "parked cars the expert plans 1-33 s an episode (16 s mean "
                                   "over 50 measured episodes)"}),
