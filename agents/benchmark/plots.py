@@ -227,7 +227,7 @@ def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None
             curves[scene] = curve
     if not curves:
         return False
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10.0, 3.8), sharey=True)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10.0, 5.4), sharey=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, (scene, curve) in enumerate(curves.items()):
         labels, success, crashes = zip(*curve, strict=True)
@@ -248,7 +248,8 @@ def imitation_curve_figure(dagger_runs: Mapping[str, Path], sb3_run: Path | None
     left.set_title("DAgger, lidar observation (one point per round)", fontsize=9)
     left.set_ylim(-3, 103)
     left.grid(alpha=0.3)
-    left.legend(fontsize=7, loc="best")
+    # below the axes: with four scenes the entries would cover the points
+    left.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.16))
     run = None if sb3_run is None else (sb3_run if sb3_run.is_dir() else sb3_run.parent)
     if run is not None and (run / "eval.csv").is_file():
         with (run / "eval.csv").open(newline="") as f:
