@@ -75,17 +75,15 @@ def _unreachable_reason(scenario: Scenario) -> str | None:
 ENDPOINT_MARGIN_SHARE = 0.5
 
 
-def endpoint_margin(margin: float, checker: CollisionChecker, scenario: Scenario) -> float:
+def endpoint_margin(margin: float, endpoint_clearance: float) -> float:
     """``margin`` (m), or less where the start or the goal is closer than that to an
-    obstacle or bound: then ``ENDPOINT_MARGIN_SHARE`` of that clearance. A start 16 mm
-    from a parked car, under the default 20 mm margin, left every attempt a violation of
-    3.5 mm at the first node that no step could remove (a local minimum, each time)."""
-    clearance = float(np.min(checker.clearance(np.array([scenario.start, scenario.goal]))))
-    if clearance >= margin:
+    obstacle or bound (``endpoint_clearance``, m): then ``ENDPOINT_MARGIN_SHARE`` of that
+    clearance. A start 16 mm from a parked car, under the default 20 mm margin, left every
+    attempt a violation of 3.5 mm at the first node that no step could remove (a local
+    minimum, each time)."""
+    if endpoint_clearance >= margin:
         return margin
-    log.info("margin %.3f m cut to %.3f m: the start or the goal is %.3f m from an "
-             "obstacle", margin, ENDPOINT_MARGIN_SHARE * clearance, clearance)
-    return ENDPOINT_MARGIN_SHARE * clearance
+    return ENDPOINT_MARGIN_SHARE * endpoint_clearance
 
 
 class Planner:
@@ -250,7 +248,12 @@ class Planner:
         fired = False
         notes: list[str] = []
         guesses = self._guesses(scenario, settings, layout, fast, notes)
-        margin = endpoint_margin(settings.margin, checker, scenario)
+        endpoint_clearance = float(np.min(checker.clearance(
+            np.array([scenario.start, scenario.goal]))))
+        if endpoint_clearance < settings.margin:
+            log.info("margin %.3f m cut to %.3f m: the start or the goal is %.3f m from an "
+                     "obstacle", settings.margin,
+                     endpoint_margin(settings.margin, endpoint_clearance), endpoint_clearance)
         while True:
             try:
                 init, guess = next(guesses)
@@ -274,8 +277,8 @@ class Planner:
                     trial = _refine(guess.X, guess.U, guess.sigma, guess, Layout(nodes))
                 trial = _for_model(model, trial, scenario)
                 plan, trial, solved_margin, attempts, cut = self._solve_with_repairs(
-                    model, scenario, settings, trial, init, checker, margin, attempts,
-                    totals, t_start, deadline)
+                    model, scenario, settings, trial, init, checker, endpoint_clearance,
+                    attempts, totals, t_start, deadline)
                 fired = fired or cut
                 if plan.converged:
                     if settings.polish:
@@ -300,12 +303,14 @@ class Planner:
 
     def _solve_with_repairs(self, model: CarModel, scenario: Scenario,
                             settings: PlannerSettings, guess: Guess, init: str,
-                            checker: CollisionChecker, margin: float, attempts: int,
-                            totals: dict[str, float], t_start: float, deadline: float
-                            ) -> tuple[Plan, Guess, float, int, bool]:
-        """SCvx from ``guess`` with ``margin`` (m), repaired while its dense path collides:
-        the last plan, the guess and margin (m) it was solved from, the attempts counted
-        so far, and whether the deadline cut the repairs short."""
+                            checker: CollisionChecker, endpoint_clearance: float,
+                            attempts: int, totals: dict[str, float], t_start: float,
+                            deadline: float) -> tuple[Plan, Guess, float, int, bool]:
+        """SCvx from ``guess``, repaired while its dense path collides: the last plan, the
+        guess and margin (m) it was solved from, the attempts counted so far, and whether
+        the deadline cut the repairs short. Every margin is capped by
+        :func:`endpoint_margin` (``endpoint_clearance``: the start's and goal's, m)."""
+        margin = endpoint_margin(settings.margin, endpoint_clearance)
         plan: Plan | None = None
         cut = False
         for repair in range(settings.repair_attempts + 1):
@@ -328,7 +333,7 @@ class Planner:
             # margin first (cheap), then also add nodes; warm-start from this result.
             margin = endpoint_margin(
                 settings.repair_margin_growth * margin + settings.repair_margin_step_m,
-                checker, scenario)
+                endpoint_clearance)
             nodes = guess.layout.section_nodes
             if repair >= 1:
                 nodes = tuple(_rounded_node_count(int(k * settings.repair_node_growth))
