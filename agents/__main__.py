@@ -7,6 +7,7 @@
     python -m agents train-rl --algo tqc --env parking-v0 --steps 100000 --out out/rl
     python -m agents train-bc --dataset park/bay-expert-v0 --out out/bc
     python -m agents dagger --env parking-v0 --rounds 5 --episodes 100 --out out/dagger
+    python -m agents ensemble --out out/ensemble out/fit0 out/fit1 out/fit2
     python -m agents benchmark --quick --out out/benchmark_quick
 
 ``python -m agents <command> --help`` describes each; ``python -m agents.<command>``
@@ -28,6 +29,7 @@ COMMANDS = {
     "train-rl": ("agents.learning.train_rl", "the SB3 SAC / TQC + HER baseline"),
     "train-bc": ("agents.learning.train_bc", "behaviour cloning from a Minari dataset"),
     "dagger": ("agents.learning.dagger", "DAgger: the learner drives, the expert labels"),
+    "ensemble": ("agents.policies.ensemble", "several fits voting as one policy (a folder)"),
     "benchmark": ("agents.benchmark.run", "every method on the same seeded episodes"),
 }
 

@@ -50,11 +50,17 @@ def git_commit() -> dict[str, Any] | None:
 
 def file_sha256(path: str | Path) -> str:
     """The SHA-256 of a file's bytes (hex): which model a report evaluated, whatever its
-    path."""
+    path. For a folder (an ensemble of models), of its files' relative names and bytes in
+    sorted order."""
+    p = Path(path)
     digest = hashlib.sha256()
-    with Path(path).open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
+    files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+    for file in files:
+        if p.is_dir():
+            digest.update(file.relative_to(p).as_posix().encode() + b"\0")
+        with file.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
     return digest.hexdigest()
 
 

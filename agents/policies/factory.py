@@ -11,6 +11,7 @@ from agents.common.provenance import read_run_record
 from agents.expert.policy import ExpertPolicy, ExpertSettings
 from agents.expert.tracking import TrackerSettings
 from agents.policies.contract import ParkingPolicy
+from agents.policies.ensemble import is_ensemble, load_ensemble
 from agents.policies.sb3 import load_policy
 from agents.policies.symmetric import symmetrised
 from planner import PlannerSettings
@@ -24,15 +25,17 @@ def make_policy(name: str | Path, env: gym.Env, planner: dict[str, Any] | None =
                 expert: dict[str, Any] | None = None,
                 symmetrise: bool | None = None) -> ParkingPolicy:
     """``"expert"`` (its settings as plain dicts), or the path of a model zip or run folder
-    written by ``agents.train_rl`` / ``agents.train_bc`` (loaded with SB3, the ``rl``
-    extra). ``symmetrise``: the learned policy acts on the four images of each
-    observation in ``parking-v0``'s lot (:mod:`agents.policies.symmetric`); ``None``: as
-    the ``run.json`` beside the model says (``"symmetrise"``; no record: not).
-
+    written by ``agents.train_rl`` / ``agents.train_bc`` / ``agents.dagger`` (loaded with
+    SB3, the ``rl`` extra), or an ensemble folder (:mod:`agents.policies.ensemble`).
+    ``symmetrise``: the learned policy acts on the four images of each observation in
+    ``parking-v0``'s lot (:mod:`agents.policies.symmetric`); ``None``: as the ``run.json``
+    beside the model says (``"symmetrise"``; no record: not).
 
     Raises:
         FileNotFoundError / agents.policies.sb3.PolicyLoadError: the model cannot be loaded.
     """
+    if str(name) != EXPERT and is_ensemble(name):
+        return load_ensemble(name, env, symmetrise)
     if str(name) != EXPERT:
         policy = load_policy(name, env)
         if symmetrise is None:

@@ -100,7 +100,12 @@ class GearActor(Actor):
         """``(forward, reverse, reverse_logit, latent)``: both gears' pre-``tanh`` actions
         (B, A) (with ``start_heads``, a car at rest's from the start heads), the log-odds
         of reverse (B,) and the last hidden layer (B, W)."""
-        latent = self.latent_pi(self.extract_features(obs, self.features_extractor))
+        return self.heads_of(self.extract_features(obs, self.features_extractor), obs)
+
+    def heads_of(self, features: torch.Tensor, obs: Any
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`heads` from the features extractor's output ``features`` of ``obs``."""
+        latent = self.latent_pi(features)
         forward, reverse = self.mu(latent), self.mu_reverse(latent)
         if self.start_heads:
             at_rest = (signed_speed(obs["observation"], self.scales).abs()
@@ -109,12 +114,20 @@ class GearActor(Actor):
             reverse = torch.where(at_rest, self.mu_start_reverse(latent), reverse)
         return forward, reverse, self.gear_logit(latent).squeeze(-1), latent
 
+    def mean_of(self, features: torch.Tensor, obs: Any) -> torch.Tensor:
+        """The chosen gear's pre-``tanh`` action (B, A) from ``features`` of ``obs``."""
+        return self._chosen(*self.heads_of(features, obs)[:3])
+
+    @staticmethod
+    def _chosen(forward: torch.Tensor, reverse: torch.Tensor, logit: torch.Tensor
+                ) -> torch.Tensor:
+        return torch.where((logit > 0.0).unsqueeze(-1), reverse, forward)
+
     def get_action_dist_params(self, obs: Any
                                ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
         forward, reverse, logit, latent = self.heads(obs)
-        mean = torch.where((logit > 0.0).unsqueeze(-1), reverse, forward)
         log_std = torch.clamp(self.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
-        return mean, log_std, {}
+        return self._chosen(forward, reverse, logit), log_std, {}
 
 
 class GearSACPolicy(SACPolicy):

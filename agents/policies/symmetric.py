@@ -48,23 +48,39 @@ def symmetrised(policy: SB3Policy, env: gym.Env | None = None) -> SymmetrisedPol
     return SymmetrisedPolicy(policy.model, policy.path, policy.algo)
 
 
+def as_batch(observation: Any) -> tuple[dict[str, np.ndarray], bool]:
+    """One observation dict or a batch of them as a batch, and whether it was one."""
+    single = np.ndim(observation["observation"]) == 1
+    return ({key: np.asarray(value)[None] if single else np.asarray(value)
+             for key, value in observation.items()}, single)
+
+
+def lot_images_of(batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The batch (R rows) followed by its three images in the lot (4 R rows)."""
+    rows = len(batch["observation"])
+    no_labels = np.zeros((rows, 2), dtype=np.float32)
+    images = [batch] + [mirrored(batch, no_labels, sx, sy)[0] for sx, sy in IMAGES]
+    return {key: np.concatenate([image[key] for image in images]) for key in batch}
+
+
+def symmetric_action(image_actions: np.ndarray, rows: int) -> np.ndarray:
+    """The actions (4 R, 2) taken on :func:`lot_images_of` a batch, mapped back into this
+    lot (a mirror negates the steering) and reduced to the mean of the middle two of each
+    row's four (R, 2, float32)."""
+    actions = np.asarray(image_actions, dtype=np.float64).reshape(len(_REFLECTS), rows, -1)
+    actions[_REFLECTS, :, 1] *= -1.0  # [acceleration, steering] back in this lot
+    return np.median(actions, axis=0).astype(np.float32)  # the middle two's mean
+
+
 class SymmetrisedPolicy(SB3Policy):
     """An :class:`SB3Policy` acting on the four images of each observation (module doc)."""
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """SB3's ``predict`` for one observation dict or a batch of them."""
-        single = np.ndim(observation["observation"]) == 1
-        batch = {key: np.asarray(value)[None] if single else np.asarray(value)
-                 for key, value in observation.items()}
-        rows = len(batch["observation"])
-        no_labels = np.zeros((rows, 2), dtype=np.float32)
-        images = [batch] + [mirrored(batch, no_labels, sx, sy)[0] for sx, sy in IMAGES]
-        stacked = {key: np.concatenate([image[key] for image in images]) for key in batch}
-        actions, _ = self.model.predict(stacked, deterministic=deterministic)
-        actions = np.asarray(actions, dtype=np.float64).reshape(len(images), rows, -1)
-        actions[_REFLECTS, :, 1] *= -1.0  # [acceleration, steering] back in this lot
-        action = np.median(actions, axis=0).astype(np.float32)  # the middle two's mean
+        batch, single = as_batch(observation)
+        actions, _ = self.model.predict(lot_images_of(batch), deterministic=deterministic)
+        action = symmetric_action(np.asarray(actions), len(batch["observation"]))
         return (action[0] if single else action), state
 
     def __repr__(self) -> str:
