@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import json
 import logging
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -243,6 +244,15 @@ def test_training_record_reads_rl_and_bc_runs(tmp_path: Path) -> None:
             "beta": beta, "wall_time_s": 3.0}))
     assert training_record(dagger) == TrainingRecord(900, 20, "ParkEnv/Bay-v0", 3.0, 900)
     assert training_record(cloned).env_steps == 0  # the expert drove every step
+    ensemble = tmp_path / "ensemble"
+    for i in range(3):
+        (ensemble / f"member_{i}").mkdir(parents=True)
+        shutil.copyfile(dagger / "run.json", ensemble / f"member_{i}" / "run.json")
+    (ensemble / "run.json").write_text(json.dumps({
+        "method": "ensemble", "env": "ParkEnv/Bay-v0", "members": ["member_0", "member_1",
+                                                                   "member_2"],
+        "label_members": [0], "wall_time_s": 9.0}))  # refits of one run's labels
+    assert training_record(ensemble) == TrainingRecord(900, 20, "ParkEnv/Bay-v0", 9.0, 900)
     with pytest.raises(FileNotFoundError, match="run.json"):
         training_record(tmp_path / "nothing" / "model.zip")
 

@@ -106,6 +106,7 @@ def test_the_folder_loads_as_one_policy_and_nothing_is_overwritten(tmp_path, mem
         "member_0", "member_1", "member_2"]
     assert record["env"] == "parking-v0" and record["command"].startswith(
         "python -m agents ensemble --out")
+    assert record["label_members"] == [0, 1, 2]  # no record of a shared label source
     env = gym.make("parking-v0")
     try:
         policy = make_policy(out, env)
@@ -119,6 +120,15 @@ def test_the_folder_loads_as_one_policy_and_nothing_is_overwritten(tmp_path, mem
     assert file_sha256(out) == digest
     (out / "member_2" / "policy.zip").write_bytes(b"changed")
     assert file_sha256(out) != digest
+
+
+def test_refits_of_one_run_s_labels_count_those_labels_once(tmp_path) -> None:
+    shared = {"env": "parking-v0", "settings": {"refit_from": "/runs/labels"}}
+    own = {"env": "parking-v0", "settings": {"out": "/runs/other"}}
+    folders = [_member(tmp_path / f"fit{i}", i, record=r)
+               for i, r in enumerate((shared, own, shared))]
+    record = json.loads(write_ensemble(tmp_path / "out", folders).read_text())
+    assert record["label_members"] == [0, 1]
 
 
 def test_members_that_disagree_on_what_they_observe_are_refused(tmp_path, members) -> None:

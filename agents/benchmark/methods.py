@@ -200,6 +200,11 @@ def training_record(path: str | Path) -> TrainingRecord:
         raise FileNotFoundError(f"no run.json beside the model {path}")
     info = json.loads(run.read_text())
     env, wall = str(info.get("env") or ""), float(info.get("wall_time_s") or 0.0)
+    if info.get("method") == "ensemble":  # agents ensemble: each label source's counts
+        own = [training_record(run.parent / info["members"][i])
+               for i in info.get("label_members", [])]
+        return TrainingRecord(sum(r.env_steps for r in own), sum(r.expert_episodes for r in own),
+                              env, wall, sum(r.expert_labels for r in own))
     if info.get("method") == "dagger":  # agents.dagger
         labels = int(info.get("labels") or 0)
         steps = 0 if all(b == 1.0 for b in info.get("beta", [])) else labels

@@ -187,6 +187,17 @@ def load_ensemble(path: str | Path, env: gym.Env | None = None,
     return EnsemblePolicy(members, folder, symmetrise)
 
 
+def _label_members(records: Sequence[dict[str, Any]]) -> list[int]:
+    """The members whose labels are their own, one per label source: refits of one DAgger
+    run's labels (``--refit-from``) share them, so the labels behind the ensemble are those
+    of these members."""
+    sources: dict[str, int] = {}
+    for i, record in enumerate(records):
+        settings = record.get("settings") or {}
+        sources.setdefault(str(settings.get("refit_from") or settings.get("out") or i), i)
+    return list(sources.values())
+
+
 def write_ensemble(out: str | Path, members: Sequence[str | Path],
                    command: str | None = None) -> Path:
     """Copy the model zip and ``run.json`` of each of ``members`` (model zips or run
@@ -194,7 +205,8 @@ def write_ensemble(out: str | Path, members: Sequence[str | Path],
 
     The members must agree on what they observe and how they act (:data:`SHARED_FIELDS`
     of their run records); those fields are the ensemble's too, so ``agents.evaluate``
-    makes the same env for it.
+    makes the same env for it. ``"label_members"`` names one member per label source (a
+    benchmark counts the expert labels of those) and ``"wall_time_s"`` sums the members'.
 
     Raises:
         FileExistsError: ``out`` already holds a ``run.json`` (nothing is overwritten).
@@ -226,7 +238,8 @@ def write_ensemble(out: str | Path, members: Sequence[str | Path],
         "method": ENSEMBLE_METHOD, "vote": "median", "members": names,
         "member_sources": [str(z) for z in zips],
         **{field: first.get(field) for field in SHARED_FIELDS},
-        "labels": [r.get("labels") for r in records],
+        "label_members": _label_members(records),
+        "wall_time_s": sum(float(r.get("wall_time_s") or 0.0) for r in records),
         "command": command, "versions": package_versions(), "git": git_commit(),
     }
     write_text_atomic(out / "run.json", json.dumps(ensemble, indent=2) + "\n")
