@@ -100,6 +100,8 @@ class EnsemblePolicy(SB3Policy):
         from agents.policies.gear import GearActor
 
         self._actors = [m.model.actor for m in self.members]
+        for member in self.members:
+            member.model.policy.set_training_mode(False)  # as SB3's predict does
         if any(actor.use_sde for actor in self._actors):
             raise PolicyLoadError("an ensemble of gSDE actors is not supported")
         self._gear = isinstance(self._actors[0], GearActor)
