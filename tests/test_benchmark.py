@@ -38,6 +38,7 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 #: (scene, method) of the lidar learners whose policies are committed in benchmarks/baselines.
 LIDAR_POLICIES = {("parking", "dagger"), ("parking_cars", "bc_lidar"),
                   ("parking_cars", "dagger"), ("parking_cars", "sb3_lidar"),
+                  ("parking_cars", "dagger_vote"),
                   ("bay", "dagger"), ("parallel", "dagger")}
 
 
@@ -63,7 +64,8 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
     assert all(int(r["train_env_steps"]) > 0 for r in learned)
     ran = [r for r in rows if int(r["episodes"]) > 0]
     assert all(int(r["expert_episodes"]) > 0 for r in ran if r["method"] in ("bc", "dagger"))
-    assert all(int(r["expert_labels"]) > 0 for r in ran if r["method"] in ("bc_lidar", "dagger"))
+    assert all(int(r["expert_labels"]) > 0 for r in ran
+               if r["method"] in ("bc_lidar", "dagger", "dagger_vote"))
     # a DAgger run's learner drove (env steps) only where it ran learner rounds: the
     # park_env runs return round 0, where the expert drove every step
     learner_drove = {"parking": True, "parking_cars": True, "bay": False, "parallel": False}
@@ -71,7 +73,7 @@ def test_quick_mode_writes_every_scene_method_and_column(tmp_path: Path) -> None
         if r["method"] == "dagger":
             assert (int(r["train_env_steps"]) > 0) == learner_drove[r["scene"]], r["scene"]
     assert all(int(r["train_env_steps"]) == 0 for r in rows
-               if r["method"] not in ("sb3", "sb3_lidar", "dagger"))
+               if r["method"] not in ("sb3", "sb3_lidar", "dagger", "dagger_vote"))
     episodes = read_csv(out / "episodes.csv")
     assert len(episodes) == (len(SCENES) * len(METHODS) - len(skipped)) * benchmark.QUICK_EPISODES
     table = (out / "results.md").read_text()
@@ -283,9 +285,9 @@ def test_summary_means_count_successful_episodes_only() -> None:
 
 def test_method_registry_has_one_entry_per_method() -> None:
     assert METHOD_NAMES == ("scvx_linear", "scvx_rs", "rs_blind", "sb3", "bc", "bc_lidar",
-                            "dagger", "sb3_lidar")
+                            "dagger", "sb3_lidar", "dagger_vote")
     assert [m.name for m in METHODS if m.learned] == ["sb3", "bc", "bc_lidar", "dagger",
-                                                     "sb3_lidar"]
+                                                     "sb3_lidar", "dagger_vote"]
     assert len({m.colour for m in METHODS}) == len(METHODS)
     with pytest.raises(ValueError, match="teleport"):
         method("teleport")

@@ -15,6 +15,8 @@
   (:mod:`agents.common.observations`) on the expert's labelled episodes
   (:mod:`agents.learning.dagger` with ``beta = 1``: the expert drives every step).
 * ``dagger`` — DAgger with the same observation (:mod:`agents.learning.dagger`).
+* ``dagger_vote`` — fits of one DAgger run's labels voting by the median action
+  (:mod:`agents.policies.ensemble`).
 * ``sb3_lidar`` — the SB3 baseline retrained with the same observation, one run per scene
   (:mod:`agents.learning.train_rl` ``--observation lidar``).
 
@@ -67,6 +69,8 @@ class ModelPaths:
             (:attr:`Scene.learned_folder`).
         sb3_lidar: a folder of ``agents.train_rl`` runs with the lidar observation, one
             per scene (:attr:`Scene.learned_folder`).
+        dagger_vote: a folder of ensembles (``agents ensemble``) of DAgger fits, one per
+            scene (:attr:`Scene.learned_folder`).
     """
 
     sb3: Path
@@ -74,6 +78,7 @@ class ModelPaths:
     bc_lidar: Path | None = None
     dagger: Path | None = None
     sb3_lidar: Path | None = None
+    dagger_vote: Path | None = None
 
 
 #: Makes a method's policy for an env, given the model it runs (``None`` for experts).
@@ -150,6 +155,8 @@ METHODS: tuple[Method, ...] = (
            model=lambda scene, paths: _in(paths.dagger, "dagger", scene)),
     Method("sb3_lidar", "SB3 baseline (HER), lidar", "tab:olive", 1, _learned,
            model=lambda scene, paths: _in(paths.sb3_lidar, "sb3_lidar", scene)),
+    Method("dagger_vote", "DAgger, fits voting, lidar", "tab:cyan", 1, _learned,
+           model=lambda scene, paths: _in(paths.dagger_vote, "dagger_vote", scene)),
 )
 METHOD_BY_NAME = {m.name: m for m in METHODS}
 METHOD_NAMES = tuple(METHOD_BY_NAME)

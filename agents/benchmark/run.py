@@ -67,7 +67,7 @@ from agents.common.provenance import csv_text, write_text_atomic
 from agents.evaluation.rollout import EpisodeResult, episode_from_record, run_episode
 from agents.evaluation.summary import summarise
 from agents.expert.adapters import make_adapter
-from agents.policies.sb3 import resolve_policy_path
+from agents.policies.factory import model_path
 from park_env.checks import check_count
 
 log = logging.getLogger(__name__)
@@ -78,6 +78,7 @@ DEFAULT_BC = BASELINES / "bc"
 DEFAULT_BC_LIDAR = BASELINES / "bc_lidar"
 DEFAULT_SB3_LIDAR = BASELINES / "sb3_lidar"
 DEFAULT_DAGGER = BASELINES / "dagger"
+DEFAULT_DAGGER_VOTE = BASELINES / "dagger_vote"
 DEFAULT_EPISODES = 50
 QUICK_EPISODES = 2
 CHUNK_EPISODES = 25  # episodes per worker task (one policy, planner build, model load each)
@@ -388,6 +389,7 @@ class BenchmarkSettings:
     bc_lidar: Path = DEFAULT_BC_LIDAR
     dagger: Path = DEFAULT_DAGGER
     sb3_lidar: Path = DEFAULT_SB3_LIDAR
+    dagger_vote: Path = DEFAULT_DAGGER_VOTE
     workers: int = 2
     traces: int = 3
     resume: bool = False
@@ -410,7 +412,8 @@ class BenchmarkSettings:
     @property
     def models(self) -> ModelPaths:
         """Where the learned methods' models are."""
-        return ModelPaths(self.sb3, self.bc, self.bc_lidar, self.dagger, self.sb3_lidar)
+        return ModelPaths(self.sb3, self.bc, self.bc_lidar, self.dagger, self.sb3_lidar,
+                          self.dagger_vote)
 
 
 def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
@@ -425,7 +428,7 @@ def plan_tasks(settings: BenchmarkSettings, output: Output) -> list[Task]:
                 continue
             model = METHOD_BY_NAME[method].model_for(scene, settings.models)
             if model is not None:
-                model = resolve_policy_path(model)  # FileNotFoundError names it
+                model = model_path(model)  # FileNotFoundError names it
                 training_record(model)
             todo = [s for s in seeds if s not in output.done(name, method)]
             for i in range(0, len(todo), CHUNK_EPISODES):
@@ -563,6 +566,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--sb3-lidar", type=Path, default=DEFAULT_SB3_LIDAR,
                         help="folder of agents.train_rl runs with the lidar observation, one "
                              "per scene")
+    parser.add_argument("--dagger-vote", type=Path, default=DEFAULT_DAGGER_VOTE,
+                        help="folder of ensembles of DAgger fits (agents ensemble), one per "
+                             "scene")
     parser.add_argument("--workers", type=int,
                         default=min(BenchmarkSettings.workers, mp.cpu_count()),
                         help="worker processes (1: none, episodes run in this process)")
@@ -586,7 +592,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             methods=tuple(args.methods.split(",")) if args.methods else METHOD_NAMES,
             all_pairs=bool(args.methods),
             sb3=args.sb3, bc=args.bc, bc_lidar=args.bc_lidar, dagger=args.dagger,
-            sb3_lidar=args.sb3_lidar,
+            sb3_lidar=args.sb3_lidar, dagger_vote=args.dagger_vote,
             workers=args.workers, traces=args.traces,
             resume=args.resume, overwrite=args.overwrite, plots=not args.no_plots,
             progress=not args.quiet)

@@ -46,14 +46,19 @@ _NO_LIDAR_POLICY = ("not in the default run: no lidar policy is trained for the 
 _LIDAR_NOT_COMMITTED = ("not in the default run: no lidar policy for this scene is committed "
                         "in benchmarks/baselines yet")
 #: The learners that see the lidar observation.
-LIDAR_METHODS = ("bc_lidar", "dagger", "sb3_lidar")
+LIDAR_METHODS = ("bc_lidar", "dagger", "sb3_lidar", "dagger_vote")
 #: Why BC and SB3 with the lidar do not run on park_env's target scenes: there DAgger
 #: returns its round 0, which is BC with the lidar on the expert's own episodes.
 _DAGGER_IS_BC = ("not in the default run: DAgger's policy here is its round 0, BC with the "
                  "lidar on the expert's 50,000 labels (no other lidar policy is trained for "
                  "this scene)")
-_NO_LIDAR_CONTRAST = dict.fromkeys(("bc_lidar", "sb3_lidar"), _LIDAR_NOT_COMMITTED)
-_DAGGER_ONLY = dict.fromkeys(("bc_lidar", "sb3_lidar"), _DAGGER_IS_BC)
+#: Why the fits' vote runs on the 10-car scene only.
+_VOTE_CARS_ONLY = ("not in the default run: fits voting are committed for the 10-car scene "
+                   "only, where one fit missed the target")
+_NO_LIDAR_CONTRAST = {**dict.fromkeys(("bc_lidar", "sb3_lidar"), _LIDAR_NOT_COMMITTED),
+                      "dagger_vote": _VOTE_CARS_ONLY}
+_DAGGER_ONLY = {**dict.fromkeys(("bc_lidar", "sb3_lidar"), _DAGGER_IS_BC),
+                "dagger_vote": _VOTE_CARS_ONLY}
 _NO_LIDAR_TRAINED = dict.fromkeys(LIDAR_METHODS, _NO_LIDAR_POLICY)
 
 

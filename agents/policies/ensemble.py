@@ -8,9 +8,10 @@ park 94.9 % on average. With three members the median is the middle action of ea
 entry, which no single member can drag.
 
 :class:`EnsemblePolicy` asks every member at once: the observation is made a tensor once
-and, when the members' feature extractors hold the same statistics (fits of one
-dataset do), its features are computed once; only the members' hidden layers and heads
-run K times, in one ``no_grad`` pass. A step of a policy is mostly that fixed
+and its features are computed once; a member standardised with other statistics (a fit
+of another round's labels) gets its features from those by one multiply-add (found and
+checked when the ensemble is made); only the members' hidden layers and heads run K
+times, in one ``no_grad`` pass. A step of a policy is mostly that fixed
 overhead, so three members cost about 1.5 times one member, not three. With
 ``symmetrise`` every member acts on the lot's four images (one batch;
 :mod:`agents.policies.symmetric`) and its four actions are reduced as a
@@ -105,9 +106,8 @@ class EnsemblePolicy(SB3Policy):
         if any(actor.use_sde for actor in self._actors):
             raise PolicyLoadError("an ensemble of gSDE actors is not supported")
         self._gear = isinstance(self._actors[0], GearActor)
-        self._shared_features = all(
-            _same_state(self._actors[0].features_extractor, actor.features_extractor)
-            for actor in self._actors[1:])
+        self._feature_maps = [_feature_map(self._actors[0], actor, first.model)
+                              for actor in self._actors]
 
     def member_actions(self, observation: Any) -> np.ndarray:
         """Every member's action for a batch of observations, (K, B, A), in the env's
@@ -116,14 +116,16 @@ class EnsemblePolicy(SB3Policy):
 
         policy = self.model.policy
         obs, _ = policy.obs_to_tensor(observation)
+        first = self._actors[0]
         with torch.no_grad():
-            if self._shared_features:
-                first = self._actors[0]
-                features = first.extract_features(obs, first.features_extractor)
+            base = first.extract_features(obs, first.features_extractor)
             means = []
-            for actor in self._actors:
-                if not self._shared_features:
+            for actor, feature_map in zip(self._actors, self._feature_maps, strict=True):
+                if feature_map is None:  # features of its own kind
                     features = actor.extract_features(obs, actor.features_extractor)
+                else:
+                    scale, shift = feature_map
+                    features = base * scale + shift
                 means.append(actor.mean_of(features, obs) if self._gear
                              else actor.mu(actor.latent_pi(features)))
             squashed = torch.tanh(torch.stack(means)).cpu().numpy()
@@ -156,13 +158,32 @@ def _actor_shapes(policy: SB3Policy) -> tuple[type, dict[str, tuple[int, ...]]]:
     return type(actor), {k: tuple(v.shape) for k, v in actor.state_dict().items()}
 
 
-def _same_state(a: Any, b: Any) -> bool:
-    """Whether two torch modules are of one class with equal parameters and buffers."""
+def _feature_map(first: Any, actor: Any, model: Any) -> tuple[Any, Any] | None:
+    """``(scale, shift)`` such that ``actor``'s features are ``scale * f + shift`` of the
+    first actor's ``f`` (the identity for the first itself, and for members standardised
+    with other statistics: an element-wise affine image), or ``None`` when they are not
+    (checked on a third of three sampled observations, to 1e-5)."""
     import torch
 
-    sa, sb = a.state_dict(), b.state_dict()
-    return type(a) is type(b) and sa.keys() == sb.keys() and all(
-        torch.equal(sa[k], sb[k]) for k in sa)
+    if actor is first:
+        return 1.0, 0.0
+    space = model.observation_space
+    space.seed(0)
+    samples = [space.sample() for _ in range(3)]
+    probe = {key: np.stack([s[key] for s in samples]) for key in samples[0]}
+    obs, _ = model.policy.obs_to_tensor(probe)
+    with torch.no_grad():
+        f0 = first.extract_features(obs, first.features_extractor)
+        fk = actor.extract_features(obs, actor.features_extractor)
+    if f0.shape != fk.shape:
+        return None
+    step = f0[0] - f0[1]
+    if bool((step.abs() < 1e-3).any()):
+        return None  # a feature the probes do not move: cannot tell
+    scale = (fk[0] - fk[1]) / step
+    shift = fk[0] - scale * f0[0]
+    exact = torch.allclose(scale * f0[2] + shift, fk[2], rtol=1e-5, atol=1e-5)
+    return (scale, shift) if exact else None
 
 
 def load_ensemble(path: str | Path, env: gym.Env | None = None,

@@ -12,12 +12,22 @@ from agents.expert.policy import ExpertPolicy, ExpertSettings
 from agents.expert.tracking import TrackerSettings
 from agents.policies.contract import ParkingPolicy
 from agents.policies.ensemble import is_ensemble, load_ensemble
-from agents.policies.sb3 import load_policy
+from agents.policies.sb3 import load_policy, resolve_policy_path
 from agents.policies.symmetric import symmetrised
 from planner import PlannerSettings
 
 #: The name :func:`make_policy` gives the planner-based expert.
 EXPERT = "expert"
+
+
+def model_path(path: str | Path) -> Path:
+    """What :func:`make_policy` loads for a learned policy at ``path``: an ensemble folder
+    as it is, else the model zip (the file, or ``model.zip`` / ``policy.zip`` in a folder).
+
+    Raises:
+        FileNotFoundError: nothing to load there (the message names the path).
+    """
+    return Path(path) if is_ensemble(path) else resolve_policy_path(path)
 
 
 def make_policy(name: str | Path, env: gym.Env, planner: dict[str, Any] | None = None,
