@@ -120,7 +120,8 @@ def test_benchmark_checks_the_rl_extra_before_any_output_or_worker(tmp_path, mon
         run.main(["--quick", "--out", str(out), "--quiet"])
     assert exit_.value.code == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "agents.benchmark (methods sb3, bc, bc_lidar, dagger, sb3_lidar) needs torch" in last
+    assert ("agents.benchmark (methods sb3, bc, bc_lidar, dagger, sb3_lidar, dagger_vote) "
+            "needs torch") in last
     assert "pip install -e '.[rl]'" in last
     assert "--methods scvx_linear,scvx_rs,rs_blind" in last
     assert not out.exists()
