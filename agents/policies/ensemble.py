@@ -1,5 +1,5 @@
 """Several fits of the same labels acting as one policy: per action entry, the median of
-their actions, computed in one batched forward pass.
+their actions, all members asked in one pass.
 
 Fits of one dataset that differ only in their seed disagree now and then, and where one
 of them cuts a corner into a parked car the others mostly do not: on Bay-v0 three
@@ -12,7 +12,8 @@ and its features are computed once; a member standardised with other statistics 
 of another round's labels) gets its features from those by one multiply-add (found and
 checked when the ensemble is made); only the members' hidden layers and heads run K
 times, in one ``no_grad`` pass. A step of a policy is mostly that fixed
-overhead, so three members cost about 1.5 times one member, not three. With
+overhead, so three members cost under twice what one does, not three times (1.5x on
+Bay-v0, 1.8x symmetrised among parking-v0's cars). With
 ``symmetrise`` every member acts on the lot's four images (one batch;
 :mod:`agents.policies.symmetric`) and its four actions are reduced as a
 :class:`~agents.policies.symmetric.SymmetrisedPolicy`'s before the vote: the action is
@@ -28,6 +29,7 @@ as it loads one model, so ``agents.evaluate``, the benchmark and
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import shutil
 import sys
@@ -167,7 +169,7 @@ def _feature_map(first: Any, actor: Any, model: Any) -> tuple[Any, Any] | None:
 
     if actor is first:
         return 1.0, 0.0
-    space = model.observation_space
+    space = copy.deepcopy(model.observation_space)  # its own generator, seeded
     space.seed(0)
     samples = [space.sample() for _ in range(3)]
     probe = {key: np.stack([s[key] for s in samples]) for key in samples[0]}
