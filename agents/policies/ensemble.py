@@ -12,8 +12,8 @@ and its features are computed once; a member standardised with other statistics 
 of another round's labels) gets its features from those by one multiply-add (found and
 checked when the ensemble is made); only the members' hidden layers and heads run K
 times, in one ``no_grad`` pass. A step of a policy is mostly that fixed
-overhead, so three members cost under twice what one does, not three times (1.5x on
-Bay-v0, 1.8x symmetrised among parking-v0's cars). With
+overhead, so three members cost 1.0-1.5 times what one does on Bay-v0 and 1.8-2.3 times
+symmetrised among parking-v0's cars (``benchmarks/policy_speed.py``), not three times. With
 ``symmetrise`` every member acts on the lot's four images (one batch;
 :mod:`agents.policies.symmetric`) and its four actions are reduced as a
 :class:`~agents.policies.symmetric.SymmetrisedPolicy`'s before the vote: the action is
