@@ -63,10 +63,8 @@ from agents.evaluation import video as video_files
 from agents.evaluation.rollout import EpisodeResult, run_episode
 from agents.evaluation.summary import rate_text, summarise
 from agents.evaluation.video import FrameRecorder, VideoError, VideoSettings
-from agents.policies.ensemble import EnsemblePolicy
 from agents.policies.factory import EXPERT, make_policy
-from agents.policies.sb3 import PolicyLoadError
-from agents.policies.symmetric import SymmetrisedPolicy
+from agents.policies.sb3 import PolicyLoadError, SB3Policy
 
 
 def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] | None = None,
@@ -151,8 +149,8 @@ def evaluate(env_id: str, episodes: int, seed: int = 0, config: dict[str, Any] |
     report.update({
         "env": env_id, "config": dict(config or {}), "seed": seed, "policy": policy,
         "policy_sha256": file_sha256(model_path) if model_path is not None else None,
-        "observation": observation.record(), "symmetrised": isinstance(pol, SymmetrisedPolicy)
-        or (isinstance(pol, EnsemblePolicy) and pol.symmetrise),
+        "observation": observation.record(),
+        "symmetrised": isinstance(pol, SB3Policy) and pol.symmetrise,
         "perturbations": perturbations.to_dict(), "stop_at_success": stop_at_success,
     })
     if policy == EXPERT:

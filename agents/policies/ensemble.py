@@ -54,7 +54,12 @@ from agents.policies.sb3 import (
     resolve_policy_path,
     space_signature,
 )
-from agents.policies.symmetric import as_batch, lot_images_of, symmetric_action, symmetrised
+from agents.policies.symmetric import (
+    as_batch,
+    check_symmetric_lot,
+    lot_images_of,
+    symmetric_action,
+)
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -123,7 +128,9 @@ class EnsemblePolicy(SB3Policy):
             base = first.extract_features(obs, first.features_extractor)
             means = []
             for actor, feature_map in zip(self._actors, self._feature_maps, strict=True):
-                if feature_map is None:  # features of its own kind
+                if feature_map is _SAME:
+                    features = base
+                elif feature_map is _OWN:
                     features = actor.extract_features(obs, actor.features_extractor)
                 else:
                     scale, shift = feature_map
@@ -160,15 +167,21 @@ def _actor_shapes(policy: SB3Policy) -> tuple[type, dict[str, tuple[int, ...]]]:
     return type(actor), {k: tuple(v.shape) for k, v in actor.state_dict().items()}
 
 
-def _feature_map(first: Any, actor: Any, model: Any) -> tuple[Any, Any] | None:
-    """``(scale, shift)`` such that ``actor``'s features are ``scale * f + shift`` of the
-    first actor's ``f`` (the identity for the first itself, and for members standardised
-    with other statistics: an element-wise affine image), or ``None`` when they are not
-    (checked on a third of three sampled observations, to 1e-5)."""
+#: :func:`_feature_map`'s answers: the first actor's features serve as they are, or the
+#: member computes its own.
+_SAME, _OWN = "same", "own"
+
+
+def _feature_map(first: Any, actor: Any, model: Any) -> tuple[Any, Any] | str:
+    """How ``actor`` gets its features from the first actor's ``f``: :data:`_SAME` (the
+    first itself, or the same features), ``(scale, shift)`` when they are ``scale * f +
+    shift`` (a member standardised with other statistics: an element-wise affine image),
+    or :data:`_OWN` when they are neither (checked on a third of three sampled
+    observations, to 1e-5)."""
     import torch
 
     if actor is first:
-        return 1.0, 0.0
+        return _SAME
     space = copy.deepcopy(model.observation_space)  # its own generator, seeded
     space.seed(0)
     samples = [space.sample() for _ in range(3)]
@@ -178,14 +191,16 @@ def _feature_map(first: Any, actor: Any, model: Any) -> tuple[Any, Any] | None:
         f0 = first.extract_features(obs, first.features_extractor)
         fk = actor.extract_features(obs, actor.features_extractor)
     if f0.shape != fk.shape:
-        return None
+        return _OWN
+    if torch.equal(f0, fk):
+        return _SAME
     step = f0[0] - f0[1]
     if bool((step.abs() < 1e-3).any()):
-        return None  # a feature the probes do not move: cannot tell
+        return _OWN  # a feature the probes do not move: cannot tell
     scale = (fk[0] - fk[1]) / step
     shift = fk[0] - scale * f0[0]
     exact = torch.allclose(scale * f0[2] + shift, fk[2], rtol=1e-5, atol=1e-5)
-    return (scale, shift) if exact else None
+    return (scale, shift) if exact else _OWN
 
 
 def load_ensemble(path: str | Path, env: gym.Env | None = None,
@@ -207,8 +222,8 @@ def load_ensemble(path: str | Path, env: gym.Env | None = None,
     members = [load_policy(folder / name, env) for name in record["members"]]
     if symmetrise is None:
         symmetrise = bool(record.get("symmetrise", False))
-    if symmetrise and env is not None:
-        symmetrised(members[0], env)  # raises outside the symmetric lot
+    if symmetrise:
+        check_symmetric_lot(env)
     return EnsemblePolicy(members, folder, symmetrise)
 
 
@@ -288,7 +303,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 command_line("agents", ["ensemble", *typed]))
     except (OSError, ValueError, MissingExtraError) as error:
         parser.exit(2, f"python -m agents ensemble: error: {error}\n")
-    print(f"ensemble of {len(args.members)} members -> {record.parent}", file=sys.stdout)
+    print(f"ensemble of {len(args.members)} members -> {record.parent}")
     return 0
 
 

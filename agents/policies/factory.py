@@ -44,9 +44,9 @@ def make_policy(name: str | Path, env: gym.Env, planner: dict[str, Any] | None =
     Raises:
         FileNotFoundError / agents.policies.sb3.PolicyLoadError: the model cannot be loaded.
     """
-    if str(name) != EXPERT and is_ensemble(name):
-        return load_ensemble(name, env, symmetrise)
     if str(name) != EXPERT:
+        if is_ensemble(name):
+            return load_ensemble(name, env, symmetrise)
         policy = load_policy(name, env)
         if symmetrise is None:
             symmetrise = bool(read_run_record(policy.path).get("symmetrise", False))

@@ -187,6 +187,8 @@ class SB3Policy:
         model: the SB3 model (SAC or TQC).
         path: the zip it was loaded from (``None``: a model in training, not loaded).
         algo: ``"sac"`` or ``"tqc"``.
+        symmetrise: it acts on the lot's four images of each observation
+            (:mod:`agents.policies.symmetric`; a plain model does not).
 
     A learned policy never declares itself finished (``done`` is always ``False``), plans
     nothing (``info`` is an empty :class:`~agents.policies.contract.PolicyInfo`, its
@@ -196,6 +198,7 @@ class SB3Policy:
     done = False
     info = PolicyInfo()
     planned_poses = None
+    symmetrise = False
 
     def __init__(self, model: OffPolicyAlgorithm, path: Path | None, algo: str) -> None:
         self.model = model

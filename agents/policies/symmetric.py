@@ -41,11 +41,17 @@ def symmetrised(policy: SB3Policy, env: gym.Env | None = None) -> SymmetrisedPol
     Raises:
         PolicyLoadError: ``env`` is given and is not ``parking-v0``, whose lot is symmetric.
     """
+    check_symmetric_lot(env)
+    return SymmetrisedPolicy(policy.model, policy.path, policy.algo)
+
+
+def check_symmetric_lot(env: gym.Env | None) -> None:
+    """Raise :class:`PolicyLoadError` unless ``env`` is ``None`` or ``parking-v0``, whose
+    lot is symmetric."""
     env_id = env.spec.id if env is not None and env.spec is not None else None
     if env is not None and env_id != SYMMETRIC_ENV:
         raise PolicyLoadError(f"a symmetrised policy needs {SYMMETRIC_ENV}'s symmetric lot, "
                               f"not {env_id!r}")
-    return SymmetrisedPolicy(policy.model, policy.path, policy.algo)
 
 
 def as_batch(observation: Any) -> tuple[dict[str, np.ndarray], bool]:
@@ -74,6 +80,8 @@ def symmetric_action(image_actions: np.ndarray, rows: int) -> np.ndarray:
 
 class SymmetrisedPolicy(SB3Policy):
     """An :class:`SB3Policy` acting on the four images of each observation (module doc)."""
+
+    symmetrise = True
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
