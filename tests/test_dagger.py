@@ -300,6 +300,38 @@ def test_a_refit_fits_another_runs_labels_without_rolling_out(resumed, tmp_path)
         tiny(source, refit_from=source)
 
 
+def test_a_driver_drives_the_rounds_rolled_out_in_place_of_the_last_fit(resumed,
+                                                                       tmp_path) -> None:
+    from agents.policies.factory import make_policy
+
+    _, other = resumed
+    driver = other / "policy.zip"  # another run's policy
+    out = tmp_path / "driven"
+    args = build_parser().parse_args(["--env", ENV, "--out", str(out), "--driver",
+                                      str(driver)])
+    assert settings_from_args(args).driver == driver.absolute()
+    result = dagger(tiny(out, beta=BetaSchedule(0.0), driver=driver))
+    assert result.rounds[0].learner is None  # round 0: the expert's
+    assert result.rounds[1].learner == str(driver) and result.rounds[1].learner_fraction == 1
+    info = json.loads((round_dir(out, 1) / "round.json").read_text())
+    assert info["learner"] == str(driver)
+    env = Observation("lidar", beams=8).make_env(ENV, {})
+    try:
+        policy = make_policy(driver, env)
+        for episode in load_round(out, 1).iterate_episodes():
+            observations = episode.observations
+            for k in range(len(episode.actions)):
+                obs = {key: value[k] for key, value in observations.items()}
+                assert np.allclose(episode.infos["executed_action"][k + 1], policy(obs),
+                                   atol=1e-6)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="does not exist"):
+        tiny(out, driver=tmp_path / "nothing.zip")
+    with pytest.raises(ValueError, match="give one of them"):
+        tiny(out, driver=driver, refit_from=other)
+
+
 def test_moving_replans_need_recorded_speeds() -> None:
     class Episode:
         actions = np.zeros((2, 2))

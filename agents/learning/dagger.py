@@ -80,6 +80,14 @@ run's settings (another network or head, another ``--drop-replans-above``), with
 expert and no env, so a change to the fit is measured on exactly the labels it was
 compared with. Later rounds' data still come from ``DIR``'s learners, not this run's.
 
+**Another driver.** ``--driver PATH`` lets a policy of the user's drive the learner's steps
+of the rounds that this invocation rolls out, in place of the previous round's fit: for
+instance the vote of several fits of the same labels (``python -m agents ensemble``), so
+that the new labels are of the states where *that* policy goes (it acts symmetrised or not
+as its own ``run.json`` says). Each round records the policy that drove it
+(``round.json``'s ``learner``). Resuming with another driver, or none, changes only the
+rounds still to roll out.
+
 **Determinism.** An episode depends only on its seed, the round's ``beta`` and the
 learner of the previous round; plans depend only on the scene and the settings (the
 planner keeps no state between calls); the fit is seeded. So the same command gives the
@@ -144,7 +152,7 @@ CURVE_COLUMNS = ("round", "labels", "episodes", "eval_episodes", "success_rate",
                  "crash_rate", "mean_policy_ms_per_step")
 #: Settings that may differ when a run is resumed.
 RESUMABLE = ("rounds", "label_budget", "workers", "progress", "eval_episodes", "eval_seed",
-             "select")
+             "select", "driver")
 #: Which round's policy a run returns (see the module doc).
 SELECTIONS = ("last", "best")
 
@@ -209,6 +217,9 @@ class DaggerSettings:
         refit_from: the folder of another DAgger run whose round datasets each round
             fits instead of rolling out its own (``None``: roll out): the same labels
             fitted another way (the module doc's "Refitting").
+        driver: the policy (a model zip or run folder, :func:`make_policy`'s ``name``)
+            that drives the learner's steps of the rounds rolled out now, in place of the
+            previous round's fit (``None``: that fit; the module doc's "Another driver").
         eval_episodes: episodes each round's policy is evaluated on (0: none).
         eval_seed: seed of the first evaluation episode (keep it apart from the
             rollouts' seeds and from any test seeds).
@@ -239,6 +250,7 @@ class DaggerSettings:
     symmetrise: bool = False
     fit: FitSettings = field(default_factory=lambda: FitSettings(ego_goal=True, threads=1))
     refit_from: Path | None = None
+    driver: Path | None = None
     eval_episodes: int = 0
     eval_seed: int = 1_000_000
     select: str = "last"
@@ -251,6 +263,13 @@ class DaggerSettings:
             object.__setattr__(self, "refit_from", Path(self.refit_from).absolute())
             if self.refit_from == self.out:
                 raise ValueError("refit_from must be another run's folder than out")
+        if self.driver is not None:
+            if self.refit_from is not None:
+                raise ValueError("driver drives rollouts, and refit_from rolls none out: "
+                                 "give one of them")
+            object.__setattr__(self, "driver", Path(self.driver).absolute())
+            if not self.driver.exists():
+                raise ValueError(f"driver {self.driver} does not exist")
         for name in ("config", "planner", "tracker", "expert"):
             object.__setattr__(self, name, dict(getattr(self, name) or {}))
         check_count(self, ("rounds", "episodes", "label_budget", "workers"))
@@ -337,7 +356,9 @@ class RolloutWorker:
         if path != self._learner_path:
             from agents.policies.factory import make_policy
 
-            self._learner = make_policy(path, self.env, symmetrise=self.settings.symmetrise)
+            # a driver acts as its own run.json says; a round's fit as the settings say
+            symmetrise = None if self.settings.driver is not None else self.settings.symmetrise
+            self._learner = make_policy(path, self.env, symmetrise=symmetrise)
             self._learner_path = path
         return self._learner
 
@@ -603,6 +624,7 @@ class RoundResult:
     train_wall_s: float
     final_loss: float
     eval: dict[str, Any] | None
+    learner: str | None = None
 
 
 def _check_out(settings: DaggerSettings) -> None:
@@ -682,7 +704,7 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
         sources=info["sources"], planning_time_s=info["planning_time_s"],
         learner_ms_per_step=info["learner_ms_per_step"], rollout_wall_s=rollout_wall,
         train_wall_s=fitted.wall_time_s, final_loss=fitted.train_losses[-1],
-        eval=_eval_summary(evaluation))
+        eval=_eval_summary(evaluation), learner=info.get("learner"))
     write_json(folder / "round.json", {"status": "finished", **asdict(result),
                                        "fit_transitions": int(len(labels)),
                                        "finished": datetime.now(UTC).isoformat(timespec="seconds")})
@@ -748,7 +770,7 @@ def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_be
         "sources": {s: int(sum(o[s] for o in outs)) for s in LABEL_SOURCES},
         "planning_time_s": sum(e.planning_time_s for e in ordered[:len(kept)]),
         "learner_ms_per_step": 1e3 * learner_time / learner_steps if learner_steps else math.nan,
-        "rollout_wall_s": wall,
+        "rollout_wall_s": wall, "learner": str(learner) if learner else None,
     }
 
 
@@ -827,7 +849,7 @@ def dagger(settings: DaggerSettings, command: str | None = None) -> DaggerResult
             _write_curve(out / "curve.csv", [*results, result])
         results.append(result)
         labels = result.labels_total
-        learner = round_dir(out, i) / "policy.zip"
+        learner = settings.driver or round_dir(out, i) / "policy.zip"
     if not results:
         raise DaggerError("no round was run")
     chosen = results[-1]
@@ -1000,6 +1022,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fit each round on the round datasets of the DAgger run in DIR "
                         "instead of rolling out (the same labels, fitted with these "
                         "settings)")
+    p.add_argument("--driver", type=Path, metavar="PATH",
+                   help="a policy (model zip, run or ensemble folder) that drives the "
+                        "learner's steps of the rounds rolled out now, in place of the "
+                        "previous round's fit; it acts symmetrised as its run.json says")
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
                    help="episodes each round's policy is evaluated on (0: none)")
     p.add_argument("--eval-seed", type=int, default=d.eval_seed,
@@ -1044,7 +1070,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head, start_heads=args.start_heads,
                         **cli.field_values(args, FIT_FLAGS, FitSettings)),
-        refit_from=args.refit_from,
+        refit_from=args.refit_from, driver=args.driver,
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, select=args.select,
         workers=args.workers,
         progress=not args.quiet)
