@@ -89,11 +89,12 @@ as its own ``run.json`` says). Each round records the policy that drove it
 rounds still to roll out.
 
 **Determinism.** An episode depends only on its seed, the round's ``beta`` and the
-learner of the previous round; plans depend only on the scene and the settings (the
-planner keeps no state between calls); the fit is seeded. So the same command gives the
-same datasets and policies whatever the number of ``--workers`` (processes; one env,
-expert and learner each), on the same machine and torch build (unless a planning call
-hits the planner's ``time_budget_s`` safety net, whose firing the plan's status reports).
+policy that drives the learner's steps (the previous round's fit, or ``--driver``);
+plans depend only on the scene and the settings (the planner keeps no state between
+calls); the fit is seeded. So the same command gives the same datasets and policies
+whatever the number of ``--workers`` (processes; one env, expert and learner each), on
+the same machine and torch build (unless a planning call hits the planner's
+``time_budget_s`` safety net, whose firing the plan's status reports).
 """
 
 from __future__ import annotations
