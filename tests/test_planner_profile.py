@@ -13,18 +13,18 @@ import pytest
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "planner_profile.py"
 
 
-def _script():
+@pytest.fixture(scope="module")
+def script():
     spec = importlib.util.spec_from_file_location("planner_profile", SCRIPT)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
-def test_parts_are_read_from_the_profile_of_a_plan() -> None:
+def test_parts_are_read_from_the_profile_of_a_plan(script) -> None:
     from planner.planner import Planner
     from planner.planner_bench import SUITES
 
-    script = _script()
     suite = next(s for s in SUITES if s.name == "reverse_rs")
     planner = Planner(suite.planner_settings())
     profile = cProfile.Profile()
@@ -37,8 +37,7 @@ def test_parts_are_read_from_the_profile_of_a_plan() -> None:
     assert all(0 <= seconds <= total for seconds in parts.values())
 
 
-def test_the_script_prints_a_table_and_refuses_bad_counts(capsys) -> None:
-    script = _script()
+def test_the_script_prints_a_table_and_refuses_bad_counts(script, capsys) -> None:
     assert script.main(["--suite", "reverse_rs", "--seeds", "1", "--top", "0"]) == 0
     out = capsys.readouterr().out
     assert "reverse_rs: 1 plans (1 converged)" in out

@@ -54,9 +54,9 @@ def file_sha256(path: str | Path) -> str:
     sorted order."""
     p = Path(path)
     digest = hashlib.sha256()
-    files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
-    for file in files:
-        if p.is_dir():
+    folder = p.is_dir()
+    for file in sorted(x for x in p.rglob("*") if x.is_file()) if folder else [p]:
+        if folder:
             digest.update(file.relative_to(p).as_posix().encode() + b"\0")
         with file.open("rb") as f:
             for block in iter(lambda: f.read(1 << 20), b""):

@@ -45,7 +45,7 @@ from agents.common.provenance import (
     git_commit,
     package_versions,
     read_run_record,
-    write_text_atomic,
+    write_json,
 )
 from agents.policies.sb3 import (
     PolicyLoadError,
@@ -271,7 +271,7 @@ def write_ensemble(out: str | Path, members: Sequence[str | Path],
         name = f"member_{i}"
         (out / name).mkdir(parents=True, exist_ok=True)
         shutil.copyfile(zip_path, out / name / zip_path.name)
-        write_text_atomic(out / name / "run.json", json.dumps(record, indent=2) + "\n")
+        write_json(out / name / "run.json", record)
         names.append(name)
     first = records[0]
     ensemble = {
@@ -282,7 +282,7 @@ def write_ensemble(out: str | Path, members: Sequence[str | Path],
         "wall_time_s": sum(float(r.get("wall_time_s") or 0.0) for r in records),
         "command": command, "versions": package_versions(), "git": git_commit(),
     }
-    write_text_atomic(out / "run.json", json.dumps(ensemble, indent=2) + "\n")
+    write_json(out / "run.json", ensemble)
     return out / "run.json"
 
 
