@@ -54,9 +54,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from planner.planner import Planner
     from planner.planner_bench import SUITES
 
-    names = [suite.name for suite in SUITES]
+    suites = {suite.name: suite for suite in SUITES}
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--suite", default="parallel_kerb_rs", choices=names,
+    parser.add_argument("--suite", default="parallel_kerb_rs", choices=list(suites),
                         help="a suite of python -m planner bench")
     parser.add_argument("--seeds", type=int, default=30, help="seeds 0..N-1 are planned")
     parser.add_argument("--top", type=int, default=15,
@@ -64,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.top < 0:
         parser.error("--seeds must be >= 1 and --top >= 0")
-    suite = SUITES[names.index(args.suite)]
+    suite = suites[args.suite]
     planner = Planner(suite.planner_settings())
     scenes = [suite.make(seed) for seed in range(args.seeds)]
     planner.plan(scenes[0])  # warm-up: imports and first calls

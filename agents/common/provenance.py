@@ -55,7 +55,8 @@ def file_sha256(path: str | Path) -> str:
     p = Path(path)
     digest = hashlib.sha256()
     folder = p.is_dir()
-    for file in sorted(x for x in p.rglob("*") if x.is_file()) if folder else [p]:
+    files = sorted(x for x in p.rglob("*") if x.is_file()) if folder else [p]
+    for file in files:
         if folder:
             digest.update(file.relative_to(p).as_posix().encode() + b"\0")
         with file.open("rb") as f:
