@@ -176,3 +176,35 @@ def test_labels_near_an_obstacle_weigh_more_in_the_loss() -> None:
         FitSettings(near_weight=1.0).label_weights({"observation": obs["observation"]})
     with pytest.raises(ValueError, match="near_range"):
         FitSettings(near_range=1.5)
+
+
+@pytest.mark.parametrize("decay", ["none", "cosine"])
+def test_the_step_size_stays_or_falls_to_zero_over_the_fit(decay: str, monkeypatch) -> None:
+    """``lr_decay="cosine"``: every gradient step's Adam step size, from ``learning_rate``
+    down a half cosine to about 0 at the fit's last step; ``"none"``: all alike."""
+    import torch
+
+    taken: list[float] = []
+    step = torch.optim.Adam.step
+
+    def recording(self, *args, **kwargs):
+        taken.append(self.param_groups[0]["lr"])
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", recording)
+    obs, actions = _bimodal(64)
+    settings = FitSettings(epochs=8, net_arch=(8,), batch_size=16, learning_rate=1e-3,
+                           lr_decay=decay, threads=1)
+    fit_policy(_space(), spaces.Box(-1.0, 1.0, (2,), np.float32), obs, actions, {},
+               np.zeros((0, 2)), settings, progress=False)
+    assert len(taken) == 8 * 4 and taken[0] == pytest.approx(1e-3)
+    if decay == "none":
+        assert set(taken) == {1e-3}
+    else:
+        assert all(a > b for a, b in zip(taken, taken[1:], strict=False))
+        assert taken[-1] < 1e-5
+
+
+def test_an_unknown_step_size_schedule_is_refused() -> None:
+    with pytest.raises(ValueError, match="unknown lr_decay 'linear'; choose one of none, cosine"):
+        FitSettings(lr_decay="linear")

@@ -16,6 +16,9 @@ TRAINING_FLAGS = (
 
 #: Options of the imitation commands (``train_bc``, ``dagger``): fields of ``FitSettings``.
 IMITATION_FLAGS = (
+    FieldFlag("--lr-decay", "lr_decay", str,
+              "step-size schedule of each fit: none, or cosine (from --lr to 0 over the "
+              "fit's gradient steps)", choices=("none", "cosine")),
     FieldFlag("--gear-weight", "gear_weight", float,
               "weight of the gear classifier's cross-entropy (with --gear-head)"),
     FieldFlag("--near-weight", "near_weight", float,

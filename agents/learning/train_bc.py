@@ -84,6 +84,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 LOSS_COLUMNS = ("epoch", "train_loss", "val_loss", "wall_time_s")
+#: Step-size schedules of a fit (:attr:`FitSettings.lr_decay`).
+LR_DECAYS = ("none", "cosine")
 
 
 class DatasetNotFoundError(FileNotFoundError):
@@ -107,6 +109,9 @@ class FitSettings:
         net_arch: hidden layer widths of the actor (and of the untrained critics).
         batch_size: transitions per gradient step.
         learning_rate: Adam step size.
+        lr_decay: ``"none"`` (the step size stays ``learning_rate``) or ``"cosine"``
+            (it falls from ``learning_rate`` to 0 along a half cosine over the fit's
+            gradient steps, so the last steps refine rather than jitter around a minimum).
         weight_decay: Adam L2 penalty.
         standardise: standardise each observation input with the training data's mean
             and standard deviation inside the policy
@@ -137,6 +142,7 @@ class FitSettings:
     net_arch: tuple[int, ...] = (256, 256)
     batch_size: int = 256
     learning_rate: float = 1e-3
+    lr_decay: str = "none"
     weight_decay: float = 0.0
     standardise: bool = True
     ego_goal: bool = False
@@ -160,6 +166,9 @@ class FitSettings:
         object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
         if self.ego_goal and not self.standardise:
             raise ValueError("ego_goal needs standardise")
+        if self.lr_decay not in LR_DECAYS:
+            raise ValueError(f"unknown lr_decay {self.lr_decay!r}; choose one of "
+                             f"{', '.join(LR_DECAYS)}")
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; choose one of {', '.join(ALGOS)}")
         if self.gear_head and (self.algo != "sac" or not self.standardise):
@@ -506,11 +515,16 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
             csv.writer(f).writerow(LOSS_COLUMNS)
     optimizer = torch.optim.Adam(actor.parameters(), lr=settings.learning_rate,
                                  weight_decay=settings.weight_decay)
+    epochs = settings.epochs_for(n)
+    scheduler = None
+    if settings.lr_decay == "cosine":
+        steps = epochs * math.ceil(n / settings.batch_size)
+        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=steps)
     generator = torch.Generator().manual_seed(settings.seed)
     train_losses: list[float] = []
     val_losses: list[float] = []
     t0 = time.perf_counter()
-    bar = tqdm(range(1, settings.epochs_for(n) + 1), desc=desc, unit="epoch",
+    bar = tqdm(range(1, epochs + 1), desc=desc, unit="epoch",
                disable=not progress, file=sys.stderr)
     for epoch in bar:
         actor.set_training_mode(True)
@@ -523,6 +537,8 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
+            if scheduler is not None:
+                scheduler.step()
             total += float(loss.detach()) * len(idx)
         train_losses.append(total / n)
         actor.set_training_mode(False)
