@@ -14,11 +14,14 @@ TRAINING_FLAGS = (
     FieldFlag("--device", "device", str, "torch device"),
 )
 
+#: Step-size schedules of a fit (``FitSettings.lr_decay``).
+LR_DECAYS = ("none", "cosine")
+
 #: Options of the imitation commands (``train_bc``, ``dagger``): fields of ``FitSettings``.
 IMITATION_FLAGS = (
     FieldFlag("--lr-decay", "lr_decay", str,
               "step-size schedule of each fit: none, or cosine (from --lr to 0 over the "
-              "fit's gradient steps)", choices=("none", "cosine")),
+              "fit's gradient steps)", choices=LR_DECAYS),
     FieldFlag("--gear-weight", "gear_weight", float,
               "weight of the gear classifier's cross-entropy (with --gear-head)"),
     FieldFlag("--near-weight", "near_weight", float,

@@ -61,6 +61,7 @@ from agents.common.provenance import git_commit, machine_info, package_versions,
 from agents.learning.flags import (
     GEAR_HEAD_HELP,
     IMITATION_FLAGS,
+    LR_DECAYS,
     START_HEADS_HELP,
     TRAINING_FLAGS,
 )
@@ -84,8 +85,6 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 LOSS_COLUMNS = ("epoch", "train_loss", "val_loss", "wall_time_s")
-#: Step-size schedules of a fit (:attr:`FitSettings.lr_decay`).
-LR_DECAYS = ("none", "cosine")
 
 
 class DatasetNotFoundError(FileNotFoundError):
@@ -155,12 +154,15 @@ class FitSettings:
     device: str = "cpu"
     threads: int | None = None
 
+    def batches_for(self, transitions: int) -> int:
+        """Minibatches in one epoch over ``transitions`` pairs."""
+        return max(1, math.ceil(transitions / self.batch_size))
+
     def epochs_for(self, transitions: int) -> int:
         """Epochs to train on ``transitions`` pairs (see ``gradient_steps``)."""
         if self.gradient_steps is None:
             return self.epochs
-        batches = max(1, math.ceil(transitions / self.batch_size))
-        return max(1, math.ceil(self.gradient_steps / batches))
+        return max(1, math.ceil(self.gradient_steps / self.batches_for(transitions)))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", layer_widths(self.net_arch))
@@ -518,7 +520,7 @@ def fit_policy(observation_space: gym.Space, action_space: gym.Space,
     epochs = settings.epochs_for(n)
     scheduler = None
     if settings.lr_decay == "cosine":
-        steps = epochs * math.ceil(n / settings.batch_size)
+        steps = epochs * settings.batches_for(n)
         scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=steps)
     generator = torch.Generator().manual_seed(settings.seed)
     train_losses: list[float] = []
