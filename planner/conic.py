@@ -135,14 +135,16 @@ class _Block:
         return rows + first_row, cols, sign * vals, -sign * const
 
 
-def binding_rows(sub: ConvexSubproblem) -> np.ndarray:
-    """Which path rows (Q, R) can bind inside the trust region.
+def binding_rows(sub: ConvexSubproblem, share: float = 1.0) -> np.ndarray:
+    """Which path rows (Q, R) can bind inside the trust region (``share`` of it).
 
     A row ``g . [pose_a, pose_b] >= e`` whose slack at the reference exceeds the most the
     trust region lets ``g . pose`` change cannot be violated by any feasible point: it is
     redundant and leaves the program without changing its optimum. The l1 region moves
     each node's scaled entries by at most ``radius`` in total, so ``g . pose`` changes by
-    at most ``radius * max|g|`` per node; the l-inf box by ``radius * sum|g|``.
+    at most ``radius * max|g|`` per node; the l-inf box by ``radius * sum|g|``. With
+    ``share`` below 1: the rows that ``share`` of the radius could make bind, the first
+    rows of a lazy solve (:func:`broken_rows`).
     """
     ref = np.concatenate([sub.X_ref[sub.point_a, :3], sub.X_ref[sub.point_b, :3]], axis=1)
     slack = np.einsum("qrc,qc->qr", sub.G, ref) - sub.e
@@ -151,7 +153,16 @@ def binding_rows(sub: ConvexSubproblem) -> np.ndarray:
         reach = g[..., :3].max(axis=-1) + g[..., 3:].max(axis=-1)
     else:
         reach = g.sum(axis=-1)
-    return (slack <= sub.radius * reach * (1 + 1e-9) + 1e-9) | (not sub.prune)
+    radius = share * sub.radius
+    return (slack <= radius * reach * (1 + 1e-9) + 1e-9) | (not sub.prune and share >= 1)
+
+
+def broken_rows(sub: ConvexSubproblem, point: ScaledPoint, tolerance: float) -> np.ndarray:
+    """Which path rows (Q, R) ``point`` breaks by more than ``tolerance`` (m): a point
+    of the program without some rows is optimal with them too if it breaks none."""
+    poses = np.concatenate([point.Xh[sub.point_a, :3], point.Xh[sub.point_b, :3]], axis=1)
+    slack = np.einsum("qrc,qc->qr", sub.G, poses) + point.buf[:, None] - sub.e
+    return slack < -tolerance
 
 
 def binding_bound_rows(sub: ConvexSubproblem) -> np.ndarray:
@@ -215,8 +226,11 @@ def equality_rows(sub: ConvexSubproblem, X: np.ndarray, U: np.ndarray, sig: np.n
     return eq
 
 
-def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
-    """The cone program of ``sub`` and where its variables sit (see the module docstring)."""
+def assemble(sub: ConvexSubproblem, path_rows: np.ndarray | None = None
+             ) -> tuple[ConeProgram, Columns]:
+    """The cone program of ``sub`` and where its variables sit (see the module
+    docstring), with the path rows of the mask ``path_rows`` (Q, R; default: those that
+    can bind, :func:`binding_rows`)."""
     layout = sub.layout
     S, N, M = layout.sections, layout.nodes, layout.intervals
     n_x, n_u = sub.n_x, sub.n_u
@@ -277,7 +291,7 @@ def assemble(sub: ConvexSubproblem) -> tuple[ConeProgram, Columns]:
         nonneg.add(buf)
         # path rows: G . [pose_a, pose_b] + buffer - e >= 0, except those the trust
         # region keeps from binding (exact: they cannot be active anywhere feasible)
-        q, r = np.nonzero(binding_rows(sub))
+        q, r = np.nonzero(binding_rows(sub) if path_rows is None else path_rows)
         poses = np.concatenate([X[sub.point_a, :3], X[sub.point_b, :3]], axis=1)  # (Q, 6)
         cols = np.concatenate([poses[q], buf[q][:, None]], axis=1)
         vals = np.concatenate([sub.G[q, r], np.ones((len(q), 1))], axis=1)

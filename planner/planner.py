@@ -91,11 +91,11 @@ class Planner:
 
     def __init__(self, settings: PlannerSettings | None = None) -> None:
         self.settings = settings or PlannerSettings()
-        self._solvers: dict[tuple[str, str], SubproblemSolver] = {}
+        self._solvers: dict[tuple[str, str, bool], SubproblemSolver] = {}
 
     def _solver(self, settings: PlannerSettings) -> SubproblemSolver:
         """The subproblem solver of these settings (cvxpy's compiled problems are kept)."""
-        key = (settings.backend, settings.solver)
+        key = (settings.backend, settings.solver, settings.lazy_rows)
         if key not in self._solvers:
             self._solvers[key] = SubproblemSolver(*key)
         return self._solvers[key]

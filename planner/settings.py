@@ -139,6 +139,10 @@ class PlannerSettings:
     """Leave out of each subproblem the path rows and bounds that its trust region keeps
     from binding: fewer rows, the same optimal value (where the optimum is not unique the
     solver's point, and so the plan, can differ a little)."""
+    lazy_rows: bool = True
+    """Direct backend: solve each subproblem first with only the path rows nearest to
+    binding, and again with the rows its answer breaks, if any (see
+    :mod:`planner.backend`): the same optimal value, fewer solver iterations."""
     correct_defects: bool = True
     """When the last step changed the smooth cost by at most ``correction_tolerance`` and
     the path is clear but its dynamics defects or re-simulated end are not yet within

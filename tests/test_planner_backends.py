@@ -204,3 +204,54 @@ def test_pruning_rows_the_trust_region_keeps_from_binding_is_exact(monkeypatch,
     assert fewer_path_rows > 0  # the path rows themselves are pruned, not only the bounds
     if trust_norm == "l1":  # the l-inf box reaches further: fewer rows can be left out
         assert smaller == len(seen)
+
+
+@pytest.mark.parametrize("first_pass", ["nearest", "none"])
+def test_lazy_path_rows_reach_the_optimum_with_every_row(monkeypatch, first_pass) -> None:
+    """On every subproblem of a real plan, solving first with the rows nearest to binding
+    and again with those the answer breaks reaches the optimum of the program with every
+    row that can bind, and its point breaks none of them. ``"none"``: the first pass has
+    no path rows at all, so that later passes run. Tight tolerances: at the
+    loose ones the plans use, two programs' answers differ by up to 1 % of the optimal
+    value (the virtual control's large weight on defects within the feasibility
+    tolerance), with the same rows or not."""
+    import planner.backend as backend
+    from planner import Planner, PlannerSettings
+    from planner.conic import broken_rows
+
+    seen = []
+    original = SubproblemSolver.solve
+
+    def spy(self, sub):
+        seen.append(sub)
+        return original(self, sub)
+
+    monkeypatch.setattr(SubproblemSolver, "solve", spy)
+    Planner(PlannerSettings(lazy_rows=False)).plan(make_scene("bay", 5))
+    assert seen
+    if first_pass == "none":
+        monkeypatch.setattr(backend, "binding_rows", lambda sub, share=1.0: binding_rows(
+            sub, share) & (share >= 1.0))
+    monkeypatch.setitem(backend.TOLERANCES, "clarabel", TIGHT)
+    monkeypatch.setitem(backend.FAST, "clarabel", {})
+    passes = []
+    original_assemble = backend.assemble
+
+    def counted(sub, rows=None):
+        passes.append(np.count_nonzero(rows))
+        return original_assemble(sub, rows)
+
+    monkeypatch.setattr(backend, "assemble", counted)
+    resolved = 0
+    for sub in seen:
+        passes.clear()
+        lazy, _ = original(SubproblemSolver(lazy_rows=True), sub)
+        resolved += len(passes) > 1
+        assert passes == sorted(passes)  # every pass adds rows
+        passes.clear()
+        eager, _ = original(SubproblemSolver(lazy_rows=False), sub)
+        assert passes == [np.count_nonzero(binding_rows(sub))]
+        assert lazy.cost == pytest.approx(eager.cost, rel=1e-6, abs=1e-7)
+        assert not np.any(binding_rows(sub) & broken_rows(sub, lazy, 1e-6))
+    if first_pass == "none":
+        assert resolved > 0

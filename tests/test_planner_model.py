@@ -176,14 +176,22 @@ def test_a_first_subproblem_without_answer_is_solved_again_from_an_exact_clip() 
 def test_a_stalled_single_gear_attempt_gives_way_to_the_next_warm_start(caplog) -> None:
     """Kerb-side gap seed 147: the clear Reeds-Shepp word in one gear (reverse only) has
     no rate-limited plan in the gap; its attempt stalls infeasible and ends there, and the
-    next gear pattern converges."""
+    next gear pattern converges. Solved with every row that can bind (no lazy rows), the
+    attempt ends on the stall test; with lazy rows its slightly different steps end it
+    on the trust region's collapse after as many iterations, and the same next pattern
+    converges."""
     import logging
 
     from park_env.scenes import make_scene
     from planner.planner import Planner
 
-    with caplog.at_level(logging.INFO, logger="planner.planner"):
-        plan = Planner(PlannerSettings()).plan(make_scene("parallel", 147))
-    attempts = [r.getMessage() for r in caplog.records if r.getMessage().startswith("attempt")]
-    assert "directions (-1, -1, -1)" in attempts[0] and "stalled" in attempts[0]
-    assert plan.converged and plan.collision_free and plan.attempts == 2, plan.reason
+    for lazy_rows, ending in ((False, "stalled"), (True, "")):
+        caplog.clear()
+        with caplog.at_level(logging.INFO, logger="planner.planner"):
+            plan = Planner(PlannerSettings(lazy_rows=lazy_rows)).plan(make_scene("parallel",
+                                                                              147))
+        attempts = [r.getMessage() for r in caplog.records
+                    if r.getMessage().startswith("attempt")]
+        assert "directions (-1, -1, -1)" in attempts[0] and "local_minimum" in attempts[0]
+        assert ending in attempts[0]
+        assert plan.converged and plan.collision_free and plan.attempts == 2, plan.reason
