@@ -36,6 +36,10 @@ NEAR = 0.05
 BOUND_SLACK = 1e-6
 #: Clarabel's tolerances for the QP: tight, it is solved once.
 TOLERANCES = {"tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
+#: Tried first: without iterative refinement of each KKT solve, which takes much of the
+#: QP's time and barely moves its answer (the result is checked); a failure is retried
+#: with it.
+FAST = {"iterative_refinement_enable": False}
 
 
 def dynamics_correction(setup: SubproblemSetup, X: np.ndarray, U: np.ndarray,
@@ -56,7 +60,9 @@ def dynamics_correction(setup: SubproblemSetup, X: np.ndarray, U: np.ndarray,
                      np.concatenate([b_eq - J @ z, slack[near]]),
                      ConeDims(J.shape[0], int(near.sum()), ()),
                      sp.identity(z.size, format="csc"))
-    answer = solve_cone(qp, "clarabel", TOLERANCES)
+    answer = solve_cone(qp, "clarabel", TOLERANCES | FAST)
+    if not answer.usable:
+        answer = solve_cone(qp, "clarabel", TOLERANCES)
     if not answer.usable:
         return None
     moved = z + answer.z
