@@ -123,7 +123,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         settings = PlannerSettings(init=args.init, backend=args.backend, solver=args.solver,
                                    sections=args.sections, nodes_per_section=args.nodes,
                                    time_budget_s=args.time_budget, model=args.model,
-                                   polish=args.polish,
+                                   polish=args.polish, lazy_rows=args.lazy_rows,
                                    first_direction=FIRST_GEARS[args.first_gear])
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
@@ -257,6 +257,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--polish", type=float, default=defaults.polish, metavar="FACTOR",
                    help="solve the first converged plan once more with FACTOR times the "
                    "nodes (e.g. 1.5) and keep the shorter; 0: off")
+    p.add_argument("--lazy-rows", action=argparse.BooleanOptionalAction,
+                   default=defaults.lazy_rows,
+                   help="solve each subproblem first with the path rows nearest to binding "
+                   "(faster); --no-lazy-rows: with every row that can bind at once (plans "
+                   "a little shorter)")
     p.add_argument("--first-gear", choices=tuple(FIRST_GEARS), default="any",
                    help="the gear the plan begins in: that of a car already moving, which "
                    "then drives on rather than braking to turn back")
@@ -282,6 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--polish", type=float, metavar="FACTOR",
                    help="this planner's --polish in the tpcap and lot suites (0: off; "
                    "default: 1.5 for tpcap, scored on path length, 0 for lot)")
+    b.add_argument("--lazy-rows", action=argparse.BooleanOptionalAction, default=None,
+                   help="this planner's --lazy-rows in the tpcap and lot suites (default: "
+                   "off for tpcap, scored on path length, on for lot)")
     b.add_argument("--seeds", type=int, default=200, help="seeded scenes per suite")
     b.add_argument("--out", help="folder for bench.md and bench.json (default: out/bench; "
                    "tpcap: benchmarks/results/tpcap_bench; lot: benchmarks/results/lot_bench)")

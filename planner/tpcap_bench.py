@@ -100,8 +100,10 @@ class BenchCase:
         return make_scene(name, int(seed) if seed else None)
 
 
-#: This planner's ``--polish`` per suite unless given: TPCAP is scored on path length.
+#: This planner's ``--polish`` and ``--lazy-rows`` per suite unless given: TPCAP is scored
+#: on path length (lazy rows make plans a little faster and a little longer).
 DEFAULT_POLISH = {"tpcap": 1.5, "lot": 0.0}
+DEFAULT_LAZY_ROWS = {"tpcap": False, "lot": True}
 
 
 @dataclass(frozen=True)
@@ -115,12 +117,14 @@ class BenchSettings:
             planner's own time budget ends it far sooner).
         polish: this planner's ``--polish`` factor (0: off; see
             ``PlannerSettings.polish``).
+        lazy_rows: this planner's ``--lazy-rows`` (see ``PlannerSettings.lazy_rows``).
     """
 
     rrt_connect: PeerSettings = RRT_CONNECT
     bit_star: PeerSettings = BIT_STAR
     plan_timeout_s: float = 300.0
     polish: float = 0.0
+    lazy_rows: bool = True
 
 
 def _case_number(path: Path) -> tuple[int, str]:
@@ -151,7 +155,7 @@ def scene_cases(scene: str, seeds: int) -> list[BenchCase]:
 
 
 def plan_in_fresh_process(case: BenchCase, folder: Path, timeout_s: float,
-                          polish: float = 0.0) -> tuple[dict, dict]:
+                          polish: float = 0.0, lazy_rows: bool = True) -> tuple[dict, dict]:
     """Run ``python -m planner plan`` on the case in a new interpreter.
 
     Returns:
@@ -163,7 +167,9 @@ def plan_in_fresh_process(case: BenchCase, folder: Path, timeout_s: float,
     t0 = time.perf_counter()
     try:
         done = subprocess.run([sys.executable, "-m", "planner", "plan", case.spec, "--out",
-                               str(out), "--polish", str(polish)], capture_output=True,
+                               str(out), "--polish", str(polish),
+                               "--lazy-rows" if lazy_rows else "--no-lazy-rows"],
+                              capture_output=True,
                               text=True, env=env, timeout=timeout_s)
     except subprocess.TimeoutExpired:
         return {"exit": None, "process_s": time.perf_counter() - t0, "error": "timeout"}, {}
@@ -279,7 +285,7 @@ def run_case(case: BenchCase, scenario: Scenario, settings: BenchSettings, folde
     """One case (``scenario`` is ``case.spec`` loaded): this planner cold in a fresh
     process, then the two OMPL peers."""
     process, plan = plan_in_fresh_process(case, folder, settings.plan_timeout_s,
-                                          settings.polish)
+                                          settings.polish, settings.lazy_rows)
     ours = assess_plan(plan, process, scenario)
     rrt = run_peer(scenario, settings.rrt_connect)
     bit = run_peer(scenario, settings.bit_star)
@@ -394,7 +400,8 @@ def markdown(rows: list[dict], summary: dict, meta: dict) -> str:
     text = head + "\n".join(lines) + "\n\n"
     text += (
         f"**This planner** (cold, a fresh process per case"
-        f"{', --polish ' + format(meta['polish'], 'g') if meta.get('polish') else ''}): "
+        f"{', --polish ' + format(meta['polish'], 'g') if meta.get('polish') else ''}"
+        f"{'' if meta.get('lazy_rows', True) else ', --no-lazy-rows'}): "
         f"{o['converged']}/{n} converged, "
         f"{o['verified']}/{n} verified, {o['verified_within_limits']}/{n} verified and within "
         f"the rate limits; planning_time_s median {o['planning_time_s']['median']:.2f} s, "
@@ -457,7 +464,8 @@ def run(suite: str, cases: list[BenchCase], out: Path, figures: Path | None = No
     meta = {"suite": suite, "cases": len(cases), "done": len(rows), "interrupted": interrupted,
             "ompl": metadata.version("ompl"), "peer_seed": settings.rrt_connect.seed,
             "rrt_connect": asdict(settings.rrt_connect), "bit_star": asdict(settings.bit_star),
-            "polish": settings.polish, "cpus": os.cpu_count(),
+            "polish": settings.polish, "lazy_rows": settings.lazy_rows,
+            "cpus": os.cpu_count(),
             "wall_s": time.perf_counter() - t0}
     summary = summarise(rows) if rows else {}
     result = {"meta": meta, "summary": summary, "cases": rows}
@@ -475,7 +483,9 @@ def main(args: argparse.Namespace) -> int:
         settings = BenchSettings(rrt_connect=replace(RRT_CONNECT, seed=args.peer_seed),
                                  bit_star=replace(BIT_STAR, seed=args.peer_seed),
                                  polish=args.polish if args.polish is not None
-                                 else DEFAULT_POLISH[args.suite])
+                                 else DEFAULT_POLISH[args.suite],
+                                 lazy_rows=args.lazy_rows if args.lazy_rows is not None
+                                 else DEFAULT_LAZY_ROWS[args.suite])
         if args.suite == "tpcap":
             if not args.tpcap:
                 raise ValueError("--suite tpcap needs --tpcap DIR (the folder of CaseN.csv)")

@@ -211,10 +211,10 @@ def test_lazy_path_rows_reach_the_optimum_with_every_row(monkeypatch, first_pass
     """On every subproblem of a real plan, solving first with the rows nearest to binding
     and again with those the answer breaks reaches the optimum of the program with every
     row that can bind, and its point breaks none of them. ``"none"``: the first pass has
-    no path rows at all, so that later passes run. Tight tolerances: at the
-    loose ones the plans use, two programs' answers differ by up to 1 % of the optimal
-    value (the virtual control's large weight on defects within the feasibility
-    tolerance), with the same rows or not."""
+    no path rows at all, so that later passes run. Tight tolerances: at the loose ones
+    the plans use, two programs with the same optimum can return points whose costs
+    differ by far more than the duality gap (the virtual control's large weight on
+    defects within the feasibility tolerance)."""
     import planner.backend as backend
     from planner import Planner, PlannerSettings
     from planner.conic import broken_rows

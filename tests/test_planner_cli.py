@@ -85,3 +85,20 @@ def test_plan_first_gear_sets_the_gear_the_plan_begins_in(tmp_path: Path) -> Non
         assert result.returncode == 0, result.stderr
         plan = json.loads(out.read_text())
         assert plan["status"] == "converged" and plan["directions"][0] == direction
+
+
+def test_plan_lazy_rows_is_a_flag(tmp_path: Path) -> None:
+    """``--no-lazy-rows`` plans as ``PlannerSettings(lazy_rows=False)`` does, and the
+    default as ``lazy_rows=True``; on this scene the two plans differ."""
+    from planner import Planner, PlannerSettings
+
+    lengths = {}
+    for flag in ("--lazy-rows", "--no-lazy-rows"):
+        out = tmp_path / f"{flag}.json"
+        result = _run("plan", "parallel", "--out", str(out), flag, cwd=tmp_path)
+        assert result.returncode == 0, result.stderr
+        lengths[flag] = json.loads(out.read_text())["path_length_m"]
+    for flag, lazy in (("--lazy-rows", True), ("--no-lazy-rows", False)):
+        plan = Planner(PlannerSettings(lazy_rows=lazy)).plan(make_scene("parallel"))
+        assert lengths[flag] == plan.path_length_m
+    assert lengths["--lazy-rows"] != lengths["--no-lazy-rows"]
