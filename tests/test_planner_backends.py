@@ -161,17 +161,6 @@ def test_importing_the_planner_does_not_import_cvxpy() -> None:
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-def test_planning_without_a_search_imports_neither_scipy_ndimage_nor_csgraph() -> None:
-    """They are slow to import (csgraph brings scipy.linalg), which a fresh process planning a scene
-    whose Reeds-Shepp warm start is clear (no global search) need not wait for."""
-    code = ("import sys; from park_env.scenes import make_scene; from planner import Planner; "
-            "plan = Planner().plan(make_scene('paper_reverse')); "
-            "assert plan.converged and plan.init == 'rs', plan.reason; "
-            "late = [m for m in ('scipy.ndimage', 'scipy.sparse.csgraph') if m in sys.modules]; "
-            "assert not late, late")
-    subprocess.run([sys.executable, "-c", code], check=True)
-
-
 def test_unknown_backend_or_solver_is_refused() -> None:
     with pytest.raises(ValueError, match="backend"):
         SubproblemSolver("magic", "clarabel")

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from scipy.ndimage import distance_transform_edt
 
 from park_env.geometry import CollisionChecker
 from park_env.kinematics import body_to_world
@@ -77,10 +78,6 @@ class DistanceField:
                 shapely.prepare(grown)
                 gx, gy = np.meshgrid(xs[i0:i1], ys[j0:j1], indexing="ij")
                 blocked[i0:i1, j0:j1] |= shapely.intersects_xy(grown, gx, gy)
-        # imported here, when a search first needs the field: scipy.ndimage is slow to
-        # import, which a plan without a search need not wait for
-        from scipy.ndimage import distance_transform_edt
-
         distance = distance_transform_edt(~blocked) * resolution
         return cls(origin, float(resolution), distance)
 

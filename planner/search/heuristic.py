@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from park_env.kinematics import wrap_angle
 from park_env.scenario import Scenario
@@ -69,10 +70,6 @@ class GoalDistance:
             weights += [np.full(2 * len(ia), math.hypot(di, dj) * self.resolution)]
         graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
                            shape=(nx * ny, nx * ny)).tocsr()
-        # imported here, as scipy.ndimage in planner.search.field: csgraph brings
-        # scipy.linalg, which a plan without a search need not wait for
-        from scipy.sparse.csgraph import dijkstra
-
         if 0 <= gi < nx and 0 <= gj < ny:
             self.distance = dijkstra(graph, indices=int(index[gi, gj])).reshape(nx, ny)
         else:
