@@ -11,8 +11,9 @@ correction and the rest, iterations, cusps, and the path length against the
 Reeds-Shepp optimum (the obstacle-free lower bound).
 The cold and the warm plan of a scene must be the same plan bit for bit; the bench
 counts any that differ. Reference suites run the cvxpy backend, the other solvers, the
-l-inf trust region and every row kept on the first seeds of the same scenes, each
-straight after its base suite's plan of the same seed (so both see the same load).
+l-inf trust region, every row kept, no lazy rows and other settings changed one at a time
+on the first seeds of the same scenes, each straight after its base suite's plan of the
+same seed (so both see the same load).
 
 A second table times ``python -m planner plan SCENE:SEED`` in fresh processes: the
 planning call (``planning_time_s``) and the whole process, imports included.
