@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from planner.conic import ConeDims, ConeProgram, equality_rows
 from planner.constraints.rows import stack_rows
 from planner.discretisation import Discretisation
-from planner.solvers import solve_cone
+from planner.solvers import FAST, solve_cone
 from planner.subproblem import ConvexSubproblem, SubproblemSetup
 
 #: Scaled slack below which a bound enters the QP. A correction moves entries by about
@@ -36,10 +36,6 @@ NEAR = 0.05
 BOUND_SLACK = 1e-6
 #: Clarabel's tolerances for the QP: tight, it is solved once.
 TOLERANCES = {"tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
-#: Tried first: without iterative refinement of each KKT solve, which takes much of the
-#: QP's time and barely moves its answer (the result is checked); a failure is retried
-#: with it.
-FAST = {"iterative_refinement_enable": False}
 
 
 def dynamics_correction(setup: SubproblemSetup, X: np.ndarray, U: np.ndarray,
@@ -60,7 +56,9 @@ def dynamics_correction(setup: SubproblemSetup, X: np.ndarray, U: np.ndarray,
                      np.concatenate([b_eq - J @ z, slack[near]]),
                      ConeDims(J.shape[0], int(near.sum()), ()),
                      sp.identity(z.size, format="csc"))
-    answer = solve_cone(qp, "clarabel", TOLERANCES | FAST)
+    # Clarabel's fast options first (no iterative refinement, as for the subproblems; the
+    # answer is checked below), its careful defaults on a failure
+    answer = solve_cone(qp, "clarabel", TOLERANCES | FAST["clarabel"])
     if not answer.usable:
         answer = solve_cone(qp, "clarabel", TOLERANCES)
     if not answer.usable:

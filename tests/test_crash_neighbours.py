@@ -3,21 +3,14 @@ scene's parked cars near the goal and tabulates episodes by that count."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "crash_neighbours.py"
-
 
 @pytest.fixture(scope="module")
-def script():
-    spec = importlib.util.spec_from_file_location("crash_neighbours", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def script(benchmark_script):
+    return benchmark_script("crash_neighbours")
 
 
 def test_neighbours_are_the_parked_cars_near_the_goal(script) -> None:

@@ -170,14 +170,9 @@ def test_unknown_backend_or_solver_is_refused() -> None:
         PlannerSettings(solver="gurobi")  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("trust_norm", ["l1", "inf"])
-def test_pruning_rows_the_trust_region_keeps_from_binding_is_exact(monkeypatch,
-                                                                   trust_norm) -> None:
-    """On every subproblem of a real plan, the program without the rows that cannot bind
-    has the optimum of the program with all rows."""
-    import dataclasses
-
-    from planner import Planner, PlannerSettings
+def subproblems_of(settings, scene: str, seed: int) -> list[ConvexSubproblem]:
+    """Every subproblem a plan of the scene solves with ``settings`` (at least one)."""
+    from planner import Planner
 
     seen = []
     original = SubproblemSolver.solve
@@ -186,9 +181,22 @@ def test_pruning_rows_the_trust_region_keeps_from_binding_is_exact(monkeypatch,
         seen.append(sub)
         return original(self, sub)
 
-    monkeypatch.setattr(SubproblemSolver, "solve", spy)
-    Planner(PlannerSettings(trust_norm=trust_norm)).plan(make_scene("bay", 4))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(SubproblemSolver, "solve", spy)
+        Planner(settings).plan(make_scene(scene, seed))
     assert seen
+    return seen
+
+
+@pytest.mark.parametrize("trust_norm", ["l1", "inf"])
+def test_pruning_rows_the_trust_region_keeps_from_binding_is_exact(trust_norm) -> None:
+    """On every subproblem of a real plan, the program without the rows that cannot bind
+    has the optimum of the program with all rows."""
+    import dataclasses
+
+    from planner import PlannerSettings
+
+    seen = subproblems_of(PlannerSettings(trust_norm=trust_norm), "bay", 4)
     smaller = fewer_path_rows = 0
     for sub in seen:
         pruned, _ = assemble(sub)
@@ -216,19 +224,10 @@ def test_lazy_path_rows_reach_the_optimum_with_every_row(monkeypatch, first_pass
     differ by far more than the duality gap (the virtual control's large weight on
     defects within the feasibility tolerance)."""
     import planner.backend as backend
-    from planner import Planner, PlannerSettings
+    from planner import PlannerSettings
     from planner.conic import broken_rows
 
-    seen = []
-    original = SubproblemSolver.solve
-
-    def spy(self, sub):
-        seen.append(sub)
-        return original(self, sub)
-
-    monkeypatch.setattr(SubproblemSolver, "solve", spy)
-    Planner(PlannerSettings(lazy_rows=False)).plan(make_scene("bay", 5))
-    assert seen
+    seen = subproblems_of(PlannerSettings(lazy_rows=False), "bay", 5)
     if first_pass == "none":
         monkeypatch.setattr(backend, "binding_rows", lambda sub, share=1.0: binding_rows(
             sub, share) & (share >= 1.0))
@@ -245,11 +244,11 @@ def test_lazy_path_rows_reach_the_optimum_with_every_row(monkeypatch, first_pass
     resolved = 0
     for sub in seen:
         passes.clear()
-        lazy, _ = original(SubproblemSolver(lazy_rows=True), sub)
+        lazy, _ = SubproblemSolver(lazy_rows=True).solve(sub)
         resolved += len(passes) > 1
         assert passes == sorted(passes)  # every pass adds rows
         passes.clear()
-        eager, _ = original(SubproblemSolver(lazy_rows=False), sub)
+        eager, _ = SubproblemSolver(lazy_rows=False).solve(sub)
         assert passes == [np.count_nonzero(binding_rows(sub))]
         assert lazy.cost == pytest.approx(eager.cost, rel=1e-6, abs=1e-7)
         assert not np.any(binding_rows(sub) & broken_rows(sub, lazy, 1e-6))

@@ -4,21 +4,14 @@ profile: each part's time is within the planning calls' and the solver's is foun
 from __future__ import annotations
 
 import cProfile
-import importlib.util
 import pstats
-from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "planner_profile.py"
-
 
 @pytest.fixture(scope="module")
-def script():
-    spec = importlib.util.spec_from_file_location("planner_profile", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def script(benchmark_script):
+    return benchmark_script("planner_profile")
 
 
 def test_parts_are_read_from_the_profile_of_a_plan(script) -> None:
