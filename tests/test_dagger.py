@@ -626,3 +626,33 @@ def test_the_labellers_expert_does_not_take_the_learner_for_noise() -> None:
     base = ExpertSettings().margin.error_at_rest_m
     assert bound_after_weaving(LabelSettings()) == base
     assert bound_after_weaving(LabelSettings(fixed_margin=False)) > 2 * base
+
+
+def test_a_refit_sees_the_parked_neighbours_its_labels_were_stored_without(tmp_path) -> None:
+    """Labels stored without ``neighbours`` get them from each episode's seed: the same
+    numbers as a run that observed them online, and a refit on them acts in that env."""
+    pytest.importorskip("highway_env")
+    from agents.common.observations import NEIGHBOURS_KEY
+    from agents.policies.factory import make_policy
+
+    config = {"vehicles_count": 4}
+    seen = Observation("lidar", beams=8, neighbours=3)
+    run = {"env_id": "parking-v0", "rounds": 1, "episodes": 2, "max_steps": 5,
+           "config": config}
+    plain = dagger(tiny(tmp_path / "plain", **run))
+    online = dagger(tiny(tmp_path / "online", observation=seen, **run))
+    stored, labels, _ = aggregate(online.policy_path.parent, 1)
+    assert stored[NEIGHBOURS_KEY].shape == (len(labels), 3, 5)
+    assert np.all(stored[NEIGHBOURS_KEY][:, :, 0] == 1.0)  # four parked cars: three seen
+    env = seen.make_env("parking-v0", config)
+    try:
+        derived, same_labels, _ = aggregate(plain.policy_path.parent, 1, scenes=env)
+        np.testing.assert_array_equal(same_labels, labels)
+        np.testing.assert_array_equal(derived[NEIGHBOURS_KEY], stored[NEIGHBOURS_KEY])
+        refit = dagger(tiny(tmp_path / "refit", observation=seen,
+                            refit_from=plain.policy_path.parent, **run))
+        policy = make_policy(refit.policy_path, env)
+        obs, _ = env.reset(seed=5)
+        assert policy(obs).shape == (2,)
+    finally:
+        env.close()

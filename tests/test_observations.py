@@ -4,16 +4,21 @@ families: keys, shapes, bounds, the goal keys HER needs, and the clear refusals.
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
 
 from agents.common.observations import (
     GEAR_KEY,
+    NEIGHBOUR_FEATURES,
+    NEIGHBOURS_KEY,
     OBSERVATIONS,
     RANGES_KEY,
     GoalLidarObservation,
     Observation,
+    neighbour_features,
+    parked_poses,
     policy_observation,
 )
 
@@ -85,6 +90,12 @@ def test_bad_options_are_refused() -> None:
         Observation("lidar", highway_range_m=float("nan"))
     with pytest.raises(ValueError, match="unknown observation field"):
         Observation.from_record({"name": "lidar", "cells": 3})
+    with pytest.raises(ValueError, match="neighbours"):
+        Observation("lidar", neighbours=-1)
+    with pytest.raises(ValueError, match="part of the 'lidar' observation"):
+        Observation("goal", neighbours=2)
+    with pytest.raises(ValueError, match="highway-env's parked cars"):
+        Observation("lidar", neighbours=2).config("ParkEnv/Bay-v0", {})
     assert OBSERVATIONS[0] == "goal"
 
 
@@ -147,3 +158,40 @@ def test_gear_is_the_direction_last_moved_in(env_id: str) -> None:
         assert obs[GEAR_KEY][0] == 0.0
     finally:
         env.close()
+
+
+def test_neighbours_are_the_nearest_parked_cars_in_the_cars_frame() -> None:
+    pytest.importorskip("highway_env")
+    env = Observation("lidar", neighbours=3).make_env("parking-v0", {"vehicles_count": 10})
+    try:
+        obs, _ = env.reset(seed=4)
+        ego = env.unwrapped.vehicle
+        parked = parked_poses(env)
+    finally:
+        env.close()
+    assert parked.shape == (10, 3)
+    rows = obs[NEIGHBOURS_KEY]
+    assert rows.shape == (3, len(NEIGHBOUR_FEATURES)) and np.all(rows[:, 0] == 1.0)
+    # by hand: the nearest car's centre in the car's frame, its heading doubled
+    nearest = parked[np.argmin(np.linalg.norm(parked[:, :2] - ego.position, axis=1))]
+    c, s = math.cos(ego.heading), math.sin(ego.heading)
+    dx, dy = nearest[:2] - ego.position
+    expected = [1.0, (c * dx + s * dy) / 10, (-s * dx + c * dy) / 10,
+                math.cos(2 * (nearest[2] - ego.heading)), math.sin(2 * (nearest[2] - ego.heading))]
+    np.testing.assert_allclose(rows[0], expected, atol=1e-5)
+    distances = np.hypot(rows[:, 1], rows[:, 2])
+    assert np.all(np.diff(distances) >= 0)  # nearest first
+
+
+def test_fewer_parked_cars_than_neighbours_leave_rows_of_zeros() -> None:
+    pytest.importorskip("highway_env")
+    env = Observation("lidar", neighbours=2).make_env("parking-v0", {"vehicles_count": 1})
+    try:
+        obs, _ = env.reset(seed=0)
+        after, *_ = env.step(np.zeros(2, dtype=np.float32))
+    finally:
+        env.close()
+    for o in (obs, after):
+        assert o[NEIGHBOURS_KEY][0, 0] == 1.0
+        assert np.all(o[NEIGHBOURS_KEY][1] == 0.0)
+    assert neighbour_features(np.zeros(6), np.zeros((0, 3)), 2).tolist() == [[0.0] * 5] * 2

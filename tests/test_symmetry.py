@@ -8,7 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from agents.common.observations import GEAR_KEY, RANGES_KEY, GoalLidarObservation, Observation
+from agents.common.observations import (
+    GEAR_KEY,
+    NEIGHBOURS_KEY,
+    RANGES_KEY,
+    GoalLidarObservation,
+    Observation,
+    neighbour_features,
+    parked_poses,
+)
 from agents.learning.symmetry import IMAGES, KINEMATIC_KEYS, lot_images, mirrored
 
 pytest.importorskip("highway_env")
@@ -51,6 +59,26 @@ def test_an_image_is_what_the_env_observes_in_the_mirrored_lot(sx, sy) -> None:
     np.testing.assert_allclose(image[RANGES_KEY][0], after[RANGES_KEY], atol=1e-5)
     if sx * sy < 0:  # a mirror swaps left and right: the ranges are not symmetric here
         assert not np.allclose(image[RANGES_KEY][0], batch[RANGES_KEY][0], atol=1e-2)
+
+
+@pytest.mark.parametrize(("sx", "sy"), IMAGES)
+def test_an_image_of_the_neighbours_is_what_the_car_sees_in_the_mirrored_lot(sx, sy) -> None:
+    env = Observation("lidar", neighbours=4).make_env("parking-v0", {"vehicles_count": 10})
+    try:
+        env.reset(seed=11)
+        ego = env.unwrapped.controlled_vehicles[0]
+        ego.position = np.array([2.7, 4.3])
+        ego.heading = 0.7
+        seen = env.unwrapped.observation_type.observe()[0]["observation"]
+        before = neighbour_features(seen, parked_poses(env), 4)
+        _turn_world(env, sx, sy)
+        seen = env.unwrapped.observation_type.observe()[0]["observation"]
+        after = neighbour_features(seen, parked_poses(env), 4)
+    finally:
+        env.close()
+    image, _ = mirrored({NEIGHBOURS_KEY: before[None]}, np.zeros((1, 2), np.float32), sx, sy)
+    np.testing.assert_allclose(image[NEIGHBOURS_KEY][0], after, atol=1e-5)
+    assert np.any(np.abs(before[:, 2]) > 0.05)  # a car off the car's axis: left changes sign
 
 
 def test_labels_steer_the_other_way_in_a_mirror_and_the_images_stack() -> None:

@@ -28,6 +28,19 @@ evaluation share (:data:`OBSERVATIONS`).
     along each ray relative to the car, is minus the car's own velocity for the parked
     cars and walls, already in ``observation``.
 
+With ``neighbours`` K > 0 (highway-env only) the ``"lidar"`` option adds a third key,
+``"neighbours"``, ``Box(-inf, inf, (K, 5), float32)``: the K parked cars nearest to the
+car's centre, nearest first, each as ``[present, ahead, left, cos 2a, sin 2a]`` in the
+car's frame (:func:`neighbour_features`): 1, the offset of its centre from the car's
+(10 m units) along and across the car's heading, and its heading ``a`` relative to the
+car's, doubled because a parked car seen end-on is the same obstacle both ways (rows of
+zeros when the lot has fewer cars). These are highway-env's ``Kinematics`` features of
+the nearest vehicles, turned into the car's frame; the lidar sees a car beside the slot
+only as a few beams from the car's centre, while these place its body exactly. They are
+computed from the car's pose as the goal dict's ``observation`` rounds it (float32) and
+the road's parked cars, so a stored episode's observations give the same numbers again
+from its seed's scene (:func:`parked_poses`).
+
 The option travels with a trained policy: training commands write it into their
 ``run.json`` (key ``"observation"``) and :func:`policy_observation` reads it back, so
 ``agents.evaluate --policy PATH`` and the benchmark make the env the policy was trained
@@ -57,6 +70,10 @@ DEFAULT_OBSERVATION = "goal"
 #: The keys the ``"lidar"`` option adds.
 RANGES_KEY = "ranges"
 GEAR_KEY = "gear"
+NEIGHBOURS_KEY = "neighbours"
+#: The columns of ``"neighbours"`` (lengths in :data:`NEIGHBOUR_UNIT_M`).
+NEIGHBOUR_FEATURES = ("present", "ahead", "left", "cos_2a", "sin_2a")
+NEIGHBOUR_UNIT_M = 10.0
 #: Speeds below this (m/s) leave the gear as it was.
 GEAR_SPEED = 0.05
 #: highway-env's goal observation (its ``ParkingEnv.PARKING_OBS``), the tuple's first part.
@@ -79,18 +96,24 @@ class Observation:
         park_env_range_m: ``"lidar"``: park_env's beam range (m); ``None``: 4 x the car's
             length (park_env's own default).
         highway_range_m: ``"lidar"``: highway-env's lidar range (m); its lot is 70 m x 42 m.
+        neighbours: ``"lidar"`` in highway-env: the nearest parked cars observed in the
+            car's frame (``"neighbours"``; 0: none), an int in [0, 64].
     """
 
     name: str = DEFAULT_OBSERVATION
     beams: int = 32
     park_env_range_m: float | None = None
     highway_range_m: float = 30.0
+    neighbours: int = 0
 
     def __post_init__(self) -> None:
         if self.name not in OBSERVATIONS:
             raise ValueError(f"unknown observation {self.name!r}; choose one of "
                              f"{', '.join(OBSERVATIONS)}")
         check_count(self, ("beams",), 4, 1024)
+        check_count(self, ("neighbours",), 0, 64)
+        if self.neighbours and self.name != "lidar":
+            raise ValueError("neighbours are part of the 'lidar' observation")
         for name in ("park_env_range_m", "highway_range_m"):
             value = getattr(self, name)
             if value is not None and not (isinstance(value, int | float)
@@ -129,6 +152,9 @@ class Observation:
         if self.name == "goal":
             return config
         if is_park_env(env_id):
+            if self.neighbours:
+                raise ValueError("neighbours are highway-env's parked cars; park_env's "
+                                 "obstacles are seen by its range beams alone")
             taken = [k for k in ("range_sensor_beams", "range_sensor_max_range") if k in config]
             if taken:
                 raise ValueError(f"observation 'lidar' sets {', '.join(taken)} itself; "
@@ -158,6 +184,8 @@ class Observation:
             return env
         if not is_park_env(env_id):
             env = GoalLidarObservation(env)
+            if self.neighbours:
+                env = ParkedNeighbours(env, self.neighbours)
         scales = (config or {}).get("observation_scales", (100.0, 100.0, 5.0, 5.0, 1.0, 1.0))
         return LastGear(env, tuple(float(v) for v in scales))
 
@@ -268,6 +296,63 @@ def to_car_frame(world: np.ndarray, heading: float) -> np.ndarray:
     weight = (position - below).astype(np.float32)
     return ((1.0 - weight) * world[below % n] + weight * world[(below + 1) % n]
             ).astype(np.float32)
+
+
+def parked_poses(env: gym.Env) -> np.ndarray:
+    """The poses ``(P, 3)`` ``[x, y, heading]`` (m, m, rad) of the vehicles on a
+    highway-env road other than the ones the agent drives: ``parking-v0``'s parked cars."""
+    base = env.unwrapped
+    own = {id(v) for v in base.controlled_vehicles}
+    return np.array([[*v.position, v.heading] for v in base.road.vehicles
+                     if id(v) not in own], dtype=float).reshape(-1, 3)
+
+
+def neighbour_features(kinematics: np.ndarray, parked: np.ndarray, count: int,
+                       scales: tuple[float, ...] = (100.0, 100.0, 5.0, 5.0, 1.0, 1.0)
+                       ) -> np.ndarray:
+    """The ``count`` parked cars (``parked`` poses (P, 3)) nearest to the car whose goal
+    dict ``observation`` row is ``kinematics`` (``[x, y, vx, vy, cos_h, sin_h]`` divided
+    by ``scales``), as ``(count, 5)`` float32 rows of :data:`NEIGHBOUR_FEATURES` (see the
+    module doc); nearest first, ties in ``parked``'s order."""
+    row = np.asarray(kinematics, dtype=np.float32).astype(float) * np.asarray(scales)
+    heading = math.atan2(row[5], row[4])
+    c, s = math.cos(heading), math.sin(heading)
+    offset = parked[:, :2] - row[:2]
+    order = np.argsort(np.hypot(offset[:, 0], offset[:, 1]), kind="stable")[:count]
+    relative = parked[order, 2] - heading
+    out = np.zeros((count, len(NEIGHBOUR_FEATURES)), dtype=np.float32)
+    d = offset[order]
+    out[:len(order), 0] = 1.0
+    out[:len(order), 1] = (c * d[:, 0] + s * d[:, 1]) / NEIGHBOUR_UNIT_M
+    out[:len(order), 2] = (-s * d[:, 0] + c * d[:, 1]) / NEIGHBOUR_UNIT_M
+    out[:len(order), 3] = np.cos(2 * relative)
+    out[:len(order), 4] = np.sin(2 * relative)
+    return out
+
+
+class ParkedNeighbours(gym.ObservationWrapper, RecordConstructorArgs):
+    """Adds ``"neighbours"``: the ``count`` nearest parked cars of a highway-env parking
+    env in the car's frame (:func:`neighbour_features`; see the module doc).
+
+    Raises:
+        ValueError: the observation is not a goal dict, or the env has no road.
+    """
+
+    def __init__(self, env: gym.Env, count: int) -> None:
+        RecordConstructorArgs.__init__(self, count=count)
+        gym.ObservationWrapper.__init__(self, env)
+        space = env.observation_space
+        if not (isinstance(space, spaces.Dict) and "observation" in space.spaces):
+            raise ValueError(f"ParkedNeighbours needs a goal dict observation, got {space}")
+        if not hasattr(env.unwrapped, "road"):
+            raise ValueError("ParkedNeighbours needs a highway-env env (its road's cars)")
+        self.count = count
+        self.observation_space = spaces.Dict({**space.spaces, NEIGHBOURS_KEY: spaces.Box(
+            -np.inf, np.inf, shape=(count, len(NEIGHBOUR_FEATURES)), dtype=np.float32)})
+
+    def observation(self, observation: Any) -> dict[str, np.ndarray]:
+        return {**observation, NEIGHBOURS_KEY: neighbour_features(
+            observation["observation"], parked_poses(self.env), self.count)}
 
 
 def policy_observation(path: str | Path) -> Observation:

@@ -78,7 +78,10 @@ the finished DAgger run in ``DIR`` (rounds ``0..i`` for round ``i``, its rollout
 copied into ``round.json``) instead of rolling out: the same labels, fitted with this
 run's settings (another network or head, another ``--drop-replans-above``), with no
 expert and no env, so a change to the fit is measured on exactly the labels it was
-compared with. Later rounds' data still come from ``DIR``'s learners, not this run's.
+compared with. Later rounds' data still come from ``DIR``'s learners, not this run's. A
+refit may observe the parked ``--neighbours`` that ``DIR``'s labels were stored without:
+they are computed from each episode's scene, rebuilt from its seed, and the car's stored
+pose (:func:`derived_neighbours`), the numbers the observation shows online.
 
 **Another driver.** ``--driver PATH`` lets a policy of the user's drive the learner's steps
 of the rounds that this invocation rolls out, in place of the previous round's fit: for
@@ -119,7 +122,14 @@ from tqdm import tqdm
 from agents.common import cli
 from agents.common.envs import EnvIdError, check_env_config
 from agents.common.extras import MissingExtraError, require
-from agents.common.observations import OBSERVATIONS, Observation, is_park_env
+from agents.common.observations import (
+    NEIGHBOURS_KEY,
+    OBSERVATIONS,
+    Observation,
+    is_park_env,
+    neighbour_features,
+    parked_poses,
+)
 from agents.common.processes import results_as_completed
 from agents.common.provenance import (
     csv_text,
@@ -565,16 +575,24 @@ def write_round_dataset(settings: DaggerSettings, round_index: int,
         env.close()
 
 
-def aggregate(out: Path, rounds: int, drop_replans_above: float | None = None
-              ) -> tuple[dict[str, np.ndarray], np.ndarray, Any]:
+def aggregate(out: Path, rounds: int, drop_replans_above: float | None = None,
+              scenes: Any = None) -> tuple[dict[str, np.ndarray], np.ndarray, Any]:
     """(observations, labels) of rounds ``0..rounds-1`` concatenated in round order, and
     round 0's dataset (for its spaces); without the labels that a new plan made at a
-    state where the car moved faster than ``drop_replans_above`` m/s (``None``: all)."""
+    state where the car moved faster than ``drop_replans_above`` m/s (``None``: all).
+
+    ``scenes``: an env of the run's observation (a ``gym.Env``) whose keys the datasets
+    lack are computed from each episode's scene, rebuilt from its seed in that env
+    (:func:`derived_neighbours`); ``None``: the datasets' keys as they are.
+    """
     parts = [load_round(out, i) for i in range(rounds)]
     obs_parts: list[dict[str, np.ndarray]] = []
     act_parts: list[np.ndarray] = []
     for dataset in parts:
         obs, act = load_transitions(dataset, np.arange(dataset.total_episodes))
+        if scenes is not None and NEIGHBOURS_KEY in scenes.observation_space.spaces \
+                and NEIGHBOURS_KEY not in obs:
+            obs[NEIGHBOURS_KEY] = derived_neighbours(dataset, obs, scenes)
         if drop_replans_above is not None:
             keep = ~moving_replans(dataset, drop_replans_above)
             obs, act = {k: v[keep] for k, v in obs.items()}, act[keep]
@@ -583,6 +601,31 @@ def aggregate(out: Path, rounds: int, drop_replans_above: float | None = None
     keys = list(obs_parts[0])
     observations = {k: np.concatenate([p[k] for p in obs_parts]) for k in keys}
     return observations, np.concatenate(act_parts), parts[0]
+
+
+def derived_neighbours(dataset: Any, obs: Mapping[str, np.ndarray], env: Any) -> np.ndarray:
+    """The ``"neighbours"`` key of every label of ``dataset`` (``obs`` in
+    :func:`load_transitions` order), as ``env``'s observation would have shown them: each
+    episode's parked cars from ``env.reset(seed=...)`` with the seed its metadata holds,
+    and the car's pose from the stored ``observation`` rows, so the numbers are those the
+    wrapper computes online (:class:`~agents.common.observations.ParkedNeighbours`).
+
+    Raises:
+        DaggerError: the episodes' metadata do not account for every label.
+    """
+    count = env.observation_space[NEIGHBOURS_KEY].shape[0]
+    rows = obs["observation"]
+    parts, start = [], 0
+    for meta in dataset.storage.get_episode_metadata(dataset.episode_indices):
+        steps = int(meta["steps"])
+        env.reset(seed=int(meta["seed"]))
+        parked = parked_poses(env)
+        parts += [neighbour_features(row, parked, count) for row in rows[start:start + steps]]
+        start += steps
+    if start != len(rows):
+        raise DaggerError(f"{dataset.id}: its episodes' metadata count {start} labels, "
+                          f"its data {len(rows)}")
+    return np.stack(parts) if parts else np.zeros((0, count, 5), np.float32)
 
 
 def moving_replans(dataset: Any, speed: float) -> np.ndarray:
@@ -682,12 +725,21 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
         write_json(partial, info)
     rollout_wall = info.get("rollout_wall_s", time.perf_counter() - t0)
 
-    observations, labels, first = aggregate(labelled, round_index + 1,
-                                            settings.drop_replans_above)
+    scenes = None
+    if settings.observation.neighbours and settings.refit_from is not None:
+        scenes = settings.observation.make_env(settings.env_id, settings.config)
+    try:
+        observations, labels, first = aggregate(labelled, round_index + 1,
+                                                settings.drop_replans_above, scenes)
+        observation_space = (first.observation_space if scenes is None
+                             else scenes.observation_space)
+    finally:
+        if scenes is not None:
+            scenes.close()
     if settings.mirror_labels:
         observations, labels = lot_images(observations, labels)
     log.info("round %d: fitting on %d labels", round_index, len(labels))
-    fitted = fit_policy(first.observation_space, first.action_space, observations, labels,
+    fitted = fit_policy(observation_space, first.action_space, observations, labels,
                         {}, np.zeros((0,) + labels.shape[1:], np.float32), settings.fit,
                         folder / "bc_loss.csv", settings.progress,
                         desc=f"round {round_index} fit",
@@ -972,6 +1024,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lidar-range", type=float,
                    help="range of the lidar beams (m; None: park_env's 4 car lengths, "
                         f"highway-env's {d.observation.highway_range_m:g} m)")
+    p.add_argument("--neighbours", type=int, default=d.observation.neighbours, metavar="K",
+                   help="highway-env: the lidar observation also holds the K nearest parked "
+                        "cars in the car's frame (agents.common.observations; a refit "
+                        "computes them for labels stored without, from each episode's seed)")
     p.add_argument("--rounds", type=cli.positive_int, default=d.rounds, help="rounds in all")
     p.add_argument("--episodes", type=cli.positive_int, default=d.episodes,
                    help="episodes per round")
@@ -1040,15 +1096,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def lidar_observation(env_id: str, name: str, beams: int, range_m: float | None
-                      ) -> Observation:
+def lidar_observation(env_id: str, name: str, beams: int, range_m: float | None,
+                      neighbours: int = 0) -> Observation:
     """The observation option ``name`` with ``beams`` beams of ``range_m`` (m; ``None``:
-    the option's default) for ``env_id``'s family."""
+    the option's default) for ``env_id``'s family, and ``neighbours`` parked cars."""
     if range_m is None:
-        return Observation(name, beams=beams)
+        return Observation(name, beams=beams, neighbours=neighbours)
     if is_park_env(env_id):
-        return Observation(name, beams=beams, park_env_range_m=range_m)
-    return Observation(name, beams=beams, highway_range_m=range_m)
+        return Observation(name, beams=beams, park_env_range_m=range_m, neighbours=neighbours)
+    return Observation(name, beams=beams, highway_range_m=range_m, neighbours=neighbours)
 
 
 def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
@@ -1056,7 +1112,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
     return DaggerSettings(
         env_id=args.env, out=args.out, config=cli.json_object(args.config, "config"),
         observation=lidar_observation(args.env, args.observation, args.beams,
-                                      args.lidar_range),
+                                      args.lidar_range, args.neighbours),
         rounds=args.rounds,
         episodes=args.episodes, seed=args.seed, beta=BetaSchedule(args.beta_decay),
         label_budget=args.label_budget, max_steps=args.max_steps or None,

@@ -16,7 +16,8 @@ In the ``lidar`` observation (:mod:`agents.common.observations`) the kinematic r
 ``desired_goal`` change sign column by column; the beams, in the car's frame from
 straight ahead counter-clockwise, swap left and right under a mirror (beam ``j`` becomes
 beam ``-j mod n``) and stay under the half turn; ``gear`` (the direction the car last
-moved in) stays.
+moved in) stays. The parked ``neighbours``, in the car's frame too, keep their order (by
+distance) and change the sign of ``left`` and ``sin 2a`` under a mirror.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from agents.common.observations import GEAR_KEY, RANGES_KEY
+from agents.common.observations import GEAR_KEY, NEIGHBOURS_KEY, RANGES_KEY
 
 #: The env whose lot has these symmetries.
 SYMMETRIC_ENV = "parking-v0"
@@ -44,7 +45,7 @@ def mirrored(observations: Mapping[str, np.ndarray], labels: np.ndarray, sx: flo
     Raises:
         ValueError: an observation key this module does not know how to turn.
     """
-    unknown = set(observations) - {*KINEMATIC_KEYS, RANGES_KEY, GEAR_KEY}
+    unknown = set(observations) - {*KINEMATIC_KEYS, RANGES_KEY, GEAR_KEY, NEIGHBOURS_KEY}
     if unknown:
         raise ValueError(f"cannot mirror the observation keys {sorted(unknown)}")
     signs = np.array([sx, sy, sx, sy, sx, sy], dtype=np.float32)
@@ -57,6 +58,8 @@ def mirrored(observations: Mapping[str, np.ndarray], labels: np.ndarray, sx: flo
         elif key == RANGES_KEY and reflection:
             beams = values.shape[1]
             out[key] = values[:, (-np.arange(beams)) % beams]
+        elif key == NEIGHBOURS_KEY and reflection:
+            out[key] = values * np.array([1, 1, -1, 1, -1], dtype=values.dtype)  # left, sin 2a
         else:
             out[key] = values.copy()
     actions = np.array(labels, copy=True)
