@@ -245,7 +245,8 @@ def run_scvx(
             float(taken[3]), decision.accepted, point.iterations, assembly_s, point.solve_s,
             discretise_s, time.perf_counter() - t_iteration, correction_s, recovery,
         ))
-        log.debug("%s", _table_row(records[-1]))
+        if log.isEnabledFor(logging.DEBUG):  # the row's formatting costs ~0.1 ms
+            log.debug("%s", _table_row(records[-1]))
         if verdict is None and decision.accepted and stalled(records, settings) and not (
                 current.violation.max() <= settings.violation_tolerance
                 and _dynamically_feasible(setup, settings, X, U, sigma, current.defect)):

@@ -50,17 +50,18 @@ def body_points(scenario: Scenario) -> np.ndarray:
 
 
 def _pad(pieces: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices (P, m, 2), outward edge normals (P, m, 2) and supports (P, m), padded."""
-    m = max(len(p) for p in pieces)
-    V = np.empty((len(pieces), m, 2))
-    normals = np.empty_like(V)
-    for i, piece in enumerate(pieces):
-        edge = np.roll(piece, -1, axis=0) - piece
-        n = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for CCW vertices
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        k = len(piece)
-        V[i, :k], normals[i, :k] = piece, n
-        V[i, k:], normals[i, k:] = piece[-1], n[-1]  # repeats: harmless duplicates
+    """Vertices (P, m, 2), outward edge normals (P, m, 2) and supports (P, m), padded:
+    a piece with fewer than m vertices repeats its last vertex and the normal of its
+    closing edge (harmless duplicates)."""
+    sizes = np.array([len(p) for p in pieces])
+    m = int(sizes.max())
+    slot = np.arange(m)
+    last = np.minimum(slot[None, :], sizes[:, None] - 1)  # (P, m) vertex of each slot
+    V = np.concatenate(pieces)[(np.cumsum(sizes) - sizes)[:, None] + last]
+    following = np.where(slot[None, :] < sizes[:, None] - 1, slot[None, :] + 1, 0)
+    edge = np.take_along_axis(V, following[..., None], axis=1) - V
+    normals = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)  # outward for CCW vertices
+    normals /= _planar_norm(normals)[..., None]
     supports = np.einsum("pmx,pmx->pm", normals, V)
     return V, normals, supports
 
