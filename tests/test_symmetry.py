@@ -39,16 +39,22 @@ def _turn_world(env, sx: float, sy: float) -> None:
 
 @pytest.mark.parametrize(("sx", "sy"), IMAGES)
 def test_an_image_is_what_the_env_observes_in_the_mirrored_lot(sx, sy) -> None:
-    env = Observation("lidar", beams=32).make_env("parking-v0", {"vehicles_count": 10})
+    env = Observation("lidar", beams=32, neighbours=4).make_env("parking-v0",
+                                                                {"vehicles_count": 10})
     try:
         env.reset(seed=11)
         ego = env.unwrapped.controlled_vehicles[0]
         ego.position = np.array([2.7, 4.3])  # off the spots' edges (a ray along one is a tie)
         ego.heading, ego.speed = 0.7, 2.0
         wrapper = _lidar_wrapper(env)
-        before = wrapper.observation(env.unwrapped.observation_type.observe())
-        _turn_world(env, sx, sy)
-        after = wrapper.observation(env.unwrapped.observation_type.observe())
+        observed = []
+        for turn in (False, True):
+            if turn:
+                _turn_world(env, sx, sy)
+            seen = wrapper.observation(env.unwrapped.observation_type.observe())
+            seen[NEIGHBOURS_KEY] = neighbour_features(seen["observation"], parked_poses(env), 4)
+            observed.append(seen)
+        before, after = observed
     finally:
         env.close()
     batch = {k: np.asarray(v, dtype=np.float32)[None] for k, v in before.items()}
@@ -59,26 +65,9 @@ def test_an_image_is_what_the_env_observes_in_the_mirrored_lot(sx, sy) -> None:
     np.testing.assert_allclose(image[RANGES_KEY][0], after[RANGES_KEY], atol=1e-5)
     if sx * sy < 0:  # a mirror swaps left and right: the ranges are not symmetric here
         assert not np.allclose(image[RANGES_KEY][0], batch[RANGES_KEY][0], atol=1e-2)
-
-
-@pytest.mark.parametrize(("sx", "sy"), IMAGES)
-def test_an_image_of_the_neighbours_is_what_the_car_sees_in_the_mirrored_lot(sx, sy) -> None:
-    env = Observation("lidar", neighbours=4).make_env("parking-v0", {"vehicles_count": 10})
-    try:
-        env.reset(seed=11)
-        ego = env.unwrapped.controlled_vehicles[0]
-        ego.position = np.array([2.7, 4.3])
-        ego.heading = 0.7
-        seen = env.unwrapped.observation_type.observe()[0]["observation"]
-        before = neighbour_features(seen, parked_poses(env), 4)
-        _turn_world(env, sx, sy)
-        seen = env.unwrapped.observation_type.observe()[0]["observation"]
-        after = neighbour_features(seen, parked_poses(env), 4)
-    finally:
-        env.close()
-    image, _ = mirrored({NEIGHBOURS_KEY: before[None]}, np.zeros((1, 2), np.float32), sx, sy)
-    np.testing.assert_allclose(image[NEIGHBOURS_KEY][0], after, atol=1e-5)
-    assert np.any(np.abs(before[:, 2]) > 0.05)  # a car off the car's axis: left changes sign
+    # the parked neighbours, in the car's frame, keep their order
+    np.testing.assert_allclose(image[NEIGHBOURS_KEY][0], after[NEIGHBOURS_KEY], atol=1e-5)
+    assert np.any(np.abs(before[NEIGHBOURS_KEY][:, 2]) > 0.05)  # off the car's axis
 
 
 def test_labels_steer_the_other_way_in_a_mirror_and_the_images_stack() -> None:
