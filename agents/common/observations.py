@@ -307,14 +307,14 @@ def parked_poses(env: gym.Env) -> np.ndarray:
                      if id(v) not in own], dtype=float).reshape(-1, 3)
 
 
-def neighbour_features(kinematics: np.ndarray, parked: np.ndarray, count: int,
-                       scales: tuple[float, ...] = (100.0, 100.0, 5.0, 5.0, 1.0, 1.0)
-                       ) -> np.ndarray:
+def neighbour_features(kinematics: np.ndarray, parked: np.ndarray, count: int) -> np.ndarray:
     """The ``count`` parked cars (``parked`` poses (P, 3)) nearest to the car whose goal
-    dict ``observation`` row is ``kinematics`` (``[x, y, vx, vy, cos_h, sin_h]`` divided
-    by ``scales``), as ``(count, 5)`` float32 rows of :data:`NEIGHBOUR_FEATURES` (see the
-    module doc); nearest first, ties in ``parked``'s order."""
-    row = np.asarray(kinematics, dtype=np.float32).astype(float) * np.asarray(scales)
+    dict ``observation`` row is ``kinematics`` (highway-env's ``[x, y, vx, vy, cos_h,
+    sin_h]`` divided by :data:`HIGHWAY_GOAL_OBSERVATION`'s scales), as ``(count, 5)``
+    float32 rows of :data:`NEIGHBOUR_FEATURES` (see the module doc); nearest first, ties
+    in ``parked``'s order."""
+    row = (np.asarray(kinematics, dtype=np.float32).astype(float)
+           * np.asarray(HIGHWAY_GOAL_OBSERVATION["scales"]))
     heading = math.atan2(row[5], row[4])
     c, s = math.cos(heading), math.sin(heading)
     offset = parked[:, :2] - row[:2]

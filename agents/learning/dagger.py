@@ -123,6 +123,7 @@ from agents.common import cli
 from agents.common.envs import EnvIdError, check_env_config
 from agents.common.extras import MissingExtraError, require
 from agents.common.observations import (
+    NEIGHBOUR_FEATURES,
     NEIGHBOURS_KEY,
     OBSERVATIONS,
     Observation,
@@ -625,7 +626,8 @@ def derived_neighbours(dataset: Any, obs: Mapping[str, np.ndarray], env: Any) ->
     if start != len(rows):
         raise DaggerError(f"{dataset.id}: its episodes' metadata count {start} labels, "
                           f"its data {len(rows)}")
-    return np.stack(parts) if parts else np.zeros((0, count, 5), np.float32)
+    return (np.stack(parts) if parts
+            else np.zeros((0, count, len(NEIGHBOUR_FEATURES)), np.float32))
 
 
 def moving_replans(dataset: Any, speed: float) -> np.ndarray:

@@ -26,7 +26,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from agents.common.observations import GEAR_KEY, NEIGHBOURS_KEY, RANGES_KEY
+from agents.common.observations import GEAR_KEY, NEIGHBOUR_FEATURES, NEIGHBOURS_KEY, RANGES_KEY
 
 #: The env whose lot has these symmetries.
 SYMMETRIC_ENV = "parking-v0"
@@ -35,6 +35,10 @@ KINEMATIC_KEYS = ("observation", "achieved_goal", "desired_goal")
 #: (sign of x, sign of y) of the three images: mirror about the y axis, about the x
 #: axis, and both (a half turn about the origin).
 IMAGES = ((-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0))
+#: A mirror's factors of the ``neighbours`` columns: across the car and the doubled
+#: relative heading's sine change sign.
+NEIGHBOUR_MIRROR = np.array([-1.0 if f in ("left", "sin_2a") else 1.0
+                             for f in NEIGHBOUR_FEATURES], dtype=np.float32)
 
 
 def mirrored(observations: Mapping[str, np.ndarray], labels: np.ndarray, sx: float,
@@ -59,7 +63,7 @@ def mirrored(observations: Mapping[str, np.ndarray], labels: np.ndarray, sx: flo
             beams = values.shape[1]
             out[key] = values[:, (-np.arange(beams)) % beams]
         elif key == NEIGHBOURS_KEY and reflection:
-            out[key] = values * np.array([1, 1, -1, 1, -1], dtype=values.dtype)  # left, sin 2a
+            out[key] = values * NEIGHBOUR_MIRROR.astype(values.dtype)
         else:
             out[key] = values.copy()
     actions = np.array(labels, copy=True)
