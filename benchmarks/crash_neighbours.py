@@ -27,11 +27,11 @@ import numpy as np
 def goal_neighbours(env, seed: int, radius: float) -> int:
     """The parked cars within ``radius`` (m) of the goal's centre in ``env`` (a
     highway-env parking env) reset with ``seed``."""
+    from agents.common.observations import parked_poses
+
     env.reset(seed=seed)
-    scene = env.unwrapped
-    goal = np.asarray(scene.vehicle.goal.position)
-    return sum(float(np.linalg.norm(np.asarray(v.position) - goal)) < radius
-               for v in scene.road.vehicles if v is not scene.vehicle)
+    goal = np.asarray(env.unwrapped.vehicle.goal.position)
+    return int(np.count_nonzero(np.hypot(*(parked_poses(env)[:, :2] - goal).T) < radius))
 
 
 def table(episodes: list[tuple[int, bool, bool]]) -> str:

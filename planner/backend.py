@@ -23,7 +23,7 @@ import logging
 import time
 from typing import Literal
 
-from planner.conic import assemble, binding_rows, broken_rows
+from planner.conic import assemble, broken_rows, row_reach
 from planner.solvers import FAST, TOLERANCES, solve_cone
 from planner.subproblem import ConvexSubproblem, ScaledPoint, SubproblemError
 
@@ -73,8 +73,9 @@ class SubproblemSolver:
         return found, assembly_s
 
     def _direct(self, sub: ConvexSubproblem, options: dict) -> tuple[ScaledPoint | str, float]:
-        rows = binding_rows(sub)
-        included = rows & binding_rows(sub, LAZY_SHARE) if self.lazy_rows else rows
+        reach = row_reach(sub)
+        rows = reach.binding()
+        included = reach.binding(LAZY_SHARE) if self.lazy_rows else rows  # within rows
         assembly_s = solve_s = 0.0
         iterations = 0
         while True:  # each pass adds rows, so at most as many passes as rows left out

@@ -135,6 +135,37 @@ class _Block:
         return rows + first_row, cols, sign * vals, -sign * const
 
 
+@dataclass(frozen=True)
+class RowReach:
+    """Each path row's (Q, R) slack at the reference and how far the trust region's
+    radius, per unit, can move its ``g . pose``: what :meth:`binding` compares, computed
+    once for the several shares of a lazy solve."""
+
+    slack: np.ndarray
+    reach: np.ndarray
+    radius: float
+    keep_all: bool  #: pruning is off: every row counts as binding
+
+    def binding(self, share: float = 1.0) -> np.ndarray:
+        """The rows that ``share`` of the trust radius could make bind (see
+        :func:`binding_rows`)."""
+        radius = share * self.radius
+        return (self.slack <= radius * self.reach * (1 + 1e-9) + 1e-9) | (
+            self.keep_all and share >= 1)
+
+
+def row_reach(sub: ConvexSubproblem) -> RowReach:
+    """The slack and reach of every path row of ``sub`` (see :func:`binding_rows`)."""
+    ref = np.concatenate([sub.X_ref[sub.point_a, :3], sub.X_ref[sub.point_b, :3]], axis=1)
+    slack = np.einsum("qrc,qc->qr", sub.G, ref) - sub.e
+    g = np.abs(sub.G)
+    if sub.trust_norm == "l1":
+        reach = g[..., :3].max(axis=-1) + g[..., 3:].max(axis=-1)
+    else:
+        reach = g.sum(axis=-1)
+    return RowReach(slack, reach, sub.radius, not sub.prune)
+
+
 def binding_rows(sub: ConvexSubproblem, share: float = 1.0) -> np.ndarray:
     """Which path rows (Q, R) can bind inside the trust region (``share`` of it).
 
@@ -146,15 +177,7 @@ def binding_rows(sub: ConvexSubproblem, share: float = 1.0) -> np.ndarray:
     ``share`` below 1: the rows that ``share`` of the radius could make bind, the first
     rows of a lazy solve (:func:`broken_rows`).
     """
-    ref = np.concatenate([sub.X_ref[sub.point_a, :3], sub.X_ref[sub.point_b, :3]], axis=1)
-    slack = np.einsum("qrc,qc->qr", sub.G, ref) - sub.e
-    g = np.abs(sub.G)
-    if sub.trust_norm == "l1":
-        reach = g[..., :3].max(axis=-1) + g[..., 3:].max(axis=-1)
-    else:
-        reach = g.sum(axis=-1)
-    radius = share * sub.radius
-    return (slack <= radius * reach * (1 + 1e-9) + 1e-9) | (not sub.prune and share >= 1)
+    return row_reach(sub).binding(share)
 
 
 def broken_rows(sub: ConvexSubproblem, point: ScaledPoint, tolerance: float) -> np.ndarray:

@@ -16,7 +16,7 @@ import pytest
 
 from park_env.scenes import make_scene
 from planner.backend import SubproblemSolver
-from planner.conic import assemble, binding_rows
+from planner.conic import RowReach, assemble, binding_rows
 from planner.constraints import KeepOutZones, PaperReverseTrigger, WorkspaceBounds, body_points
 from planner.constraints.rows import stack_rows
 from planner.discretisation import Layout
@@ -229,8 +229,9 @@ def test_lazy_path_rows_reach_the_optimum_with_every_row(monkeypatch, first_pass
 
     seen = subproblems_of(PlannerSettings(lazy_rows=False), "bay", 5)
     if first_pass == "none":
-        monkeypatch.setattr(backend, "binding_rows", lambda sub, share=1.0: binding_rows(
-            sub, share) & (share >= 1.0))
+        binding = RowReach.binding
+        monkeypatch.setattr(RowReach, "binding", lambda self, share=1.0: binding(
+            self, share) & (share >= 1.0))
     monkeypatch.setitem(backend.TOLERANCES, "clarabel", TIGHT)
     monkeypatch.setitem(backend.FAST, "clarabel", {})
     passes = []
