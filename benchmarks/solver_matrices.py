@@ -99,10 +99,13 @@ def _moreau(program: ConeProgram) -> Answer:
     solver = moreau_cpu.DefaultSolver(sp.csr_matrix((n, n)), program.c, program.A.tocsr(),
                                       program.b, cones, settings)
     solver.solve()
-    z = np.asarray(solver.get_solution().x, dtype=float)
+    solution = solver.get_solution()
+    z = np.asarray(solution.x, dtype=float)
     seconds = time.perf_counter() - t0
-    usable = z.size == n and bool(np.all(np.isfinite(z)))
-    return Answer(seconds, int(solver.get_info().iterations), float(program.c @ z), usable)
+    solved = solution.status in (moreau_cpu.SolverStatus.Solved,
+                                 moreau_cpu.SolverStatus.AlmostSolved)
+    usable = solved and z.size == n and bool(np.all(np.isfinite(z)))
+    return Answer(seconds, int(solution.iterations), float(program.c @ z), usable)
 
 
 def solve_with(solver: str, item: Recorded) -> Answer:
