@@ -77,6 +77,9 @@ def record_programs(suite_name: str, seeds: int) -> tuple[list[Recorded], int]:
 
 @dataclass(frozen=True)
 class Answer:
+    """One solve: its wall time (s), interior-point iterations, ``c'z`` and whether the
+    solver's status and point are usable."""
+
     seconds: float
     iterations: int
     cost: float
@@ -176,6 +179,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ImportError:
             parser.error("moreau is not installed (pip install moreau-cpu)")
     recorded, converged = record_programs(args.suite, args.seeds)
+    if not recorded:
+        print(f"{args.suite}: {args.seeds} plans solved no subproblem; nothing to compare")
+        return 1
     t0 = time.perf_counter()
     table = compare(recorded, solvers, args.repeats)
     sizes = [item.program.variables for item in recorded]
