@@ -22,16 +22,19 @@ from agents.learning.dagger import (
     DaggerError,
     DaggerSettings,
     RoundResult,
-    aggregate,
     best_round,
     build_parser,
     dagger,
+    main,
+    settings_from_args,
+)
+from agents.learning.labels import (
+    LabelStoreError,
+    aggregate,
     keep_within_budget,
     load_round,
-    main,
     moving_replans,
     round_dir,
-    settings_from_args,
 )
 from agents.learning.train_bc import FitSettings
 from planner import Plan
@@ -344,7 +347,7 @@ def test_moving_replans_need_recorded_speeds() -> None:
         def iterate_episodes(self, indices):
             return iter([Episode()])
 
-    with pytest.raises(DaggerError, match="before labels recorded the car's speed"):
+    with pytest.raises(LabelStoreError, match="before labels recorded the car's speed"):
         moving_replans(OldDataset(), 0.3)
 
 

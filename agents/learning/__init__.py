@@ -8,4 +8,7 @@
   a Minari dataset into an SB3 policy.
 * :mod:`agents.learning.dagger` — ``python -m agents.dagger``: DAgger, the learner drives
   and the expert labels every state it visits (:mod:`agents.expert.labeller`).
+* :mod:`agents.learning.labels` — DAgger's label store: each round's Minari dataset, the
+  label budget, and the rounds aggregated for a fit.
+* :mod:`agents.learning.symmetry` — parking-v0's mirror images of labels.
 """

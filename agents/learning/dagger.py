@@ -33,7 +33,8 @@ Round ``i`` = 0, 1, ...:
    budget would leave out) and no round starts once the budget is spent.
 3. **Dataset.** The kept episodes are a Minari dataset (written by
    :func:`agents.learning.collect.write_dataset`) in ``OUT/round_II/`` (a Minari datasets
-   root; id :data:`DATASET_ID`). Its ``actions`` are the expert's labels, what the
+   root; id :data:`~agents.learning.labels.DATASET_ID`, the label store of
+   :mod:`agents.learning.labels`). Its ``actions`` are the expert's labels, what the
    learner is trained on; ``infos`` hold per step ``executed_action`` (the action the
    env was stepped with), ``learner_acted``, ``label_source`` (an index into
    :data:`~agents.expert.labeller.LABEL_SOURCES`; -1 at the reset entry, which has no
@@ -81,7 +82,8 @@ expert and no env, so a change to the fit is measured on exactly the labels it w
 compared with. Later rounds' data still come from ``DIR``'s learners, not this run's. A
 refit may observe the parked ``--neighbours`` that ``DIR``'s labels were stored without:
 they are computed from each episode's scene, rebuilt from its seed, and the car's stored
-pose (:func:`derived_neighbours`), the numbers the observation shows online.
+pose (:func:`~agents.learning.labels.derived_neighbours`), the numbers the observation
+shows online.
 
 **Another driver.** ``--driver PATH`` lets a policy of the user's drive the learner's steps
 of the rounds that this invocation rolls out, in place of the previous round's fit: for
@@ -122,15 +124,7 @@ from tqdm import tqdm
 from agents.common import cli
 from agents.common.envs import EnvIdError, check_env_config
 from agents.common.extras import MissingExtraError, require
-from agents.common.observations import (
-    NEIGHBOUR_FEATURES,
-    NEIGHBOURS_KEY,
-    OBSERVATIONS,
-    Observation,
-    is_park_env,
-    neighbour_features,
-    parked_poses,
-)
+from agents.common.observations import OBSERVATIONS, Observation, is_park_env
 from agents.common.processes import results_as_completed
 from agents.common.provenance import (
     csv_text,
@@ -149,16 +143,23 @@ from agents.learning.flags import (
     START_HEADS_HELP,
     TRAINING_FLAGS,
 )
+from agents.learning.labels import (
+    DATASET_ID,
+    LabelStoreError,
+    aggregate,
+    dataset_path,
+    keep_within_budget,
+    round_dir,
+    seed_order_prefix,
+)
 from agents.learning.symmetry import SYMMETRIC_ENV, lot_images
-from agents.learning.train_bc import FitSettings, fit_policy, load_transitions
+from agents.learning.train_bc import FitSettings, fit_policy
 from agents.policies.sb3 import ALGOS, PolicyLoadError
 from park_env.checks import check_count, check_non_negative, check_optional_count
 from planner import PlannerSettings
 
 log = logging.getLogger(__name__)
 
-#: The Minari id of each round's dataset, inside the round folder (a datasets root).
-DATASET_ID = "labels-v0"
 #: Columns of ``curve.csv``.
 CURVE_COLUMNS = ("round", "labels", "episodes", "eval_episodes", "success_rate",
                  "crash_rate", "mean_policy_ms_per_step")
@@ -487,70 +488,6 @@ def run_episodes(settings: DaggerSettings, tasks: Sequence[EpisodeTask]
 
 
 # ---------------------------------------------------------------------------- labels
-def keep_within_budget(episodes: Sequence[Any], budget: int) -> list[Any]:
-    """The episodes (collect's ``EpisodeRecord``, in seed order) that fit in ``budget``
-    labels: whole ones while they fit, then the one that crosses it cut to the budget
-    (its last kept step marked truncated), then none."""
-    kept: list[Any] = []
-    left = budget
-    for record in episodes:
-        if left <= 0:
-            break
-        if record.steps <= left:
-            kept.append(record)
-            left -= record.steps
-            continue
-        kept.append(_cut(record, left))
-        break
-    return kept
-
-
-def seed_order_prefix(done: Mapping[int, Any]) -> list[Any]:
-    """The finished episodes of a round (by their index in the round) from the first on,
-    up to the first one not finished yet: those whose labels the budget counts first."""
-    prefix: list[Any] = []
-    while len(prefix) in done:
-        prefix.append(done[len(prefix)])
-    return prefix
-
-
-def _cut(record: Any, steps: int) -> Any:
-    """The first ``steps`` steps of ``record`` (its last step then truncated)."""
-    def head(value: Any, n: int) -> Any:
-        if isinstance(value, Mapping):
-            return {k: head(v, n) for k, v in value.items()}
-        return np.asarray(value)[:n]
-
-    truncations = np.array(record.truncations[:steps], copy=True)
-    truncations[-1] = True
-    terminations = np.asarray(record.terminations[:steps])
-    outcome = {**record.outcome, "steps": steps, "cut_at_budget": True}
-    if "learner_steps" in outcome:  # exact when one of the two drove all the steps
-        outcome["learner_steps"] = min(outcome["learner_steps"], steps)
-    return replace(record, observations=head(record.observations, steps + 1),
-                   actions=np.asarray(record.actions)[:steps],
-                   rewards=np.asarray(record.rewards)[:steps], terminations=terminations,
-                   truncations=truncations, infos=head(record.infos, steps + 1),
-                   outcome=outcome)
-
-
-def round_dir(out: Path, round_index: int) -> Path:
-    """The folder of round ``round_index``."""
-    return out / f"round_{round_index:02d}"
-
-
-def dataset_path(out: Path, round_index: int) -> Path:
-    """The Minari dataset folder of round ``round_index``."""
-    return round_dir(out, round_index) / DATASET_ID
-
-
-def load_round(out: Path, round_index: int) -> Any:
-    """Round ``round_index``'s dataset (a ``minari.MinariDataset``)."""
-    from minari import MinariDataset
-
-    return MinariDataset(dataset_path(out, round_index) / "data")
-
-
 def write_round_dataset(settings: DaggerSettings, round_index: int,
                         records: Sequence[Any]) -> Path:
     """Write a round's kept episodes as its Minari dataset (see the module doc)."""
@@ -574,80 +511,6 @@ def write_round_dataset(settings: DaggerSettings, round_index: int,
                                  description=description, record=record)
     finally:
         env.close()
-
-
-def aggregate(out: Path, rounds: int, drop_replans_above: float | None = None,
-              scenes: Any = None) -> tuple[dict[str, np.ndarray], np.ndarray, Any]:
-    """(observations, labels) of rounds ``0..rounds-1`` concatenated in round order, and
-    round 0's dataset (for its spaces); without the labels that a new plan made at a
-    state where the car moved faster than ``drop_replans_above`` m/s (``None``: all).
-
-    ``scenes``: an env of the run's observation (a ``gym.Env``) whose keys the datasets
-    lack are computed from each episode's scene, rebuilt from its seed in that env
-    (:func:`derived_neighbours`); ``None``: the datasets' keys as they are.
-    """
-    parts = [load_round(out, i) for i in range(rounds)]
-    obs_parts: list[dict[str, np.ndarray]] = []
-    act_parts: list[np.ndarray] = []
-    for dataset in parts:
-        obs, act = load_transitions(dataset, np.arange(dataset.total_episodes))
-        if scenes is not None and NEIGHBOURS_KEY in scenes.observation_space.spaces \
-                and NEIGHBOURS_KEY not in obs:
-            obs[NEIGHBOURS_KEY] = derived_neighbours(dataset, obs, scenes)
-        if drop_replans_above is not None:
-            keep = ~moving_replans(dataset, drop_replans_above)
-            obs, act = {k: v[keep] for k, v in obs.items()}, act[keep]
-        obs_parts.append(obs)
-        act_parts.append(act)
-    keys = list(obs_parts[0])
-    observations = {k: np.concatenate([p[k] for p in obs_parts]) for k in keys}
-    return observations, np.concatenate(act_parts), parts[0]
-
-
-def derived_neighbours(dataset: Any, obs: Mapping[str, np.ndarray], env: Any) -> np.ndarray:
-    """The ``"neighbours"`` key of every label of ``dataset`` (``obs`` in
-    :func:`load_transitions` order), as ``env``'s observation would have shown them: each
-    episode's parked cars from ``env.reset(seed=...)`` with the seed its metadata holds,
-    and the car's pose from the stored ``observation`` rows, so the numbers are those the
-    wrapper computes online (:class:`~agents.common.observations.ParkedNeighbours`).
-
-    Raises:
-        DaggerError: the episodes' metadata do not account for every label.
-    """
-    count = env.observation_space[NEIGHBOURS_KEY].shape[0]
-    rows = obs["observation"]
-    parts, start = [], 0
-    for meta in dataset.storage.get_episode_metadata(dataset.episode_indices):
-        steps = int(meta["steps"])
-        env.reset(seed=int(meta["seed"]))
-        parked = parked_poses(env)
-        parts += [neighbour_features(row, parked, count) for row in rows[start:start + steps]]
-        start += steps
-    if start != len(rows):
-        raise DaggerError(f"{dataset.id}: its episodes' metadata count {start} labels, "
-                          f"its data {len(rows)}")
-    return (np.stack(parts) if parts
-            else np.zeros((0, count, len(NEIGHBOUR_FEATURES)), np.float32))
-
-
-def moving_replans(dataset: Any, speed: float) -> np.ndarray:
-    """Per label of ``dataset`` (in :func:`load_transitions` order): made by a new plan at
-    a state where the car moved faster than ``speed`` (m/s).
-
-    Raises:
-        DaggerError: the dataset was written before labels recorded the car's speed.
-    """
-    replanned = LABEL_SOURCES.index("replanned")
-    masks = []
-    for episode in dataset.iterate_episodes(dataset.episode_indices):
-        if "label_speed" not in episode.infos:
-            raise DaggerError(f"{dataset.id}: written before labels recorded the car's "
-                              "speed; roll this round out again to drop moving replans")
-        n = len(episode.actions)  # info k + 1 is that of label k (info 0: the reset)
-        source = np.asarray(episode.infos["label_source"])[1:n + 1]
-        moving = np.abs(np.asarray(episode.infos["label_speed"])[1:n + 1]) > speed
-        masks.append((source == replanned) & moving)
-    return np.concatenate(masks) if masks else np.zeros(0, bool)
 
 
 # ---------------------------------------------------------------------------- rounds
@@ -1151,7 +1014,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (MissingExtraError, EnvIdError, PolicyLoadError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    except DaggerError as error:
+    except (DaggerError, LabelStoreError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
