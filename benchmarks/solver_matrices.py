@@ -108,7 +108,8 @@ def _moreau(program: ConeProgram) -> Answer:
     solved = solution.status in (moreau_cpu.SolverStatus.Solved,
                                  moreau_cpu.SolverStatus.AlmostSolved)
     usable = solved and z.size == n and bool(np.all(np.isfinite(z)))
-    return Answer(seconds, int(solution.iterations), float(program.c @ z), usable)
+    cost = float(program.c @ z) if z.size == n else float("nan")
+    return Answer(seconds, int(solution.iterations), cost, usable)
 
 
 def solve_with(solver: str, item: Recorded) -> Answer:

@@ -965,11 +965,9 @@ def lidar_observation(env_id: str, name: str, beams: int, range_m: float | None,
                       neighbours: int = 0) -> Observation:
     """The observation option ``name`` with ``beams`` beams of ``range_m`` (m; ``None``:
     the option's default) for ``env_id``'s family, and ``neighbours`` parked cars."""
-    if range_m is None:
-        return Observation(name, beams=beams, neighbours=neighbours)
-    if is_park_env(env_id):
-        return Observation(name, beams=beams, park_env_range_m=range_m, neighbours=neighbours)
-    return Observation(name, beams=beams, highway_range_m=range_m, neighbours=neighbours)
+    family_range = "park_env_range_m" if is_park_env(env_id) else "highway_range_m"
+    ranges = {} if range_m is None else {family_range: range_m}
+    return Observation(name, beams=beams, neighbours=neighbours, **ranges)
 
 
 def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
