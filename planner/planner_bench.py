@@ -128,6 +128,11 @@ SUITES = (
           ("no_retry", "every rejected step solved again (no correction, no halving)",
            {"trust_region": TrustRegion(second_order_correction=False, backtrack=0.0)},
            50))),
+    # the paper scenes as `python -m planner plan` plans them (Reeds-Shepp warm start)
+    *(Suite(f"{base}_cvxpy", scene, f"reference: {base} with the cvxpy backend (Clarabel)",
+            {"backend": "cvxpy"}, max_seeds=20, reference_of=base)
+      for base, scene in (("reverse_rs", "paper_reverse"),
+                          ("parallel_paper_rs", "paper_parallel"))),
 )
 
 
