@@ -659,3 +659,44 @@ def test_a_refit_sees_the_parked_neighbours_its_labels_were_stored_without(tmp_p
         assert policy(obs).shape == (2,)
     finally:
         env.close()
+
+
+def test_the_expert_takes_over_before_a_learners_crash(tmp_path, monkeypatch) -> None:
+    """``recoveries``: each crash of a learner-driven episode is followed by the expert's
+    drives from the crash step and the steps before it, replayed exactly; those that do
+    not crash are labelled and counted against the budget, the rollout rates are not."""
+    from agents.learning.dagger import RolloutWorker
+
+    def full_lock(self, path):  # seed 7: into the wall at step 9; seed 8: no crash
+        return None if path is None else (lambda obs: np.array([0.5, -1.0], np.float32))
+
+    monkeypatch.setattr(RolloutWorker, "learner", full_lock)
+    out = tmp_path / "recover"
+    result = dagger(tiny(out, seed=5, beta=BetaSchedule(0.0), recoveries=3, max_steps=20))
+    info = json.loads((round_dir(out, 1) / "round.json").read_text())
+    assert info["crash_rate"] == 0.5 and info["episodes"] == 2  # the learner's rollouts
+    dataset = load_round(out, 1)
+    metas = list(dataset.storage.get_episode_metadata(dataset.episode_indices))
+    assert [m["seed"] for m in metas][:1] == [7] and metas[0]["crashed"]
+    takeovers = [m for m in metas if "takeover_step" in m]
+    # from the crash step the expert crashes too (not kept); from the two before it parks
+    assert [m["takeover_step"] for m in takeovers] == [8, 7]
+    assert info["recoveries"] == 2 == result.rounds[1].recoveries
+    assert info["recovery_labels"] == sum(int(m["steps"]) for m in takeovers)
+    assert info["labels"] == dataset.total_steps
+    episodes = list(dataset.iterate_episodes())
+    crashed = episodes[0]
+    assert int(np.argmax(crashed.infos["crashed"][1:])) == 9
+    for episode, meta in zip(episodes[1:3], takeovers, strict=True):
+        step = int(meta["takeover_step"])
+        assert meta["seed"] == 7 and meta["crash_step"] == 9 and not meta["crashed"]
+        for key, value in episode.observations.items():  # the replay reached that state
+            np.testing.assert_array_equal(value[0], crashed.observations[key][step])
+        assert episode.infos["learner_acted"][0] and not episode.infos["learner_acted"][1:].any()
+        np.testing.assert_array_equal(episode.infos["executed_action"][1:], episode.actions)
+    with pytest.raises(ValueError, match="give one of them"):
+        tiny(out, recoveries=1, refit_from=tmp_path / "other")
+    with pytest.raises(ValueError, match="recoveries"):
+        tiny(out, recoveries=-1)
+    args = build_parser().parse_args(["--env", ENV, "--out", str(out), "--recoveries", "2"])
+    assert settings_from_args(args).recoveries == 2

@@ -26,10 +26,16 @@ Round ``i`` = 0, 1, ...:
    normalised action's units, clipped to the action space; a generator seeded by
    ``(S, i, k, 1)``) while its label stays clean: the car is pushed off the plan and the
    labels show the expert bringing it back (DART, Laskey et al., 2017), at the cost of
-   no extra labels.
+   no extra labels. With ``--recoveries K`` a learner-driven episode that crashes at step
+   ``c`` is followed by the expert's takeovers: for ``j = 0 .. K - 1`` the episode is
+   replayed from its seed with its executed actions up to step ``c - j``, and from that
+   state the expert drives to the end (no noise, no coin). A takeover that does not crash
+   is kept as an episode of its own after the crashed one, holding the labels from the
+   takeover state on (metadata ``takeover_step``, ``crash_step``): the states after a
+   rescue, which a crash otherwise keeps the learner from ever showing the expert.
 2. **Labels.** The round's episodes are kept in seed order until ``--label-budget``
-   labels in all rounds are reached (the episode that crosses it is cut there, marked
-   truncated); the round's rollouts stop there (the expert labels no state that the
+   labels in all rounds are reached (takeovers count; the episode that crosses it is cut
+   there, marked truncated); the round's rollouts stop there (the expert labels no state that the
    budget would leave out) and no round starts once the budget is spent.
 3. **Dataset.** The kept episodes are a Minari dataset (written by
    :func:`agents.learning.collect.write_dataset`) in ``OUT/round_II/`` (a Minari datasets
@@ -216,6 +222,9 @@ class DaggerSettings:
         label: when the labeller replans (:class:`LabelSettings`).
         expert_noise: σ of the Gaussian noise added to the expert's executed actions
             (normalised action units; 0: none), not to its labels (see the module doc).
+        recoveries: after a learner-driven episode crashes, the expert takes over at
+            each of the last ``recoveries`` states before the crash (0: never; see the
+            module doc).
         drop_replans_above: leave out of every fit the labels made by a new plan at a
             state where the car moved faster than this (m/s; ``None``: keep every label;
             see the module doc).
@@ -258,6 +267,7 @@ class DaggerSettings:
     expert: Mapping[str, Any] = field(default_factory=dict)
     label: LabelSettings = field(default_factory=LabelSettings)
     expert_noise: float = 0.0
+    recoveries: int = 0
     drop_replans_above: float | None = None
     mirror_labels: bool = False
     symmetrise: bool = False
@@ -287,7 +297,10 @@ class DaggerSettings:
             object.__setattr__(self, name, dict(getattr(self, name) or {}))
         check_count(self, ("rounds", "episodes", "label_budget", "workers"))
         check_optional_count(self, ("max_steps",))
-        check_count(self, ("eval_episodes",), minimum=0)
+        check_count(self, ("eval_episodes", "recoveries"), minimum=0)
+        if self.recoveries and self.refit_from is not None:
+            raise ValueError("recoveries are rolled out, and refit_from rolls none out: "
+                             "give one of them")
         check_non_negative(self, ("expert_noise",))
         for name in ("mirror_labels", "symmetrise"):
             if getattr(self, name) and self.env_id != SYMMETRIC_ENV:
@@ -336,17 +349,30 @@ class LabelledEpisode:
     Attributes:
         record: the episode as :class:`agents.learning.collect.EpisodeRecord` (actions
             = the expert's labels; see the module doc for the infos).
-        planning_time_s: wall time the expert spent planning (s).
+        planning_time_s: wall time the expert spent planning (s), takeovers included.
         learner_time_s: wall time of the learner's calls (s).
+        recoveries: the expert's takeovers of the episode's crash that did not crash
+            (``--recoveries``), as records of the same kind, latest takeover first.
     """
 
     record: Any
     planning_time_s: float
     learner_time_s: float
+    recoveries: tuple[Any, ...] = ()
 
     @property
     def outcome(self) -> dict[str, Any]:
         return self.record.outcome
+
+    @property
+    def records(self) -> tuple[Any, ...]:
+        """The episode's record and then its takeovers', in dataset order."""
+        return (self.record, *self.recoveries)
+
+    @property
+    def steps(self) -> int:
+        """Labels of the episode and its takeovers."""
+        return sum(r.steps for r in self.records)
 
 
 class RolloutWorker:
@@ -376,23 +402,61 @@ class RolloutWorker:
         return self._learner
 
     def run(self, task: EpisodeTask) -> LabelledEpisode:
-        """Roll out ``task`` (see the module doc)."""
+        """Roll out ``task``, and the expert's takeovers of its crash (see the module doc)."""
+        env = self.env
+        t0 = time.perf_counter()
+        env.action_space.seed(task.seed)
+        obs, info = env.reset(seed=task.seed)
+        record, planning, learner_time = self._drive(
+            task, obs, info, self.learner(task.learner), steps_before=0, learner_arrived=False,
+            expert_noise=self.settings.expert_noise, t0=t0)
+        recoveries: list[Any] = []
+        crashes = np.asarray(record.infos["crashed"])[1:]
+        if self.settings.recoveries and crashes.any() and record.outcome["learner_steps"]:
+            crash_step = int(np.argmax(crashes))
+            for back in range(min(self.settings.recoveries, crash_step + 1)):
+                takeover, spent = self._take_over(task, record, crash_step - back, crash_step)
+                planning += spent
+                if not takeover.outcome["crashed"]:
+                    recoveries.append(takeover)
+        return LabelledEpisode(record, planning, learner_time, tuple(recoveries))
+
+    def _take_over(self, task: EpisodeTask, episode: Any, step: int,
+                   crash_step: int) -> tuple[Any, float]:
+        """``episode`` (the record of ``task``) replayed with its executed actions up to
+        step ``step``, and from there driven by the expert to its end: the record of the
+        labels from the takeover on, and the expert's planning time (s)."""
+        t0 = time.perf_counter()
+        self.env.action_space.seed(task.seed)
+        obs, info = self.env.reset(seed=task.seed)
+        for action in np.asarray(episode.infos["executed_action"])[1:step + 1]:
+            obs, _, _, _, info = self.env.step(action)
+        arrived = bool(episode.infos["learner_acted"][step])
+        record, planning, _ = self._drive(task, obs, info, None, steps_before=step,
+                                          learner_arrived=arrived, expert_noise=0.0, t0=t0)
+        record.outcome.update(takeover_step=step, crash_step=crash_step)
+        return record, planning
+
+    def _drive(self, task: EpisodeTask, obs: Any, info: Mapping[str, Any], learner: Any,
+               steps_before: int, learner_arrived: bool, expert_noise: float,
+               t0: float) -> tuple[Any, float, float]:
+        """Label every state from ``obs`` on while the expert (its actions with
+        ``expert_noise``), or the learner with probability ``1 - beta``, drives to the
+        episode's end; ``steps_before`` steps were taken before ``obs``, the last by the
+        learner if ``learner_arrived`` (the labeller is told so). Returns the record,
+        the expert's planning time and the learner's time (s)."""
         from agents.learning.collect import EpisodeRecord, stack_observations
 
         env, labeller = self.env, self.labeller
-        learner = self.learner(task.learner)
+        labeller.reset()
         coin = np.random.default_rng([self.settings.seed, task.round_index, task.index])
         noise = np.random.default_rng([self.settings.seed, task.round_index, task.index, 1])
         low, high = env.action_space.low, env.action_space.high
         limit = self.settings.max_steps
-        t0 = time.perf_counter()
-        env.action_space.seed(task.seed)
-        obs, info = env.reset(seed=task.seed)
-        labeller.reset()
         observations = [obs]
         labels: list[np.ndarray] = []
         executed: list[np.ndarray] = [np.zeros(env.action_space.shape, np.float32)]
-        learner_acted = [False]
+        learner_acted = [learner_arrived]
         sources = [-1]
         speeds = [0.0]
         rewards: list[float] = []
@@ -407,8 +471,8 @@ class RolloutWorker:
             expert_acts = learner is None or coin.random() < task.beta
             if expert_acts:
                 action = label.action
-                if self.settings.expert_noise > 0.0:
-                    action = np.clip(action + noise.normal(0.0, self.settings.expert_noise,
+                if expert_noise > 0.0:
+                    action = np.clip(action + noise.normal(0.0, expert_noise,
                                                            action.shape), low, high
                                      ).astype(np.float32)
             else:
@@ -416,7 +480,8 @@ class RolloutWorker:
                 action = np.asarray(learner(obs), dtype=np.float32).reshape(label.action.shape)
                 learner_time += time.perf_counter() - t_call
             obs, reward, terminated, truncated, info = env.step(action)
-            truncated = bool(truncated) or (limit is not None and len(labels) + 1 >= limit)
+            truncated = bool(truncated) or (
+                limit is not None and steps_before + len(labels) + 1 >= limit)
             observations.append(obs)
             labels.append(label.action)
             executed.append(np.asarray(action, dtype=np.float32))
@@ -435,7 +500,7 @@ class RolloutWorker:
         outcome: dict[str, Any] = {
             "seed": task.seed, "round": task.round_index, "beta": task.beta,
             "steps": len(labels), "success": any(successes) and not crashed,
-            "crashed": crashed, "learner_steps": int(sum(learner_acted)), **counts,
+            "crashed": crashed, "learner_steps": int(sum(learner_acted[1:])), **counts,
         }
         record = EpisodeRecord(
             index=task.index, seed=task.seed, observations=stack_observations(observations),
@@ -447,7 +512,7 @@ class RolloutWorker:
                    "label_speed": np.asarray(speeds, dtype=np.float32),
                    "is_success": np.asarray(successes), "crashed": np.asarray(crashes)},
             outcome=outcome, wall_s=time.perf_counter() - t0)
-        return LabelledEpisode(record, planning, learner_time)
+        return record, planning, learner_time
 
     def close(self) -> None:
         self.env.close()
@@ -500,9 +565,11 @@ def write_round_dataset(settings: DaggerSettings, round_index: int,
     record = {"dagger": settings.record(), "round": round_index,
               "beta": settings.beta(round_index), "observation": settings.observation.record(),
               "seeds": [seeds.start, seeds.stop - 1]}
-    description = (f"DAgger round {round_index} in {settings.env_id}: {len(records)} "
-                   f"episodes (seeds {seeds.start}..{seeds.stop - 1}), beta "
-                   f"{settings.beta(round_index):g}; actions are the expert's labels.")
+    takeovers = sum("takeover_step" in r.outcome for r in records)
+    description = (f"DAgger round {round_index} in {settings.env_id}: "
+                   f"{len(records) - takeovers} episodes (seeds {seeds.start}.."
+                   f"{seeds.stop - 1}) and {takeovers} expert takeovers of their crashes, "
+                   f"beta {settings.beta(round_index):g}; actions are the expert's labels.")
     env = settings.observation.make_env(settings.env_id, settings.config)
     root = round_dir(settings.out, round_index)
     try:
@@ -534,6 +601,8 @@ class RoundResult:
     final_loss: float
     eval: dict[str, Any] | None
     learner: str | None = None
+    recoveries: int = 0
+    recovery_labels: int = 0
 
 
 def _check_out(settings: DaggerSettings) -> None:
@@ -622,7 +691,8 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
         sources=info["sources"], planning_time_s=info["planning_time_s"],
         learner_ms_per_step=info["learner_ms_per_step"], rollout_wall_s=rollout_wall,
         train_wall_s=fitted.wall_time_s, final_loss=fitted.train_losses[-1],
-        eval=_eval_summary(evaluation), learner=info.get("learner"))
+        eval=_eval_summary(evaluation), learner=info.get("learner"),
+        recoveries=info.get("recoveries", 0), recovery_labels=info.get("recovery_labels", 0))
     write_json(folder / "round.json", {"status": "finished", **asdict(result),
                                        "fit_transitions": int(len(labels)),
                                        "finished": datetime.now(UTC).isoformat(timespec="seconds")})
@@ -659,11 +729,11 @@ def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_be
             bar.update(1)
             outs = [e.outcome for e in done.values()]
             n = len(outs)
-            bar.set_postfix(labels=sum(o["steps"] for o in outs),
+            bar.set_postfix(labels=sum(e.steps for e in done.values()),
                             success=f"{sum(o['success'] for o in outs) / n:.0%}",
                             crash=f"{sum(o['crashed'] for o in outs) / n:.0%}",
                             replans=sum(o["replanned"] for o in outs))
-            if sum(e.record.steps for e in seed_order_prefix(done)) >= left:
+            if sum(e.steps for e in seed_order_prefix(done)) >= left:
                 break  # the budget is in hand: every later episode would be cut away
     finally:
         bar.close()
@@ -671,22 +741,26 @@ def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_be
             stream.close()
     wall = time.perf_counter() - t0
     ordered = seed_order_prefix(done)
-    kept = keep_within_budget([e.record for e in ordered], left)
+    kept = keep_within_budget([r for e in ordered for r in e.records], left)
     if not kept:
         raise DaggerError(f"round {round_index}: the label budget is spent")
     shutil.rmtree(dataset_path(settings.out, round_index), ignore_errors=True)
     write_round_dataset(settings, round_index, kept)
-    outs = [r.outcome for r in kept]
+    rollouts = [r.outcome for r in kept if "takeover_step" not in r.outcome]
+    takeovers = len(kept) - len(rollouts)
+    ordered = ordered[:len(rollouts)]  # the episodes some of whose labels are kept
     steps = sum(r.steps for r in kept)
-    learner_steps = sum(o["learner_steps"] for o in outs)
-    learner_time = sum(e.learner_time_s for e in ordered[:len(kept)])
+    learner_steps = sum(o["learner_steps"] for o in rollouts)
+    learner_time = sum(e.learner_time_s for e in ordered)
     return {
-        "episodes": len(kept), "episodes_run": len(done), "labels": steps,
-        "success_rate": sum(o["success"] for o in outs) / len(outs),
-        "crash_rate": sum(o["crashed"] for o in outs) / len(outs),
+        "episodes": len(rollouts), "episodes_run": len(done), "labels": steps,
+        "recoveries": takeovers,
+        "recovery_labels": sum(r.steps for r in kept if "takeover_step" in r.outcome),
+        "success_rate": sum(o["success"] for o in rollouts) / len(rollouts),
+        "crash_rate": sum(o["crashed"] for o in rollouts) / len(rollouts),
         "learner_fraction": learner_steps / max(steps, 1),
-        "sources": {s: int(sum(o[s] for o in outs)) for s in LABEL_SOURCES},
-        "planning_time_s": sum(e.planning_time_s for e in ordered[:len(kept)]),
+        "sources": {s: int(sum(r.outcome[s] for r in kept)) for s in LABEL_SOURCES},
+        "planning_time_s": sum(e.planning_time_s for e in ordered),
         "learner_ms_per_step": 1e3 * learner_time / learner_steps if learner_steps else math.nan,
         "rollout_wall_s": wall, "learner": str(learner) if learner else None,
     }
@@ -849,12 +923,14 @@ def format_results(result: DaggerResult) -> str:
         ev = r.eval
         evaluation = (f"; eval {ev['success_rate']:.1%} success, {ev['crash_rate']:.1%} "
                       f"crashes on {ev['episodes']}" if ev else "")
+        takeovers = (f"{r.recoveries} takeovers ({r.recovery_labels} labels), "
+                     if r.recoveries else "")
         lines.append(
             f"round {r.round_index}: beta {r.beta:.3g}, {r.episodes} episodes, {r.labels} "
             f"labels ({r.labels_total} in all; replanned {r.sources.get('replanned', 0)}, "
             f"no plan {r.sources.get('no_plan', 0)}), rollouts {r.success_rate:.1%} success "
             f"{r.crash_rate:.1%} crashes ({r.learner_fraction:.0%} learner steps), "
-            f"{r.rollout_wall_s:.0f} s + fit {r.train_wall_s:.0f} s{evaluation}")
+            f"{takeovers}{r.rollout_wall_s:.0f} s + fit {r.train_wall_s:.0f} s{evaluation}")
     lines.append(f"wrote {result.policy_path} (round {result.selected_round}'s policy) and "
                  f"{result.run_json}")
     return "\n".join(lines)
@@ -909,6 +985,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--expert-noise", type=float, default=d.expert_noise,
                    help="σ of Gaussian noise on the expert's executed actions (normalised "
                         "units), not on its labels (DART; 0: none)")
+    p.add_argument("--recoveries", type=int, default=d.recoveries, metavar="K",
+                   help="after a learner-driven episode crashes, the expert takes over at "
+                        "each of the last K states before the crash and its drives that "
+                        "do not crash are labelled too (0: none)")
     p.add_argument("--tube", type=float, default=lab.tube_m,
                    help="lateral distance from the expert's plan (m) beyond which it replans")
     p.add_argument("--tube-deg", type=float, default=math.degrees(lab.tube_rad),
@@ -985,7 +1065,8 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
         label=LabelSettings(tube_m=args.tube, tube_rad=math.radians(args.tube_deg),
                             rest_speed=args.rest_speed,
                             keep_gear_speed=args.keep_gear_speed),
-        expert_noise=args.expert_noise, drop_replans_above=args.drop_replans_above,
+        expert_noise=args.expert_noise, recoveries=args.recoveries,
+        drop_replans_above=args.drop_replans_above,
         mirror_labels=args.mirror_labels, symmetrise=args.symmetrise,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head, start_heads=args.start_heads,
