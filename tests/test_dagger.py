@@ -277,6 +277,19 @@ def test_the_fit_can_leave_out_the_replans_of_moving_cars(resumed) -> None:
     assert np.array_equal(kept, every[~moving])
     _, none_dropped, _ = aggregate(out, 2, drop_replans_above=100.0)
     assert np.array_equal(none_dropped, every)
+    observations, _, _ = aggregate(out, 2)
+    shortest = observations[RANGES_KEY].min(axis=1)
+    near = float(np.median(shortest[moving]))  # keeps about half of the moving replans
+    _, near_kept, _ = aggregate(out, 2, drop_replans_above=0.05, keep_near_replans=near)
+    assert (moving & (shortest <= near)).any() and (moving & (shortest > near)).any()
+    assert np.array_equal(near_kept, every[~moving | (shortest <= near)])
+    with pytest.raises(ValueError, match="set drop_replans_above too"):
+        tiny(out, keep_near_replans=0.1)
+    with pytest.raises(ValueError, match="fraction of the beam range"):
+        tiny(out, drop_replans_above=0.3, keep_near_replans=1.5)
+    args = build_parser().parse_args(["--env", ENV, "--out", str(out), "--drop-replans-above",
+                                      "0.3", "--keep-near-replans", "0.13"])
+    assert settings_from_args(args).keep_near_replans == 0.13
 
 
 def test_a_refit_fits_another_runs_labels_without_rolling_out(resumed, tmp_path) -> None:

@@ -35,8 +35,8 @@ Round ``i`` = 0, 1, ...:
    rescue, which a crash otherwise keeps the learner from ever showing the expert.
 2. **Labels.** The round's episodes are kept in seed order until ``--label-budget``
    labels in all rounds are reached (takeovers count; the episode that crosses it is cut
-   there, marked truncated); the round's rollouts stop there (the expert labels no state that the
-   budget would leave out) and no round starts once the budget is spent.
+   there, marked truncated); the round's rollouts stop there (the expert labels no state
+   that the budget would leave out) and no round starts once the budget is spent.
 3. **Dataset.** The kept episodes are a Minari dataset (written by
    :func:`agents.learning.collect.write_dataset`) in ``OUT/round_II/`` (a Minari datasets
    root; id :data:`~agents.learning.labels.DATASET_ID`, the label store of
@@ -58,7 +58,9 @@ Round ``i`` = 0, 1, ...:
    With ``--drop-replans-above V`` the fits leave out the labels of new plans made where
    the car moved faster than V m/s: a plan starts from rest, so those labels brake hard
    where the held plan's labels of like states drive on, and the learner would be
-   taught both. With ``--mirror-labels`` (``parking-v0`` only) each fit also takes the
+   taught both; ``--keep-near-replans F`` keeps those made where the lidar's shortest
+   beam read at most F of its range, where braking may be what saves the car. With
+   ``--mirror-labels`` (``parking-v0`` only) each fit also takes the
    three mirror images of every label in the lot's symmetries
    (:mod:`agents.learning.symmetry`): four times the data from the same expert labels.
    With ``--symmetrise`` (``parking-v0`` only) the learner acts on the four images of
@@ -228,6 +230,9 @@ class DaggerSettings:
         drop_replans_above: leave out of every fit the labels made by a new plan at a
             state where the car moved faster than this (m/s; ``None``: keep every label;
             see the module doc).
+        keep_near_replans: with ``drop_replans_above``, keep those labels where the
+            lidar's shortest beam read at most this fraction of its range (``None``: drop
+            them all; see the module doc).
         mirror_labels: fit on every label and its three images in the lot's mirror
             symmetries (:func:`agents.learning.symmetry.lot_images`; ``parking-v0``
             only): the labels counted against the budget stay the expert's.
@@ -269,6 +274,7 @@ class DaggerSettings:
     expert_noise: float = 0.0
     recoveries: int = 0
     drop_replans_above: float | None = None
+    keep_near_replans: float | None = None
     mirror_labels: bool = False
     symmetrise: bool = False
     fit: FitSettings = field(default_factory=lambda: FitSettings(ego_goal=True, threads=1))
@@ -313,6 +319,13 @@ class DaggerSettings:
                              "set eval_episodes (--eval-episodes) above 0")
         if self.drop_replans_above is not None:
             check_non_negative(self, ("drop_replans_above",))
+        if self.keep_near_replans is not None:
+            if self.drop_replans_above is None:
+                raise ValueError("keep_near_replans keeps some of the replans that "
+                                 "drop_replans_above drops: set drop_replans_above too")
+            if not 0.0 <= self.keep_near_replans <= 1.0:
+                raise ValueError("keep_near_replans is a fraction of the beam range, in "
+                                 f"[0, 1]; got {self.keep_near_replans!r}")
         PlannerSettings(**self.planner)  # bad fields fail here, before any worker starts
         TrackerSettings(**self.tracker)
         ExpertSettings(**self.expert)
@@ -664,7 +677,8 @@ def run_round(settings: DaggerSettings, round_index: int, labels_before: int,
         scenes = settings.observation.make_env(settings.env_id, settings.config)
     try:
         observations, labels, first = aggregate(labelled, round_index + 1,
-                                                settings.drop_replans_above, scenes)
+                                                settings.drop_replans_above, scenes,
+                                                settings.keep_near_replans)
         observation_space = (first.observation_space if scenes is None
                              else scenes.observation_space)
     finally:
@@ -1004,6 +1018,11 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="V",
                    help="leave out of every fit the labels of new plans made where the car "
                         "moved faster than V m/s (None: keep all)")
+    p.add_argument("--keep-near-replans", type=float, default=d.keep_near_replans,
+                   metavar="F",
+                   help="with --drop-replans-above: keep the moving replans made where the "
+                        "lidar's shortest beam read at most F of its range (0.13: 4 m in "
+                        "parking-v0), the braking next to an obstacle (None: drop all)")
     cli.add_field_flags(p, FIT_FLAGS, FitSettings)
     p.set_defaults(threads=f.threads)  # DAgger's own default: one core per process
     p.add_argument("--fit-seed", type=int, default=f.seed, help="seed of each round's fit")
@@ -1066,7 +1085,7 @@ def settings_from_args(args: argparse.Namespace) -> DaggerSettings:
                             rest_speed=args.rest_speed,
                             keep_gear_speed=args.keep_gear_speed),
         expert_noise=args.expert_noise, recoveries=args.recoveries,
-        drop_replans_above=args.drop_replans_above,
+        drop_replans_above=args.drop_replans_above, keep_near_replans=args.keep_near_replans,
         mirror_labels=args.mirror_labels, symmetrise=args.symmetrise,
         fit=FitSettings(seed=args.fit_seed, ego_goal=not args.no_ego_goal,
                         gear_head=args.gear_head, start_heads=args.start_heads,

@@ -24,6 +24,7 @@ import numpy as np
 from agents.common.observations import (
     NEIGHBOUR_FEATURES,
     NEIGHBOURS_KEY,
+    RANGES_KEY,
     neighbour_features,
     parked_poses,
 )
@@ -104,10 +105,14 @@ def load_round(out: Path, round_index: int) -> Any:
 
 
 def aggregate(out: Path, rounds: int, drop_replans_above: float | None = None,
-              scenes: Any = None) -> tuple[dict[str, np.ndarray], np.ndarray, Any]:
+              scenes: Any = None, keep_near_replans: float | None = None
+              ) -> tuple[dict[str, np.ndarray], np.ndarray, Any]:
     """(observations, labels) of rounds ``0..rounds-1`` concatenated in round order, and
     round 0's dataset (for its spaces); without the labels that a new plan made at a
-    state where the car moved faster than ``drop_replans_above`` m/s (``None``: all).
+    state where the car moved faster than ``drop_replans_above`` m/s (``None``: all),
+    except those made where the lidar's shortest beam read at most ``keep_near_replans``
+    (a fraction of the beam range; ``None``: none kept): next to an obstacle a moving
+    replan's braking is what the learner should learn.
 
     ``scenes``: an env of the run's observation (a ``gym.Env``) whose keys the datasets
     lack are computed from each episode's scene, rebuilt from its seed in that env
@@ -123,6 +128,11 @@ def aggregate(out: Path, rounds: int, drop_replans_above: float | None = None,
             obs[NEIGHBOURS_KEY] = derived_neighbours(dataset, obs, scenes)
         if drop_replans_above is not None:
             keep = ~moving_replans(dataset, drop_replans_above)
+            if keep_near_replans is not None:
+                if RANGES_KEY not in obs:
+                    raise LabelStoreError(f"{dataset.id}: keeping the replans near obstacles "
+                                          f"needs the lidar's {RANGES_KEY!r} key")
+                keep |= obs[RANGES_KEY].min(axis=1) <= keep_near_replans
             obs, act = {k: v[keep] for k, v in obs.items()}, act[keep]
         obs_parts.append(obs)
         act_parts.append(act)
