@@ -59,9 +59,9 @@ Round ``i`` = 0, 1, ...:
    the car moved faster than V m/s: a plan starts from rest, so those labels brake hard
    where the held plan's labels of like states drive on, and the learner would be
    taught both; ``--keep-near-replans F`` keeps those made where the lidar's shortest
-   beam read at most F of its range, where braking may be what saves the car. With
-   ``--mirror-labels`` (``parking-v0`` only) each fit also takes the
-   three mirror images of every label in the lot's symmetries
+   beam read at most F of its range, the braking next to an obstacle (in ``parking-v0``
+   this made the fits worse; README). With ``--mirror-labels`` (``parking-v0`` only)
+   each fit also takes the three mirror images of every label in the lot's symmetries
    (:mod:`agents.learning.symmetry`): four times the data from the same expert labels.
    With ``--symmetrise`` (``parking-v0`` only) the learner acts on the four images of
    each observation and takes their middle action

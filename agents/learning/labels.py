@@ -111,8 +111,7 @@ def aggregate(out: Path, rounds: int, drop_replans_above: float | None = None,
     round 0's dataset (for its spaces); without the labels that a new plan made at a
     state where the car moved faster than ``drop_replans_above`` m/s (``None``: all),
     except those made where the lidar's shortest beam read at most ``keep_near_replans``
-    (a fraction of the beam range; ``None``: none kept): next to an obstacle a moving
-    replan's braking is what the learner should learn.
+    (a fraction of the beam range; ``None``: none kept), the braking next to an obstacle.
 
     ``scenes``: an env of the run's observation (a ``gym.Env``) whose keys the datasets
     lack are computed from each episode's scene, rebuilt from its seed in that env
