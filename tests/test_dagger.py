@@ -690,7 +690,7 @@ def test_the_expert_takes_over_before_a_learners_crash(tmp_path, monkeypatch) ->
     assert info["crash_rate"] == 0.5 and info["episodes"] == 2  # the learner's rollouts
     dataset = load_round(out, 1)
     metas = list(dataset.storage.get_episode_metadata(dataset.episode_indices))
-    assert [m["seed"] for m in metas][:1] == [7] and metas[0]["crashed"]
+    assert metas[0]["seed"] == 7 and metas[0]["crashed"]  # the crashed episode first
     takeovers = [m for m in metas if "takeover_step" in m]
     # from the crash step the expert crashes too (not kept); from the two before it parks
     assert [m["takeover_step"] for m in takeovers] == [8, 7]
