@@ -388,6 +388,12 @@ class LabelledEpisode:
         return sum(r.steps for r in self.records)
 
 
+def is_takeover(record: Any) -> bool:
+    """Whether ``record`` is an expert's takeover of a crash (``--recoveries``), not a
+    rollout."""
+    return "takeover_step" in record.outcome
+
+
 class RolloutWorker:
     """One env (with the learner's observation), one labeller and the current learner."""
 
@@ -578,7 +584,7 @@ def write_round_dataset(settings: DaggerSettings, round_index: int,
     record = {"dagger": settings.record(), "round": round_index,
               "beta": settings.beta(round_index), "observation": settings.observation.record(),
               "seeds": [seeds.start, seeds.stop - 1]}
-    takeovers = sum("takeover_step" in r.outcome for r in records)
+    takeovers = sum(map(is_takeover, records))
     description = (f"DAgger round {round_index} in {settings.env_id}: "
                    f"{len(records) - takeovers} episodes (seeds {seeds.start}.."
                    f"{seeds.stop - 1}) and {takeovers} expert takeovers of their crashes, "
@@ -760,16 +766,15 @@ def _roll_out(settings: DaggerSettings, round_index: int, beta: float, labels_be
         raise DaggerError(f"round {round_index}: the label budget is spent")
     shutil.rmtree(dataset_path(settings.out, round_index), ignore_errors=True)
     write_round_dataset(settings, round_index, kept)
-    rollouts = [r.outcome for r in kept if "takeover_step" not in r.outcome]
-    takeovers = len(kept) - len(rollouts)
+    takeovers = [r for r in kept if is_takeover(r)]
+    rollouts = [r.outcome for r in kept if not is_takeover(r)]
     ordered = ordered[:len(rollouts)]  # the episodes some of whose labels are kept
     steps = sum(r.steps for r in kept)
     learner_steps = sum(o["learner_steps"] for o in rollouts)
     learner_time = sum(e.learner_time_s for e in ordered)
     return {
         "episodes": len(rollouts), "episodes_run": len(done), "labels": steps,
-        "recoveries": takeovers,
-        "recovery_labels": sum(r.steps for r in kept if "takeover_step" in r.outcome),
+        "recoveries": len(takeovers), "recovery_labels": sum(r.steps for r in takeovers),
         "success_rate": sum(o["success"] for o in rollouts) / len(rollouts),
         "crash_rate": sum(o["crashed"] for o in rollouts) / len(rollouts),
         "learner_fraction": learner_steps / max(steps, 1),
